@@ -1,0 +1,109 @@
+# hgs_runtime default configuration: the built-in demonstration.
+# `hgs run` with this file starts the emulated steering unit and simulator in the
+# same process on python-can's virtual bus and drives the chapter-4 course.
+# SI units everywhere except where a key's name says otherwise (…_kmh, …_deg).
+
+rate_hz: 120
+course: chapter4                 # a name from config/courses/, or a path to a YAML/CSV course
+preset: hg-normal                # merged from config/presets/<name>.yaml
+
+bus:
+  interface: virtual             # python-can interface; socketcan for vcan0/can0, pcan, kvaser, ...
+  channel: hgs
+  receive_own_messages: false
+
+protocol:
+  dbc: ../dbc/hgs_eps.dbc
+  messages:                      # integrity signals per message (each optional)
+    EPS_Status: {counter: Counter, crc: CRC}
+    SIM_VehiclePose: {sequence: Seq, crc: CRC}
+    SIM_VehicleMotion: {sequence: Seq, crc: CRC}
+    HGS_TorqueCommand: {counter: Counter, crc: CRC}
+    HGS_Status: {counter: Counter}
+    HGS_Control: {counter: Counter, crc: CRC}
+  signals:                       # logical signal -> Message.Signal of the DBC
+    steering:
+      driver_torque: EPS_Status.DriverTorque
+      wheel_angle: EPS_Status.WheelAngle
+      wheel_rate: EPS_Status.WheelRate
+      motor_torque: EPS_Status.MotorTorque
+      unit_state: EPS_Status.UnitState
+    vehicle:
+      x: SIM_VehiclePose.PosX
+      y: SIM_VehiclePose.PosY
+      yaw: SIM_VehicleMotion.Yaw
+      speed: SIM_VehicleMotion.Speed
+      yaw_rate: SIM_VehicleMotion.YawRate
+      turn_signal: SIM_VehicleMotion.TurnSignal
+    command:
+      torque_request: HGS_TorqueCommand.TorqueRequest
+      enable: HGS_TorqueCommand.Enable
+    status:
+      state: HGS_Status.State
+      fault_code: HGS_Status.FaultCode
+      e_y: HGS_Status.LaneErrorY
+      e_theta: HGS_Status.LaneErrorTheta
+      late_cycles: HGS_Status.LateCycles
+      missed_cycles: HGS_Status.MissedCycles
+    control:
+      enable_request: HGS_Control.EnableRequest
+      preset: HGS_Control.Preset
+      fault_reset: HGS_Control.FaultReset
+  unit_state_ready: [1, 2]       # UnitState values in which the unit accepts torque
+  unit_state_fault: [3]
+  turn_signal_active: [1, 2, 3]
+  max_counter_step: 1
+
+lane_errors:
+  near_time_s: 0.3
+  far_time_s: 0.7
+  movement_direction: yaw
+  max_course_offset_m: 20.0
+
+guidance:
+  gains: {k1: 0.25, a1: 1.9, a2: 0.05, a3: 38.0, a4: 1.9}
+  derivative_time_constant_s: 0.05
+  max_derivative_dt_s: 0.1
+
+limits:
+  max_torque_nm: 5.0
+  rate_up_nm_per_s: 5.0
+  rate_down_nm_per_s: 20.0
+  ramp_in_s: 1.0
+  ramp_out_s: 0.5
+
+watchdog:
+  stale_periods: 3
+  invalid_window_frames: 10
+  invalid_frames_to_fault: 3
+  lane_change_margin_m: 0.3
+  lane_change_rearm_s: null      # null: latched until a fault reset or a new enable request
+  turn_signal_inhibits: true
+  min_speed_mps: 2.0
+  deadline_miss_window_cycles: 120
+  deadline_misses_to_fault: 3
+  late_threshold_s: 0.002
+  enable_on_start: true          # guidance requested from the start, until a control frame says otherwise
+  foreign_command_faults: true
+
+control:
+  presets: [manual, hg-normal, hg-strong, automated]
+
+live:
+  spin_s: 0.001
+  gc: freeze
+  sched_fifo_priority: null
+  cpu_affinity: null
+  duration_s: null
+  shutdown_ramp_s: 0.5
+  status_every: 1
+
+sim:
+  plant: plant.yaml
+  driver: driver.yaml
+  condition: normal
+  pulse: false
+  pulse_start_s: 20.0
+  emulate: true
+  duration_s: 60.0
+  start_offset_m: 0.0

@@ -1,0 +1,3 @@
+# Manual driving: no guidance torque (study I "manual").
+guidance:
+  gains: {k1: 0.0, a1: 1.9, a2: 0.05, a3: 38.0, a4: 1.9}

@@ -1,0 +1,466 @@
+"""Configuration: YAML files loaded into typed, validated, frozen objects.
+
+A config file is read with ``yaml.safe_load`` and checked against the dataclasses
+below: unknown keys, wrong types and out-of-range values are errors that name the
+file, the key path and what was expected (:class:`ConfigError`; the CLI exits 2).
+
+Presets (``config/presets/NAME.yaml``) are partial configs merged over the base
+file; ``--set key.path=value`` overrides single values after that. Relative paths
+inside a config file (DBC, course) are relative to that file's folder; a preset
+that sets a path has it resolved against the preset's folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Mapping
+
+import yaml
+
+
+class ConfigError(ValueError):
+    def __init__(self, file: str | Path | None, key: str, expected: str, got: Any = dataclasses.MISSING):
+        self.file = str(file) if file is not None else "<config>"
+        self.key = key or "<top level>"
+        self.expected = expected
+        got_s = "" if got is dataclasses.MISSING else f", got {got!r}"
+        super().__init__(f"{self.file}: {self.key}: expected {expected}{got_s}")
+
+
+def _num(lo=None, hi=None, *, gt=None, doc=""):
+    return {"lo": lo, "hi": hi, "gt": gt, "doc": doc}
+
+
+def fld(default, *, lo=None, hi=None, gt=None, doc=""):
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=_num(lo, hi, gt=gt, doc=doc))
+    return field(default=default, metadata=_num(lo, hi, gt=gt, doc=doc))
+
+
+# ---------------------------------------------------------------------------
+# Schema
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    interface: str = fld("virtual", doc="python-can interface: socketcan, virtual, pcan, kvaser, vector, ...")
+    channel: str = fld("hgs", doc="python-can channel, e.g. vcan0, can0, PCAN_USBBUS1")
+    bitrate: int | None = fld(None, gt=0)
+    fd: bool = fld(False)
+    receive_own_messages: bool = fld(False)
+    options: dict[str, Any] = fld({}, doc="further keyword arguments passed to can.Bus")
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    dbc: str = fld("../dbc/hgs_eps.dbc")
+    messages: dict[str, dict[str, str]] = fld({})
+    signals: dict[str, dict[str, str]] = fld({})
+    unit_overrides: dict[str, str] = fld({})
+    unit_state_ready: list[int] = fld([1, 2])
+    unit_state_fault: list[int] = fld([3])
+    turn_signal_active: list[int] = fld([1, 2, 3])
+    max_counter_step: int = fld(1, lo=1, hi=7)
+
+
+@dataclass(frozen=True)
+class LaneErrorConfig:
+    near_time_s: float = fld(0.3, lo=0.0, hi=5.0)
+    far_time_s: float = fld(0.7, lo=0.0, hi=10.0)
+    movement_direction: Literal["yaw", "yaw+sideslip"] = fld("yaw")
+    max_course_offset_m: float = fld(20.0, gt=0.0)
+
+
+@dataclass(frozen=True)
+class GuidanceGains:
+    k1: float = fld(0.25, lo=0.0, hi=10.0)
+    a1: float = fld(1.9, lo=0.0)
+    a2: float = fld(0.05, lo=0.0)
+    a3: float = fld(38.0, lo=0.0)
+    a4: float = fld(1.9, lo=0.0)
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    gains: GuidanceGains = field(default_factory=GuidanceGains)
+    derivative_time_constant_s: float = fld(0.05, lo=0.0, hi=1.0)
+    max_derivative_dt_s: float = fld(0.1, gt=0.0, doc="a longer gap between samples restarts the differentiator")
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    max_torque_nm: float = fld(5.0, gt=0.0, hi=20.0)
+    rate_up_nm_per_s: float = fld(5.0, gt=0.0)
+    rate_down_nm_per_s: float = fld(20.0, gt=0.0)
+    ramp_in_s: float = fld(1.0, lo=0.0, hi=30.0)
+    ramp_out_s: float = fld(0.5, lo=0.0, hi=30.0)
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    stale_periods: float = fld(3.0, gt=0.0)
+    invalid_window_frames: int = fld(10, lo=1, hi=64)
+    invalid_frames_to_fault: int = fld(3, lo=1, hi=64)
+    lane_change_margin_m: float = fld(0.3, lo=0.0)
+    lane_change_rearm_s: float | None = fld(None, gt=0.0, doc="null: latched until reset")
+    turn_signal_inhibits: bool = fld(True)
+    min_speed_mps: float = fld(2.0, lo=0.0)
+    deadline_miss_window_cycles: int = fld(120, lo=1)
+    deadline_misses_to_fault: int = fld(3, lo=1)
+    late_threshold_s: float = fld(0.002, gt=0.0, doc="a cycle starting later than this counts as late")
+    enable_on_start: bool = fld(True, doc="request guidance from the start when no control message is mapped")
+    foreign_command_faults: bool = fld(True)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    presets: list[str] = fld(["manual", "hg-normal", "hg-strong", "automated"],
+                             doc="preset names by the control frame's preset index")
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    spin_s: float = fld(0.001, lo=0.0, hi=0.008, doc="sleep until this long before a deadline, then spin")
+    gc: Literal["default", "freeze", "disable"] = fld("freeze")
+    sched_fifo_priority: int | None = fld(None, lo=1, hi=99)
+    cpu_affinity: list[int] | None = fld(None)
+    duration_s: float | None = fld(None, gt=0.0)
+    shutdown_ramp_s: float = fld(0.5, gt=0.0, hi=0.5)
+    status_every: int = fld(1, lo=1, doc="send the status frame every N cycles")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    plant: str = fld("plant.yaml")
+    driver: str = fld("driver.yaml")
+    condition: Literal["normal", "low-visibility", "declined-attention", "hands-off"] = fld("normal")
+    pulse: bool = fld(False)
+    pulse_start_s: float = fld(20.0, lo=0.0)
+    emulate: bool = fld(False, doc="hgs run starts the emulator in-process on the same virtual bus")
+    duration_s: float = fld(60.0, gt=0.0)
+    start_offset_m: float = fld(0.0)
+
+
+@dataclass(frozen=True)
+class Config:
+    rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
+    course: str = fld("courses/chapter4.yaml")
+    preset: str | None = fld(None, doc="name of the preset merged into this file")
+    bus: BusConfig = field(default_factory=BusConfig)
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    lane_errors: LaneErrorConfig = field(default_factory=LaneErrorConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    live: LiveConfig = field(default_factory=LiveConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    # filled by the loader, not from YAML
+    source: str = field(default="<built-in>", metadata={"internal": True})
+    base_dir: str = field(default=".", metadata={"internal": True})
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def path(self, rel: str) -> Path:
+        p = Path(rel)
+        return p if p.is_absolute() else Path(self.base_dir) / p
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("base_dir")
+        return d
+
+
+# ---------------------------------------------------------------------------
+# Generic conversion with key paths
+
+
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if tp is Any:
+        return "any value"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return " or ".join(_type_name(a) for a in args) + " (or null)"
+    if origin is list:
+        return f"a list of {_type_name(typing.get_args(tp)[0]).removeprefix('a ').removeprefix('an ')}s"
+    if origin is dict:
+        return "a mapping"
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return str(tp)
+
+
+def _convert(tp, value, key: str, file) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(a, value, key, file)
+            except ConfigError as e:
+                errors.append(e)
+        raise ConfigError(file, key, _type_name(tp), value)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(file, key, "true or false", value)
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise ConfigError(file, key, "an integer", value)
+    if tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            v = float(value)
+            if math.isnan(v):
+                raise ConfigError(file, key, "a number (not NaN)", value)
+            return v
+        raise ConfigError(file, key, "a number", value)
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise ConfigError(file, key, "a string", value)
+    if origin is Literal:
+        if value in typing.get_args(tp):
+            return value
+        raise ConfigError(file, key, _type_name(tp), value)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(file, key, _type_name(tp), value)
+        (inner,) = typing.get_args(tp)
+        return [_convert(inner, v, f"{key}[{i}]", file) for i, v in enumerate(value)]
+    if origin is dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise ConfigError(file, key, "a mapping", value)
+        kt, vt = typing.get_args(tp)
+        return {
+            _convert(kt, k, f"{key}", file): _convert(vt, v, f"{key}.{k}", file)
+            for k, v in value.items()
+        }
+    if dataclasses.is_dataclass(tp):
+        return from_mapping(tp, value, key, file)
+    raise TypeError(f"unsupported config type {tp}")
+
+
+def from_mapping(cls, data, key: str = "", file=None):
+    """Build dataclass ``cls`` from a mapping, checking every key and value."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(file, key, "a mapping", data)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    for k in data:
+        if k not in fields:
+            raise ConfigError(
+                file, f"{key}.{k}" if key else str(k),
+                f"a known key (one of: {', '.join(fields)})", "unknown key",
+            )
+    kwargs = {}
+    for name, f in fields.items():
+        if name not in data:
+            continue
+        sub = f"{key}.{name}" if key else name
+        v = _convert(hints[name], data[name], sub, file)
+        meta = f.metadata
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            lo, hi, gt = meta.get("lo"), meta.get("hi"), meta.get("gt")
+            if gt is not None and not v > gt:
+                raise ConfigError(file, sub, f"a value > {gt}", v)
+            if lo is not None and v < lo:
+                raise ConfigError(file, sub, f"a value >= {lo}", v)
+            if hi is not None and v > hi:
+                raise ConfigError(file, sub, f"a value <= {hi}", v)
+        kwargs[name] = v
+    return cls(**kwargs)
+
+
+# ---------------------------------------------------------------------------
+# Files, presets, overrides
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(path, "", "an existing file", "file not found") from None
+    except OSError as e:
+        raise ConfigError(path, "", "a readable file", str(e)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
+        raise ConfigError(path, "", f"valid YAML ({where})", getattr(e, "problem", str(e))) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(path, "", "a mapping at the top level", type(data).__name__)
+    return data
+
+
+def deep_merge(base: dict, over: Mapping) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+_PATH_KEYS = (("course",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "driver"))
+
+
+def _absolutise(data: dict, folder: Path) -> dict:
+    data = dict(data)
+    for keys in _PATH_KEYS:
+        d = data
+        for k in keys[:-1]:
+            d = d.get(k) if isinstance(d, dict) else None
+            if d is None:
+                break
+        if isinstance(d, dict) and isinstance(d.get(keys[-1]), str):
+            p = Path(d[keys[-1]])
+            if not p.is_absolute() and not _is_builtin_name(keys, d[keys[-1]]):
+                # copy the nested mapping before editing
+                node = data
+                for k in keys[:-1]:
+                    node[k] = dict(node[k])
+                    node = node[k]
+                node[keys[-1]] = str((folder / p).resolve())
+    return data
+
+
+def _is_builtin_name(keys, value: str) -> bool:
+    # a bare course name ("chapter4") refers to config/courses/NAME.yaml
+    return keys == ("course",) and "/" not in value and "." not in value
+
+
+def config_dir() -> Path:
+    """The shipped config folder (repo checkout or installed share)."""
+    here = Path(__file__).resolve().parent
+    for cand in (here.parent / "config", here / "data" / "config"):
+        if (cand / "default.yaml").exists():
+            return cand
+    return here.parent / "config"
+
+
+def find_preset(name: str, near: Path) -> Path:
+    for folder in (near / "presets", config_dir() / "presets"):
+        p = folder / f"{name}.yaml"
+        if p.exists():
+            return p
+    avail = sorted({p.stem for f in (near / "presets", config_dir() / "presets") if f.is_dir() for p in f.glob("*.yaml")})
+    raise ConfigError(near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    if "=" not in text:
+        raise ConfigError("--set", text, "key.path=value")
+    k, v = text.split("=", 1)
+    return k.strip().split("."), yaml.safe_load(v)
+
+
+def load_config(
+    path: str | Path | None = None,
+    preset: str | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    data: dict | None = None,
+) -> Config:
+    """Load, merge and validate a config. ``path=None`` uses ``config/default.yaml``."""
+    path = Path(path) if path is not None else config_dir() / "default.yaml"
+    folder = path.resolve().parent
+    raw = _absolutise(read_yaml(path), folder) if data is None else _absolutise(data, folder)
+    preset = preset or raw.get("preset")
+    if preset:
+        ppath = find_preset(preset, folder)
+        praw = read_yaml(ppath)
+        if "preset" in praw:
+            raise ConfigError(ppath, "preset", "no nested preset in a preset file", praw["preset"])
+        from_mapping(Config, praw, "", ppath)  # the preset's own keys and types
+        raw = deep_merge(raw, _absolutise(praw, ppath.parent))
+        raw["preset"] = preset
+    for ov in overrides:
+        keys, value = parse_override(ov)
+        node = raw
+        for k in keys[:-1]:
+            nxt = node.get(k)
+            node[k] = dict(nxt) if isinstance(nxt, dict) else {}
+            node = node[k]
+        node[keys[-1]] = value
+    cfg = from_mapping(Config, raw, "", path if not overrides else f"{path} (with --set)")
+    cfg = dataclasses.replace(cfg, source=str(path), base_dir=str(folder))
+    validate(cfg, path)
+    return cfg
+
+
+def resolve_course_path(cfg: Config) -> Path:
+    c = cfg.course
+    if _is_builtin_name(("course",), c):
+        return config_dir() / "courses" / f"{c}.yaml"
+    return cfg.path(c)
+
+
+def validate(cfg: Config, file) -> None:
+    """Cross-field checks that a single key cannot express."""
+    lim = cfg.limits
+    if lim.ramp_out_s > 0 and lim.rate_down_nm_per_s < lim.max_torque_nm / lim.ramp_out_s:
+        raise ConfigError(
+            file, "limits.rate_down_nm_per_s",
+            f"at least max_torque_nm / ramp_out_s = {lim.max_torque_nm / lim.ramp_out_s:g} "
+            "so that a ramp-out is never slowed by the rate limit",
+            lim.rate_down_nm_per_s,
+        )
+    le = cfg.lane_errors
+    if le.far_time_s < le.near_time_s:
+        raise ConfigError(file, "lane_errors.far_time_s", f"a value >= near_time_s ({le.near_time_s})", le.far_time_s)
+    wd = cfg.watchdog
+    if wd.invalid_frames_to_fault > wd.invalid_window_frames:
+        raise ConfigError(
+            file, "watchdog.invalid_frames_to_fault",
+            f"a value <= invalid_window_frames ({wd.invalid_window_frames})", wd.invalid_frames_to_fault,
+        )
+    if wd.deadline_misses_to_fault > wd.deadline_miss_window_cycles:
+        raise ConfigError(
+            file, "watchdog.deadline_misses_to_fault",
+            f"a value <= deadline_miss_window_cycles ({wd.deadline_miss_window_cycles})",
+            wd.deadline_misses_to_fault,
+        )
+    dbc = Path(cfg.protocol.dbc)
+    if not dbc.exists():
+        raise ConfigError(file, "protocol.dbc", "an existing DBC file", str(dbc))
+    course = resolve_course_path(cfg)
+    if not course.exists():
+        raise ConfigError(file, "course", "an existing course file (YAML or CSV)", str(course))
+
+
+def to_yaml(cfg: Config) -> str:
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=None)

@@ -1,0 +1,564 @@
+"""CAN protocol: logical signals mapped onto any DBC, compiled to fast codecs.
+
+The frame layout lives in the DBC only. The config maps each *logical* signal the
+runtime needs (``driver_torque``, ``x``, ``torque_request`` …) to a
+``Message.Signal`` of the DBC, and names per message an optional rolling counter,
+an optional CRC and (for the vehicle state, which may span several frames) a
+sequence signal. :func:`build_protocol` reads the DBC with cantools once and
+compiles every mapped signal into shift/mask/scale constants, so decoding a frame
+inside the 120 Hz step costs a few microseconds and no cantools call.
+
+Integrity rules (documented in the README as well):
+
+* **DLC** must equal the DBC message length.
+* **CRC**: CRC-8 SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF)
+  over the identifier (2 bytes little-endian for 11-bit, 4 bytes for 29-bit IDs)
+  followed by all payload bytes with the CRC field's bits cleared.
+* **Counter**: 4-bit (or any width) rolling counter, +1 modulo 2^n per frame. The
+  receiver accepts a step of 1..``max_counter_step``; a repeated value means the
+  sender is frozen, a larger step means lost frames — both reject the frame. The
+  first frame, or the first after a stale period, resynchronises.
+* **Sequence** (vehicle state): every frame of one vehicle-state instant carries the
+  same sequence value; the runtime only combines frames with equal sequence.
+* **Range**: a value outside the DBC ``[min|max]`` (when the DBC gives one) or not
+  finite rejects the frame.
+
+Values come out in SI units: the DBC unit string of each signal is converted with
+:data:`hgs_runtime.conventions.UNIT_TO_SI`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Iterable, Mapping, NamedTuple
+
+from .conventions import si_factor
+
+# ---------------------------------------------------------------------------
+# CRC-8 SAE J1850
+
+
+def _crc8_table(poly: int) -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_J1850_TABLE = _crc8_table(0x1D)
+
+
+def crc8_j1850(data: bytes | bytearray | Iterable[int]) -> int:
+    """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF (check value 0x4B)."""
+    crc = 0xFF
+    table = _J1850_TABLE
+    for b in data:
+        crc = table[crc ^ b]
+    return crc ^ 0xFF
+
+
+def id_bytes(frame_id: int, is_extended: bool) -> bytes:
+    return frame_id.to_bytes(4 if is_extended else 2, "little")
+
+
+# ---------------------------------------------------------------------------
+# Logical signals
+
+
+class Dim(IntEnum):
+    NONE = 0
+    LENGTH = 1
+    ANGLE = 2
+    ANGULAR_RATE = 3
+    SPEED = 4
+    TORQUE = 5
+
+
+_DIM_UNITS: dict[Dim, tuple[str, ...]] = {
+    Dim.NONE: ("", "-"),
+    Dim.LENGTH: ("m", "mm", "cm", "km"),
+    Dim.ANGLE: ("rad", "mrad", "deg", "°"),
+    Dim.ANGULAR_RATE: ("rad/s", "deg/s", "°/s"),
+    Dim.SPEED: ("m/s", "km/h", "kph"),
+    Dim.TORQUE: ("nm", "n·m", "n.m", "n*m"),
+}
+
+# group -> logical signal -> (dimension, required)
+LOGICAL_SIGNALS: dict[str, dict[str, tuple[Dim, bool]]] = {
+    "steering": {
+        "driver_torque": (Dim.TORQUE, True),
+        "wheel_angle": (Dim.ANGLE, True),
+        "wheel_rate": (Dim.ANGULAR_RATE, False),
+        "motor_torque": (Dim.TORQUE, False),
+        "unit_state": (Dim.NONE, False),
+    },
+    "vehicle": {
+        "x": (Dim.LENGTH, True),
+        "y": (Dim.LENGTH, True),
+        "yaw": (Dim.ANGLE, True),
+        "speed": (Dim.SPEED, True),
+        "yaw_rate": (Dim.ANGULAR_RATE, False),
+        "sideslip": (Dim.ANGLE, False),
+        "turn_signal": (Dim.NONE, False),
+    },
+    "command": {
+        "torque_request": (Dim.TORQUE, True),
+        "enable": (Dim.NONE, False),
+    },
+    "status": {
+        "state": (Dim.NONE, False),
+        "fault_code": (Dim.NONE, False),
+        "e_y": (Dim.LENGTH, False),
+        "e_theta": (Dim.ANGLE, False),
+        "late_cycles": (Dim.NONE, False),
+        "missed_cycles": (Dim.NONE, False),
+    },
+    "control": {
+        "enable_request": (Dim.NONE, False),
+        "preset": (Dim.NONE, False),
+        "fault_reset": (Dim.NONE, False),
+    },
+}
+
+REQUIRED_GROUPS = ("steering", "vehicle", "command")
+OPTIONAL_GROUPS = ("status", "control")
+
+
+class ProtocolError(ValueError):
+    """A mapping that does not fit the DBC. ``key`` is the config key path."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+        self.message = message
+
+
+# ---------------------------------------------------------------------------
+# Compiled fields
+
+
+class Field(NamedTuple):
+    """One DBC signal compiled to integer operations and an SI scale."""
+
+    name: str
+    shift: int  # right shift of the frame integer (little- or big-endian view)
+    mask: int
+    sign_bit: int  # 0 for unsigned signals
+    big_endian: bool
+    factor: float  # raw -> SI
+    offset: float  # SI offset
+    minimum: float  # SI, -inf when the DBC gives none
+    maximum: float
+    length_bits: int
+
+    def raw(self, le_int: int, be_int: int) -> int:
+        v = ((be_int if self.big_endian else le_int) >> self.shift) & self.mask
+        if self.sign_bit and v & self.sign_bit:
+            v -= self.mask + 1
+        return v
+
+    def value(self, le_int: int, be_int: int) -> float:
+        return self.raw(le_int, be_int) * self.factor + self.offset
+
+    def place(self, raw: int) -> tuple[int, bool]:
+        """Raw value positioned in the frame integer, and which integer view it is for."""
+        return (raw & self.mask) << self.shift, self.big_endian
+
+    def to_raw(self, value: float) -> int:
+        r = round((value - self.offset) / self.factor)
+        lo = -(self.mask + 1) // 2 if self.sign_bit else 0
+        hi = (self.mask // 2) if self.sign_bit else self.mask
+        return lo if r < lo else hi if r > hi else r
+
+
+def compile_field(signal, message_length: int, unit_factor: float) -> Field:
+    """Compile a cantools signal of a message of ``message_length`` bytes."""
+    n_bits = message_length * 8
+    length = signal.length
+    if signal.byte_order == "little_endian":
+        shift = signal.start
+        big = False
+    else:
+        # DBC start bit of a Motorola signal is its MSB in sawtooth numbering.
+        sb = signal.start
+        msb_linear = (sb // 8) * 8 + (7 - sb % 8)
+        lsb_linear = msb_linear + length - 1
+        shift = n_bits - 1 - lsb_linear
+        big = True
+    mask = (1 << length) - 1
+    sign_bit = (1 << (length - 1)) if signal.is_signed else 0
+    scale = float(signal.scale) * unit_factor
+    offset = float(signal.offset) * unit_factor
+    mn = signal.minimum
+    mx = signal.maximum
+    if mn is None or mx is None or (mn == 0 and mx == 0):
+        lo, hi = -math.inf, math.inf
+    else:
+        lo, hi = float(mn) * unit_factor, float(mx) * unit_factor
+        if lo > hi:
+            lo, hi = hi, lo
+        # tolerate the rounding of DBC limits written with few digits
+        tol = abs(scale) * 0.5
+        lo -= tol
+        hi += tol
+    return Field(signal.name, shift, mask, sign_bit, big, scale, offset, lo, hi, length)
+
+
+class RejectReason(IntEnum):
+    NONE = 0
+    DLC = 1
+    CRC = 2
+    COUNTER = 3
+    RANGE = 4
+    NON_FINITE = 5
+    REPEATED = 6
+
+
+@dataclass(frozen=True, slots=True)
+class MessageCodec:
+    """A compiled DBC message carrying some logical signals of one group."""
+
+    group: str
+    name: str
+    frame_id: int
+    is_extended: bool
+    length: int
+    logical: tuple[str, ...]  # logical names in ``fields`` order
+    fields: tuple[Field, ...]
+    counter: Field | None
+    crc: Field | None
+    sequence: Field | None
+    crc_clear_mask: int  # little-endian integer mask with the CRC bits cleared
+    id_prefix: bytes
+    needs_be: bool  # some field is big-endian (Motorola)
+
+    def crc_of(self, le_int: int) -> int:
+        payload = (le_int & self.crc_clear_mask).to_bytes(self.length, "little")
+        return crc8_j1850(self.id_prefix + payload)
+
+    def check(self, data: bytes, dlc: int) -> tuple[RejectReason, tuple[float, ...], int, int]:
+        """Integrity-check and decode a payload.
+
+        Returns ``(reason, values, counter, sequence)``; ``reason`` is
+        :attr:`RejectReason.NONE` when the frame is good, ``counter`` and
+        ``sequence`` are -1 when the message has none. Counter continuity is
+        judged by the caller, who holds the previous value.
+        """
+        if dlc != self.length or len(data) < self.length:
+            return RejectReason.DLC, (), -1, -1
+        le = int.from_bytes(data[: self.length], "little")
+        be = int.from_bytes(data[: self.length], "big") if self.needs_be else 0
+        crc = self.crc
+        if crc is not None and crc.raw(le, be) != self.crc_of(le):
+            return RejectReason.CRC, (), -1, -1
+        values = []
+        for f in self.fields:
+            v = f.value(le, be)
+            if not (f.minimum <= v <= f.maximum):
+                return (RejectReason.NON_FINITE if v != v else RejectReason.RANGE), (), -1, -1
+            values.append(v)
+        counter = self.counter.raw(le, be) if self.counter is not None else -1
+        seq = self.sequence.raw(le, be) if self.sequence is not None else -1
+        return RejectReason.NONE, tuple(values), counter, seq
+
+    def encode(self, values: Iterable[float], counter: int = 0, sequence: int = 0) -> bytes:
+        """Encode logical values (in ``logical`` order), counter, sequence and CRC."""
+        le = 0
+        be = 0
+        for f, v in zip(self.fields, values):
+            placed, big = f.place(f.to_raw(v))
+            if big:
+                be |= placed
+            else:
+                le |= placed
+        for f, raw in ((self.counter, counter), (self.sequence, sequence)):
+            if f is not None:
+                placed, big = f.place(raw)
+                if big:
+                    be |= placed
+                else:
+                    le |= placed
+        if be:
+            le |= int.from_bytes(be.to_bytes(self.length, "big"), "little")
+        if self.crc is not None:
+            placed, big = self.crc.place(self.crc_of(le))
+            if big:
+                placed = int.from_bytes(placed.to_bytes(self.length, "big"), "little")
+            le |= placed
+        return le.to_bytes(self.length, "little")
+
+    def counter_modulus(self) -> int:
+        return (self.counter.mask + 1) if self.counter is not None else 0
+
+
+def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) -> RejectReason:
+    """Judge a rolling counter against the previous accepted value (-1: none yet)."""
+    if previous < 0 or modulus == 0:
+        return RejectReason.NONE
+    step = (current - previous) % modulus
+    if step == 0:
+        return RejectReason.REPEATED
+    if step > max_step:
+        return RejectReason.COUNTER
+    return RejectReason.NONE
+
+
+# ---------------------------------------------------------------------------
+# Building from config
+
+
+@dataclass(frozen=True, slots=True)
+class Protocol:
+    """Every mapped message, by group and by frame id."""
+
+    dbc_path: str
+    steering: MessageCodec
+    vehicle: tuple[MessageCodec, ...]
+    command: MessageCodec
+    status: MessageCodec | None
+    control: MessageCodec | None
+    unit_state_ready: frozenset[int]
+    unit_state_fault: frozenset[int]
+    turn_signal_active: frozenset[int]
+    max_counter_step: int
+
+    def by_id(self) -> dict[tuple[int, bool], MessageCodec]:
+        out = {}
+        for m in (self.steering, *self.vehicle, self.command, self.status, self.control):
+            if m is not None:
+                out[(m.frame_id, m.is_extended)] = m
+        return out
+
+    def vehicle_index(self, logical: str) -> tuple[int, int]:
+        """(message index in ``vehicle``, field index) of a vehicle logical signal."""
+        for i, m in enumerate(self.vehicle):
+            if logical in m.logical:
+                return i, m.logical.index(logical)
+        return -1, -1
+
+
+def _split_ref(ref: object, key: str) -> tuple[str, str]:
+    if not isinstance(ref, str) or ref.count(".") != 1:
+        raise ProtocolError(key, f"expected 'Message.Signal' (a string with one dot), got {ref!r}")
+    msg, sig = ref.split(".")
+    return msg.strip(), sig.strip()
+
+
+def build_protocol(
+    db,
+    dbc_path: str,
+    signals: Mapping[str, Mapping[str, str]],
+    messages: Mapping[str, Mapping[str, str]],
+    unit_overrides: Mapping[str, str] | None = None,
+    unit_state_ready: Iterable[int] = (1, 2),
+    unit_state_fault: Iterable[int] = (3,),
+    turn_signal_active: Iterable[int] = (1, 2, 3),
+    max_counter_step: int = 1,
+    key_prefix: str = "protocol",
+) -> Protocol:
+    """Compile the mapping against a loaded cantools database.
+
+    ``signals``: group -> logical name -> "Message.Signal".
+    ``messages``: message name -> {"counter": sig, "crc": sig, "sequence": sig} (each optional).
+    Raises :class:`ProtocolError` naming the config key on any mismatch.
+    """
+    unit_overrides = dict(unit_overrides or {})
+    db_names = {m.name: m for m in db.messages}
+    for mname, integ in messages.items():
+        if mname not in db_names:
+            raise ProtocolError(
+                f"{key_prefix}.messages.{mname}",
+                f"message {mname!r} is not in the DBC {dbc_path} (it has: {', '.join(sorted(db_names))})",
+            )
+        for role in integ:
+            if role not in ("counter", "crc", "sequence"):
+                raise ProtocolError(
+                    f"{key_prefix}.messages.{mname}.{role}",
+                    "expected one of 'counter', 'crc', 'sequence'",
+                )
+
+    for g in signals:
+        if g not in LOGICAL_SIGNALS:
+            raise ProtocolError(
+                f"{key_prefix}.signals.{g}",
+                f"unknown signal group; expected one of {', '.join(LOGICAL_SIGNALS)}",
+            )
+
+    def group_codecs(group: str) -> list[MessageCodec]:
+        spec = LOGICAL_SIGNALS[group]
+        mapping = signals.get(group) or {}
+        for lname in mapping:
+            if lname not in spec:
+                raise ProtocolError(
+                    f"{key_prefix}.signals.{group}.{lname}",
+                    f"unknown logical signal; expected one of {', '.join(spec)}",
+                )
+        for lname, (_, required) in spec.items():
+            if required and lname not in mapping:
+                raise ProtocolError(
+                    f"{key_prefix}.signals.{group}.{lname}",
+                    "required signal is not mapped; expected 'Message.Signal'",
+                )
+        per_msg: dict[str, list[tuple[str, object]]] = {}
+        for lname, ref in mapping.items():
+            key = f"{key_prefix}.signals.{group}.{lname}"
+            mname, sname = _split_ref(ref, key)
+            if mname not in db_names:
+                raise ProtocolError(key, f"message {mname!r} is not in the DBC {dbc_path}")
+            msg = db_names[mname]
+            sig = next((s for s in msg.signals if s.name == sname), None)
+            if sig is None:
+                raise ProtocolError(
+                    key,
+                    f"signal {sname!r} is not in message {mname!r} of {dbc_path} "
+                    f"(it has: {', '.join(s.name for s in msg.signals)})",
+                )
+            if getattr(sig, "is_float", False) or sig.multiplexer_ids:
+                raise ProtocolError(key, "float and multiplexed signals are not supported")
+            dim = spec[lname][0]
+            unit = unit_overrides.get(f"{group}.{lname}", sig.unit)
+            factor = si_factor(unit)
+            if factor is None or (unit or "").strip().lower() not in _DIM_UNITS[dim]:
+                if dim == Dim.NONE and not (unit or "").strip():
+                    factor = 1.0
+                else:
+                    raise ProtocolError(
+                        key,
+                        f"DBC unit {unit!r} of {mname}.{sname} is not a {dim.name.lower()} unit; "
+                        f"expected one of {_DIM_UNITS[dim]} (or set "
+                        f"{key_prefix}.unit_overrides.{group}.{lname})",
+                    )
+            per_msg.setdefault(mname, []).append((lname, (sig, factor)))
+        codecs = []
+        for mname, items in per_msg.items():
+            msg = db_names[mname]
+            integ = messages.get(mname, {})
+
+            def integrity(role: str) -> Field | None:
+                sname = integ.get(role)
+                if sname is None:
+                    return None
+                sig = next((s for s in msg.signals if s.name == sname), None)
+                if sig is None:
+                    raise ProtocolError(
+                        f"{key_prefix}.messages.{mname}.{role}",
+                        f"signal {sname!r} is not in message {mname!r} of {dbc_path}",
+                    )
+                return compile_field(sig, msg.length, 1.0)
+
+            crc = integrity("crc")
+            if crc is not None:
+                if crc.length_bits != 8:
+                    raise ProtocolError(
+                        f"{key_prefix}.messages.{mname}.crc", "expected an 8-bit CRC signal"
+                    )
+                full = (1 << (msg.length * 8)) - 1
+                placed, big = crc.place(crc.mask)
+                if big:
+                    placed = int.from_bytes(placed.to_bytes(msg.length, "big"), "little")
+                clear = full & ~placed
+            else:
+                clear = (1 << (msg.length * 8)) - 1
+            fields = tuple(compile_field(s, msg.length, f) for _, (s, f) in items)
+            counter, sequence = integrity("counter"), integrity("sequence")
+            codecs.append(
+                MessageCodec(
+                    group=group,
+                    name=mname,
+                    frame_id=msg.frame_id,
+                    is_extended=bool(msg.is_extended_frame),
+                    length=msg.length,
+                    logical=tuple(l for l, _ in items),
+                    fields=fields,
+                    counter=counter,
+                    crc=crc,
+                    sequence=sequence,
+                    crc_clear_mask=clear,
+                    id_prefix=id_bytes(msg.frame_id, bool(msg.is_extended_frame)),
+                    needs_be=any(
+                        f is not None and f.big_endian for f in (*fields, counter, crc, sequence)
+                    ),
+                )
+            )
+        return codecs
+
+    built: dict[str, list[MessageCodec]] = {}
+    for group in LOGICAL_SIGNALS:
+        if group in OPTIONAL_GROUPS and not signals.get(group):
+            built[group] = []
+            continue
+        built[group] = group_codecs(group)
+        if group != "vehicle" and len(built[group]) > 1:
+            raise ProtocolError(
+                f"{key_prefix}.signals.{group}",
+                f"all {group} signals must be in one message; got {[c.name for c in built[group]]}",
+            )
+    veh = built["vehicle"]
+    if len(veh) > 1:
+        for c in veh:
+            if c.sequence is None:
+                raise ProtocolError(
+                    f"{key_prefix}.messages.{c.name}.sequence",
+                    "the vehicle state spans several messages, so each needs a sequence signal "
+                    "that pairs frames of one instant",
+                )
+    ids: dict[tuple[int, bool], str] = {}
+    for group, cs in built.items():
+        for c in cs:
+            k = (c.frame_id, c.is_extended)
+            if k in ids and ids[k] != c.name:
+                raise ProtocolError(f"{key_prefix}.signals.{group}", "two messages share one identifier")
+            if k in ids and group in ("command", "steering", "status", "control"):
+                raise ProtocolError(
+                    f"{key_prefix}.signals.{group}",
+                    f"message {c.name} is used by two signal groups; each group needs its own message",
+                )
+            ids[k] = c.name
+    return Protocol(
+        dbc_path=dbc_path,
+        steering=built["steering"][0],
+        vehicle=tuple(veh),
+        command=built["command"][0],
+        status=built["status"][0] if built["status"] else None,
+        control=built["control"][0] if built["control"] else None,
+        unit_state_ready=frozenset(int(v) for v in unit_state_ready),
+        unit_state_fault=frozenset(int(v) for v in unit_state_fault),
+        turn_signal_active=frozenset(int(v) for v in turn_signal_active),
+        max_counter_step=int(max_counter_step),
+    )
+
+
+def load_dbc(path: str):
+    import cantools
+
+    return cantools.database.load_file(path, strict=True)
+
+
+def describe(protocol: Protocol) -> list[tuple[str, ...]]:
+    """Rows (group, message, id, logical, signal, bits, SI factor, integrity) for ``hgs dbc``."""
+    rows = []
+    for m in (protocol.steering, *protocol.vehicle, protocol.command, protocol.status, protocol.control):
+        if m is None:
+            continue
+        integ = ",".join(
+            r for r, f in (("counter", m.counter), ("crc", m.crc), ("sequence", m.sequence)) if f
+        ) or "-"
+        for lname, f in zip(m.logical, m.fields):
+            rows.append(
+                (
+                    m.group,
+                    m.name,
+                    f"0x{m.frame_id:X}",
+                    lname,
+                    f.name,
+                    f"{f.length_bits}{'s' if f.sign_bit else 'u'}{'/BE' if f.big_endian else ''}",
+                    f"{f.factor:.6g}",
+                    integ,
+                )
+            )
+    return rows
