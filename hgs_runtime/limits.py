@@ -1,0 +1,88 @@
+"""The torque limits, shared by the limiter and the independent output checker.
+
+Rate rule (both layers use it, implemented separately):
+a change from ``prev`` to ``cmd`` within ``dt`` is allowed when the time it needs
+fits in ``dt``, moving toward zero at most at ``rate_down`` and away from zero at
+most at ``rate_up``:
+
+* same sign (or ``prev == 0``), growing:   ``(|cmd| - |prev|) / rate_up   <= dt``
+* same sign, shrinking:                    ``(|prev| - |cmd|) / rate_down <= dt``
+* sign reversal:               ``|prev| / rate_down + |cmd| / rate_up <= dt``
+* ``cmd == 0`` is always allowed (an immediate cut).
+
+Commands are quantised toward zero to the command signal's resolution, and the
+checker accepts one resolution step of slack for that rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+
+class Limits(NamedTuple):
+    max_torque: float  # N·m, |command| never exceeds this
+    rate_up: float  # N·m/s, growth of |command|
+    rate_down: float  # N·m/s, decay of |command| (a cut to 0 is always allowed)
+    ramp_in_s: float
+    ramp_out_s: float
+    resolution: float  # N·m, least step of the command signal
+
+    @classmethod
+    def from_config(cls, lim, resolution: float) -> "Limits":
+        return cls(
+            lim.max_torque_nm,
+            lim.rate_up_nm_per_s,
+            lim.rate_down_nm_per_s,
+            lim.ramp_in_s,
+            lim.ramp_out_s,
+            abs(resolution),
+        )
+
+
+def clamp(value: float, bound: float) -> float:
+    """Clamp to ±bound; a non-finite value becomes 0."""
+    if value != value or value in (math.inf, -math.inf):
+        return 0.0
+    if value > bound:
+        return bound
+    if value < -bound:
+        return -bound
+    return value
+
+
+def quantise_toward_zero(value: float, resolution: float) -> float:
+    if resolution <= 0.0:
+        return value
+    return math.trunc(value / resolution) * resolution
+
+
+def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
+    """Move from ``prev`` toward ``target`` as far as the rate rule allows in ``dt``."""
+    if target == 0.0 and prev == 0.0:
+        return 0.0
+    up = lim.rate_up * dt
+    down = lim.rate_down * dt
+    if prev == 0.0 or (prev > 0.0) == (target > 0.0):
+        ap, at = abs(prev), abs(target)
+        s = 1.0 if (target > 0.0 or (target == 0.0 and prev > 0.0)) else -1.0
+        if at >= ap:
+            mag = at if at - ap <= up else ap + up
+        else:
+            mag = at if ap - at <= down else ap - down
+        return s * mag
+    # sign reversal: first toward zero, then away with the time left
+    ap = abs(prev)
+    if ap >= down:
+        return math.copysign(ap - down, prev)
+    left = dt - ap / lim.rate_down
+    mag = min(abs(target), left * lim.rate_up)
+    return math.copysign(mag, target)
+
+
+def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits) -> tuple[float, float]:
+    """The limiter: clamp, ramp gain, rate limit, quantise. Returns (target, command)."""
+    target = clamp(raw, lim.max_torque) * gain
+    cmd = rate_limit(prev, target, dt, lim)
+    cmd = quantise_toward_zero(cmd, lim.resolution)
+    return target, cmd

@@ -1,0 +1,292 @@
+"""The live 120 Hz loop: a thin shell around :func:`hgs_runtime.step.step`.
+
+Schedule: absolute deadlines ``t0 + k·T``. The loop sleeps until ``spin_s`` before
+a deadline and then spins (yielding the GIL with ``sleep(0)``), so lateness stays
+in the tens of microseconds without drift. A cycle that starts more than one
+period late skips the cycles it missed (no catch-up burst); the skipped count goes
+to the step, whose watchdog faults after ``deadline_misses_to_fault`` misses in
+``deadline_miss_window_cycles``.
+
+Each cycle drains every pending frame with ``recv(timeout=0)`` in this thread (no
+Notifier thread on the control path), runs the step, and sends the command and
+status frames with a plain ``send`` — never the kernel's periodic broadcast
+manager, which would keep repeating a stale torque if this loop stalled. A
+failed send (e.g. ENOBUFS, a full transmit queue) is counted and reported to the
+next step, which faults; it is never retried in a burst.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import signal
+import threading
+import time
+from array import array
+from dataclasses import dataclass, field
+from typing import Callable
+
+import can
+
+from .logs import get_logger
+from .step import CycleInputs, StepParams, initial_state, step
+from .supervisor import State
+
+log = get_logger("hgs.live")
+
+
+def open_bus(bus_cfg, protocol=None) -> can.BusABC:
+    """Open the configured python-can bus; any python-can interface passes through."""
+    kwargs = dict(bus_cfg.options)
+    if bus_cfg.bitrate is not None:
+        kwargs["bitrate"] = bus_cfg.bitrate
+    if bus_cfg.fd:
+        kwargs["fd"] = True
+    if bus_cfg.interface == "socketcan" and protocol is not None:
+        # kernel-side filters: a flood of unrelated frames never reaches the loop
+        kwargs.setdefault("can_filters", receive_filters(protocol))
+    return can.Bus(
+        interface=bus_cfg.interface,
+        channel=bus_cfg.channel,
+        receive_own_messages=bus_cfg.receive_own_messages,
+        **kwargs,
+    )
+
+
+def receive_filters(protocol) -> list[dict]:
+    out = []
+    for (fid, ext), codec in protocol.by_id().items():
+        if codec.group == "status":
+            continue
+        out.append({"can_id": fid, "can_mask": 0x1FFFFFFF if ext else 0x7FF, "extended": ext})
+    return out
+
+
+@dataclass
+class LoopStats:
+    """Per-cycle timing kept by the live loop (seconds)."""
+
+    lateness: array = field(default_factory=lambda: array("d"))
+    compute: array = field(default_factory=lambda: array("d"))
+    input_age: array = field(default_factory=lambda: array("d"))
+    missed: int = 0
+    late: int = 0
+    tx_failures: int = 0
+    frames: int = 0
+    cycles: int = 0
+
+    def summary(self) -> dict:
+        def pct(a, q):
+            if not a:
+                return math.nan
+            s = sorted(a)
+            return s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))]
+
+        return {
+            "cycles": self.cycles,
+            "missed_cycles": self.missed,
+            "late_cycles": self.late,
+            "tx_failures": self.tx_failures,
+            "frames_received": self.frames,
+            "lateness_median_s": pct(self.lateness, 0.5),
+            "lateness_p99_s": pct(self.lateness, 0.99),
+            "lateness_max_s": max(self.lateness) if self.lateness else math.nan,
+            "compute_median_s": pct(self.compute, 0.5),
+            "compute_p99_s": pct(self.compute, 0.99),
+            "compute_max_s": max(self.compute) if self.compute else math.nan,
+            "input_age_median_s": pct(self.input_age, 0.5),
+            "input_age_p99_s": pct(self.input_age, 0.99),
+        }
+
+
+def apply_realtime(live_cfg) -> dict:
+    """GC control, SCHED_FIFO (with SCHED_RESET_ON_FORK) and CPU affinity; harmless when refused."""
+    done = {}
+    if live_cfg.gc == "freeze":
+        gc.collect()
+        gc.freeze()
+        done["gc"] = "frozen"
+    elif live_cfg.gc == "disable":
+        gc.collect()
+        gc.disable()
+        done["gc"] = "disabled"
+    if live_cfg.cpu_affinity:
+        try:
+            os.sched_setaffinity(0, set(live_cfg.cpu_affinity))
+            done["cpu_affinity"] = list(live_cfg.cpu_affinity)
+        except (OSError, AttributeError, ValueError) as e:
+            log.warning("cpu_affinity_refused", error=str(e))
+    if live_cfg.sched_fifo_priority:
+        try:
+            policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0x40000000)
+            os.sched_setscheduler(0, policy, os.sched_param(live_cfg.sched_fifo_priority))
+            done["sched_fifo"] = live_cfg.sched_fifo_priority
+        except (OSError, AttributeError) as e:
+            log.warning("sched_fifo_refused", error=str(e))
+    return done
+
+
+def undo_realtime(done: dict) -> None:
+    if done.get("gc") == "frozen":
+        gc.unfreeze()
+    elif done.get("gc") == "disabled":
+        gc.enable()
+    if "sched_fifo" in done:
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
+class LiveLoop:
+    """Runs the step at a fixed rate on a python-can bus."""
+
+    def __init__(
+        self,
+        params: StepParams,
+        bus: can.BusABC,
+        live_cfg,
+        late_threshold_s: float,
+        on_cycle: Callable | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ):
+        self.p = params
+        self.bus = bus
+        self.cfg = live_cfg
+        self.late_threshold = late_threshold_s
+        self.on_cycle = on_cycle  # (record, outputs, timing) -> None, e.g. recorder / status line
+        self.clock = clock
+        self.state = initial_state(params)
+        self.stats = LoopStats()
+        self._stop = threading.Event()
+        self._shutdown_requested = threading.Event()
+        proto = params.protocol
+        cmd = proto.command
+        self._cmd_id, self._cmd_ext = cmd.frame_id, cmd.is_extended
+        st = proto.status
+        self._status_id = (st.frame_id, st.is_extended) if st is not None else None
+        self._steer_id = proto.steering.frame_id
+
+    # -- control from outside -------------------------------------------
+    def request_shutdown(self, *_args) -> None:
+        """Ramp out (≤ shutdown_ramp_s), send a final zero frame, return from run()."""
+        self._shutdown_requested.set()
+
+    def stop_now(self) -> None:
+        self._stop.set()
+
+    def install_signal_handlers(self) -> None:
+        signal.signal(signal.SIGINT, self.request_shutdown)
+        signal.signal(signal.SIGTERM, self.request_shutdown)
+
+    # -- the loop ----------------------------------------------------------
+    def _send(self, arb_id: int, ext: bool, payload: bytes) -> bool:
+        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload)
+        try:
+            self.bus.send(msg, timeout=0)
+            return True
+        except (can.CanError, OSError) as e:
+            self.stats.tx_failures += 1
+            log.error("send_failed", arbitration_id=hex(arb_id), error=str(e))
+            return False
+
+    def run(self, duration_s: float | None = None) -> dict:
+        p = self.p
+        period = p.period
+        spin = self.cfg.spin_s
+        clock = self.clock
+        sleep = time.sleep
+        recv = self.bus.recv
+        stats = self.stats
+        lat_a, comp_a, age_a = stats.lateness.append, stats.compute.append, stats.input_age.append
+        max_cycles = None if duration_s is None else int(round(duration_s / period))
+        shutdown_cycles = int(math.ceil(self.cfg.shutdown_ramp_s / period))
+        shutdown_left = None
+        tx_failed = False
+        state = self.state
+        k = 0
+        t0 = clock() + period
+        log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
+        try:
+            while not self._stop.is_set():
+                deadline = t0 + k * period
+                now = clock()
+                if deadline - now > spin:
+                    sleep(deadline - now - spin)
+                while clock() < deadline:
+                    sleep(0)
+                wake = clock()
+                lateness = wake - deadline
+                missed = 0
+                if lateness >= period:
+                    missed = int(lateness // period)
+                    k += missed
+                    deadline = t0 + k * period
+                    lateness = wake - deadline
+                    stats.missed += missed
+                late = lateness > self.late_threshold
+                if late:
+                    stats.late += 1
+                frames = []
+                newest_steer_ts = None
+                while True:
+                    m = recv(timeout=0)
+                    if m is None:
+                        break
+                    frames.append(m)
+                    if m.arbitration_id == self._steer_id:
+                        newest_steer_ts = m.timestamp
+                    if len(frames) >= 4096:  # a flood: leave the rest for the next cycle
+                        break
+                stats.frames += len(frames)
+                bus_error = self._bus_in_error()
+                shutdown = self._shutdown_requested.is_set()
+                if shutdown and shutdown_left is None:
+                    shutdown_left = shutdown_cycles
+                    log.info("shutdown_requested")
+                inputs = CycleInputs(k, frames, missed, late, tx_failed, bus_error, shutdown)
+                state, out, rec = step(p, state, inputs, k * period)
+                ok = self._send(self._cmd_id, self._cmd_ext, out.command)
+                if out.status is not None and self._status_id is not None:
+                    self._send(self._status_id[0], self._status_id[1], out.status)
+                tx_failed = not ok
+                done = clock()
+                compute = done - wake
+                lat_a(lateness)
+                comp_a(compute)
+                if newest_steer_ts is not None:
+                    age_a(max(0.0, time.time() - newest_steer_ts))
+                for name, fields in out.events:
+                    log.info(name, cycle=k, t_s=round(k * period, 4), **fields)
+                if self.on_cycle is not None:
+                    self.on_cycle(rec, out, (lateness, compute, missed))
+                stats.cycles += 1
+                k += 1
+                if shutdown_left is not None:
+                    shutdown_left -= 1
+                    if (out.torque == 0.0 and not out.enable and rec.state != State.RAMP_OUT) or shutdown_left <= 0:
+                        break
+                if max_cycles is not None and k >= max_cycles:
+                    break
+        finally:
+            self.state = state
+            self._final_frame()
+        summary = stats.summary()
+        log.info("loop_stopped", **{k_: (round(v, 7) if isinstance(v, float) else v) for k_, v in summary.items()})
+        return summary
+
+    def _final_frame(self) -> None:
+        """A zero, disabled command with the next counter, whatever happened."""
+        from .step import _encode_command
+
+        st = self.state
+        payload = _encode_command(self.p, self.p.protocol.command, 0.0, False, st.cmd_counter)
+        self._send(self._cmd_id, self._cmd_ext, payload)
+        log.info("final_zero_frame_sent")
+
+    def _bus_in_error(self) -> bool:
+        try:
+            return self.bus.state == can.BusState.ERROR
+        except (NotImplementedError, AttributeError, can.CanError):
+            return False

@@ -1,0 +1,107 @@
+"""Assemble the step's parameters from a validated config (DBC, course, presets)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .config import Config, ConfigError, find_preset, from_mapping, read_yaml, resolve_course_path, GuidanceConfig
+from .guidance import Gains
+from .limits import Limits
+from .protocol import ProtocolError, build_protocol, load_dbc
+from .step import StepParams
+
+
+def load_protocol(cfg: Config):
+    pc = cfg.protocol
+    try:
+        db = load_dbc(pc.dbc)
+    except Exception as e:  # cantools raises several types for a bad DBC
+        raise ConfigError(cfg.source, "protocol.dbc", "a readable DBC file", f"{pc.dbc}: {e}") from None
+    try:
+        return build_protocol(
+            db, pc.dbc, pc.signals, pc.messages, pc.unit_overrides,
+            pc.unit_state_ready, pc.unit_state_fault, pc.turn_signal_active, pc.max_counter_step,
+        )
+    except ProtocolError as e:
+        raise ConfigError(cfg.source, e.key, e.message) from None
+
+
+def load_course_for(cfg: Config):
+    from .course import CourseError, load_course
+
+    path = resolve_course_path(cfg)
+    try:
+        return load_course(path)
+    except CourseError as e:
+        raise ConfigError(cfg.source, "course", f"a valid course file ({e})") from None
+
+
+def preset_gains(cfg: Config) -> tuple[tuple[str, ...], tuple[Gains, ...]]:
+    names, gains = [], []
+    base = Path(cfg.base_dir)
+    for i, name in enumerate(cfg.control.presets):
+        try:
+            path = find_preset(name, base)
+        except ConfigError as e:
+            raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, name) from None
+        raw = read_yaml(path).get("guidance", {})
+        g = from_mapping(GuidanceConfig, raw, "guidance", path)
+        names.append(name)
+        gains.append(Gains.from_config(g.gains))
+    return tuple(names), tuple(gains)
+
+
+def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
+    protocol = protocol or load_protocol(cfg)
+    course = course or load_course_for(cfg)
+    names, gains = preset_gains(cfg)
+    cmd = protocol.command
+    torque_field = cmd.fields[cmd.logical.index("torque_request")]
+    limits = Limits.from_config(cfg.limits, torque_field.factor)
+    if limits.max_torque > torque_field.maximum or -limits.max_torque < torque_field.minimum:
+        raise ConfigError(cfg.source, "limits.max_torque_nm",
+                          f"a bound the command signal can carry ({torque_field.minimum:g}..{torque_field.maximum:g} N·m)",
+                          limits.max_torque)
+    veh_index = {}
+    for lname in ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal"):
+        mi, fi = protocol.vehicle_index(lname)
+        if mi >= 0:
+            veh_index[lname] = (mi, fi)
+    wd = cfg.watchdog
+    le = cfg.lane_errors
+    status_order = protocol.status.logical if protocol.status is not None else ()
+    return StepParams(
+        period=cfg.period_s,
+        protocol=protocol,
+        course=course,
+        limits=limits,
+        gains=Gains.from_config(cfg.guidance.gains),
+        preset_gains=gains,
+        preset_names=names,
+        initial_preset=names.index(cfg.preset) if cfg.preset in names else -1,
+        t_near=le.near_time_s,
+        t_far=le.far_time_s,
+        use_sideslip=le.movement_direction == "yaw+sideslip" and "sideslip" in veh_index,
+        max_course_offset=le.max_course_offset_m,
+        diff_tau=cfg.guidance.derivative_time_constant_s,
+        diff_max_dt=cfg.guidance.max_derivative_dt_s,
+        stale_after=wd.stale_periods * cfg.period_s + 1e-9,
+        invalid_window=wd.invalid_window_frames,
+        invalid_to_fault=wd.invalid_frames_to_fault,
+        lane_half_width=course.lane_width / 2.0,
+        lane_change_margin=wd.lane_change_margin_m,
+        lane_change_rearm_s=wd.lane_change_rearm_s,
+        turn_signal_inhibits=wd.turn_signal_inhibits,
+        min_speed=wd.min_speed_mps,
+        miss_window=wd.deadline_miss_window_cycles,
+        misses_to_fault=wd.deadline_misses_to_fault,
+        enable_on_start=wd.enable_on_start,
+        foreign_command_faults=wd.foreign_command_faults,
+        status_every=cfg.live.status_every,
+        by_id=protocol.by_id(),
+        veh_index=veh_index,
+        veh_msg_index={m.name: i for i, m in enumerate(protocol.vehicle)},
+        cmd_torque_i=cmd.logical.index("torque_request"),
+        cmd_enable_i=cmd.logical.index("enable") if "enable" in cmd.logical else -1,
+        status_order=status_order,
+    )

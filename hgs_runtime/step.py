@@ -1,0 +1,452 @@
+"""The control step: decode → lane errors → guidance law → limiter → supervisor → encode.
+
+``step(params, state, inputs, t) -> (state, outputs, record)`` is pure and
+deterministic: no clock, bus, file or global inside. Time is an argument (the
+cycle's nominal time, ``cycle · period``), frames are passed in, frames come out.
+The live loop, the lock-step simulator and the replay all call this one function,
+so a replayed log reproduces the live commands exactly.
+
+Frames are duck-typed: anything with ``arbitration_id``, ``is_extended_id``,
+``dlc``, ``data`` and ``is_error_frame`` (a ``can.Message`` or :class:`Frame`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Sequence
+
+from .checker import Violation, check_command
+from .guidance import Differentiator, Gains, differentiate, guidance_terms
+from .lane import LaneHints, lane_errors
+from .limits import Limits, limit
+from .protocol import MessageCodec, Protocol, RejectReason, counter_step_ok
+from .supervisor import Fault, Inhibit, Mode, State, Supervision, SupervisorInputs, supervise
+
+
+class Frame(NamedTuple):
+    """A CAN frame as the step sees it (a ``can.Message`` works too)."""
+
+    arbitration_id: int
+    data: bytes
+    dlc: int = 8
+    is_extended_id: bool = False
+    is_error_frame: bool = False
+    timestamp: float = 0.0
+
+
+@dataclass(frozen=True)
+class StepParams:
+    """Everything the step needs that does not change while it runs."""
+
+    period: float
+    protocol: Protocol
+    course: Any
+    limits: Limits
+    gains: Gains
+    preset_gains: tuple[Gains, ...]  # by control-frame preset index
+    preset_names: tuple[str, ...]
+    initial_preset: int  # -1: the config's own gains
+    t_near: float
+    t_far: float
+    use_sideslip: bool
+    max_course_offset: float
+    diff_tau: float
+    diff_max_dt: float
+    stale_after: float  # s
+    invalid_window: int
+    invalid_to_fault: int
+    lane_half_width: float
+    lane_change_margin: float
+    lane_change_rearm_s: float | None
+    turn_signal_inhibits: bool
+    min_speed: float
+    miss_window: int
+    misses_to_fault: int
+    enable_on_start: bool
+    foreign_command_faults: bool
+    status_every: int
+    # derived lookups
+    by_id: dict
+    veh_index: dict  # logical name -> (message index, field index)
+    veh_msg_index: dict  # vehicle message name -> index in protocol.vehicle
+    cmd_torque_i: int
+    cmd_enable_i: int
+    status_order: tuple[str, ...]
+
+
+class StepState(NamedTuple):
+    steer: tuple | None = None  # last valid steering values (codec.logical order)
+    steer_t: float | None = None
+    steer_counter: int = -1
+    steer_hist: int = 0  # bit history of bad frames (1 = bad), newest in bit 0
+    veh_parts: tuple = ()  # per vehicle message: (seq, values, fresh)
+    veh_counters: tuple = ()
+    veh_hist: int = 0
+    vehicle: tuple | None = None  # combined (x, y, yaw, speed, yaw_rate, sideslip, turn_signal)
+    vehicle_t: float | None = None
+    ctrl: tuple | None = None
+    ctrl_counter: int = -1
+    ctrl_hist: int = 0
+    preset: int = -1
+    hints: LaneHints = LaneHints()
+    lane: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)  # last LaneErrors without hints
+    d_y: Differentiator = Differentiator()
+    d_theta: Differentiator = Differentiator()
+    sup: Supervision = Supervision()
+    prev_cmd: float = 0.0
+    prev_cmd_t: float | None = None
+    cmd_counter: int = 0
+    status_counter: int = 0
+    misses: tuple = ()  # cycle indices of recent deadline misses
+    late_count: int = 0
+    missed_count: int = 0
+    rejected_count: int = 0
+    unknown_count: int = 0
+    violation_count: int = 0
+
+
+class CycleInputs(NamedTuple):
+    cycle: int
+    frames: Sequence = ()
+    missed: int = 0  # cycles skipped just before this one
+    late: bool = False  # this cycle started later than the late threshold
+    tx_failed: bool = False  # the previous cycle's send failed
+    bus_error: bool = False  # the bus reported an error (state change, error frame)
+    shutdown: bool = False  # ramp out and stop
+    reset: bool = False  # fault reset from the operator (besides the control frame)
+
+
+class CycleOutputs(NamedTuple):
+    command: bytes  # the command frame payload (always sent)
+    status: bytes | None  # the status frame payload, when due
+    torque: float  # the commanded torque in the frame, N·m
+    enable: bool
+    events: tuple  # ((event, {fields}), ...) for the shell to log
+
+
+class CycleRecord(NamedTuple):
+    cycle: int
+    t_s: float
+    frames: int
+    rejected: int
+    driver_torque_nm: float
+    wheel_angle_rad: float
+    wheel_rate_radps: float
+    motor_torque_nm: float
+    unit_state: int
+    steering_age_s: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    speed_mps: float
+    yaw_rate_radps: float
+    turn_signal: int
+    vehicle_age_s: float
+    new_vehicle_sample: bool
+    station_m: float
+    lateral_offset_m: float
+    course_status: int
+    e_y_m: float
+    de_y_mps: float
+    e_theta_rad: float
+    de_theta_radps: float
+    term_lateral_nm: float
+    term_lateral_rate_nm: float
+    term_heading_nm: float
+    term_heading_rate_nm: float
+    torque_raw_nm: float
+    ramp_gain: float
+    torque_target_nm: float
+    guidance_torque_nm: float
+    enable: bool
+    violation: int
+    state: int
+    fault: int
+    inhibit: int
+    lane_change: bool
+    requested: bool
+    preset: int
+    missed: int
+    late: bool
+
+
+RECORD_FIELDS = CycleRecord._fields
+_NAN = math.nan
+
+
+def initial_state(params: StepParams) -> StepState:
+    nveh = len(params.protocol.vehicle)
+    return StepState(
+        veh_parts=tuple((-1, None, False) for _ in range(nveh)),
+        veh_counters=tuple(-1 for _ in range(nveh)),
+        preset=params.initial_preset,
+    )
+
+
+def _bad(hist: int, bad: bool, window_mask: int) -> int:
+    return ((hist << 1) | (1 if bad else 0)) & window_mask
+
+
+def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
+    """One control cycle. Returns ``(new_state, CycleOutputs, CycleRecord)``."""
+    p = params
+    proto = p.protocol
+    events: list = []
+    wmask = (1 << p.invalid_window) - 1
+
+    steer, steer_t, steer_counter, steer_hist = state.steer, state.steer_t, state.steer_counter, state.steer_hist
+    veh_parts = list(state.veh_parts)
+    veh_counters = list(state.veh_counters)
+    veh_hist = state.veh_hist
+    ctrl, ctrl_counter, ctrl_hist = state.ctrl, state.ctrl_counter, state.ctrl_hist
+    rejected = 0
+    unknown = 0
+    foreign = False
+    bus_error = inputs.bus_error
+    steer_fresh = False
+    veh_any_fresh = False
+
+    # ---- decode -----------------------------------------------------------
+    for f in inputs.frames:
+        if f.is_error_frame:
+            bus_error = True
+            continue
+        codec: MessageCodec | None = p.by_id.get((f.arbitration_id, bool(f.is_extended_id)))
+        if codec is None:
+            unknown += 1
+            continue
+        group = codec.group
+        if group == "command":
+            foreign = True
+            continue
+        if group == "status":
+            continue  # another runtime's status frame: its command frames are what matter
+        reason, values, counter, seq = codec.check(bytes(f.data), f.dlc)
+        if group == "steering":
+            if reason == RejectReason.NONE and codec.counter is not None:
+                reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), proto.max_counter_step)
+            if counter >= 0:
+                steer_counter = counter
+            if reason == RejectReason.NONE:
+                steer, steer_t, steer_fresh = values, t, True
+            elif steer_hist == 0:
+                events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
+            steer_hist = _bad(steer_hist, reason != RejectReason.NONE, wmask)
+        elif group == "vehicle":
+            i = p.veh_msg_index[codec.name]
+            if reason == RejectReason.NONE and codec.counter is not None:
+                reason = counter_step_ok(veh_counters[i], counter, codec.counter_modulus(), proto.max_counter_step)
+            if counter >= 0:
+                veh_counters[i] = counter
+            if reason == RejectReason.NONE:
+                veh_parts[i] = (seq, values, True)
+                veh_any_fresh = True
+            elif veh_hist == 0:
+                events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
+            veh_hist = _bad(veh_hist, reason != RejectReason.NONE, wmask)
+        else:  # control
+            if reason == RejectReason.NONE and codec.counter is not None:
+                reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), proto.max_counter_step)
+            if counter >= 0:
+                ctrl_counter = counter
+            if reason == RejectReason.NONE:
+                ctrl = values
+            ctrl_hist = _bad(ctrl_hist, reason != RejectReason.NONE, wmask)
+        if reason != RejectReason.NONE:
+            rejected += 1
+
+    # combine the vehicle state when every part carries the same sequence value
+    vehicle, vehicle_t = state.vehicle, state.vehicle_t
+    new_sample = False
+    if veh_any_fresh:
+        seqs = {part[0] for part in veh_parts}
+        if len(seqs) == 1 and all(part[1] is not None for part in veh_parts):
+            vi = p.veh_index
+
+            def get(name, default):
+                loc = vi.get(name)
+                return veh_parts[loc[0]][1][loc[1]] if loc else default
+
+            vehicle = (get("x", 0.0), get("y", 0.0), get("yaw", 0.0), get("speed", 0.0),
+                       get("yaw_rate", 0.0), get("sideslip", 0.0), int(get("turn_signal", 0)))
+            vehicle_t, new_sample = t, True
+            veh_parts = [(part[0], part[1], False) for part in veh_parts]
+
+    # ---- lane errors and guidance ----------------------------------------
+    hints = state.hints
+    lane = state.lane
+    d_y, d_theta = state.d_y, state.d_theta
+    if new_sample:
+        x, y, yaw, speed = vehicle[0], vehicle[1], vehicle[2], vehicle[3]
+        chi = yaw + vehicle[5] if p.use_sideslip else yaw
+        le = lane_errors(p.course, x, y, chi, speed, p.t_near, p.t_far, hints)
+        hints = le.hints
+        lane = (le.e_y, le.e_theta, le.station, le.lateral_offset, le.path_heading, le.curvature, le.status)
+        d_y = differentiate(d_y, le.e_y, t, p.diff_tau, p.diff_max_dt)
+        d_theta = differentiate(d_theta, le.e_theta, t, p.diff_tau, p.diff_max_dt, angular=True)
+    e_y, e_theta, station, offset = lane[0], lane[1], lane[2], lane[3]
+
+    # control frame: enable request, preset, reset
+    preset = state.preset
+    if ctrl is not None:
+        cl = proto.control.logical
+        requested = bool(ctrl[cl.index("enable_request")]) if "enable_request" in cl else p.enable_on_start
+        reset = bool(ctrl[cl.index("fault_reset")]) if "fault_reset" in cl else False
+        if "preset" in cl:
+            idx = int(ctrl[cl.index("preset")])
+            if 0 <= idx < len(p.preset_gains):
+                if idx != preset:
+                    events.append(("preset_changed", {"preset": p.preset_names[idx]}))
+                preset = idx
+    else:
+        requested, reset = p.enable_on_start, False
+    reset = reset or inputs.reset
+    gains = p.preset_gains[preset] if preset >= 0 else p.gains
+    terms = guidance_terms(gains, e_y, d_y.derivative, e_theta, d_theta.derivative)
+    raw = terms.lateral + terms.lateral_rate + terms.heading + terms.heading_rate
+
+    # ---- watchdog: faults, inhibits, lane change ------------------------
+    misses = state.misses
+    if inputs.missed:
+        misses = misses + tuple(range(inputs.cycle - inputs.missed, inputs.cycle))
+    if misses and misses[0] <= inputs.cycle - p.miss_window:
+        misses = tuple(c for c in misses if c > inputs.cycle - p.miss_window)
+
+    fault = Fault.NONE
+    steer_age = (t - steer_t) if steer_t is not None else _NAN
+    veh_age = (t - vehicle_t) if vehicle_t is not None else _NAN
+    unit_state = -1
+    sv = proto.steering
+    if steer is not None and "unit_state" in sv.logical:
+        unit_state = int(steer[sv.logical.index("unit_state")])
+    if bus_error:
+        fault = Fault.BUS_ERROR
+    elif inputs.tx_failed:
+        fault = Fault.SEND_FAILED
+    elif foreign and p.foreign_command_faults:
+        fault = Fault.FOREIGN_COMMAND
+    elif steer_t is not None and steer_age > p.stale_after:
+        fault = Fault.STEERING_STALE
+    elif vehicle_t is not None and veh_age > p.stale_after:
+        fault = Fault.VEHICLE_STALE
+    elif steer_hist.bit_count() >= p.invalid_to_fault:
+        fault = Fault.STEERING_INVALID
+    elif veh_hist.bit_count() >= p.invalid_to_fault:
+        fault = Fault.VEHICLE_INVALID
+    elif ctrl_hist.bit_count() >= p.invalid_to_fault:
+        fault = Fault.CONTROL_INVALID
+    elif unit_state in proto.unit_state_fault:
+        fault = Fault.STEERING_UNIT_FAULT
+    elif len(misses) >= p.misses_to_fault:
+        fault = Fault.DEADLINE_MISSED
+
+    inhibit = Inhibit.NONE
+    lane_change = False
+    if steer is None or vehicle is None:
+        inhibit = Inhibit.WAITING_FOR_INPUTS
+    else:
+        if unit_state >= 0 and unit_state not in proto.unit_state_ready:
+            inhibit = Inhibit.UNIT_NOT_READY
+        elif vehicle[3] < p.min_speed:
+            inhibit = Inhibit.LOW_SPEED
+        elif lane[6] != 0 or abs(offset) > p.max_course_offset:
+            inhibit = Inhibit.OFF_COURSE
+        lane_change = abs(offset) > p.lane_half_width + p.lane_change_margin or (
+            p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active
+        )
+
+    dt_cmd = (t - state.prev_cmd_t) if state.prev_cmd_t is not None else p.period
+    sup_prev = state.sup
+    sup = supervise(
+        sup_prev,
+        SupervisorInputs(fault, requested, reset, lane_change, inhibit, inputs.shutdown),
+        t, dt_cmd, p.limits.ramp_in_s, p.limits.ramp_out_s, p.lane_change_rearm_s,
+    )
+
+    # ---- limiter, encode, independent check ------------------------------
+    prev = state.prev_cmd
+    if sup.mode == Mode.FAULT:
+        target, cmd = 0.0, 0.0
+    else:
+        target, cmd = limit(prev, raw, sup.gain, dt_cmd, p.limits)
+    enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != Mode.FAULT)
+    cmd_counter = state.cmd_counter
+    codec = proto.command
+    payload = _encode_command(p, codec, cmd, enable, cmd_counter)
+    sent_torque, sent_enable = _read_back(p, codec, payload)
+    violation = check_command(sent_torque, sent_enable, prev, dt_cmd, p.limits)
+    violation_count = state.violation_count
+    if violation != Violation.OK:
+        violation_count += 1
+        events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
+                                               "previous_nm": prev}))
+        payload = _encode_command(p, codec, 0.0, False, cmd_counter)
+        sent_torque, sent_enable = 0.0, False
+        sup = Supervision(Mode.FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
+    if codec.counter is not None:
+        cmd_counter = (cmd_counter + 1) % codec.counter_modulus()
+
+    if sup.state != sup_prev.state or sup.fault != sup_prev.fault:
+        events.append(("state_changed", {"from": sup_prev.state.name, "to": sup.state.name,
+                                         "fault": sup.fault.name, "inhibit": inhibit.name}))
+
+    late_count = state.late_count + (1 if inputs.late else 0)
+    missed_count = state.missed_count + inputs.missed
+    status = None
+    status_counter = state.status_counter
+    if proto.status is not None and inputs.cycle % p.status_every == 0:
+        sc = proto.status
+        vals = {"state": int(sup.state), "fault_code": int(sup.fault), "e_y": e_y, "e_theta": e_theta,
+                "late_cycles": late_count % 256, "missed_cycles": missed_count % 256}
+        status = sc.encode([vals[n] for n in p.status_order], status_counter)
+        if sc.counter is not None:
+            status_counter = (status_counter + 1) % sc.counter_modulus()
+
+    new_state = StepState(
+        steer, steer_t, steer_counter, steer_hist,
+        tuple(veh_parts), tuple(veh_counters), veh_hist, vehicle, vehicle_t,
+        ctrl, ctrl_counter, ctrl_hist, preset,
+        hints, lane, d_y, d_theta, sup,
+        sent_torque, t, cmd_counter, status_counter, misses,
+        late_count, missed_count,
+        state.rejected_count + rejected, state.unknown_count + unknown, violation_count,
+    )
+    out = CycleOutputs(payload, status, sent_torque, sent_enable, tuple(events))
+
+    st = steer if steer is not None else None
+    sl = sv.logical
+
+    def sval(name):
+        return st[sl.index(name)] if (st is not None and name in sl) else _NAN
+
+    veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
+    rec = CycleRecord(
+        inputs.cycle, t, len(inputs.frames), rejected,
+        sval("driver_torque"), sval("wheel_angle"), sval("wheel_rate"), sval("motor_torque"), unit_state,
+        steer_age,
+        veh[0], veh[1], veh[2], veh[3], veh[4], veh[6], veh_age, new_sample,
+        station, offset, lane[6], e_y, d_y.derivative, e_theta, d_theta.derivative,
+        terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate, raw,
+        sup.gain, target, sent_torque, sent_enable, int(violation),
+        int(sup.state), int(sup.fault), int(inhibit), lane_change, requested, preset,
+        inputs.missed, inputs.late,
+    )
+    return new_state, out, rec
+
+
+def _encode_command(p: StepParams, codec: MessageCodec, torque: float, enable: bool, counter: int) -> bytes:
+    vals = [0.0] * len(codec.logical)
+    vals[p.cmd_torque_i] = torque
+    if p.cmd_enable_i >= 0:
+        vals[p.cmd_enable_i] = 1.0 if enable else 0.0
+    return codec.encode(vals, counter)
+
+
+def _read_back(p: StepParams, codec: MessageCodec, payload: bytes) -> tuple[float, bool]:
+    reason, values, _, _ = codec.check(payload, len(payload))
+    if reason != RejectReason.NONE:
+        return math.nan, False
+    torque = values[p.cmd_torque_i]
+    enable = bool(values[p.cmd_enable_i]) if p.cmd_enable_i >= 0 else torque != 0.0
+    return torque, enable

@@ -1,0 +1,136 @@
+"""Supervisor (watchdog): explicit states, named faults and inhibit reasons.
+
+The supervisor decides each cycle whether guidance may act and how strongly (the
+ramp gain ``g`` in [0, 1]); the limiter then shapes the torque with that gain.
+
+States (reported on the status frame):
+
+=============  ==============================================================
+STANDBY        guidance not requested (or not yet any input); torque 0
+RAMP_IN        requested; ``g`` rises to 1 over ``ramp_in_s``
+ACTIVE         ``g`` = 1
+RAMP_OUT       request withdrawn (or shutting down); ``g`` falls over ``ramp_out_s``
+INHIBITED      a temporary condition (unit not ready, too slow, off course,
+               inputs not yet received): ramps out, resumes by itself
+LANE_CHANGE    vehicle centre beyond the ego-lane boundary + margin, or the turn
+               signal on: ramps out, then stays off until reset, a new enable
+               request, or (when configured) ``lane_change_rearm_s`` back in lane
+FAULT          a fault: torque cut to 0 at once, latched until a fault reset
+               while no fault condition remains
+=============  ==============================================================
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import NamedTuple
+
+
+class State(IntEnum):
+    STANDBY = 0
+    RAMP_IN = 1
+    ACTIVE = 2
+    RAMP_OUT = 3
+    INHIBITED = 4
+    LANE_CHANGE = 5
+    FAULT = 6
+
+
+class Fault(IntEnum):
+    NONE = 0
+    STEERING_STALE = 1
+    VEHICLE_STALE = 2
+    STEERING_INVALID = 3
+    VEHICLE_INVALID = 4
+    STEERING_UNIT_FAULT = 5
+    DEADLINE_MISSED = 6
+    BUS_ERROR = 7
+    SEND_FAILED = 8
+    FOREIGN_COMMAND = 9
+    OUTPUT_CHECK = 10
+    CONTROL_INVALID = 11
+
+
+class Inhibit(IntEnum):
+    NONE = 0
+    WAITING_FOR_INPUTS = 1
+    UNIT_NOT_READY = 2
+    LOW_SPEED = 3
+    OFF_COURSE = 4
+    SHUTDOWN = 5
+
+
+class Mode(IntEnum):
+    """The latched part of the supervisor; the reported State derives from it."""
+
+    NORMAL = 0
+    LANE_CHANGE = 1
+    FAULT = 2
+
+
+class Supervision(NamedTuple):
+    mode: Mode = Mode.NORMAL
+    fault: Fault = Fault.NONE
+    gain: float = 0.0  # ramp gain in [0, 1]
+    requested_prev: bool = False
+    reset_prev: bool = False
+    in_lane_since: float | None = None  # for re-arming after a lane change
+    state: State = State.STANDBY
+
+
+class SupervisorInputs(NamedTuple):
+    fault: Fault  # the highest-priority fault condition this cycle (NONE if none)
+    requested: bool  # guidance requested by the host / config
+    reset: bool  # fault-reset request (edge-detected here)
+    lane_change: bool  # lane-change condition this cycle
+    inhibit: Inhibit
+    shutdown: bool
+
+
+def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
+              ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
+    """One supervisor cycle. Pure."""
+    mode, fault, gain = sv.mode, sv.fault, sv.gain
+    reset_edge = inp.reset and not sv.reset_prev
+    request_edge = inp.requested and not sv.requested_prev
+    in_lane_since = sv.in_lane_since
+
+    if inp.fault != Fault.NONE:
+        mode, fault = Mode.FAULT, (fault if mode == Mode.FAULT else inp.fault)
+    elif mode == Mode.FAULT and reset_edge:
+        mode, fault = Mode.NORMAL, Fault.NONE
+
+    if mode == Mode.FAULT:
+        return Supervision(mode, fault, 0.0, inp.requested, inp.reset, None, State.FAULT)
+
+    if inp.lane_change:
+        mode = Mode.LANE_CHANGE
+        in_lane_since = None
+    elif mode == Mode.LANE_CHANGE:
+        if reset_edge or request_edge:
+            mode = Mode.NORMAL
+        elif rearm_s is not None:
+            if in_lane_since is None:
+                in_lane_since = t
+            elif t - in_lane_since >= rearm_s - 1e-9:
+                mode = Mode.NORMAL
+    if mode == Mode.NORMAL:
+        in_lane_since = None
+
+    down = dt / ramp_out_s if ramp_out_s > 0 else 1.0
+    up = dt / ramp_in_s if ramp_in_s > 0 else 1.0
+    inhibit = Inhibit.SHUTDOWN if inp.shutdown else inp.inhibit
+    if mode == Mode.LANE_CHANGE:
+        gain = max(0.0, gain - down)
+        state = State.LANE_CHANGE
+    elif inhibit != Inhibit.NONE:
+        gain = max(0.0, gain - down)
+        state = State.INHIBITED if inhibit != Inhibit.SHUTDOWN else (
+            State.RAMP_OUT if gain > 0.0 else State.STANDBY)
+    elif inp.requested:
+        gain = min(1.0, gain + up)
+        state = State.ACTIVE if gain >= 1.0 else State.RAMP_IN
+    else:
+        gain = max(0.0, gain - down)
+        state = State.RAMP_OUT if gain > 0.0 else State.STANDBY
+    return Supervision(mode, Fault.NONE, gain, inp.requested, inp.reset, in_lane_since, state)
