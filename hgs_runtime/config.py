@@ -367,7 +367,7 @@ def _is_builtin_name(keys, value: str) -> bool:
 def config_dir() -> Path:
     """The shipped config folder (repo checkout or installed share)."""
     here = Path(__file__).resolve().parent
-    for cand in (here.parent / "config", here / "data" / "config"):
+    for cand in (here.parent / "config", here / "_shipped" / "config"):
         if (cand / "default.yaml").exists():
             return cand
     return here.parent / "config"

@@ -1,0 +1,162 @@
+"""Lock-step simulation: the runtime's own control step and the plant in one process.
+
+No bus and no clock: cycle ``k`` happens at ``t = k·T``. Each cycle the plant node
+encodes the frames a steering unit and a simulator would send (with the DBC of
+the config), the control step consumes them exactly as it does live, and the
+node takes the encoded command frame back and advances the plant by ``T``. The
+frames both sides sent can be kept and written as a CAN log, so a simulated
+trial replays like a live one.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..conventions import rad_to_deg
+from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, Frame, initial_state, step
+from .node import PlantNode, build_node
+
+
+@dataclass
+class SimResult:
+    records: list[CycleRecord]
+    frames: list[tuple[float, int, bool, bytes, int, bool]] = field(default_factory=list)
+    # (t, id, extended, payload, dlc, sent_by_runtime)
+    true_offsets: list[float] = field(default_factory=list)
+
+
+def simulate(params, node: PlantNode, duration_s: float | None = None, keep_frames: bool = False,
+             progress=None, end_margin_m: float = 30.0) -> SimResult:
+    """Run the closed loop until ``duration_s`` or the end of the course."""
+    T = params.period
+    course = params.course
+    speed = node.plant.state.speed
+    if duration_s is None:
+        duration_s = max(0.0, (course.length - end_margin_m) / max(speed, 0.1))
+    n = int(round(duration_s / T))
+    state = initial_state(params)
+    cmd = params.protocol.command
+    st_codec = params.protocol.status
+    cmd_id, cmd_ext, cmd_len = cmd.frame_id, cmd.is_extended, cmd.length
+    records = []
+    frames_log = []
+    true_off = []
+    hint = None
+    every = max(1, n // 200)
+    for k in range(n):
+        t = k * T
+        sent = node.frames(t)
+        frames = [Frame(fid, payload, dlc, ext) for fid, ext, payload, dlc in sent]
+        state, out, rec = step(params, state, CycleInputs(k, frames), t)
+        node.receive(cmd_id, out.command, cmd_len, t)
+        if keep_frames:
+            for fid, ext, payload, dlc in sent:
+                frames_log.append((t, fid, ext, payload, dlc, False))
+            frames_log.append((t, cmd_id, cmd_ext, out.command, cmd_len, True))
+            if out.status is not None and st_codec is not None:
+                frames_log.append((t, st_codec.frame_id, st_codec.is_extended, out.status, st_codec.length, True))
+        node.advance(T)
+        records.append(rec)
+        ps = node.plant.state
+        pr = course.project(ps.x, ps.y, hint)
+        hint = pr.station
+        true_off.append(pr.offset)
+        if progress is not None and k % every == 0:
+            progress.update(k / n)
+    if progress is not None:
+        progress.close()
+    return SimResult(records, frames_log, true_off)
+
+
+def summarize(params, result: SimResult) -> dict:
+    """Lateral error on straights and curves, peaks, and a stability verdict (SI keys)."""
+    course = params.course
+    recs = result.records
+    secs = course.sections()
+    kinds = []
+    for r in recs:
+        s = r.station_m
+        kind = "other"
+        for sec in secs:
+            if sec.start_s <= s < sec.end_s:
+                kind = sec.kind
+                break
+        kinds.append(kind)
+    off = result.true_offsets or [r.lateral_offset_m for r in recs]
+
+    def stats(kind):
+        vals = [abs(o) for o, k in zip(off, kinds) if k == kind and math.isfinite(o)]
+        if not vals:
+            return math.nan, math.nan
+        return max(vals), math.sqrt(sum(v * v for v in vals) / len(vals))
+
+    mx_s, rms_s = stats("straight")
+    mx_c, rms_c = stats("curve")
+    finite = all(math.isfinite(o) for o in off)
+    max_all = max((abs(o) for o in off if math.isfinite(o)), default=math.nan)
+    wa = [abs(r.wheel_angle_rad) for r in recs if math.isfinite(r.wheel_angle_rad)]
+    tq = [abs(r.guidance_torque_nm) for r in recs]
+    stable = finite and max_all < course.lane_width
+    return {
+        "duration_s": len(recs) * params.period,
+        "cycles": len(recs),
+        "max_abs_lateral_error_straight_m": mx_s,
+        "rms_lateral_error_straight_m": rms_s,
+        "max_abs_lateral_error_curve_m": mx_c,
+        "rms_lateral_error_curve_m": rms_c,
+        "max_abs_lateral_error_m": max_all,
+        "peak_wheel_angle_deg": rad_to_deg(max(wa)) if wa else math.nan,
+        "peak_guidance_torque_nm": max(tq) if tq else 0.0,
+        "stable": bool(stable),
+    }
+
+
+def write_cycles_csv(path: Path, result: SimResult) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(RECORD_FIELDS + ("true_lateral_offset_m",))
+        offs = result.true_offsets
+        for i, r in enumerate(result.records):
+            w.writerow(tuple(_fmt(v) for v in r) + (_fmt(offs[i]) if i < len(offs) else "",))
+
+
+def _fmt(v):
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.9g}"
+    return v
+
+
+def run_cli(args) -> int:
+    from ..config import load_config
+    from ..progress import Progress
+    from ..runtime import build_params
+
+    overrides = list(args.overrides)
+    if args.course:
+        overrides.append(f"course={args.course}")
+    cfg = load_config(args.config, args.preset, overrides)
+    params = build_params(cfg)
+    node = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
+    progress = None if args.no_progress else Progress(1.0, f"sim {params.course.name}")
+    res = simulate(params, node, args.duration, keep_frames=args.out is not None, progress=progress)
+    summary = summarize(params, res)
+    summary.update({"course": params.course.name, "condition": args.condition or cfg.sim.condition,
+                    "preset": cfg.preset, "pulse": bool(args.pulse or cfg.sim.pulse)})
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_cycles_csv(out / "cycles.csv", res)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            print(f"{k:<36} {v:.4f}" if isinstance(v, float) else f"{k:<36} {v}")
+    return 0

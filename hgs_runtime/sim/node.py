@@ -1,0 +1,265 @@
+"""The simulated far side of the bus: steering unit + vehicle + driver, as frames.
+
+:class:`PlantNode` is deterministic and clock-free, like the control step. It
+encodes what a steering unit and a driving simulator would send (with the DBC
+mapping of the config: counters, CRC, sequence) and takes the runtime's command
+frames in. The lock-step simulator calls it directly; the emulator
+(:mod:`hgs_runtime.sim.emulator`) puts it on a real bus.
+
+The emulated steering unit enforces its own safety, independent of the runtime:
+
+* a command frame with a bad DLC, CRC or counter is ignored (and counted);
+* no valid command for more than ``command_timeout_s`` (50 ms) → applied torque 0;
+* the command is clamped to the motor's own limit (``config/plant.yaml``);
+* a disabled command → 0 at once.
+
+Fault injection (:class:`Injection`) makes it misbehave on purpose for tests.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..conventions import wrap_angle
+from ..lane import LaneHints, lane_errors
+from ..protocol import Protocol, RejectReason, counter_step_ok
+from .driver import Driver, PulseParams, load_driver_params
+from .plant import Plant, load_plant_params
+
+FAULT_KINDS = (
+    "drop-steering",  # steering-unit frames not sent
+    "drop-vehicle",  # vehicle-state frames not sent
+    "delay",  # every outgoing frame held back by `value` seconds (default 0.1)
+    "crc",  # steering-unit frames with a wrong CRC
+    "counter",  # steering-unit counter frozen
+    "wrong-dlc",  # steering-unit frames one byte short
+    "vehicle-crc",  # vehicle-state frames with a wrong CRC
+    "stall",  # nothing sent at all (node frozen)
+    "flood",  # `value` unrelated frames (default 40) per cycle on top
+    "second-controller",  # also send torque commands, as a second controller would
+    "unit-fault",  # steering unit reports its FAULT state
+    "turn-signal",  # turn signal on
+    "lane-change",  # the driver changes into the lane on the right
+    "ignore-timeout",  # the unit's own 50 ms command timeout disabled (a broken unit)
+)
+
+
+@dataclass(frozen=True)
+class Injection:
+    kind: str
+    start_s: float
+    duration_s: float = math.inf
+    value: float | None = None
+
+    def active(self, t: float) -> bool:
+        return self.start_s <= t < self.start_s + self.duration_s
+
+    @classmethod
+    def parse(cls, text: str) -> "Injection":
+        """``KIND[@START[:DURATION[:VALUE]]]``, e.g. ``crc@5:1``, ``flood@2:3:80``."""
+        kind, _, when = text.partition("@")
+        kind = kind.strip()
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"unknown fault injection {kind!r}; expected one of {', '.join(FAULT_KINDS)}")
+        parts = [p for p in when.split(":") if p] if when else []
+        start = float(parts[0]) if parts else 0.0
+        dur = float(parts[1]) if len(parts) > 1 else math.inf
+        val = float(parts[2]) if len(parts) > 2 else None
+        return cls(kind, start, dur, val)
+
+
+@dataclass
+class NodeCounters:
+    commands_ok: int = 0
+    commands_rejected: int = 0
+    timeouts: int = 0  # transitions into the command-timeout state
+    frames_sent: int = 0
+
+
+@dataclass
+class PlantNode:
+    protocol: Protocol
+    course: object
+    plant: Plant
+    driver: Driver
+    period: float
+    driver_t_near: float = 0.3
+    driver_t_far: float = 1.0
+    command_timeout_s: float = 0.05
+    injections: list[Injection] = field(default_factory=list)
+    counters: NodeCounters = field(default_factory=NodeCounters)
+
+    def __post_init__(self):
+        self.t = 0.0
+        self.cmd_torque = 0.0
+        self.cmd_enable = False
+        self.cmd_t: float | None = None
+        self.cmd_counter = -1
+        self.timed_out = True
+        self.steer_counter = 0
+        self.seq = 0
+        self.foreign_counter = 0
+        self.hints = LaneHints()
+        self.lane_shift = 0.0
+        self.guidance_felt = 0.0
+        self.driver_torque = 0.0
+        p = self.protocol
+        self._cmd = p.command
+        self._ti = self._cmd.logical.index("torque_request")
+        self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
+
+    # -- inputs from the runtime --------------------------------------------
+    def receive(self, arbitration_id: int, data: bytes, dlc: int, t: float) -> None:
+        c = self._cmd
+        if arbitration_id != c.frame_id:
+            return
+        reason, values, counter, _ = c.check(bytes(data), dlc)
+        if reason == RejectReason.NONE and c.counter is not None:
+            reason = counter_step_ok(self.cmd_counter, counter, c.counter_modulus(), self.protocol.max_counter_step)
+        if counter >= 0:
+            self.cmd_counter = counter
+        if reason != RejectReason.NONE:
+            self.counters.commands_rejected += 1
+            return
+        self.counters.commands_ok += 1
+        self.cmd_torque = values[self._ti]
+        self.cmd_enable = bool(values[self._ei]) if self._ei >= 0 else True
+        self.cmd_t = t
+
+    def applied_command(self, t: float) -> tuple[float, bool]:
+        """The torque the unit's motor is asked for, after the unit's own checks."""
+        ignore_timeout = self._active("ignore-timeout", t)
+        if self.cmd_t is None or (t - self.cmd_t > self.command_timeout_s + 1e-9 and not ignore_timeout):
+            if not self.timed_out:
+                self.counters.timeouts += 1
+            self.timed_out = True
+            return 0.0, False
+        self.timed_out = False
+        if not self.cmd_enable or not math.isfinite(self.cmd_torque):
+            return 0.0, False
+        return self.cmd_torque, True
+
+    # -- outputs to the runtime ---------------------------------------------
+    def _active(self, kind: str, t: float) -> Injection | None:
+        for inj in self.injections:
+            if inj.kind == kind and inj.active(t):
+                return inj
+        return None
+
+    def frames(self, t: float) -> list[tuple[int, bool, bytes, int]]:
+        """Frames this node sends at time ``t``: (id, extended, payload, dlc)."""
+        self.t = t
+        if self._active("stall", t):
+            return []
+        p = self.protocol
+        out = []
+        s = self.plant.sensors()
+        if not self._active("drop-steering", t):
+            sc = p.steering
+            unit_state = 2 if self.cmd_enable and not self.timed_out else 1
+            if self._active("unit-fault", t):
+                unit_state = next(iter(p.unit_state_fault), 3)
+            vals = {"driver_torque": s.driver_torque, "wheel_angle": s.wheel_angle, "wheel_rate": s.wheel_rate,
+                    "motor_torque": s.motor_torque, "unit_state": unit_state}
+            payload = sc.encode([vals[n] for n in sc.logical], self.steer_counter)
+            if sc.counter is not None and not self._active("counter", t):
+                self.steer_counter = (self.steer_counter + 1) % sc.counter_modulus()
+            if self._active("crc", t) and sc.crc is not None:
+                payload = _flip_crc(sc, payload)
+            dlc = sc.length
+            if self._active("wrong-dlc", t):
+                payload, dlc = payload[:-1], sc.length - 1
+            out.append((sc.frame_id, sc.is_extended, payload, dlc))
+        if not self._active("drop-vehicle", t):
+            st = self.plant.state
+            turn = 0
+            if self._active("turn-signal", t):
+                turn = 2
+            vals = {"x": st.x, "y": st.y, "yaw": wrap_angle(st.yaw), "speed": st.speed,
+                    "yaw_rate": st.yaw_rate, "sideslip": st.beta, "turn_signal": turn}
+            for vc in p.vehicle:
+                payload = vc.encode([vals[n] for n in vc.logical], 0, self.seq)
+                if self._active("vehicle-crc", t) and vc.crc is not None:
+                    payload = _flip_crc(vc, payload)
+                out.append((vc.frame_id, vc.is_extended, payload, vc.length))
+            mod = p.vehicle[0].sequence.mask + 1 if p.vehicle[0].sequence is not None else 16
+            self.seq = (self.seq + 1) % mod
+        if self._active("second-controller", t):
+            c = self._cmd
+            vals = [0.0] * len(c.logical)
+            vals[self._ti] = 1.0
+            if self._ei >= 0:
+                vals[self._ei] = 1.0
+            out.append((c.frame_id, c.is_extended, c.encode(vals, self.foreign_counter), c.length))
+            if c.counter is not None:
+                self.foreign_counter = (self.foreign_counter + 1) % c.counter_modulus()
+        flood = self._active("flood", t)
+        if flood:
+            n = int(flood.value) if flood.value else 40
+            out.extend((0x7F0, False, bytes(8), 8) for _ in range(n))
+        self.counters.frames_sent += len(out)
+        return out
+
+    # -- physics ---------------------------------------------------------------
+    def advance(self, dt: float) -> None:
+        """Advance plant and driver by ``dt`` with the command the unit accepted."""
+        t = self.t
+        torque, enabled = self.applied_command(t)
+        st = self.plant.state
+        shift = 0.0
+        lc = self._active("lane-change", t)
+        if lc:
+            shift = lc.value if lc.value is not None else -self.course.lane_width
+        le = lane_errors(self.course, st.x, st.y, st.yaw + st.beta, st.speed,
+                         self.driver_t_near, self.driver_t_far, self.hints)
+        self.hints = le.hints
+        felt = self.plant.state.motor_torque
+        self.guidance_felt = felt
+        self.driver_torque = self.driver.step(dt, le.e_y + shift, le.e_theta, st.phi, felt, station=le.station)
+        self.plant.step(dt, self.driver_torque, torque, enabled)
+
+
+def _flip_crc(codec, payload: bytes) -> bytes:
+    b = bytearray(payload)
+    le = int.from_bytes(b, "little")
+    placed, big = codec.crc.place(codec.crc.mask)
+    if big:
+        placed = int.from_bytes(placed.to_bytes(codec.length, "big"), "little")
+    return (le ^ (placed & (0x55 * 0x0101010101010101))).to_bytes(codec.length, "little") if placed else payload
+
+
+def build_node(cfg, params, condition: str | None = None, pulse: bool | None = None,
+               injections: list[Injection] | None = None) -> PlantNode:
+    """A node for ``cfg`` (plant/driver files from ``cfg.sim``), on the course start."""
+    from ..conventions import kmh_to_mps
+
+    pp = load_plant_params(_sim_path(cfg, cfg.sim.plant))
+    dp = load_driver_params(_sim_path(cfg, cfg.sim.driver))
+    plant = Plant(pp)
+    course = params.course
+    x0, y0, h0, _ = course.pose_at(0.0)
+    speed = kmh_to_mps(course.speed_kmh) if getattr(course, "speed_kmh", None) else pp.speed
+    # start on the reference line, shifted by start_offset_m to the left
+    off = cfg.sim.start_offset_m
+    plant.reset(x0 - off * math.sin(h0), y0 + off * math.cos(h0), h0, speed)
+    cond = (condition or cfg.sim.condition).replace("-", "_")
+    gains = params.preset_gains[params.initial_preset] if params.initial_preset >= 0 else params.gains
+    use_pulse = cfg.sim.pulse if pulse is None else pulse
+    pulse_p = PulseParams(magnitude=1.0, duration=2.0, start_time=cfg.sim.pulse_start_s) if use_pulse else None
+    driver = Driver(dp, cond, assisted=gains.k1 > 0.0, pulse=pulse_p)
+    return PlantNode(params.protocol, course, plant, driver, params.period,
+                     driver_t_near=driver.near_lookahead,
+                     driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
+                     injections=list(injections or []))
+
+
+def _sim_path(cfg, rel: str) -> Path:
+    p = Path(rel)
+    if p.is_absolute():
+        return p
+    from ..config import config_dir
+
+    cand = Path(cfg.base_dir) / p
+    return cand if cand.exists() else config_dir() / p
