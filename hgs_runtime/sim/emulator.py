@@ -1,0 +1,147 @@
+"""The emulator node: the plant as a CAN node playing steering unit and simulator.
+
+It sends the steering-unit and vehicle-state frames at 120 Hz on its own
+absolute-deadline schedule, applies the torque commands it receives (with the
+steering unit's own safety, see :mod:`hgs_runtime.sim.node`) and can misbehave on
+purpose (``--inject``) so the runtime's watchdog can be tested on a real bus.
+
+``hgs emulate`` runs it as its own process (e.g. on ``vcan0`` beside ``hgs run``);
+``hgs run`` with ``sim.emulate: true`` starts it in a thread on python-can's
+virtual bus (the built-in default that needs no hardware).
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import signal
+import sys
+import threading
+import time
+
+import can
+
+from ..logs import get_logger
+from .node import Injection, PlantNode, build_node
+
+log = get_logger("hgs.emulate")
+
+
+class Emulator:
+    def __init__(self, node: PlantNode, bus: can.BusABC, period: float, clock=time.perf_counter):
+        self.node = node
+        self.bus = bus
+        self.period = period
+        self.clock = clock
+        self.stop_event = threading.Event()
+        self.cycles = 0
+        self.send_errors = 0
+        self._held: list = []  # (release_time, seq, msg) for the delay injection
+        self._seq = 0
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+    def run(self, duration_s: float | None = None) -> None:
+        node, bus, T = self.node, self.bus, self.period
+        cmd_id = node.protocol.command.frame_id
+        t0 = self.clock()
+        k = 0
+        n_max = None if duration_s is None else int(round(duration_s / T))
+        while not self.stop_event.is_set() and (n_max is None or k < n_max):
+            deadline = t0 + k * T
+            now = self.clock()
+            if deadline > now:
+                time.sleep(deadline - now)
+            now = self.clock()
+            if now - deadline >= T:  # overran: skip, as the runtime does
+                k += int((now - deadline) // T)
+            t = k * T
+            while True:
+                m = bus.recv(timeout=0)
+                if m is None:
+                    break
+                if m.arbitration_id == cmd_id and not m.is_error_frame:
+                    node.receive(m.arbitration_id, m.data, m.dlc, t)
+            delay = node._active("delay", t)
+            for fid, ext, payload, dlc in node.frames(t):
+                msg = can.Message(arbitration_id=fid, is_extended_id=ext, data=payload[:dlc], dlc=dlc)
+                if delay:
+                    self._seq += 1
+                    heapq.heappush(self._held, (now + (delay.value or 0.1), self._seq, msg))
+                else:
+                    self._send(msg)
+            while self._held and self._held[0][0] <= now:
+                self._send(heapq.heappop(self._held)[2])
+            node.advance(T)
+            self.cycles += 1
+            k += 1
+
+    def _send(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg, timeout=0)
+        except (can.CanError, OSError):
+            self.send_errors += 1
+
+    def summary(self) -> dict:
+        c = self.node.counters
+        return {
+            "emulator_cycles": self.cycles,
+            "emulator_commands_ok": c.commands_ok,
+            "emulator_commands_rejected": c.commands_rejected,
+            "emulator_command_timeouts": c.timeouts,
+            "emulator_send_errors": self.send_errors,
+        }
+
+
+class EmbeddedEmulator:
+    """An emulator thread on the virtual bus of the same process."""
+
+    def __init__(self, emulator: Emulator):
+        self.emulator = emulator
+        self.thread = threading.Thread(target=emulator.run, name="hgs-emulator", daemon=True)
+
+    def start(self) -> "EmbeddedEmulator":
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        self.emulator.stop()
+        self.thread.join(timeout=2.0)
+        self.emulator.bus.shutdown()
+
+    def summary(self) -> dict:
+        return self.emulator.summary()
+
+
+def start_embedded_emulator(cfg, params, injections=None, condition=None) -> EmbeddedEmulator:
+    bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
+    node = build_node(cfg, params, condition=condition, injections=injections)
+    return EmbeddedEmulator(Emulator(node, bus, params.period)).start()
+
+
+def run_cli(args) -> int:
+    from ..config import ConfigError, load_config
+    from ..runtime import build_params
+
+    cfg = load_config(args.config, args.preset, args.overrides)
+    params = build_params(cfg)
+    try:
+        injections = [Injection.parse(s) for s in args.inject]
+    except ValueError as e:
+        raise ConfigError("--inject", "inject", str(e)) from None
+    node = build_node(cfg, params, condition=args.condition, injections=injections)
+    from ..live import open_bus
+
+    bus = open_bus(cfg.bus)
+    emu = Emulator(node, bus, params.period)
+    signal.signal(signal.SIGTERM, lambda *_: emu.stop())
+    signal.signal(signal.SIGINT, lambda *_: emu.stop())
+    log.info("emulator_started", channel=cfg.bus.channel, interface=cfg.bus.interface,
+             injections=[i.kind for i in injections])
+    try:
+        emu.run(args.duration)
+    finally:
+        bus.shutdown()
+    print(json.dumps(emu.summary()), file=sys.stdout)
+    return 0
