@@ -441,13 +441,11 @@ def test_compute_metrics_gives_nan_not_exceptions_without_data():
         M.compute_metrics({"station": s, "lateral_offset": np.zeros(3)}, SCS, LANE)
 
 
-def test_compute_metrics_36_minutes_is_fast():
+def test_compute_metrics_on_a_36_minute_trial():
+    # the speed is measured by tools/bench_replay.py; here only that the full size works
     arrays, secs = _synthetic_trial(36 * 60.0)
     assert arrays["t"].size == 259_200
-    t0 = time.perf_counter()
     res = M.compute_metrics(arrays, secs, LANE)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 3.0, f"compute_metrics took {elapsed:.2f} s"
     assert math.isfinite(res["sdlp_straight_m"])
 
 
