@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Iterable, Mapping, NamedTuple
+from typing import Callable, Iterable, Mapping, NamedTuple
 
 from .conventions import si_factor
 
@@ -221,7 +221,19 @@ class RejectReason(IntEnum):
 
 @dataclass(frozen=True, slots=True)
 class MessageCodec:
-    """A compiled DBC message carrying some logical signals of one group."""
+    """A compiled DBC message carrying some logical signals of one group.
+
+    ``check(data, dlc) -> (reason, values, counter, sequence)`` integrity-checks and
+    decodes a payload; ``reason`` is :attr:`RejectReason.NONE` for a good frame,
+    ``counter``/``sequence`` are -1 when the message has none. Counter continuity is
+    judged by the caller, who holds the previous value.
+
+    ``encode(values, counter=0, sequence=0) -> bytes`` encodes logical values (in
+    ``logical`` order) with counter, sequence and CRC.
+
+    Both are generated at build time as straight-line Python for this message's
+    layout (see :func:`_generate`), so the 120 Hz path does no per-field looping.
+    """
 
     group: str
     name: str
@@ -236,64 +248,99 @@ class MessageCodec:
     crc_clear_mask: int  # little-endian integer mask with the CRC bits cleared
     id_prefix: bytes
     needs_be: bool  # some field is big-endian (Motorola)
+    check: Callable[[bytes, int], tuple[RejectReason, tuple[float, ...], int, int]]
+    encode: Callable[..., bytes]
 
     def crc_of(self, le_int: int) -> int:
         payload = (le_int & self.crc_clear_mask).to_bytes(self.length, "little")
         return crc8_j1850(self.id_prefix + payload)
 
-    def check(self, data: bytes, dlc: int) -> tuple[RejectReason, tuple[float, ...], int, int]:
-        """Integrity-check and decode a payload.
-
-        Returns ``(reason, values, counter, sequence)``; ``reason`` is
-        :attr:`RejectReason.NONE` when the frame is good, ``counter`` and
-        ``sequence`` are -1 when the message has none. Counter continuity is
-        judged by the caller, who holds the previous value.
-        """
-        if dlc != self.length or len(data) < self.length:
-            return RejectReason.DLC, (), -1, -1
-        le = int.from_bytes(data[: self.length], "little")
-        be = int.from_bytes(data[: self.length], "big") if self.needs_be else 0
-        crc = self.crc
-        if crc is not None and crc.raw(le, be) != self.crc_of(le):
-            return RejectReason.CRC, (), -1, -1
-        values = []
-        for f in self.fields:
-            v = f.value(le, be)
-            if not (f.minimum <= v <= f.maximum):
-                return (RejectReason.NON_FINITE if v != v else RejectReason.RANGE), (), -1, -1
-            values.append(v)
-        counter = self.counter.raw(le, be) if self.counter is not None else -1
-        seq = self.sequence.raw(le, be) if self.sequence is not None else -1
-        return RejectReason.NONE, tuple(values), counter, seq
-
-    def encode(self, values: Iterable[float], counter: int = 0, sequence: int = 0) -> bytes:
-        """Encode logical values (in ``logical`` order), counter, sequence and CRC."""
-        le = 0
-        be = 0
-        for f, v in zip(self.fields, values):
-            placed, big = f.place(f.to_raw(v))
-            if big:
-                be |= placed
-            else:
-                le |= placed
-        for f, raw in ((self.counter, counter), (self.sequence, sequence)):
-            if f is not None:
-                placed, big = f.place(raw)
-                if big:
-                    be |= placed
-                else:
-                    le |= placed
-        if be:
-            le |= int.from_bytes(be.to_bytes(self.length, "big"), "little")
-        if self.crc is not None:
-            placed, big = self.crc.place(self.crc_of(le))
-            if big:
-                placed = int.from_bytes(placed.to_bytes(self.length, "big"), "little")
-            le |= placed
-        return le.to_bytes(self.length, "little")
-
     def counter_modulus(self) -> int:
         return (self.counter.mask + 1) if self.counter is not None else 0
+
+
+def _raw_expr(f: Field) -> str:
+    src = "be" if f.big_endian else "le"
+    e = f"(({src} >> {f.shift}) & {f.mask})"
+    return e
+
+
+def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field | None,
+              crc: Field | None, sequence: Field | None, clear_mask: int, id_prefix: bytes):
+    """Generate the check and encode functions of one message."""
+    needs_be = any(f is not None and f.big_endian for f in (*fields, counter, crc, sequence))
+    crc_init = 0xFF
+    for b in id_prefix:
+        crc_init = _J1850_TABLE[crc_init ^ b]
+    ns = {"R": RejectReason, "T": _J1850_TABLE, "from_bytes": int.from_bytes, "rnd": round}
+    L = length
+    # ---- check
+    c = [f"def check(data, dlc):",
+         f"    if dlc != {L} or len(data) < {L}:",
+         f"        return R.DLC, (), -1, -1",
+         f"    le = from_bytes(data[:{L}] if len(data) > {L} else data, 'little')"]
+    if needs_be:
+        c.append(f"    be = from_bytes(data[:{L}], 'big')")
+    if crc is not None:
+        c += [f"    c = {crc_init}",
+              f"    for b in (le & {clear_mask}).to_bytes({L}, 'little'):",
+              f"        c = T[c ^ b]",
+              f"    if {_raw_expr(crc)} != (c ^ 255):",
+              f"        return R.CRC, (), -1, -1"]
+    names = []
+    for i, f in enumerate(fields):
+        v = f"v{i}"
+        names.append(v)
+        c.append(f"    {v} = {_raw_expr(f)}")
+        if f.sign_bit:
+            c.append(f"    if {v} & {f.sign_bit}: {v} -= {f.mask + 1}")
+        expr = v if f.factor == 1.0 else f"{v} * {f.factor!r}"
+        if f.offset != 0.0:
+            expr += f" + {f.offset!r}"
+        c.append(f"    {v} = {expr}")
+        lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
+        hi_raw = f.mask // 2 if f.sign_bit else f.mask
+        ends = sorted((lo_raw * f.factor + f.offset, hi_raw * f.factor + f.offset))
+        if not (f.minimum <= ends[0] and ends[1] <= f.maximum):
+            c.append(f"    if not ({f.minimum!r} <= {v} <= {f.maximum!r}):")
+            c.append(f"        return R.RANGE, (), -1, -1")
+    cnt = _raw_expr(counter) if counter is not None else "-1"
+    seq = _raw_expr(sequence) if sequence is not None else "-1"
+    tup = "(" + ", ".join(names) + ("," if len(names) == 1 else "") + ")"
+    c.append(f"    return R.NONE, {tup}, {cnt}, {seq}")
+    # ---- encode
+    e = ["def encode(values, counter=0, sequence=0):",
+         "    le = 0", "    be = 0"]
+    if fields:
+        e.append("    " + ", ".join(names) + ("," if len(names) == 1 else "") + " = values")
+    for i, f in enumerate(fields):
+        v = f"v{i}"
+        lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
+        hi_raw = f.mask // 2 if f.sign_bit else f.mask
+        e += [f"    r = rnd(({v} - {f.offset!r}) / {f.factor!r})",
+              f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
+              f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
+    for f, arg in ((counter, "counter"), (sequence, "sequence")):
+        if f is not None:
+            e.append(f"    {'be' if f.big_endian else 'le'} |= ({arg} & {f.mask}) << {f.shift}")
+    if needs_be:
+        e.append(f"    le |= from_bytes(be.to_bytes({L}, 'big'), 'little')")
+    if crc is not None:
+        e += [f"    c = {crc_init}",
+              f"    for b in (le & {clear_mask}).to_bytes({L}, 'little'):",
+              f"        c = T[c ^ b]",
+              f"    c ^= 255"]
+        if crc.big_endian:
+            e.append(f"    le |= from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little')")
+        else:
+            e.append(f"    le |= c << {crc.shift}")
+    e.append(f"    return le.to_bytes({L}, 'little')")
+    src = "\n".join(c) + "\n\n" + "\n".join(e) + "\n"
+    exec(compile(src, f"<codec {name}>", "exec"), ns)
+    ns["check"].__doc__ = f"Check and decode a {name} payload."
+    ns["encode"].__doc__ = f"Encode a {name} payload."
+    ns["check"].source = src
+    return ns["check"], ns["encode"]
 
 
 def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) -> RejectReason:
@@ -466,6 +513,8 @@ def build_protocol(
                 clear = (1 << (msg.length * 8)) - 1
             fields = tuple(compile_field(s, msg.length, f) for _, (s, f) in items)
             counter, sequence = integrity("counter"), integrity("sequence")
+            prefix = id_bytes(msg.frame_id, bool(msg.is_extended_frame))
+            check, encode = _generate(mname, msg.length, fields, counter, crc, sequence, clear, prefix)
             codecs.append(
                 MessageCodec(
                     group=group,
@@ -479,10 +528,10 @@ def build_protocol(
                     crc=crc,
                     sequence=sequence,
                     crc_clear_mask=clear,
-                    id_prefix=id_bytes(msg.frame_id, bool(msg.is_extended_frame)),
-                    needs_be=any(
-                        f is not None and f.big_endian for f in (*fields, counter, crc, sequence)
-                    ),
+                    id_prefix=prefix,
+                    needs_be=any(f is not None and f.big_endian for f in (*fields, counter, crc, sequence)),
+                    check=check,
+                    encode=encode,
                 )
             )
         return codecs

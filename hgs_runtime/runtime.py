@@ -8,7 +8,9 @@ from .config import Config, ConfigError, find_preset, from_mapping, read_yaml, r
 from .guidance import Gains
 from .limits import Limits
 from .protocol import ProtocolError, build_protocol, load_dbc
-from .step import StepParams
+from .step import GROUP_CODES, StepParams
+
+VEHICLE_FIELDS = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
 
 
 def load_protocol(cfg: Config):
@@ -62,11 +64,14 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         raise ConfigError(cfg.source, "limits.max_torque_nm",
                           f"a bound the command signal can carry ({torque_field.minimum:g}..{torque_field.maximum:g} N·m)",
                           limits.max_torque)
-    veh_index = {}
-    for lname in ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal"):
-        mi, fi = protocol.vehicle_index(lname)
-        if mi >= 0:
-            veh_index[lname] = (mi, fi)
+    veh_layout = tuple(protocol.vehicle_index(n) for n in VEHICLE_FIELDS)
+    veh_msg = {m.name: i for i, m in enumerate(protocol.vehicle)}
+    by_id = {}
+    for (fid, _ext), codec in protocol.by_id().items():
+        if fid in by_id:
+            raise ConfigError(cfg.source, "protocol.signals",
+                              "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
+        by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1))
     wd = cfg.watchdog
     le = cfg.lane_errors
     status_order = protocol.status.logical if protocol.status is not None else ()
@@ -81,7 +86,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         initial_preset=names.index(cfg.preset) if cfg.preset in names else -1,
         t_near=le.near_time_s,
         t_far=le.far_time_s,
-        use_sideslip=le.movement_direction == "yaw+sideslip" and "sideslip" in veh_index,
+        use_sideslip=le.movement_direction == "yaw+sideslip" and veh_layout[5][0] >= 0,
         max_course_offset=le.max_course_offset_m,
         diff_tau=cfg.guidance.derivative_time_constant_s,
         diff_max_dt=cfg.guidance.max_derivative_dt_s,
@@ -98,10 +103,11 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         enable_on_start=wd.enable_on_start,
         foreign_command_faults=wd.foreign_command_faults,
         status_every=cfg.live.status_every,
-        by_id=protocol.by_id(),
-        veh_index=veh_index,
-        veh_msg_index={m.name: i for i, m in enumerate(protocol.vehicle)},
+        by_id=by_id,
+        veh_layout=veh_layout,
         cmd_torque_i=cmd.logical.index("torque_request"),
         cmd_enable_i=cmd.logical.index("enable") if "enable" in cmd.logical else -1,
         status_order=status_order,
+        steer_index={n: i for i, n in enumerate(protocol.steering.logical)},
+        ctrl_index={n: i for i, n in enumerate(protocol.control.logical)} if protocol.control else {},
     )

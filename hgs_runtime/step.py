@@ -67,12 +67,13 @@ class StepParams:
     foreign_command_faults: bool
     status_every: int
     # derived lookups
-    by_id: dict
-    veh_index: dict  # logical name -> (message index, field index)
-    veh_msg_index: dict  # vehicle message name -> index in protocol.vehicle
+    by_id: dict  # arbitration id -> (codec, group code, vehicle message index)
+    veh_layout: tuple  # (message index, field index) of x, y, yaw, speed, yaw_rate, sideslip, turn_signal
     cmd_torque_i: int
     cmd_enable_i: int
     status_order: tuple[str, ...]
+    steer_index: dict  # steering logical name -> field index
+    ctrl_index: dict  # control logical name -> field index
 
 
 class StepState(NamedTuple):
@@ -184,8 +185,10 @@ def initial_state(params: StepParams) -> StepState:
     )
 
 
-def _bad(hist: int, bad: bool, window_mask: int) -> int:
-    return ((hist << 1) | (1 if bad else 0)) & window_mask
+G_STEERING, G_VEHICLE, G_COMMAND, G_STATUS, G_CONTROL = range(5)
+GROUP_CODES = {"steering": G_STEERING, "vehicle": G_VEHICLE, "command": G_COMMAND,
+               "status": G_STATUS, "control": G_CONTROL}
+OK = RejectReason.NONE
 
 
 def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
@@ -208,52 +211,53 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     veh_any_fresh = False
 
     # ---- decode -----------------------------------------------------------
+    by_id = p.by_id
+    max_step = proto.max_counter_step
     for f in inputs.frames:
         if f.is_error_frame:
             bus_error = True
             continue
-        codec: MessageCodec | None = p.by_id.get((f.arbitration_id, bool(f.is_extended_id)))
-        if codec is None:
+        entry = by_id.get(f.arbitration_id)
+        if entry is None or entry[0].is_extended != bool(f.is_extended_id):
             unknown += 1
             continue
-        group = codec.group
-        if group == "command":
+        codec, group, vi = entry
+        if group == G_COMMAND:
             foreign = True
             continue
-        if group == "status":
+        if group == G_STATUS:
             continue  # another runtime's status frame: its command frames are what matter
-        reason, values, counter, seq = codec.check(bytes(f.data), f.dlc)
-        if group == "steering":
-            if reason == RejectReason.NONE and codec.counter is not None:
-                reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), proto.max_counter_step)
+        reason, values, counter, seq = codec.check(f.data, f.dlc)
+        if group == G_STEERING:
             if counter >= 0:
+                if reason == OK:
+                    reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), max_step)
                 steer_counter = counter
-            if reason == RejectReason.NONE:
+            if reason == OK:
                 steer, steer_t, steer_fresh = values, t, True
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
-            steer_hist = _bad(steer_hist, reason != RejectReason.NONE, wmask)
-        elif group == "vehicle":
-            i = p.veh_msg_index[codec.name]
-            if reason == RejectReason.NONE and codec.counter is not None:
-                reason = counter_step_ok(veh_counters[i], counter, codec.counter_modulus(), proto.max_counter_step)
+            steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
+        elif group == G_VEHICLE:
             if counter >= 0:
-                veh_counters[i] = counter
-            if reason == RejectReason.NONE:
-                veh_parts[i] = (seq, values, True)
+                if reason == OK:
+                    reason = counter_step_ok(veh_counters[vi], counter, codec.counter_modulus(), max_step)
+                veh_counters[vi] = counter
+            if reason == OK:
+                veh_parts[vi] = (seq, values, True)
                 veh_any_fresh = True
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
-            veh_hist = _bad(veh_hist, reason != RejectReason.NONE, wmask)
+            veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
         else:  # control
-            if reason == RejectReason.NONE and codec.counter is not None:
-                reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), proto.max_counter_step)
             if counter >= 0:
+                if reason == OK:
+                    reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), max_step)
                 ctrl_counter = counter
-            if reason == RejectReason.NONE:
+            if reason == OK:
                 ctrl = values
-            ctrl_hist = _bad(ctrl_hist, reason != RejectReason.NONE, wmask)
-        if reason != RejectReason.NONE:
+            ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
+        if reason != OK:
             rejected += 1
 
     # combine the vehicle state when every part carries the same sequence value
@@ -262,14 +266,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if veh_any_fresh:
         seqs = {part[0] for part in veh_parts}
         if len(seqs) == 1 and all(part[1] is not None for part in veh_parts):
-            vi = p.veh_index
-
-            def get(name, default):
-                loc = vi.get(name)
-                return veh_parts[loc[0]][1][loc[1]] if loc else default
-
-            vehicle = (get("x", 0.0), get("y", 0.0), get("yaw", 0.0), get("speed", 0.0),
-                       get("yaw_rate", 0.0), get("sideslip", 0.0), int(get("turn_signal", 0)))
+            vehicle = tuple([veh_parts[mi][1][fi] if mi >= 0 else 0.0 for mi, fi in p.veh_layout])
             vehicle_t, new_sample = t, True
             veh_parts = [(part[0], part[1], False) for part in veh_parts]
 
@@ -290,11 +287,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     # control frame: enable request, preset, reset
     preset = state.preset
     if ctrl is not None:
-        cl = proto.control.logical
-        requested = bool(ctrl[cl.index("enable_request")]) if "enable_request" in cl else p.enable_on_start
-        reset = bool(ctrl[cl.index("fault_reset")]) if "fault_reset" in cl else False
-        if "preset" in cl:
-            idx = int(ctrl[cl.index("preset")])
+        ci = p.ctrl_index
+        requested = bool(ctrl[ci["enable_request"]]) if "enable_request" in ci else p.enable_on_start
+        reset = bool(ctrl[ci["fault_reset"]]) if "fault_reset" in ci else False
+        if "preset" in ci:
+            idx = int(ctrl[ci["preset"]])
             if 0 <= idx < len(p.preset_gains):
                 if idx != preset:
                     events.append(("preset_changed", {"preset": p.preset_names[idx]}))
@@ -317,9 +314,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     steer_age = (t - steer_t) if steer_t is not None else _NAN
     veh_age = (t - vehicle_t) if vehicle_t is not None else _NAN
     unit_state = -1
-    sv = proto.steering
-    if steer is not None and "unit_state" in sv.logical:
-        unit_state = int(steer[sv.logical.index("unit_state")])
+    si = p.steer_index
+    if steer is not None and "unit_state" in si:
+        unit_state = int(steer[si["unit_state"]])
     if bus_error:
         fault = Fault.BUS_ERROR
     elif inputs.tx_failed:
@@ -414,16 +411,14 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     )
     out = CycleOutputs(payload, status, sent_torque, sent_enable, tuple(events))
 
-    st = steer if steer is not None else None
-    sl = sv.logical
-
-    def sval(name):
-        return st[sl.index(name)] if (st is not None and name in sl) else _NAN
-
+    if steer is not None:
+        sv = [steer[si[n]] if n in si else _NAN for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque")]
+    else:
+        sv = (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
     rec = CycleRecord(
         inputs.cycle, t, len(inputs.frames), rejected,
-        sval("driver_torque"), sval("wheel_angle"), sval("wheel_rate"), sval("motor_torque"), unit_state,
+        sv[0], sv[1], sv[2], sv[3], unit_state,
         steer_age,
         veh[0], veh[1], veh[2], veh[3], veh[4], veh[6], veh_age, new_sample,
         station, offset, lane[6], e_y, d_y.derivative, e_theta, d_theta.derivative,
