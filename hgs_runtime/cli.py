@@ -159,7 +159,7 @@ class StatusLine:
         self.states: dict[str, int] = {}
         self.last = ""
 
-    def update(self, rec, out, timing) -> None:
+    def update(self, rec, out, timing, received=(), sent=()) -> None:
         from .supervisor import State
 
         self.n += 1

@@ -155,8 +155,12 @@ class LiveLoop:
         self.bus = bus
         self.cfg = live_cfg
         self.late_threshold = late_threshold_s
-        self.on_cycle = on_cycle  # (record, outputs, timing) -> None, e.g. recorder / status line
+        # on_cycle(record, outputs, timing, received, sent): recorder, status line, tests.
+        # ``timing`` = (lateness_s, compute_s, missed); ``received``: the can.Messages
+        # drained this cycle in order; ``sent``: the can.Messages sent (timestamped).
+        self.on_cycle = on_cycle
         self.clock = clock
+        self.on_final: Callable | None = None  # (sent) -> None, for the final zero frame
         self.state = initial_state(params)
         self.stats = LoopStats()
         self._stop = threading.Event()
@@ -181,15 +185,18 @@ class LiveLoop:
         signal.signal(signal.SIGTERM, self.request_shutdown)
 
     # -- the loop ----------------------------------------------------------
-    def _send(self, arb_id: int, ext: bool, payload: bytes) -> bool:
-        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload)
+    def _send(self, arb_id: int, ext: bool, payload: bytes, sent: list | None = None) -> bool:
+        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload,
+                          timestamp=time.time(), is_rx=False)
         try:
             self.bus.send(msg, timeout=0)
-            return True
         except (can.CanError, OSError) as e:
             self.stats.tx_failures += 1
             log.error("send_failed", arbitration_id=hex(arb_id), error=str(e))
             return False
+        if sent is not None:
+            sent.append(msg)
+        return True
 
     def run(self, duration_s: float | None = None) -> dict:
         p = self.p
@@ -247,9 +254,10 @@ class LiveLoop:
                     log.info("shutdown_requested")
                 inputs = CycleInputs(k, frames, missed, late, tx_failed, bus_error, shutdown)
                 state, out, rec = step(p, state, inputs, k * period)
-                ok = self._send(self._cmd_id, self._cmd_ext, out.command)
+                sent: list = []
+                ok = self._send(self._cmd_id, self._cmd_ext, out.command, sent)
                 if out.status is not None and self._status_id is not None:
-                    self._send(self._status_id[0], self._status_id[1], out.status)
+                    self._send(self._status_id[0], self._status_id[1], out.status, sent)
                 tx_failed = not ok
                 done = clock()
                 compute = done - wake
@@ -260,7 +268,7 @@ class LiveLoop:
                 for name, fields in out.events:
                     log.info(name, cycle=k, t_s=round(k * period, 4), **fields)
                 if self.on_cycle is not None:
-                    self.on_cycle(rec, out, (lateness, compute, missed))
+                    self.on_cycle(rec, out, (lateness, compute, missed), frames, sent)
                 stats.cycles += 1
                 k += 1
                 if shutdown_left is not None:
@@ -282,7 +290,10 @@ class LiveLoop:
 
         st = self.state
         payload = _encode_command(self.p, self.p.protocol.command, 0.0, False, st.cmd_counter)
-        self._send(self._cmd_id, self._cmd_ext, payload)
+        sent: list = []
+        self._send(self._cmd_id, self._cmd_ext, payload, sent)
+        if self.on_final is not None:
+            self.on_final(sent)
         log.info("final_zero_frame_sent")
 
     def _bus_in_error(self) -> bool:
