@@ -148,6 +148,7 @@ class SimConfig:
 
 @dataclass(frozen=True)
 class Config:
+    base: str | None = fld(None, doc="a config file this one is merged over (relative to this file)")
     rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
     course: str = fld("courses/chapter4.yaml")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
@@ -382,6 +383,25 @@ def find_preset(name: str, near: Path) -> Path:
     raise ConfigError(near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
 
 
+def _read_with_base(path: Path, seen: tuple = ()) -> dict:
+    """A config file merged over the file its ``base`` key names (recursively)."""
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(path, "base", "no cycle of base files", " -> ".join(str(p) for p in (*seen, path)))
+    raw = _absolutise(read_yaml(path), path.parent)
+    base = raw.get("base")
+    if base is None:
+        return raw
+    if not isinstance(base, str):
+        raise ConfigError(path, "base", "a file name (string)", base)
+    bpath = Path(base) if Path(base).is_absolute() else path.parent / base
+    if not bpath.exists():
+        raise ConfigError(path, "base", "an existing config file", str(bpath))
+    merged = deep_merge(_read_with_base(bpath, (*seen, path)), raw)
+    merged["base"] = str(bpath)
+    return merged
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     if "=" not in text:
         raise ConfigError("--set", text, "key.path=value")
@@ -398,7 +418,7 @@ def load_config(
     """Load, merge and validate a config. ``path=None`` uses ``config/default.yaml``."""
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
-    raw = _absolutise(read_yaml(path), folder) if data is None else _absolutise(data, folder)
+    raw = _read_with_base(path) if data is None else _absolutise(data, folder)
     preset = preset or raw.get("preset")
     if preset:
         ppath = find_preset(preset, folder)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import heapq
 import json
+import os
 import signal
 import sys
 import threading
@@ -28,8 +29,10 @@ log = get_logger("hgs.emulate")
 
 
 class Emulator:
-    def __init__(self, node: PlantNode, bus: can.BusABC, period: float, clock=time.perf_counter):
+    def __init__(self, node: PlantNode, bus: can.BusABC, period: float, clock=time.perf_counter,
+                 fifo_priority: int | None = None):
         self.node = node
+        self.fifo_priority = fifo_priority  # SCHED_FIFO for this thread (embedded use beside a FIFO loop)
         self.bus = bus
         self.period = period
         self.clock = clock
@@ -44,6 +47,14 @@ class Emulator:
 
     def run(self, duration_s: float | None = None) -> None:
         node, bus, T = self.node, self.bus, self.period
+        if self.fifo_priority:
+            # Same process as a SCHED_FIFO control loop: without this, the loop would wait for the
+            # GIL held by a preempted, normal-priority emulator thread (priority inversion).
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0x40000000),
+                                      os.sched_param(self.fifo_priority))
+            except (OSError, AttributeError) as e:
+                log.warning("emulator_sched_fifo_refused", error=str(e))
         cmd_id = node.protocol.command.frame_id
         t0 = self.clock()
         k = 0
@@ -117,7 +128,9 @@ class EmbeddedEmulator:
 def start_embedded_emulator(cfg, params, injections=None, condition=None) -> EmbeddedEmulator:
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     node = build_node(cfg, params, condition=condition, injections=injections)
-    return EmbeddedEmulator(Emulator(node, bus, params.period)).start()
+    prio = cfg.live.sched_fifo_priority
+    return EmbeddedEmulator(Emulator(node, bus, params.period,
+                                     fifo_priority=max(1, prio - 1) if prio else None)).start()
 
 
 def run_cli(args) -> int:

@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+"""Benchmarks of the control step and the live 120 Hz loop (printed figures, not tests).
+
+1. Step cost in a hot loop (as replay runs it): median and p99 per call, on the
+   frames of a 60 s lock-step simulation.
+2. Live loop on python-can's virtual bus against the in-process emulator, for
+   ``--duration`` seconds per variant, idle and with the other core busy:
+   a naive ``time.sleep(period)`` loop (the baseline), absolute-deadline sleeping,
+   sleep-then-spin (the default), and sleep-then-spin with SCHED_FIFO.
+   Lateness (median, p99, max), missed cycles, achieved rate, whole-cycle time
+   (drain, decode, step, encode, send) and CPU use, side by side with ratios to
+   the naive loop.
+
+    python tools/bench_live.py              # 60 s per variant (about 8 minutes)
+    python tools/bench_live.py --duration 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import uuid
+
+from hgs_runtime.config import load_config
+from hgs_runtime.live import LiveLoop, apply_realtime, open_bus, undo_realtime
+from hgs_runtime.logs import configure
+from hgs_runtime.runtime import build_params
+from hgs_runtime.sim.emulator import start_embedded_emulator
+from hgs_runtime.sim.lockstep import simulate
+from hgs_runtime.sim.node import build_node
+from hgs_runtime.step import CycleInputs, Frame, initial_state, step
+
+
+def pct(values, q):
+    s = sorted(values)
+    return s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))] if s else float("nan")
+
+
+def bench_step(seconds: float = 60.0) -> dict:
+    cfg = load_config(None, None, ["sim.pulse=true"])
+    params = build_params(cfg)
+    node = build_node(cfg, params, condition="low-visibility")
+    res = simulate(params, node, duration_s=seconds, keep_frames=True)
+    T = params.period
+    per_cycle: dict[int, list] = {}
+    for t, fid, ext, payload, dlc, by_runtime in res.frames:
+        if not by_runtime:
+            per_cycle.setdefault(round(t / T), []).append(Frame(fid, payload, dlc, ext))
+    n = len(res.records)
+    inputs = [CycleInputs(k, per_cycle.get(k, [])) for k in range(n)]
+    del res
+    gc.collect()
+    gc.freeze()
+    times = []
+    pc = time.perf_counter
+    for _ in range(3):
+        st = initial_state(params)
+        for k in range(n):
+            a = pc()
+            st, _out, _rec = step(params, st, inputs[k], k * T)
+            times.append(pc() - a)
+    gc.unfreeze()
+    return {"calls": len(times), "median_us": pct(times, 0.5) * 1e6, "p99_us": pct(times, 0.99) * 1e6,
+            "max_us": max(times) * 1e6}
+
+
+def naive_loop(duration: float, period: float) -> dict:
+    """time.sleep(period) after the work: drifts, lateness measured against k·T."""
+    t0 = time.perf_counter()
+    late = []
+    k = 0
+    while True:
+        now = time.perf_counter()
+        if now - t0 >= duration:
+            break
+        late.append(now - (t0 + k * period))
+        k += 1
+        time.sleep(period)
+    el = time.perf_counter() - t0
+    return {"cycles": k, "rate_hz": k / el, "lateness": late}
+
+
+def live_variant(duration: float, spin_s: float, fifo: bool) -> dict:
+    ch = f"bench-{uuid.uuid4().hex[:8]}"
+    overrides = [f"bus.channel={ch}", f"live.spin_s={spin_s}"]
+    if fifo:
+        overrides.append("live.sched_fifo_priority=50")
+    cfg = load_config(None, None, overrides)
+    params = build_params(cfg)
+    emu = start_embedded_emulator(cfg, params)
+    bus = open_bus(cfg.bus, params.protocol)
+    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
+    rt = apply_realtime(cfg.live)
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    w0 = time.perf_counter()
+    try:
+        summary = loop.run(duration)
+    finally:
+        undo_realtime(rt)
+        emu.stop()
+        bus.shutdown()
+    wall = time.perf_counter() - w0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    st = loop.stats
+    return {
+        "cycles": st.cycles,
+        "rate_hz": (st.cycles + st.missed) / wall,
+        "lateness": list(st.lateness),
+        "compute": list(st.compute),
+        "missed": st.missed,
+        "cpu_percent": 100.0 * cpu / wall,
+        "sched_fifo": "sched_fifo" in rt,
+        "summary": summary,
+    }
+
+
+def busy_other_core():
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds per live variant")
+    ap.add_argument("--step-seconds", type=float, default=60.0, help="simulated seconds for the step benchmark")
+    args = ap.parse_args()
+    configure("console", "warning")
+    print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, pid {os.getpid()}")
+    print("\n== control step in a hot loop (as replay runs it) ==")
+    s = bench_step(args.step_seconds)
+    print(f"calls {s['calls']}: median {s['median_us']:.1f} µs, p99 {s['p99_us']:.1f} µs, max {s['max_us']:.0f} µs"
+          f"   (targets: median ≤ 30 µs, p99 ≤ 100 µs)")
+
+    period = 1.0 / 120.0
+    rows = []
+    for load in ("idle", "other core busy"):
+        busy = busy_other_core() if load != "idle" else None
+        try:
+            time.sleep(0.5)
+            nv = naive_loop(args.duration, period)
+            rows.append((load, "naive time.sleep(T)", nv["rate_hz"], nv["lateness"], None, 0, None, None))
+            for name, spin, fifo in (("absolute sleep", 0.0, False), ("sleep + spin", 0.001, False),
+                                     ("sleep + spin + SCHED_FIFO", 0.001, True)):
+                r = live_variant(args.duration, spin, fifo)
+                label = name if (not fifo or r["sched_fifo"]) else name + " (refused)"
+                rows.append((load, label, r["rate_hz"], r["lateness"], r["compute"], r["missed"],
+                             r["cpu_percent"], r["summary"]))
+        finally:
+            if busy is not None:
+                busy.kill()
+                busy.wait()
+
+    print(f"\n== live loop, {args.duration:.0f} s per variant, virtual bus + in-process emulator ==")
+    hdr = (f"{'load':<16} {'variant':<28} {'rate Hz':>8} {'late med':>9} {'late p99':>9} {'late max':>9} "
+           f"{'missed':>6} {'cycle p99':>9} {'CPU %':>6} {'p99 vs naive':>12}")
+    print(hdr)
+    print("-" * len(hdr))
+    naive_p99 = {}
+    for load, name, rate, late, comp, missed, cpu, _ in rows:
+        med, p99, mx = pct(late, 0.5), pct(late, 0.99), max(late)
+        if name.startswith("naive"):
+            naive_p99[load] = p99
+            # the naive loop's lateness grows without bound (drift): report its last value as max
+        ratio = naive_p99[load] / p99 if p99 > 0 else float("inf")
+        cyc = f"{pct(comp, 0.99) * 1e3:8.3f}ms" if comp else f"{'-':>9}"
+        cpu_s = f"{cpu:6.1f}" if cpu is not None else f"{'-':>6}"
+        print(f"{load:<16} {name:<28} {rate:8.2f} {med * 1e3:8.3f}ms {p99 * 1e3:8.3f}ms {mx * 1e3:8.3f}ms "
+              f"{missed:>6} {cyc} {cpu_s} {ratio:11.0f}×")
+    print("\nlateness: wake time minus the cycle's absolute deadline t0 + k·T (the naive loop drifts, so its"
+          " lateness grows through the run); cycle: drain + decode + step + encode + send.")
+    print("targets: whole cycle p99 ≤ 1 ms; lateness idle p99 ≤ 20 µs and max ≤ 0.5 ms with SCHED_FIFO,"
+          " p99 ≤ 0.3 ms without; no missed cycle.")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
