@@ -43,5 +43,5 @@ def check_command(torque: float, enabled: bool, prev_sent: float, dt: float, lim
         else:
             need = (a_old - a_new - slack) / lim.rate_down
     else:
-        need = (a_old - slack) / lim.rate_down + (a_new - slack) / lim.rate_up
+        need = max(0.0, a_old - slack) / lim.rate_down + max(0.0, a_new - slack) / lim.rate_up
     return Violation.OK if need <= dt * (1.0 + 1e-9) else Violation.RATE

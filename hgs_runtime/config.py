@@ -150,7 +150,7 @@ class SimConfig:
 class Config:
     base: str | None = fld(None, doc="a config file this one is merged over (relative to this file)")
     rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
-    course: str = fld("courses/chapter4.yaml")
+    course: str = fld("chapter4", doc="a name from config/courses/ or a path to a YAML/CSV course")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
     bus: BusConfig = field(default_factory=BusConfig)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
@@ -374,13 +374,13 @@ def config_dir() -> Path:
     return here.parent / "config"
 
 
-def find_preset(name: str, near: Path) -> Path:
+def find_preset(name: str, near: Path, file: str | Path | None = None) -> Path:
     for folder in (near / "presets", config_dir() / "presets"):
         p = folder / f"{name}.yaml"
         if p.exists():
             return p
     avail = sorted({p.stem for f in (near / "presets", config_dir() / "presets") if f.is_dir() for p in f.glob("*.yaml")})
-    raise ConfigError(near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
+    raise ConfigError(file or near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
 
 
 def _read_with_base(path: Path, seen: tuple = ()) -> dict:
@@ -419,17 +419,25 @@ def load_config(
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
     raw = _read_with_base(path) if data is None else _absolutise(data, folder)
+    parsed = [parse_override(ov) for ov in overrides]
+    # `--set preset=NAME` chooses the preset like `--preset NAME` (which wins if both are given);
+    # every other override applies after the preset, so a what-if can change a preset's values.
+    for keys, value in parsed:
+        if keys == ["preset"] and preset is None:
+            preset = value
+    parsed = [(k, v) for k, v in parsed if k != ["preset"]]
     preset = preset or raw.get("preset")
     if preset:
-        ppath = find_preset(preset, folder)
+        if not isinstance(preset, str):
+            raise ConfigError(path, "preset", "a preset name (string)", preset)
+        ppath = find_preset(preset, folder, path)
         praw = read_yaml(ppath)
         if "preset" in praw:
             raise ConfigError(ppath, "preset", "no nested preset in a preset file", praw["preset"])
         from_mapping(Config, praw, "", ppath)  # the preset's own keys and types
         raw = deep_merge(raw, _absolutise(praw, ppath.parent))
         raw["preset"] = preset
-    for ov in overrides:
-        keys, value = parse_override(ov)
+    for keys, value in parsed:
         node = raw
         for k in keys[:-1]:
             nxt = node.get(k)
@@ -438,6 +446,10 @@ def load_config(
         node[keys[-1]] = value
     cfg = from_mapping(Config, raw, "", path if not overrides else f"{path} (with --set)")
     cfg = dataclasses.replace(cfg, source=str(path), base_dir=str(folder))
+    if not Path(cfg.protocol.dbc).is_absolute():
+        # left at its default: the shipped DBC, wherever the config file lives
+        shipped = (config_dir() / cfg.protocol.dbc).resolve()
+        cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, dbc=str(shipped)))
     validate(cfg, path)
     return cfg
 

@@ -10,8 +10,8 @@ most at ``rate_up``:
 * sign reversal:               ``|prev| / rate_down + |cmd| / rate_up <= dt``
 * ``cmd == 0`` is always allowed (an immediate cut).
 
-Commands are quantised toward zero to the command signal's resolution, and the
-checker accepts one resolution step of slack for that rounding.
+Commands are rounded to the command signal's resolution (never past the bound), and
+the checker accepts one resolution step of slack for that rounding.
 """
 
 from __future__ import annotations
@@ -51,10 +51,21 @@ def clamp(value: float, bound: float) -> float:
     return value
 
 
-def quantise_toward_zero(value: float, resolution: float) -> float:
+def quantise(value: float, resolution: float, bound: float) -> float:
+    """Round to the nearest multiple of ``resolution`` without leaving ±``bound``.
+
+    Nearest rounding keeps the rate of a ramp exact on average (truncating every
+    step toward zero would make a 5 N·m/s ramp 2 % slower); a value that would round
+    past the bound, by a step or by one ulp, is taken one step toward zero instead.
+    """
     if resolution <= 0.0:
         return value
-    return math.trunc(value / resolution) * resolution
+    n = round(value / resolution)
+    q = n * resolution
+    while q > bound or q < -bound:
+        n -= 1 if n > 0 else -1
+        q = n * resolution
+    return q
 
 
 def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
@@ -84,5 +95,5 @@ def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits) -> tuple
     """The limiter: clamp, ramp gain, rate limit, quantise. Returns (target, command)."""
     target = clamp(raw, lim.max_torque) * gain
     cmd = rate_limit(prev, target, dt, lim)
-    cmd = quantise_toward_zero(cmd, lim.resolution)
+    cmd = quantise(cmd, lim.resolution, lim.max_torque)
     return target, cmd

@@ -556,18 +556,16 @@ def build_protocol(
                     "the vehicle state spans several messages, so each needs a sequence signal "
                     "that pairs frames of one instant",
                 )
-    ids: dict[tuple[int, bool], str] = {}
+    owner: dict[str, str] = {}
     for group, cs in built.items():
         for c in cs:
-            k = (c.frame_id, c.is_extended)
-            if k in ids and ids[k] != c.name:
-                raise ProtocolError(f"{key_prefix}.signals.{group}", "two messages share one identifier")
-            if k in ids and group in ("command", "steering", "status", "control"):
+            if c.name in owner and owner[c.name] != group:
                 raise ProtocolError(
                     f"{key_prefix}.signals.{group}",
-                    f"message {c.name} is used by two signal groups; each group needs its own message",
+                    f"message {c.name} is used by the {owner[c.name]} and the {group} signals; "
+                    "each signal group needs its own message",
                 )
-            ids[k] = c.name
+            owner[c.name] = group
     return Protocol(
         dbc_path=dbc_path,
         steering=built["steering"][0],

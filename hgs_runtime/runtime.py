@@ -43,7 +43,7 @@ def preset_gains(cfg: Config) -> tuple[tuple[str, ...], tuple[Gains, ...]]:
     base = Path(cfg.base_dir)
     for i, name in enumerate(cfg.control.presets):
         try:
-            path = find_preset(name, base)
+            path = find_preset(name, base, cfg.source)
         except ConfigError as e:
             raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, name) from None
         raw = read_yaml(path).get("guidance", {})

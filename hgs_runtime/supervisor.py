@@ -119,6 +119,10 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
 
     down = dt / ramp_out_s if ramp_out_s > 0 else 1.0
     up = dt / ramp_in_s if ramp_in_s > 0 else 1.0
+    # gains within 1e-9 of an end snap to it, so that ramp_s / dt steps of float dt/ramp_s
+    # (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
+    up += 1e-9
+    down += 1e-9
     inhibit = Inhibit.SHUTDOWN if inp.shutdown else inp.inhibit
     if mode == Mode.LANE_CHANGE:
         gain = max(0.0, gain - down)

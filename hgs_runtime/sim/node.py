@@ -233,14 +233,12 @@ def _flip_crc(codec, payload: bytes) -> bytes:
 def build_node(cfg, params, condition: str | None = None, pulse: bool | None = None,
                injections: list[Injection] | None = None) -> PlantNode:
     """A node for ``cfg`` (plant/driver files from ``cfg.sim``), on the course start."""
-    from ..conventions import kmh_to_mps
-
     pp = load_plant_params(_sim_path(cfg, cfg.sim.plant))
     dp = load_driver_params(_sim_path(cfg, cfg.sim.driver))
     plant = Plant(pp)
     course = params.course
     x0, y0, h0, _ = course.pose_at(0.0)
-    speed = kmh_to_mps(course.speed_kmh) if getattr(course, "speed_kmh", None) else pp.speed
+    speed = course.speed if course.speed else pp.speed  # the course's nominal speed (m/s)
     # start on the reference line, shifted by start_offset_m to the left
     off = cfg.sim.start_offset_m
     plant.reset(x0 - off * math.sin(h0), y0 + off * math.cos(h0), h0, speed)
