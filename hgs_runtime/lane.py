@@ -42,14 +42,26 @@ class LaneErrors(NamedTuple):
     hints: LaneHints
 
 
+_FAR = 3  # CourseStatus.FAR
+
+
+def _project(course, x: float, y: float, hint: float | None):
+    """Hinted projection; a FAR result with a hint (the vehicle jumped, e.g. a simulator reset)
+    is checked once by a global search."""
+    pr = course.project(x, y, hint)
+    if pr.status == _FAR and hint is not None:
+        pr = course.project(x, y, None)
+    return pr
+
+
 def lane_errors(course, x: float, y: float, chi: float, speed: float,
                 t_near: float, t_far: float, hints: LaneHints) -> LaneErrors:
     c, s = math.cos(chi), math.sin(chi)
-    pv = course.project(x, y, hints.vehicle)
+    pv = _project(course, x, y, hints.vehicle)
     dn = speed * t_near
-    pn = course.project(x + dn * c, y + dn * s, hints.near if hints.near is not None else pv.station)
+    pn = _project(course, x + dn * c, y + dn * s, hints.near if hints.near is not None else pv.station)
     df = speed * t_far
-    pf = course.project(x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
+    pf = _project(course, x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
     status = max(int(pv.status), int(pn.status), int(pf.status))
     return LaneErrors(
         lateral_error_from_offset(pn.offset),

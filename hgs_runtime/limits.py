@@ -91,9 +91,20 @@ def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
     return math.copysign(mag, target)
 
 
-def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits) -> tuple[float, float]:
-    """The limiter: clamp, ramp gain, rate limit, quantise. Returns (target, command)."""
+def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
+          fading: bool = False) -> tuple[float, float]:
+    """The limiter: clamp, ramp gain, rate limit, quantise. Returns (target, command).
+
+    ``fading`` (the ramp gain is falling: a ramp-out) keeps the command from growing or
+    reversing while it fades, so a guidance that is being withdrawn never pushes harder
+    against a driver who is, say, changing lanes.
+    """
     target = clamp(raw, lim.max_torque) * gain
+    if fading:
+        if target * prev <= 0.0:
+            target = 0.0
+        elif abs(target) > abs(prev):
+            target = prev
     cmd = rate_limit(prev, target, dt, lim)
     cmd = quantise(cmd, lim.resolution, lim.max_torque)
     return target, cmd

@@ -86,6 +86,7 @@ class StepState(NamedTuple):
     veh_hist: int = 0
     vehicle: tuple | None = None  # combined (x, y, yaw, speed, yaw_rate, sideslip, turn_signal)
     vehicle_t: float | None = None
+    veh_seq: int = -1  # sequence value of the last combined vehicle state
     ctrl: tuple | None = None
     ctrl_counter: int = -1
     ctrl_hist: int = 0
@@ -203,6 +204,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     veh_counters = list(state.veh_counters)
     veh_hist = state.veh_hist
     ctrl, ctrl_counter, ctrl_hist = state.ctrl, state.ctrl_counter, state.ctrl_hist
+    vehicle_t = state.vehicle_t
     rejected = 0
     unknown = 0
     foreign = False
@@ -228,21 +230,21 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         if group == G_STATUS:
             continue  # another runtime's status frame: its command frames are what matter
         reason, values, counter, seq = codec.check(f.data, f.dlc)
+        # Counter continuity is judged against the previous frame's counter; an unreadable
+        # frame (-1) or a stale gap makes the next frame resynchronise instead.
         if group == G_STEERING:
-            if counter >= 0:
-                if reason == OK:
-                    reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), max_step)
-                steer_counter = counter
+            if reason == OK and counter >= 0 and steer_t is not None and t - steer_t <= p.stale_after:
+                reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), max_step)
+            steer_counter = counter
             if reason == OK:
                 steer, steer_t, steer_fresh = values, t, True
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
         elif group == G_VEHICLE:
-            if counter >= 0:
-                if reason == OK:
-                    reason = counter_step_ok(veh_counters[vi], counter, codec.counter_modulus(), max_step)
-                veh_counters[vi] = counter
+            if reason == OK and counter >= 0 and vehicle_t is not None and t - vehicle_t <= p.stale_after:
+                reason = counter_step_ok(veh_counters[vi], counter, codec.counter_modulus(), max_step)
+            veh_counters[vi] = counter
             if reason == OK:
                 veh_parts[vi] = (seq, values, True)
                 veh_any_fresh = True
@@ -250,22 +252,26 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
         else:  # control
-            if counter >= 0:
-                if reason == OK:
-                    reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), max_step)
-                ctrl_counter = counter
+            if reason == OK and counter >= 0:
+                reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), max_step)
+            ctrl_counter = counter
             if reason == OK:
                 ctrl = values
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
         if reason != OK:
             rejected += 1
 
-    # combine the vehicle state when every part carries the same sequence value
-    vehicle, vehicle_t = state.vehicle, state.vehicle_t
+    # combine the vehicle state when every part carries the same, new sequence value
+    # (a simulator repeating the same frames is not fresh: it goes stale)
+    vehicle = state.vehicle
+    veh_seq = state.veh_seq
     new_sample = False
     if veh_any_fresh:
         seqs = {part[0] for part in veh_parts}
-        if len(seqs) == 1 and all(part[1] is not None for part in veh_parts):
+        seq0 = veh_parts[0][0]
+        if (len(seqs) == 1 and all(part[1] is not None for part in veh_parts)
+                and (seq0 < 0 or seq0 != veh_seq)):
+            veh_seq = seq0
             vehicle = tuple([veh_parts[mi][1][fi] if mi >= 0 else 0.0 for mi, fi in p.veh_layout])
             vehicle_t, new_sample = t, True
             veh_parts = [(part[0], part[1], False) for part in veh_parts]
@@ -349,9 +355,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             inhibit = Inhibit.LOW_SPEED
         elif lane[6] != 0 or abs(offset) > p.max_course_offset:
             inhibit = Inhibit.OFF_COURSE
-        lane_change = abs(offset) > p.lane_half_width + p.lane_change_margin or (
-            p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active
-        )
+        # a lane change is judged on the course only: far off it (a reset or another road),
+        # the vehicle is inhibited and guidance resumes by itself when it is back
+        lane_change = inhibit != Inhibit.OFF_COURSE and (
+            abs(offset) > p.lane_half_width + p.lane_change_margin
+            or (p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active))
 
     dt_cmd = (t - state.prev_cmd_t) if state.prev_cmd_t is not None else p.period
     sup_prev = state.sup
@@ -366,7 +374,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if sup.mode == Mode.FAULT:
         target, cmd = 0.0, 0.0
     else:
-        target, cmd = limit(prev, raw, sup.gain, dt_cmd, p.limits)
+        target, cmd = limit(prev, raw, sup.gain, dt_cmd, p.limits, fading=sup.gain < sup_prev.gain)
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != Mode.FAULT)
     cmd_counter = state.cmd_counter
     codec = proto.command
@@ -402,7 +410,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
 
     new_state = StepState(
         steer, steer_t, steer_counter, steer_hist,
-        tuple(veh_parts), tuple(veh_counters), veh_hist, vehicle, vehicle_t,
+        tuple(veh_parts), tuple(veh_counters), veh_hist, vehicle, vehicle_t, veh_seq,
         ctrl, ctrl_counter, ctrl_hist, preset,
         hints, lane, d_y, d_theta, sup,
         sent_torque, t, cmd_counter, status_counter, misses,
