@@ -404,9 +404,12 @@ def steady_run(tmp_path: Path, radius: float, turn: str, speed_kmh: float) -> di
 
 
 STEADY_CASES = [(r, turn, kmh) for r in (200.0, 100.0) for turn in ("left", "right") for kmh in (60.0, 40.0)]
+# the default run keeps one left and one right case; the other six run with -m slow
+_FAST_STEADY = {(200.0, "left", 60.0), (100.0, "right", 40.0)}
+STEADY_PARAMS = [c if c in _FAST_STEADY else pytest.param(*c, marks=pytest.mark.slow) for c in STEADY_CASES]
 
 
-@pytest.mark.parametrize("radius, turn, speed_kmh", STEADY_CASES)
+@pytest.mark.parametrize("radius, turn, speed_kmh", STEADY_PARAMS)
 def test_closed_loop_steady_state_cornering_matches_closed_form(tmp_path, radius, turn, speed_kmh):
     m = steady_run(tmp_path, radius, turn, speed_kmh)
     ss = steady_state_cornering(m["plant_params"], m["signed_radius"], m["speed"])
