@@ -389,6 +389,9 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     if path in seen:
         raise ConfigError(path, "base", "no cycle of base files", " -> ".join(str(p) for p in (*seen, path)))
     raw = _absolutise(read_yaml(path), path.parent)
+    # every file's own keys and values are checked against its own name, before any merge
+    # hides them (a base's error names the base, a value a preset replaces is still checked)
+    from_mapping(Config, raw, "", path)
     base = raw.get("base")
     if base is None:
         return raw
@@ -425,7 +428,10 @@ def load_config(
     for keys, value in parsed:
         if keys == ["preset"] and preset is None:
             preset = value
-    parsed = [(k, v) for k, v in parsed if k != ["preset"]]
+    # a path given with --set is relative to the current directory (a bare course name is kept)
+    parsed = [(k, str(Path(v).resolve()) if (tuple(k) in _PATH_KEYS and isinstance(v, str)
+                                           and not _is_builtin_name(tuple(k), v)) else v)
+              for k, v in parsed if k != ["preset"]]
     preset = preset or raw.get("preset")
     if preset:
         if not isinstance(preset, str):

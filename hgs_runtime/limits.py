@@ -54,9 +54,8 @@ def clamp(value: float, bound: float) -> float:
 def quantise(value: float, resolution: float, bound: float) -> float:
     """Round to the nearest multiple of ``resolution`` without leaving ±``bound``.
 
-    Nearest rounding keeps the rate of a ramp exact on average (truncating every
-    step toward zero would make a 5 N·m/s ramp 2 % slower); a value that would round
-    past the bound, by a step or by one ulp, is taken one step toward zero instead.
+    A value that would round past the bound, by a step or by one ulp, is taken one
+    step toward zero instead.
     """
     if resolution <= 0.0:
         return value
@@ -91,10 +90,19 @@ def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
     return math.copysign(mag, target)
 
 
-def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
-          fading: bool = False) -> tuple[float, float]:
-    """The limiter: clamp, ramp gain, rate limit, quantise. Returns (target, command).
+class Limited(NamedTuple):
+    target: float  # clamped, ramped torque the limiter aims at
+    exact: float  # rate-limited value before rounding: the limiter's state for the next cycle
+    command: float  # ``exact`` rounded to the command resolution: what goes into the frame
 
+
+def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
+          fading: bool = False) -> Limited:
+    """The limiter: clamp, ramp gain, rate limit, quantise.
+
+    ``prev`` is the previous cycle's ``exact`` value: rate limiting continues from the
+    unrounded value, so rounding never accumulates (a 5 N·m/s ramp stays 5 N·m/s,
+    neither 4.92 by truncation nor 5.04 by rounding every step from a rounded start).
     ``fading`` (the ramp gain is falling: a ramp-out) keeps the command from growing or
     reversing while it fades, so a guidance that is being withdrawn never pushes harder
     against a driver who is, say, changing lanes.
@@ -105,6 +113,5 @@ def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
             target = 0.0
         elif abs(target) > abs(prev):
             target = prev
-    cmd = rate_limit(prev, target, dt, lim)
-    cmd = quantise(cmd, lim.resolution, lim.max_torque)
-    return target, cmd
+    exact = rate_limit(prev, target, dt, lim)
+    return Limited(target, exact, quantise(exact, lim.resolution, lim.max_torque))

@@ -317,7 +317,8 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
         v = f"v{i}"
         lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
         hi_raw = f.mask // 2 if f.sign_bit else f.mask
-        e += [f"    r = rnd(({v} - {f.offset!r}) / {f.factor!r})",
+        e += [f"    if not -1e300 < {v} < 1e300: {v} = 0.0  # NaN or inf: never a crash in the loop",
+              f"    r = rnd(({v} - {f.offset!r}) / {f.factor!r})",
               f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
               f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
     for f, arg in ((counter, "counter"), (sequence, "sequence")):

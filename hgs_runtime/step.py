@@ -96,7 +96,8 @@ class StepState(NamedTuple):
     d_y: Differentiator = Differentiator()
     d_theta: Differentiator = Differentiator()
     sup: Supervision = Supervision()
-    prev_cmd: float = 0.0
+    prev_cmd: float = 0.0  # the torque in the last command frame sent
+    prev_exact: float = 0.0  # the limiter's unrounded value behind it
     prev_cmd_t: float | None = None
     cmd_counter: int = 0
     status_counter: int = 0
@@ -372,9 +373,10 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     # ---- limiter, encode, independent check ------------------------------
     prev = state.prev_cmd
     if sup.mode == Mode.FAULT:
-        target, cmd = 0.0, 0.0
+        target, exact, cmd = 0.0, 0.0, 0.0
     else:
-        target, cmd = limit(prev, raw, sup.gain, dt_cmd, p.limits, fading=sup.gain < sup_prev.gain)
+        target, exact, cmd = limit(state.prev_exact, raw, sup.gain, dt_cmd, p.limits,
+                                   fading=sup.gain < sup_prev.gain)
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != Mode.FAULT)
     cmd_counter = state.cmd_counter
     codec = proto.command
@@ -387,7 +389,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": prev}))
         payload = _encode_command(p, codec, 0.0, False, cmd_counter)
-        sent_torque, sent_enable = 0.0, False
+        sent_torque, sent_enable, exact = 0.0, False, 0.0
         sup = Supervision(Mode.FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
     if codec.counter is not None:
         cmd_counter = (cmd_counter + 1) % codec.counter_modulus()
@@ -413,7 +415,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         tuple(veh_parts), tuple(veh_counters), veh_hist, vehicle, vehicle_t, veh_seq,
         ctrl, ctrl_counter, ctrl_hist, preset,
         hints, lane, d_y, d_theta, sup,
-        sent_torque, t, cmd_counter, status_counter, misses,
+        sent_torque, exact, t, cmd_counter, status_counter, misses,
         late_count, missed_count,
         state.rejected_count + rejected, state.unknown_count + unknown, violation_count,
     )

@@ -842,7 +842,7 @@ def test_output_checker_in_path_over_bound(monkeypatch):
 
     def bad_limit(prev, raw, gain, dt, lim, **_kw):
         calls.append(raw)
-        return 50.0, 50.0
+        return 50.0, 50.0, 50.0
 
     monkeypatch.setattr(step_mod, "limit", bad_limit)
     c = rig.run()
@@ -866,7 +866,7 @@ def test_output_checker_in_path_rate(monkeypatch):
 
     def jump_limit(prev, raw, gain, dt, lim, **_kw):
         v = prev - 1.0  # 1 N·m in one cycle: far above 5 N·m/s
-        return v, v
+        return v, v, v
 
     monkeypatch.setattr(step_mod, "limit", jump_limit)
     c = rig.run()

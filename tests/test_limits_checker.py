@@ -1,0 +1,410 @@
+"""Torque limiter (hgs_runtime.limits) and the independent output checker (hgs_runtime.checker)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cantools
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hgs_runtime.checker import Violation, check_command
+from hgs_runtime.limits import Limits, clamp, limit, quantise, rate_limit
+from hgs_runtime.protocol import build_protocol
+
+REPO = Path(__file__).resolve().parents[1]
+DT = 1.0 / 120.0
+NAN, INF = math.nan, math.inf
+
+DEFAULT = Limits(max_torque=5.0, rate_up=5.0, rate_down=20.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
+
+
+# ---------------------------------------------------------------------------
+# strategies
+
+
+@st.composite
+def limits_st(draw):
+    max_t = draw(st.floats(0.5, 20.0))
+    ramp_out = draw(st.floats(0.05, 3.0))
+    # the config's cross-field rule: a ramp-out is never slowed by the rate limit
+    rate_down = max_t / ramp_out * draw(st.floats(1.0, 10.0))
+    return Limits(
+        max_torque=max_t,
+        rate_up=draw(st.floats(0.2, 200.0)),
+        rate_down=rate_down,
+        ramp_in_s=draw(st.floats(0.0, 5.0)),
+        ramp_out_s=ramp_out,
+        resolution=draw(st.sampled_from([0.0, 0.0005, 0.001, 0.002, 0.005, 0.01])),
+    )
+
+
+raw_st = st.one_of(
+    st.floats(-30.0, 30.0),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, NAN, INF, -INF, 1e300, -1e300, 5.0, -5.0]),
+)
+gain_st = st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 1.0]))
+dt_st = st.one_of(st.floats(0.8 * DT, 1.2 * DT), st.sampled_from([DT, 2 * DT, 3 * DT]))
+step_st = st.tuples(raw_st, gain_st, dt_st)
+fading_st = st.sampled_from([False, False, True])
+
+
+def _run_limiter_property(lim: Limits, steps, fading=()) -> None:
+    prev = 0.0
+    for i, (raw, gain, dt) in enumerate(steps):
+        fade = fading[i] if i < len(fading) else False
+        target, _, cmd = limit(prev, raw, gain, dt, lim, fading=fade)
+        if fade:
+            # a fading command never grows and never reverses
+            assert abs(cmd) <= abs(prev)
+            assert cmd * prev >= 0.0
+        assert not math.isnan(cmd) and math.isfinite(cmd)
+        assert math.isfinite(target) and abs(target) <= lim.max_torque
+        # within the bound, exactly
+        assert abs(cmd) <= lim.max_torque
+        assert check_command(cmd, True, prev, dt, lim) == Violation.OK, (prev, cmd, dt, lim)
+        # never overshoots: the command lies between the previous command and the target
+        # (up to one resolution step of quantisation)
+        lo, hi = min(prev, target), max(prev, target)
+        assert lo - lim.resolution - 1e-12 <= cmd <= hi + lim.resolution + 1e-12
+        # on the resolution grid
+        if lim.resolution > 0:
+            n = cmd / lim.resolution
+            assert abs(n - round(n)) < 1e-6
+        prev = cmd
+
+
+@settings(max_examples=300, deadline=None)
+@given(limits_st(), st.lists(step_st, min_size=1, max_size=80), st.lists(fading_st, max_size=80))
+def test_limiter_property(lim, steps, fading):
+    _run_limiter_property(lim, steps, fading)
+
+
+@pytest.mark.slow
+@settings(max_examples=100_000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(limits_st(), st.lists(step_st, min_size=1, max_size=80), st.lists(fading_st, max_size=80))
+def test_limiter_property_1e5(lim, steps, fading):
+    _run_limiter_property(lim, steps, fading)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(-12.0, 12.0), gain_st, dt_st), min_size=1, max_size=200))
+def test_limiter_default_limits_long_sequences(steps):
+    _run_limiter_property(DEFAULT, steps)
+
+
+@settings(max_examples=60, deadline=None)
+@given(limits_st(), st.lists(step_st, min_size=1, max_size=30), st.floats(-30, 30), dt_st)
+def test_limiter_cut_to_zero_always_accepted(lim, steps, prev_any, dt):
+    prev = 0.0
+    for raw, gain, d in steps:
+        _, _, prev = limit(prev, raw, gain, d, lim)
+        # whatever came before, an immediate 0 passes the checker, enabled or not
+        assert check_command(0.0, True, prev, d, lim) == Violation.OK
+        assert check_command(0.0, False, prev, d, lim) == Violation.OK
+    assert check_command(0.0, True, prev_any, dt, lim) == Violation.OK
+    assert check_command(-0.0, False, prev_any, 0.0, lim) == Violation.OK
+
+
+@settings(max_examples=100, deadline=None)
+@given(limits_st(), st.floats(-30, 30), dt_st)
+def test_limiter_reaches_a_reachable_target_at_once(lim, raw, dt):
+    # from 0, a target within rate_up*dt is reached in one step (up to the quantisation)
+    small = max(-lim.max_torque, min(lim.max_torque, raw))
+    small = math.copysign(min(abs(small), 0.9 * lim.rate_up * dt), small)
+    target, _, cmd = limit(0.0, small, 1.0, dt, lim)
+    assert target == small
+    near_bound = abs(small) > lim.max_torque - lim.resolution
+    assert abs(cmd - small) <= (lim.resolution if near_bound else lim.resolution / 2) + 1e-12
+    assert abs(cmd) <= lim.max_torque
+
+
+def test_limiter_through_the_command_frame():
+    """The checker reads the command back from the encoded frame; that must pass too."""
+    cfg = yaml.safe_load((REPO / "config" / "default.yaml").read_text(encoding="utf-8"))["protocol"]
+    dbc = str(REPO / "dbc" / "hgs_eps.dbc")
+    proto = build_protocol(cantools.database.load_file(dbc, strict=True), dbc, cfg["signals"], cfg["messages"])
+    codec = proto.command
+    i_t = codec.logical.index("torque_request")
+    res = abs(codec.fields[i_t].factor)
+    lim = DEFAULT._replace(resolution=res)
+
+    @settings(max_examples=80, deadline=None)
+    @given(st.lists(step_st, min_size=1, max_size=60))
+    def run(steps):
+        prev_sent = 0.0
+        prev_cmd = 0.0
+        for raw, gain, dt in steps:
+            _, _, cmd = limit(prev_cmd, raw, gain, dt, lim)
+            values = [0.0] * len(codec.fields)
+            values[i_t] = cmd
+            payload = codec.encode(values)
+            reason, decoded, _, _ = codec.check(payload, len(payload))
+            assert reason == 0
+            sent = decoded[i_t]
+            assert abs(sent - cmd) < 1e-9
+            assert check_command(sent, True, prev_sent, dt, lim) == Violation.OK
+            prev_sent, prev_cmd = sent, cmd
+
+    run()
+
+
+# ---------------------------------------------------------------------------
+# known answers
+
+
+def test_rate_limiter_ramp_takes_120_steps():
+    lim = DEFAULT._replace(resolution=0.0)
+    prev, n = 0.0, 0
+    while prev < 5.0 and n < 1000:
+        prev = rate_limit(prev, 5.0, DT, lim)
+        n += 1
+    assert n == 120
+    assert prev == 5.0
+
+
+def test_rate_limiter_ramp_half_way():
+    lim = DEFAULT._replace(resolution=0.0)
+    prev = 0.0
+    for _ in range(60):
+        prev = rate_limit(prev, 5.0, DT, lim)
+    assert prev == pytest.approx(2.5, abs=1e-9)
+
+
+def test_limiter_ramp_with_resolution_takes_120_steps():
+    prev, n = 0.0, 0
+    while prev < 5.0 - 1e-9 and n < 1000:
+        _, _, prev = limit(prev, 5.0, 1.0, DT, DEFAULT)
+        n += 1
+    assert n == 120
+    assert prev == 5.0
+
+
+def test_limiter_ramp_respects_rate_up_over_many_cycles():
+    # the limiter continues from its unrounded value, so rounding never accumulates
+    exact = 0.0
+    for k in range(1, 121):
+        _, exact, cmd = limit(exact, 5.0, 1.0, DT, DEFAULT)
+        assert cmd <= k * DEFAULT.rate_up * DT + DEFAULT.resolution / 2 + 1e-12, k
+        assert cmd >= k * DEFAULT.rate_up * DT - DEFAULT.resolution / 2 - 1e-12, k
+
+
+def test_rate_limiter_down_and_reversal_known_values():
+    lim = DEFAULT._replace(resolution=0.0)
+    # shrinking at 20 N·m/s: 1/6 N·m per cycle
+    assert rate_limit(4.0, 0.0, DT, lim) == pytest.approx(4.0 - 20 * DT)
+    assert rate_limit(-4.0, -1.0, DT, lim) == pytest.approx(-4.0 + 20 * DT)
+    # reversal from 0.1: 0.005 s to reach 0, the remaining 1/120 - 0.005 s at 5 N·m/s
+    assert rate_limit(0.1, -5.0, DT, lim) == pytest.approx(-(DT - 0.1 / 20) * 5)
+    # reversal from far away: just toward zero
+    assert rate_limit(3.0, -3.0, DT, lim) == pytest.approx(3.0 - 20 * DT)
+    # missed cycles give proportionally more room
+    assert rate_limit(0.0, 5.0, 3 * DT, lim) == pytest.approx(3 * 5 * DT)
+    assert rate_limit(0.0, 0.0, DT, lim) == 0.0
+
+
+def test_ramp_gain_shapes_target():
+    target, _, cmd = limit(0.0, 4.0, 0.25, DT, DEFAULT)
+    assert target == pytest.approx(1.0)
+    assert cmd == pytest.approx(0.042)  # 5/120 = 0.041667 to the nearest 0.001
+    target, _, cmd = limit(0.0, 100.0, 0.5, DT, DEFAULT)
+    assert target == pytest.approx(2.5)
+    target, _, cmd = limit(0.0, 3.0, 0.0, DT, DEFAULT)
+    assert target == 0.0 and cmd == 0.0
+
+
+def test_fading_never_pushes_harder_or_reverses():
+    # opposite target while fading: decays toward 0 at rate_down
+    target, _, cmd = limit(2.0, -5.0, 1.0, DT, DEFAULT, fading=True)
+    assert target == 0.0
+    assert cmd == pytest.approx(2.0 - 20 * DT, abs=0.0005)
+    # larger target while fading: held, not grown
+    target, _, cmd = limit(2.0, 4.0, 0.9, DT, DEFAULT, fading=True)
+    assert target == 2.0 and cmd == 2.0
+    # smaller target of the same sign: followed down
+    target, _, cmd = limit(-2.0, -1.95, 1.0, DT, DEFAULT, fading=True)
+    assert target == pytest.approx(-1.95) and cmd == pytest.approx(-1.95)
+    # the same inputs without fading do grow / reverse
+    assert limit(2.0, 4.0, 0.9, DT, DEFAULT).command > 2.0
+    assert limit(0.05, -5.0, 1.0, DT, DEFAULT).command < 0.0
+    assert limit(0.05, -5.0, 1.0, DT, DEFAULT, fading=True).command == pytest.approx(0.0, abs=1e-12)
+
+
+def test_fading_ramp_out_with_the_gain_reaches_zero_in_ramp_out_s():
+    # the supervisor lowers the gain by dt/ramp_out per cycle; with the config's
+    # rate_down >= max/ramp_out the command follows the gain down to 0 in ramp_out_s
+    prev, gain, n = 5.0, 1.0, 0
+    while prev != 0.0 and n < 1000:
+        gain = max(0.0, gain - DT / DEFAULT.ramp_out_s)
+        _, _, new = limit(prev, 5.0, gain, DT, DEFAULT, fading=True)
+        assert abs(new) <= abs(prev)
+        assert check_command(new, True, prev, DT, DEFAULT) == Violation.OK
+        prev = new
+        n += 1
+    assert n <= round(DEFAULT.ramp_out_s / DT) + 1
+
+
+@pytest.mark.parametrize("raw", [NAN, INF, -INF])
+def test_non_finite_raw_ramps_down(raw):
+    target, _, cmd = limit(2.0, raw, 1.0, DT, DEFAULT)
+    assert target == 0.0
+    assert cmd == pytest.approx(2.0 - 20 * DT, abs=0.001)
+
+
+def test_clamp():
+    assert clamp(3.0, 5.0) == 3.0
+    assert clamp(7.0, 5.0) == 5.0
+    assert clamp(-7.0, 5.0) == -5.0
+    assert clamp(NAN, 5.0) == 0.0
+    assert clamp(INF, 5.0) == 0.0
+    assert clamp(-INF, 5.0) == 0.0
+    assert clamp(1e308, 5.0) == 5.0
+
+
+@pytest.mark.parametrize(
+    "value, res, bound, expected",
+    [
+        (0.0419, 0.001, 5.0, 0.042),
+        (-0.0419, 0.001, 5.0, -0.042),
+        (0.0413, 0.001, 5.0, 0.041),
+        (1.0 / 24.0, 0.001, 5.0, 0.042),
+        (4.9996, 0.001, 5.0, 5.0),
+        (5.0004, 0.001, 5.0, 5.0),  # would round past the bound: one step toward zero
+        (-4.9999, 0.001, 4.9995, -4.999),
+        (1.23456, 0.0, 5.0, 1.23456),
+        (0.0024, 0.005, 5.0, 0.0),
+        (-0.0026, 0.005, 5.0, -0.005),
+        (2.5, -1.0, 5.0, 2.5),
+    ],
+)
+def test_quantise_known(value, res, bound, expected):
+    assert quantise(value, res, bound) == pytest.approx(expected, abs=1e-12)
+
+
+@settings(max_examples=250)
+@given(st.floats(0.5, 20.0), st.floats(-1.0, 1.0), st.sampled_from([0.0005, 0.001, 0.002, 0.005, 0.01, 0.05]))
+def test_quantise_property(bound, frac, res):
+    value = frac * bound
+    q = quantise(value, res, bound)
+    assert abs(q) <= bound  # exactly, not up to an ulp
+    assert abs(q - value) <= res / 2 + 1e-12 or (abs(q) < abs(value) and abs(q - value) <= res + 1e-12)
+    assert q == 0.0 or math.copysign(1.0, q) == math.copysign(1.0, value)
+    n = q / res
+    assert abs(n - round(n)) < 1e-6
+
+
+@pytest.mark.parametrize("bound, res", [(5.975, 0.005), (0.009, 0.001), (0.013, 0.001), (5.0, 0.001),
+                                        (4.9999, 0.001), (0.3, 0.1)])
+def test_quantise_never_past_the_bound_by_an_ulp(bound, res):
+    # trunc/round(v/res)*res can land one ulp beyond v: e.g. 1195*0.005 = 5.9750000000000005
+    assert abs(quantise(bound, res, bound)) <= bound
+    assert abs(quantise(-bound, res, bound)) <= bound
+
+
+def test_limiter_never_exceeds_bound_exactly():
+    lim = DEFAULT._replace(max_torque=5.975, resolution=0.005, rate_down=100.0)
+    _, _, cmd = limit(5.975, 100.0, 1.0, DT, lim)
+    assert abs(cmd) <= lim.max_torque
+    assert cmd == pytest.approx(5.975, abs=0.005)
+
+
+# ---------------------------------------------------------------------------
+# checker
+
+
+def test_checker_accepts_within_rules():
+    assert check_command(0.041, True, 0.0, DT, DEFAULT) == Violation.OK
+    assert check_command(5.0, True, 5.0, DT, DEFAULT) == Violation.OK
+    assert check_command(-5.0, True, -4.96, DT, DEFAULT) == Violation.OK
+    assert check_command(3.834, True, 4.0, DT, DEFAULT) == Violation.OK
+    assert check_command(-0.001, True, 0.05, DT, DEFAULT) == Violation.OK
+
+
+@pytest.mark.parametrize("torque", [5.002, -5.002, 6.0, -20.0])
+def test_checker_over_bound(torque):
+    assert check_command(torque, True, torque, DT, DEFAULT) == Violation.OVER_BOUND
+
+
+def test_checker_too_fast_up():
+    # allowed: 5 N·m/s * 1/120 s = 0.04167, plus one resolution step of slack
+    assert check_command(0.042, True, 0.0, DT, DEFAULT) == Violation.OK
+    assert check_command(0.043, True, 0.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(-0.043, True, 0.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(2.1, True, 2.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(5.0, True, 0.0, DT, DEFAULT) == Violation.RATE
+
+
+def test_checker_too_fast_down():
+    # allowed: 20 N·m/s * 1/120 s = 0.1667, plus slack
+    assert check_command(3.8, True, 4.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(-3.8, True, -4.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(0.001, True, 5.0, DT, DEFAULT) == Violation.RATE
+
+
+def test_checker_sign_reversal_too_fast():
+    assert check_command(-0.1, True, 0.1, DT, DEFAULT) == Violation.RATE
+    assert check_command(0.1, True, -0.1, DT, DEFAULT) == Violation.RATE
+    # 0.1 down at 20 N·m/s takes 0.005 s; 0.016 up at 5 N·m/s takes 0.0032 s: 0.0082 < 1/120
+    assert check_command(-0.017, True, 0.1, DT, DEFAULT) == Violation.OK
+    assert check_command(-0.03, True, 0.1, DT, DEFAULT) == Violation.RATE
+    # a reversal that each half alone would fit, but not both
+    assert check_command(-0.04, True, 0.16, DT, DEFAULT) == Violation.RATE
+
+
+def test_checker_missed_cycles_allow_more():
+    assert check_command(0.125, True, 0.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(0.125, True, 0.0, 3 * DT, DEFAULT) == Violation.OK
+    assert check_command(0.084, True, 0.0, 2 * DT, DEFAULT) == Violation.OK
+    assert check_command(0.086, True, 0.0, 2 * DT, DEFAULT) == Violation.RATE
+
+
+@pytest.mark.parametrize("torque", [NAN, INF, -INF])
+@pytest.mark.parametrize("enabled", [True, False])
+def test_checker_non_finite(torque, enabled):
+    assert check_command(torque, enabled, 0.0, DT, DEFAULT) == Violation.NON_FINITE
+
+
+def test_checker_nonzero_while_disabled():
+    assert check_command(0.01, False, 0.0, DT, DEFAULT) == Violation.DISABLED_NONZERO
+    assert check_command(-0.001, False, -0.001, DT, DEFAULT) == Violation.DISABLED_NONZERO
+    assert check_command(0.0, False, 3.0, DT, DEFAULT) == Violation.OK
+
+
+def _time_needed(prev: float, cmd: float, lim: Limits) -> float:
+    """The documented rate rule, with one resolution step of slack, written out afresh."""
+    s = lim.resolution
+    if prev == 0.0 or (prev > 0) == (cmd > 0):
+        grow = abs(cmd) - abs(prev)
+        return max(0.0, grow - s) / lim.rate_up if grow >= 0 else max(0.0, -grow - s) / lim.rate_down
+    return max(0.0, abs(prev) - s) / lim.rate_down + max(0.0, abs(cmd) - s) / lim.rate_up
+
+
+@settings(max_examples=300)
+@given(limits_st(), st.floats(-25, 25), st.floats(-25, 25), dt_st)
+def test_checker_matches_the_rate_rule(lim, prev, cmd, dt):
+    prev = max(-lim.max_torque, min(lim.max_torque, prev))
+    v = check_command(cmd, True, prev, dt, lim)
+    if cmd == 0.0:
+        assert v == Violation.OK
+        return
+    if abs(cmd) > lim.max_torque + 1e-6:
+        assert v == Violation.OVER_BOUND
+        return
+    if abs(cmd) > lim.max_torque:
+        return  # inside the checker's rounding tolerance
+    need = _time_needed(prev, cmd, lim)
+    if need < dt * (1 - 1e-6):
+        assert v == Violation.OK
+    elif need > dt * (1 + 1e-6):
+        assert v == Violation.RATE
+
+
+def test_checker_reversal_to_tiny_opposite_command():
+    # the same-sign equivalent is rejected ...
+    assert check_command(-1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
+    # ... so crossing zero on top of it must be too
+    assert check_command(1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
