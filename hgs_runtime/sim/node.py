@@ -105,6 +105,8 @@ class PlantNode:
         self.lane_shift = 0.0
         self.guidance_felt = 0.0
         self.driver_torque = 0.0
+        self._active_t = math.nan
+        self._active_now: dict[str, Injection] = {}
         p = self.protocol
         self._cmd = p.command
         self._ti = self._cmd.logical.index("torque_request")
@@ -143,10 +145,10 @@ class PlantNode:
 
     # -- outputs to the runtime ---------------------------------------------
     def _active(self, kind: str, t: float) -> Injection | None:
-        for inj in self.injections:
-            if inj.kind == kind and inj.active(t):
-                return inj
-        return None
+        if t != self._active_t:
+            self._active_t = t
+            self._active_now = {i.kind: i for i in self.injections if i.active(t)} if self.injections else {}
+        return self._active_now.get(kind)
 
     def frames(self, t: float) -> list[tuple[int, bool, bytes, int]]:
         """Frames this node sends at time ``t``: (id, extended, payload, dlc)."""
