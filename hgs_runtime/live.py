@@ -210,7 +210,7 @@ class LiveLoop:
         max_cycles = None if duration_s is None else int(round(duration_s / period))
         shutdown_cycles = int(math.ceil(self.cfg.shutdown_ramp_s / period))
         shutdown_left = None
-        tx_failed = False
+        tx_failed = 0
         state = self.state
         k = 0
         t0 = clock() + period
@@ -255,10 +255,10 @@ class LiveLoop:
                 inputs = CycleInputs(k, frames, missed, late, tx_failed, bus_error, shutdown)
                 state, out, rec = step(p, state, inputs, k * period)
                 sent: list = []
-                ok = self._send(self._cmd_id, self._cmd_ext, out.command, sent)
+                tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
                 if out.status is not None and self._status_id is not None:
-                    self._send(self._status_id[0], self._status_id[1], out.status, sent)
-                tx_failed = not ok
+                    if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
+                        tx_failed |= 2
                 done = clock()
                 compute = done - wake
                 lat_a(lateness)

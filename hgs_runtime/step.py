@@ -79,16 +79,16 @@ class StepParams:
 class StepState(NamedTuple):
     steer: tuple | None = None  # last valid steering values (codec.logical order)
     steer_t: float | None = None
-    steer_counter: int = -1
+    steer_track: tuple = (-1, 0, None)  # counter tracking: (last counter, unreadable since, last seen t)
     steer_hist: int = 0  # bit history of bad frames (1 = bad), newest in bit 0
     veh_parts: tuple = ()  # per vehicle message: (seq, values, fresh)
-    veh_counters: tuple = ()
+    veh_tracks: tuple = ()  # one counter tracking tuple per vehicle message
     veh_hist: int = 0
     vehicle: tuple | None = None  # combined (x, y, yaw, speed, yaw_rate, sideslip, turn_signal)
     vehicle_t: float | None = None
     veh_seq: int = -1  # sequence value of the last combined vehicle state
     ctrl: tuple | None = None
-    ctrl_counter: int = -1
+    ctrl_track: tuple = (-1, 0, None)
     ctrl_hist: int = 0
     preset: int = -1
     hints: LaneHints = LaneHints()
@@ -114,7 +114,7 @@ class CycleInputs(NamedTuple):
     frames: Sequence = ()
     missed: int = 0  # cycles skipped just before this one
     late: bool = False  # this cycle started later than the late threshold
-    tx_failed: bool = False  # the previous cycle's send failed
+    tx_failed: int = 0  # the previous cycle's sends that failed: bit 0 command (True), bit 1 status
     bus_error: bool = False  # the bus reported an error (state change, error frame)
     shutdown: bool = False  # ramp out and stop
     reset: bool = False  # fault reset from the operator (besides the control frame)
@@ -182,7 +182,7 @@ def initial_state(params: StepParams) -> StepState:
     nveh = len(params.protocol.vehicle)
     return StepState(
         veh_parts=tuple((-1, None, False) for _ in range(nveh)),
-        veh_counters=tuple(-1 for _ in range(nveh)),
+        veh_tracks=tuple((-1, 0, None) for _ in range(nveh)),
         preset=params.initial_preset,
     )
 
@@ -193,6 +193,24 @@ GROUP_CODES = {"steering": G_STEERING, "vehicle": G_VEHICLE, "command": G_COMMAN
 OK = RejectReason.NONE
 
 
+def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, stale_after: float,
+                  codec: MessageCodec, max_step: int) -> tuple[RejectReason, tuple]:
+    """Judge a frame's rolling counter and update the stream's tracking tuple.
+
+    ``track = (last counter, frames unreadable since, time last seen)``. A readable
+    frame is judged against the last readable one, allowing one more step for every
+    unreadable (CRC/DLC) frame in between, so a single corrupted frame costs only
+    itself; after a gap with no frames longer than ``stale_after`` it resynchronises.
+    A repeated counter (a frozen sender) is always rejected.
+    """
+    prev, lost, seen = track
+    if counter < 0:  # unreadable: its counter is unknown
+        return reason, (prev, lost + 1, seen)
+    if reason == OK and prev >= 0 and seen is not None and t - seen <= stale_after:
+        reason = counter_step_ok(prev, counter, codec.counter_modulus(), max_step + lost)
+    return reason, (counter, 0, t)
+
+
 def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     """One control cycle. Returns ``(new_state, CycleOutputs, CycleRecord)``."""
     p = params
@@ -200,11 +218,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     events: list = []
     wmask = (1 << p.invalid_window) - 1
 
-    steer, steer_t, steer_counter, steer_hist = state.steer, state.steer_t, state.steer_counter, state.steer_hist
+    steer, steer_t, steer_track, steer_hist = state.steer, state.steer_t, state.steer_track, state.steer_hist
     veh_parts = list(state.veh_parts)
-    veh_counters = list(state.veh_counters)
+    veh_tracks = list(state.veh_tracks)
     veh_hist = state.veh_hist
-    ctrl, ctrl_counter, ctrl_hist = state.ctrl, state.ctrl_counter, state.ctrl_hist
+    ctrl, ctrl_track, ctrl_hist = state.ctrl, state.ctrl_track, state.ctrl_hist
     vehicle_t = state.vehicle_t
     rejected = 0
     unknown = 0
@@ -216,6 +234,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     # ---- decode -----------------------------------------------------------
     by_id = p.by_id
     max_step = proto.max_counter_step
+    stale = p.stale_after
     for f in inputs.frames:
         if f.is_error_frame:
             bus_error = True
@@ -231,21 +250,17 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         if group == G_STATUS:
             continue  # another runtime's status frame: its command frames are what matter
         reason, values, counter, seq = codec.check(f.data, f.dlc)
-        # Counter continuity is judged against the previous frame's counter; an unreadable
-        # frame (-1) or a stale gap makes the next frame resynchronise instead.
         if group == G_STEERING:
-            if reason == OK and counter >= 0 and steer_t is not None and t - steer_t <= p.stale_after:
-                reason = counter_step_ok(steer_counter, counter, codec.counter_modulus(), max_step)
-            steer_counter = counter
+            if codec.counter is not None:
+                reason, steer_track = track_counter(reason, counter, steer_track, t, stale, codec, max_step)
             if reason == OK:
                 steer, steer_t, steer_fresh = values, t, True
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
         elif group == G_VEHICLE:
-            if reason == OK and counter >= 0 and vehicle_t is not None and t - vehicle_t <= p.stale_after:
-                reason = counter_step_ok(veh_counters[vi], counter, codec.counter_modulus(), max_step)
-            veh_counters[vi] = counter
+            if codec.counter is not None:
+                reason, veh_tracks[vi] = track_counter(reason, counter, veh_tracks[vi], t, stale, codec, max_step)
             if reason == OK:
                 veh_parts[vi] = (seq, values, True)
                 veh_any_fresh = True
@@ -253,9 +268,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
         else:  # control
-            if reason == OK and counter >= 0:
-                reason = counter_step_ok(ctrl_counter, counter, codec.counter_modulus(), max_step)
-            ctrl_counter = counter
+            if codec.counter is not None:
+                reason, ctrl_track = track_counter(reason, counter, ctrl_track, t, math.inf, codec, max_step)
             if reason == OK:
                 ctrl = values
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
@@ -380,6 +394,10 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != Mode.FAULT)
     cmd_counter = state.cmd_counter
     codec = proto.command
+    if inputs.tx_failed & 1 and codec.counter is not None:
+        # the last command never reached the bus: reuse its counter, so the receiver sees
+        # an unbroken sequence and accepts this (zero) command at once
+        cmd_counter = (cmd_counter - 1) % codec.counter_modulus()
     payload = _encode_command(p, codec, cmd, enable, cmd_counter)
     sent_torque, sent_enable = _read_back(p, codec, payload)
     violation = check_command(sent_torque, sent_enable, prev, dt_cmd, p.limits)
@@ -411,9 +429,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             status_counter = (status_counter + 1) % sc.counter_modulus()
 
     new_state = StepState(
-        steer, steer_t, steer_counter, steer_hist,
-        tuple(veh_parts), tuple(veh_counters), veh_hist, vehicle, vehicle_t, veh_seq,
-        ctrl, ctrl_counter, ctrl_hist, preset,
+        steer, steer_t, steer_track, steer_hist,
+        tuple(veh_parts), tuple(veh_tracks), veh_hist, vehicle, vehicle_t, veh_seq,
+        ctrl, ctrl_track, ctrl_hist, preset,
         hints, lane, d_y, d_theta, sup,
         sent_torque, exact, t, cmd_counter, status_counter, misses,
         late_count, missed_count,

@@ -65,15 +65,18 @@ class Emulator:
             if deadline > now:
                 time.sleep(deadline - now)
             now = self.clock()
+            skipped = 0
             if now - deadline >= T:  # overran: skip, as the runtime does
-                k += int((now - deadline) // T)
+                skipped = int((now - deadline) // T)
+                k += skipped
+                node.advance(skipped * T)  # the vehicle kept moving through the skipped cycles
             t = k * T
             while True:
                 m = bus.recv(timeout=0)
                 if m is None:
                     break
                 if m.arbitration_id == cmd_id and not m.is_error_frame:
-                    node.receive(m.arbitration_id, m.data, m.dlc, t)
+                    node.receive(m.arbitration_id, m.data, m.dlc, t, m.is_extended_id)
             delay = node._active("delay", t)
             for fid, ext, payload, dlc in node.frames(t):
                 msg = can.Message(arbitration_id=fid, is_extended_id=ext, data=payload[:dlc], dlc=dlc)
@@ -84,7 +87,7 @@ class Emulator:
                     self._send(msg)
             while self._held and self._held[0][0] <= now:
                 self._send(heapq.heappop(self._held)[2])
-            node.advance(T)
+            node.advance(T)  # this cycle
             self.cycles += 1
             k += 1
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 from ..conventions import wrap_angle
 from ..lane import LaneHints, lane_errors
-from ..protocol import Protocol, RejectReason, counter_step_ok
+from ..protocol import Protocol, RejectReason
+from ..step import track_counter
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
 
@@ -96,7 +97,7 @@ class PlantNode:
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
-        self.cmd_counter = -1
+        self.cmd_track = (-1, 0, None)  # see hgs_runtime.step.track_counter
         self.timed_out = True
         self.steer_counter = 0
         self.seq = 0
@@ -113,15 +114,16 @@ class PlantNode:
         self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
 
     # -- inputs from the runtime --------------------------------------------
-    def receive(self, arbitration_id: int, data: bytes, dlc: int, t: float) -> None:
+    def receive(self, arbitration_id: int, data: bytes, dlc: int, t: float, is_extended: bool = False) -> None:
         c = self._cmd
-        if arbitration_id != c.frame_id:
+        if arbitration_id != c.frame_id or bool(is_extended) != c.is_extended:
             return
         reason, values, counter, _ = c.check(bytes(data), dlc)
-        if reason == RejectReason.NONE and c.counter is not None:
-            reason = counter_step_ok(self.cmd_counter, counter, c.counter_modulus(), self.protocol.max_counter_step)
-        if counter >= 0:
-            self.cmd_counter = counter
+        # the runtime's counter rule; a controller restarted after a gap longer than the
+        # unit's own timeout resynchronises at once
+        if c.counter is not None:
+            reason, self.cmd_track = track_counter(reason, counter, self.cmd_track, t,
+                                                   self.command_timeout_s + 1e-9, c, self.protocol.max_counter_step)
         if reason != RejectReason.NONE:
             self.counters.commands_rejected += 1
             return
