@@ -169,11 +169,6 @@ class Field(NamedTuple):
         """Raw value positioned in the frame integer, and which integer view it is for."""
         return (raw & self.mask) << self.shift, self.big_endian
 
-    def to_raw(self, value: float) -> int:
-        r = round((value - self.offset) / self.factor)
-        lo = -(self.mask + 1) // 2 if self.sign_bit else 0
-        hi = (self.mask // 2) if self.sign_bit else self.mask
-        return lo if r < lo else hi if r > hi else r
 
 
 def compile_field(signal, message_length: int, unit_factor: float) -> Field:
@@ -250,10 +245,6 @@ class MessageCodec:
     needs_be: bool  # some field is big-endian (Motorola)
     check: Callable[[bytes, int], tuple[RejectReason, tuple[float, ...], int, int]]
     encode: Callable[..., bytes]
-
-    def crc_of(self, le_int: int) -> int:
-        payload = (le_int & self.crc_clear_mask).to_bytes(self.length, "little")
-        return crc8_j1850(self.id_prefix + payload)
 
     def counter_modulus(self) -> int:
         return (self.counter.mask + 1) if self.counter is not None else 0

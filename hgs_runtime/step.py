@@ -228,7 +228,6 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     unknown = 0
     foreign = False
     bus_error = inputs.bus_error
-    steer_fresh = False
     veh_any_fresh = False
 
     # ---- decode -----------------------------------------------------------
@@ -254,7 +253,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             if codec.counter is not None:
                 reason, steer_track = track_counter(reason, counter, steer_track, t, stale, codec, max_step)
             if reason == OK:
-                steer, steer_t, steer_fresh = values, t, True
+                steer, steer_t = values, t
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
@@ -322,7 +321,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     reset = reset or inputs.reset
     gains = p.preset_gains[preset] if preset >= 0 else p.gains
     terms = guidance_terms(gains, e_y, d_y.derivative, e_theta, d_theta.derivative)
-    raw = terms.lateral + terms.lateral_rate + terms.heading + terms.heading_rate
+    raw = terms.total
 
     # ---- watchdog: faults, inhibits, lane change ------------------------
     misses = state.misses
