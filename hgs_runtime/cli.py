@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--no-status", action="store_true", help="no live one-line status")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    _recording(p)
 
     p = sub.add_parser("check-config", help="validate a config file and print it resolved")
     p.add_argument("file", nargs="?", default=None)
@@ -51,9 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=("normal", "low-visibility", "declined-attention", "hands-off"))
     p.add_argument("--pulse", action="store_true", help="add the 1 N·m, 2 s torque pulse on the straight")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: to the end of the course)")
-    p.add_argument("--out", default=None, help="trial folder for cycles.csv and the frames")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--no-progress", action="store_true")
+    _recording(p)
 
     p = sub.add_parser("emulate", help="emulated steering unit + simulator as a CAN node")
     _common(p)
@@ -63,7 +64,60 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
                    help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
                         "second-controller@4, wrong-dlc@5, counter@5, delay@5:1 (repeatable)")
+
+    p = sub.add_parser("replay", help="feed a recorded CAN log through the control step (or play it onto a bus)")
+    p.add_argument("log", help="a CAN log (.blf, .asc, .log, .mf4) or a trial folder")
+    p.add_argument("--config", "-c", default=None,
+                   help="config (default: the trial's recorded config.yaml, else config/default.yaml)")
+    p.add_argument("--preset", default=None, help="merge this preset over the config (a what-if)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="what-if override, e.g. --set guidance.gains.k1=0.5 (repeatable)")
+    p.add_argument("--compare", action="store_true",
+                   help="report max torque difference and the first diverging cycle")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--out", default=None,
+                   help="folder for the recomputed cycles.csv and replay.json (default: replays/<name>-<time>)")
+    p.add_argument("--no-out", action="store_true", help="write no files")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--realtime", action="store_true", help="play the log onto a bus with its timing instead")
+    p.add_argument("--speed", type=_positive_float, default=1.0, help="--realtime speed factor (default 1)")
+    p.add_argument("--channel", default=None, help="--realtime: bus channel (default: the config's)")
+    p.add_argument("--interface", default=None, help="--realtime: python-can interface (default: the config's)")
+    p.add_argument("--all-frames", action="store_true",
+                   help="--realtime: play the runtime's own frames too (default: only the received ones)")
+    p.add_argument("--log-format", choices=("console", "json"), default="console")
+    p.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
+
+    p = sub.add_parser("analyze", help="driving-performance and shared-control metrics of trials")
+    p.add_argument("trials", nargs="+", help="trial folders")
+    p.add_argument("--by", default="condition", choices=("condition", "participant", "trial", "preset", "course",
+                                                          "kind", "none"),
+                   help="grouping of the box plots (default: condition)")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.add_argument("--out", default=None, help="folder for metrics.csv/.json and the plots "
+                                               "(default: analysis/<time>)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--parts", action="store_true", help="also one row per named course part (study III)")
     return ap
+
+
+def _positive_float(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError("expected a number > 0")
+    return v
+
+
+def _recording(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("recording")
+    g.add_argument("--out", default=None,
+                   help="trial folder (default: trials/<YYYYmmdd-HHMMSS>[-<participant>-<condition>-<trial>])")
+    g.add_argument("--can-log", default="blf", choices=("blf", "asc", "log", "mf4"),
+                   help="CAN log format (default blf; mf4 is recorded as BLF and converted at the end)")
+    g.add_argument("--participant", default=None, help="participant id (manifest, folder name)")
+    g.add_argument("--condition-id", default=None, help="condition id (manifest, folder name)")
+    g.add_argument("--trial", default=None, help="trial id (manifest, folder name)")
+    g.add_argument("--no-record", action="store_true", help="write no trial folder")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,12 +178,32 @@ def cmd_run(args) -> int:
         emulator = start_embedded_emulator(cfg, params)
         if duration is None:
             duration = cfg.sim.duration_s
+    recorder = None
+    if not args.no_record:
+        from .record import TrialRecorder, default_trial_dir
+
+        folder = args.out or default_trial_dir(args.participant, args.condition_id, args.trial)
+        recorder = TrialRecorder(
+            folder, cfg, kind="run", can_log=args.can_log, argv=sys.argv,
+            ids={"participant": args.participant, "condition": args.condition_id, "trial": args.trial},
+            extra={"emulated": bool(cfg.sim.emulate),
+                   "sim": {"condition": cfg.sim.condition} if cfg.sim.emulate else None},
+        ).start()
     bus = open_bus(cfg.bus, params.protocol)
     status = StatusLine(enabled=not args.no_status and not args.json)
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=status.update)
-    loop.install_signal_handlers()
+    relay = None
+    if recorder is not None:
+        relay = _ShutdownRelay(loop)
+        loop.on_cycle = relay.hooks(status.update, recorder.on_cycle)
+        loop.on_final = recorder.on_final
+        relay.install()
+    else:
+        loop.install_signal_handlers()
     rt = apply_realtime(cfg.live)
-    log.info("run_started", config=cfg.source, preset=cfg.preset, duration_s=duration, realtime=rt)
+    log.info("run_started", config=cfg.source, preset=cfg.preset, duration_s=duration, realtime=rt,
+             trial=str(recorder.folder) if recorder else None)
+    summary = {}
     try:
         summary = loop.run(duration)
     finally:
@@ -138,11 +212,55 @@ def cmd_run(args) -> int:
         if emulator is not None:
             emulator.stop()
         bus.shutdown()
-    summary.update(status.summary())
-    if emulator is not None:
-        summary.update(emulator.summary())
+        if recorder is not None:
+            summary.update(status.summary())
+            if emulator is not None:
+                summary.update(emulator.summary())
+            recorder.finish(summary, shutdown_after_cycle=relay.after)
+    if recorder is None:
+        summary.update(status.summary())
+        if emulator is not None:
+            summary.update(emulator.summary())
+    else:
+        summary["trial"] = str(recorder.folder)
     _print_summary(summary, args.json)
     return 0
+
+
+class _ShutdownRelay:
+    """SIGINT/SIGTERM handling that makes the shutdown request replayable.
+
+    The signal only marks the request; the on_cycle hook of cycle k passes it on to the
+    loop, so the step sees ``shutdown`` from the next cycle on and the manifest can
+    record ``shutdown_after_cycle = k`` exactly (a signal landing between the loop's
+    check and its hook would otherwise make the cycle ambiguous).
+    """
+
+    def __init__(self, loop):
+        self.loop = loop
+        self.pending = False
+        self.after: int | None = None
+
+    def request(self, *_args) -> None:
+        self.pending = True
+
+    def install(self) -> None:
+        import signal
+
+        signal.signal(signal.SIGINT, self.request)
+        signal.signal(signal.SIGTERM, self.request)
+
+    def hooks(self, *hooks):
+        loop = self.loop
+
+        def on_cycle(rec, out, timing, received=(), sent=()):
+            for h in hooks:
+                h(rec, out, timing, received, sent)
+            if self.pending and self.after is None:
+                self.after = rec.cycle
+                loop.request_shutdown()
+
+        return on_cycle
 
 
 class StatusLine:
@@ -217,7 +335,21 @@ def cmd_emulate(args) -> int:
     return run_cli(args)
 
 
+def cmd_replay(args) -> int:
+    from .replay import run_cli
+
+    return run_cli(args)
+
+
+def cmd_analyze(args) -> int:
+    from .analysis.trial import run_cli
+
+    return run_cli(args)
+
+
 COMMANDS = {
+    "replay": cmd_replay,
+    "analyze": cmd_analyze,
     "run": cmd_run,
     "check-config": cmd_check_config,
     "dbc": cmd_dbc,

@@ -134,6 +134,8 @@ def _fmt(v):
 
 
 def run_cli(args) -> int:
+    import time
+
     from ..config import load_config
     from ..progress import Progress
     from ..runtime import build_params
@@ -145,15 +147,27 @@ def run_cli(args) -> int:
     params = build_params(cfg)
     node = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
     progress = None if args.no_progress else Progress(1.0, f"sim {params.course.name}")
-    res = simulate(params, node, args.duration, keep_frames=args.out is not None, progress=progress)
+    record = not getattr(args, "no_record", False)
+    start_time = time.time()
+    res = simulate(params, node, args.duration, keep_frames=record, progress=progress)
     summary = summarize(params, res)
-    summary.update({"course": params.course.name, "condition": args.condition or cfg.sim.condition,
-                    "preset": cfg.preset, "pulse": bool(args.pulse or cfg.sim.pulse)})
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_cycles_csv(out / "cycles.csv", res)
+    condition = args.condition or cfg.sim.condition
+    pulse = bool(args.pulse or cfg.sim.pulse)
+    summary.update({"course": params.course.name, "condition": condition,
+                    "preset": cfg.preset, "pulse": pulse})
+    if record:
+        from ..record import default_trial_dir, record_sim
+
+        out = Path(args.out) if args.out else default_trial_dir(args.participant, args.condition_id, args.trial)
+        record_sim(
+            out, cfg, params, res, can_log=args.can_log, argv=sys.argv, start_time=start_time,
+            ids={"participant": args.participant, "condition": args.condition_id, "trial": args.trial},
+            extra={"sim": {"condition": condition, "pulse": pulse, "course": params.course.name,
+                           "duration_s": len(res.records) * params.period}},
+            summary=summary,
+        )
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        summary["trial"] = str(out)
     if args.json:
         print(json.dumps(summary))
     else:

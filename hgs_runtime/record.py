@@ -1,0 +1,590 @@
+"""Trial recording: raw CAN traffic, per-cycle records and a manifest in one folder.
+
+A trial folder holds
+
+``frames.blf``      every frame of the run through python-can's writers (``.asc``,
+                    ``.log`` or ``.mf4`` on request): per cycle first the frames the
+                    runtime received (``is_rx=True``, in drain order), then the frames it
+                    sent (``is_rx=False``), so the log order is the cycle order;
+``cycles.csv``      one row per control cycle: every :class:`~hgs_runtime.step.CycleRecord`
+                    field, plus ``lateness_s`` and ``compute_s`` of the live loop (``hgs
+                    run``) or ``true_lateral_offset_m`` of the plant (``hgs sim``);
+``cycles.parquet``  the same table, written from the CSV when the trial ends (``hgs
+                    analyze`` / ``hgs replay`` regenerate it, or read the CSV, after a crash);
+``config.yaml``     the resolved config (preset merged in, absolute paths), which
+                    ``load_config`` and ``hgs replay`` read back;
+``manifest.json``   config, file hashes, versions, ids, host, command line, start/stop time,
+                    cycle count and the loop summary.
+
+Crash safety: the 120 Hz loop's ``on_cycle`` hook only puts a tuple on a
+``queue.SimpleQueue``; a writer thread formats and writes the frames and rows and
+flushes both files at least every ``flush_interval_s`` (0.5 s), so a SIGKILL loses at
+most the last flush interval and every file stays readable (a BLF is flushed as a
+complete compressed container; the CSV is written in whole lines). MF4 is never
+written live (python-can's MF4 writer is slow and leaves nothing readable when the
+process dies): ``can_log="mf4"`` records BLF live and converts it when the trial ends.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import math
+import os
+import queue
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import can
+import yaml
+
+from . import __version__
+from .step import RECORD_FIELDS, CycleRecord
+
+CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
+LIVE_COLUMNS = RECORD_FIELDS + ("lateness_s", "compute_s")
+SIM_COLUMNS = RECORD_FIELDS + ("true_lateral_offset_m",)
+FRAMES_STEM = "frames"
+_STOP = object()
+
+
+# ---------------------------------------------------------------------------
+# column types (for the Parquet file and for reading the CSV back)
+
+
+def column_kinds(columns: Sequence[str]) -> dict[str, str]:
+    """``"float"``, ``"int"`` or ``"bool"`` per column (from the CycleRecord annotations)."""
+    ann = CycleRecord.__annotations__
+    out = {}
+    for c in columns:
+        a = ann.get(c, "float")
+        a = a if isinstance(a, str) else getattr(a, "__name__", "float")
+        out[c] = "bool" if a == "bool" else "int" if a == "int" else "float"
+    return out
+
+
+def _cell(v) -> str:
+    t = type(v)
+    if t is float:
+        return repr(v) if v == v else ""
+    if t is bool:
+        return "1" if v else "0"
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(float(v)) if v == v else ""
+    return str(int(v)) if isinstance(v, (int, bool)) else str(v)
+
+
+def format_row(values: Iterable) -> str:
+    """One CSV line (floats as ``repr``, exact; NaN as an empty cell; bools as 0/1)."""
+    return ",".join([_cell(v) for v in values]) + "\n"
+
+
+# ---------------------------------------------------------------------------
+# folder, hashes, manifest
+
+
+def default_trial_dir(participant: str | None = None, condition: str | None = None,
+                      trial: str | None = None, base: str | Path = "trials",
+                      now: _dt.datetime | None = None) -> Path:
+    """``trials/<YYYYmmdd-HHMMSS>[-<participant>-<condition>-<trial>]`` under ``base``."""
+    now = now or _dt.datetime.now()
+    name = now.strftime("%Y%m%d-%H%M%S")
+    ids = [s for s in (participant, condition, trial) if s]
+    if ids:
+        name += "-" + "-".join(_safe(s) for s in (participant or "x", condition or "x", trial or "x"))
+    path = Path(base) / name
+    n = 2
+    while path.exists():  # two trials within one second
+        path = Path(base) / f"{name}_{n}"
+        n += 1
+    return path
+
+
+def _safe(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "._+" else "_" for c in str(s))
+
+
+def sha256_file(path: str | Path | None) -> str | None:
+    if path is None:
+        return None
+    try:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        return h.hexdigest()
+    except OSError:
+        return None
+
+
+def git_commit() -> str | None:
+    """``git rev-parse HEAD`` in the package's folder, or None."""
+    here = Path(__file__).resolve().parent
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                           timeout=2.0)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    out = r.stdout.strip()
+    return out if r.returncode == 0 and out else None
+
+
+def config_files(cfg) -> dict[str, str | None]:
+    """The files a config depends on: the config itself, DBC, course, active preset."""
+    from .config import config_dir, resolve_course_path
+
+    files: dict[str, str | None] = {}
+    src = Path(cfg.source)
+    files["config"] = str(src.resolve()) if src.is_file() else None
+    files["dbc"] = str(Path(cfg.protocol.dbc).resolve())
+    files["course"] = str(resolve_course_path(cfg).resolve())
+    if cfg.preset:
+        for folder in (Path(cfg.base_dir) / "presets", config_dir() / "presets"):
+            p = folder / f"{cfg.preset}.yaml"
+            if p.exists():
+                files["preset"] = str(p.resolve())
+                break
+    return files
+
+
+def file_hashes(cfg) -> dict[str, dict[str, str | None]]:
+    return {k: {"path": p, "sha256": sha256_file(p)} for k, p in config_files(cfg).items()}
+
+
+def resolved_config_dict(cfg) -> dict:
+    """``cfg.to_dict()`` made loadable: absolute file paths, no loader-internal keys."""
+    from .config import resolve_course_path
+
+    d = cfg.to_dict()
+    d.pop("source", None)
+    d["course"] = str(resolve_course_path(cfg).resolve())
+    d["protocol"]["dbc"] = str(Path(cfg.protocol.dbc).resolve())
+    from .sim.node import _sim_path
+
+    d["sim"]["plant"] = str(_sim_path(cfg, cfg.sim.plant).resolve())
+    d["sim"]["driver"] = str(_sim_path(cfg, cfg.sim.driver).resolve())
+    return d
+
+
+CONFIG_HEADER = (
+    "# Resolved configuration of this trial, written by the recorder: the preset is\n"
+    "# already merged in and every path is absolute. `hgs replay TRIAL` loads it as it\n"
+    "# is (without merging the preset again); load_config() reads it too.\n"
+)
+
+
+def write_config_yaml(folder: Path, cfg) -> Path:
+    path = Path(folder) / "config.yaml"
+    path.write_text(CONFIG_HEADER + yaml.safe_dump(resolved_config_dict(cfg), sort_keys=False,
+                                                   default_flow_style=None))
+    return path
+
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    return str(v)
+
+
+def write_json_atomic(path: Path, data: Mapping) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(dict(data)), indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------
+# CSV -> Parquet and reading the table back
+
+
+def read_csv_table(path: Path):
+    """The CSV as a pyarrow Table; a partly written last line (a killed recorder) is dropped."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    raw = Path(path).read_bytes()
+    end = raw.rfind(b"\n")
+    raw = raw[: end + 1] if end >= 0 else b""
+    header = raw.split(b"\n", 1)[0].decode().strip().split(",") if raw else []
+    if not header or header == [""]:
+        raise ValueError(f"{path}: no CSV header")
+    kinds = column_kinds(header)
+    types = {c: (pa.bool_() if k == "bool" else pa.int64() if k == "int" else pa.float64())
+             for c, k in kinds.items()}
+    return pacsv.read_csv(
+        pa.py_buffer(raw),
+        convert_options=pacsv.ConvertOptions(column_types=types, strings_can_be_null=True),
+    )
+
+
+def csv_to_parquet(csv_path: Path, parquet_path: Path | None = None) -> Path:
+    import pyarrow.parquet as pq
+
+    csv_path = Path(csv_path)
+    parquet_path = Path(parquet_path) if parquet_path else csv_path.with_suffix(".parquet")
+    table = read_csv_table(csv_path)
+    tmp = parquet_path.with_name(parquet_path.name + ".tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, parquet_path)
+    return parquet_path
+
+
+def load_cycles(folder: str | Path, regenerate: bool = True) -> tuple[dict, str]:
+    """A trial's per-cycle table as ``{column: numpy array}`` and the file it came from.
+
+    Reads ``cycles.parquet``; when it is missing or older than the CSV (the recorder
+    died before writing it) reads ``cycles.csv`` and, with ``regenerate``, writes the
+    Parquet file from it. Nulls become NaN in float columns.
+    """
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    folder = Path(folder)
+    pqf, csvf = folder / "cycles.parquet", folder / "cycles.csv"
+    table = None
+    source = ""
+    if pqf.exists() and (not csvf.exists() or pqf.stat().st_mtime >= csvf.stat().st_mtime):
+        try:
+            table = pq.read_table(pqf)
+            source = str(pqf)
+        except Exception:  # a damaged Parquet file: fall back to the CSV
+            table = None
+    if table is None:
+        if not csvf.exists():
+            raise FileNotFoundError(f"{folder}: neither cycles.parquet nor cycles.csv")
+        table = read_csv_table(csvf)
+        source = str(csvf)
+        if regenerate:
+            try:
+                import pyarrow.parquet as pq2
+
+                tmp = pqf.with_name(pqf.name + ".tmp")
+                pq2.write_table(table, tmp)
+                os.replace(tmp, pqf)
+            except OSError:
+                pass
+    out = {}
+    for name in table.column_names:
+        col = table.column(name)
+        kind = str(col.type)
+        if kind == "bool":
+            out[name] = np.asarray(col.fill_null(False).to_numpy(zero_copy_only=False), dtype=bool)
+        elif kind.startswith("int"):
+            out[name] = np.asarray(col.fill_null(-1).to_numpy(zero_copy_only=False), dtype=np.int64)
+        else:
+            out[name] = np.asarray(col.cast("double").to_numpy(zero_copy_only=False), dtype=float)
+    return out, source
+
+
+# ---------------------------------------------------------------------------
+# CAN log writers
+
+
+def open_can_writer(path: Path, fmt: str, channel: str = "can0"):
+    """A python-can writer for ``fmt`` and the function that flushes it to the OS."""
+    if fmt == "blf":
+        w = can.BLFWriter(str(path))
+
+        def flush():
+            w._flush()  # write the buffered objects as one complete container
+            w.file.flush()
+    elif fmt == "asc":
+        w = can.ASCWriter(str(path))
+
+        def flush():
+            w.file.flush()
+    elif fmt == "log":
+        w = can.CanutilsLogWriter(str(path), channel=channel)
+
+        def flush():
+            w.file.flush()
+    else:
+        raise ValueError(f"cannot write {fmt!r} live; expected one of blf, asc, log")
+    return w, flush
+
+
+def convert_log(src: Path, dst: Path) -> int:
+    """Copy every frame of ``src`` into ``dst`` (format from the suffix); returns the count."""
+    n = 0
+    with can.LogReader(str(src)) as reader, can.Logger(str(dst)) as writer:
+        for msg in reader:
+            writer.on_message_received(msg)
+            n += 1
+    return n
+
+
+def frames_file(folder: str | Path) -> Path | None:
+    """The frames file of a trial folder (the manifest's, else the first one present)."""
+    folder = Path(folder)
+    man = folder / "manifest.json"
+    if man.exists():
+        try:
+            name = json.loads(man.read_text()).get("frames", {}).get("file")
+            if name and (folder / name).exists():
+                return folder / name
+        except (ValueError, AttributeError):
+            pass
+    for ext in ("blf", "asc", "log", "mf4"):
+        p = folder / f"{FRAMES_STEM}.{ext}"
+        if p.exists():
+            return p
+    return None
+
+
+# ---------------------------------------------------------------------------
+# the recorder
+
+
+class TrialRecorder:
+    """Writes one trial folder; live (``on_cycle`` hook + writer thread) or all at once.
+
+    Live use::
+
+        rec = TrialRecorder(folder, cfg, kind="run", ids=..., argv=sys.argv).start()
+        loop = LiveLoop(..., on_cycle=rec.on_cycle); loop.on_final = rec.on_final
+        summary = loop.run(...)
+        rec.finish(summary)
+
+    ``on_cycle`` never does I/O: it puts ``(record, lateness, compute, received, sent)``
+    on a SimpleQueue that the writer thread drains.
+    """
+
+    def __init__(self, folder: str | Path, cfg, *, kind: str = "run", can_log: str = "blf",
+                 ids: Mapping[str, str | None] | None = None, argv: Sequence[str] | None = None,
+                 columns: Sequence[str] | None = None, flush_interval_s: float = 0.5,
+                 extra: Mapping[str, Any] | None = None):
+        if can_log not in CAN_LOG_FORMATS:
+            raise ValueError(f"--can-log: expected one of {', '.join(CAN_LOG_FORMATS)}, got {can_log!r}")
+        self.folder = Path(folder)
+        self.cfg = cfg
+        self.kind = kind
+        self.can_log = can_log
+        self.live_format = "blf" if can_log == "mf4" else can_log
+        self.ids = {k: (str(v) if v is not None else None) for k, v in (ids or {}).items()}
+        self.argv = list(argv if argv is not None else sys.argv)
+        self.columns = tuple(columns or (LIVE_COLUMNS if kind == "run" else SIM_COLUMNS))
+        self.flush_interval = flush_interval_s
+        self.extra = dict(extra or {})
+        self.frames_path = self.folder / f"{FRAMES_STEM}.{self.live_format}"
+        self.csv_path = self.folder / "cycles.csv"
+        self.manifest_path = self.folder / "manifest.json"
+        self.manifest: dict = {}
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._writer = None
+        self._flush_writer = None
+        self._csv = None
+        self._rows: list[str] = []
+        self.cycles = 0
+        self.frames = 0
+        self.write_errors = 0
+        self.error: BaseException | None = None
+        self._finished = False
+
+    # -- set-up ---------------------------------------------------------------------
+    def start(self, threaded: bool = True) -> "TrialRecorder":
+        self.folder.mkdir(parents=True, exist_ok=True)
+        write_config_yaml(self.folder, self.cfg)
+        self.manifest = {
+            "format": "hgs-trial/1",
+            "kind": self.kind,
+            "ids": {k: self.ids.get(k) for k in ("participant", "condition", "trial")},
+            "start_utc": _utc_now(),
+            "stop_utc": None,
+            "host": socket.gethostname(),
+            "command_line": self.argv,
+            "package_version": __version__,
+            "git_commit": git_commit(),
+            "python": sys.version.split()[0],
+            "python_can": can.__version__,
+            "rate_hz": self.cfg.rate_hz,
+            "config_source": self.cfg.source,
+            "files": file_hashes(self.cfg),
+            "frames": {"file": self.frames_path.name, "format": self.live_format,
+                       "requested_format": self.can_log},
+            "cycles_file": self.csv_path.name,
+            "columns": list(self.columns),
+            "complete": False,
+            **self.extra,
+            "config": self.cfg.to_dict(),
+        }
+        write_json_atomic(self.manifest_path, self.manifest)
+        self._writer, self._flush_writer = open_can_writer(self.frames_path, self.live_format,
+                                                           channel=str(self.cfg.bus.channel))
+        self._csv = open(self.csv_path, "w", newline="", buffering=1 << 20)
+        self._csv.write(",".join(self.columns) + "\n")
+        self._csv.flush()
+        if threaded:
+            self._thread = threading.Thread(target=self._run, name="hgs-recorder", daemon=True)
+            self._thread.start()
+        return self
+
+    def note(self, **fields) -> None:
+        """Add entries to the manifest (written at :meth:`finish`)."""
+        self.manifest.update(fields)
+
+    # -- the hooks (loop thread: no I/O) ---------------------------------------------
+    def on_cycle(self, record, outputs, timing, received, sent) -> None:
+        self._q.put((record, timing[0], timing[1], received, sent))
+
+    def on_final(self, sent) -> None:
+        self._q.put((None, 0.0, 0.0, (), sent))
+
+    # -- writer thread ------------------------------------------------------------------
+    def _run(self) -> None:
+        q = self._q
+        get = q.get
+        last = time.monotonic()
+        interval = self.flush_interval
+        try:
+            while True:
+                try:
+                    item = get(timeout=min(0.1, interval))
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    self._write_item(item)
+                now = time.monotonic()
+                if now - last >= interval:
+                    self._flush()
+                    last = now
+        except BaseException as e:  # never let the recorder take the loop down
+            self.error = e
+            # keep draining so the queue does not grow without bound
+            while True:
+                item = get()
+                if item is _STOP:
+                    break
+        self._flush()
+
+    def _write_item(self, item) -> None:
+        rec, lateness, compute, received, sent = item
+        w = self._writer.on_message_received
+        for msgs, rx in ((received, True), (sent, False)):
+            for m in msgs:
+                m.is_rx = rx
+                m.channel = None  # one bus: the writer's default channel (names like "vcan0" vary)
+                try:
+                    w(m)
+                except (struct.error, ValueError, TypeError, OverflowError) as e:
+                    self.write_errors += 1
+                    self.error = e
+        self.frames += len(received) + len(sent)
+        if rec is not None:
+            self._rows.append(format_row((*rec, lateness, compute)))
+            self.cycles += 1
+
+    def write_row(self, values: Sequence) -> None:
+        """A row for the synchronous use (``hgs sim``)."""
+        self._rows.append(format_row(values))
+        self.cycles += 1
+        if len(self._rows) >= 4096:
+            self._csv.write("".join(self._rows))
+            self._rows.clear()
+
+    def write_message(self, msg: can.Message) -> None:
+        self._writer.on_message_received(msg)
+        self.frames += 1
+
+    def _flush(self) -> None:
+        try:
+            if self._rows:
+                self._csv.write("".join(self._rows))
+                self._rows.clear()
+            self._csv.flush()
+            self._flush_writer()
+        except (OSError, ValueError) as e:
+            self.write_errors += 1
+            self.error = e
+
+    # -- the end -----------------------------------------------------------------------
+    def finish(self, summary: Mapping | None = None, **fields) -> dict:
+        """Stop the writer thread, close the files, write Parquet (and MF4), finish the manifest."""
+        if self._finished:
+            return self.manifest
+        self._finished = True
+        if self._thread is not None:
+            self._q.put(_STOP)
+            self._thread.join()
+        else:
+            self._flush()
+        try:
+            self._writer.stop()
+        except Exception as e:  # noqa: BLE001 - report, keep finishing the folder
+            self.error = e
+        self._csv.close()
+        parquet = None
+        try:
+            parquet = csv_to_parquet(self.csv_path).name
+        except Exception as e:  # noqa: BLE001
+            self.manifest["parquet_error"] = str(e)
+        if self.can_log == "mf4":
+            mf4 = self.folder / f"{FRAMES_STEM}.mf4"
+            try:
+                convert_log(self.frames_path, mf4)
+                self.manifest["frames"] = {"file": mf4.name, "format": "mf4",
+                                           "live_file": self.frames_path.name, "requested_format": "mf4"}
+            except Exception as e:  # noqa: BLE001 - asammdf missing, ...
+                self.manifest["frames"]["mf4_error"] = f"{type(e).__name__}: {e}"
+        self.manifest.update({
+            "stop_utc": _utc_now(),
+            "cycles": self.cycles,
+            "frames_logged": self.frames,
+            "cycles_parquet": parquet,
+            "complete": True,
+            "recorder_errors": (str(self.error) if self.error else None),
+            "recorder_write_errors": self.write_errors,
+        })
+        if summary is not None:
+            self.manifest["summary"] = dict(summary)
+        self.manifest.update(fields)
+        # keep the bulky config last
+        cfg = self.manifest.pop("config")
+        self.manifest["config"] = cfg
+        write_json_atomic(self.manifest_path, self.manifest)
+        return self.manifest
+
+
+def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf", ids=None, argv=None,
+               extra: Mapping | None = None, summary: Mapping | None = None,
+               start_time: float | None = None) -> dict:
+    """Write a lock-step simulation (``simulate(..., keep_frames=True)``) as a trial folder.
+
+    Frame timestamps are ``start_time + t`` (wall-clock start of the trial); the node's
+    frames are logged as received (``is_rx=True``), the runtime's as sent.
+    """
+    rec = TrialRecorder(folder, cfg, kind="sim", can_log=can_log, ids=ids, argv=argv,
+                        columns=SIM_COLUMNS, extra=extra)
+    rec.start(threaded=False)
+    t0 = time.time() if start_time is None else start_time
+    t0 = int(t0 * 1000) / 1000  # BLF keeps the start to the millisecond
+    Message = can.Message
+    write = rec._writer.on_message_received
+    for t, fid, ext, payload, dlc, by_runtime in result.frames:
+        write(Message(timestamp=t0 + t, arbitration_id=fid, is_extended_id=ext, data=payload, dlc=dlc,
+                      is_rx=not by_runtime))
+    rec.frames = len(result.frames)
+    offs = result.true_offsets
+    for i, r in enumerate(result.records):
+        rec.write_row((*r, offs[i] if i < len(offs) else math.nan))
+    return rec.finish(summary, sim_start_timestamp=t0)

@@ -1,0 +1,98 @@
+"""``hgs analyze``: the metric table (CSV, JSON, printed) and the PNG plots of sim trials."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+import structlog
+
+from hgs_runtime import cli
+from hgs_runtime.analysis.metrics import METRIC_KEYS
+
+COURSE = """\
+name: short
+description: a short straight-curve-straight course for the analysis tests
+lane_width_m: 3.6
+lanes: 2
+ego_lane: 1
+speed_kmh: 60
+segments:
+  - {type: straight, length_m: 250}
+  - {type: arc, length_m: 220, radius_m: 200, turn: left}
+  - {type: straight, length_m: 200}
+"""
+
+
+def _hgs(argv) -> int:
+    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
+    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
+    try:
+        return cli.main(list(argv))
+    finally:
+        structlog.reset_defaults()
+
+
+
+@pytest.fixture(scope="module")
+def trials(tmp_path_factory) -> list[Path]:
+    base = tmp_path_factory.mktemp("analyze")
+    course = base / "short.yaml"
+    course.write_text(COURSE)
+    out = []
+    for cond in ("normal", "low-visibility"):
+        folder = base / cond
+        rc = _hgs(["sim", "--course", str(course), "--condition", cond, "--pulse", "--set",
+                       "sim.pulse_start_s=3", "--no-progress", "--json", "--out", str(folder),
+                       "--condition-id", cond])
+        assert rc == 0
+        out.append(folder)
+    return out
+
+
+def test_analyze_table_and_plots(trials, tmp_path, capsys):
+    out = tmp_path / "a"
+    capsys.readouterr()
+    rc = _hgs(["analyze", *map(str, trials), "--by", "condition", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert rc == 0
+    assert "sdlp_straight_m" in printed and "normal" in printed and "low-visibility" in printed
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert [r["condition"] for r in rows] == ["normal", "low-visibility"]
+    for key in METRIC_KEYS:
+        assert key in rows[0]
+    data = json.loads((out / "metrics.json").read_text())
+    assert len(data) == 2
+    for r in data:
+        assert r["n_curves"] == 1 and r["n_straight_segments"] == 2
+        for key in ("sdlp_straight_m", "male_m", "tlc_curve_low10_mean_s", "mean_driver_torque_curve_nm",
+                    "rms_guidance_torque_nm", "turn_start_approach_m"):
+            assert r[key] is not None and r[key] == r[key], key
+        assert r["sdlp_straight_m"] > 0.0 and r["tlc_curve_low10_mean_s"] > 0.0
+    # low visibility (no far point): a larger lateral error along the curve (thesis ch. 4)
+    assert data[1]["male_curve_m"] > data[0]["male_curve_m"]
+    for t in trials:
+        assert (out / f"{t.name}_trajectory.png").stat().st_size > 10_000
+        assert (out / f"{t.name}_signals.png").stat().st_size > 10_000
+    boxes = sorted(p.name for p in out.glob("box_*.png"))
+    assert "box_sdlp_straight_m.png" in boxes and "box_swrr_curve_per_min.png" in boxes
+    assert (out / "metrics.json").read_bytes().startswith(b"[")
+
+
+def test_analyze_json_and_csv_fallback(trials, tmp_path, capsys):
+    t = trials[0]
+    (t / "cycles.parquet").unlink()  # a trial whose recorder died before writing it
+    capsys.readouterr()
+    rc = _hgs(["analyze", str(t), "--json", "--no-plots", "--out", str(tmp_path / "b")])
+    rows = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(rows) == 1 and rows[0]["source"] == "cycles.csv"
+    assert (t / "cycles.parquet").exists()
+
+
+def test_analyze_bad_folder(tmp_path, capsys):
+    rc = _hgs(["analyze", str(tmp_path / "nope"), "--out", str(tmp_path / "c")])
+    assert rc == 1
+    assert "not a trial folder" in capsys.readouterr().err

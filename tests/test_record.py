@@ -1,0 +1,185 @@
+"""Trial recording: folder contents, manifest, log order, formats, crash safety (SIGKILL)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+import structlog
+
+from hgs_runtime import cli
+from hgs_runtime.config import load_config
+from hgs_runtime.record import (LIVE_COLUMNS, SIM_COLUMNS, default_trial_dir, load_cycles, read_csv_table,
+                                sha256_file)
+from hgs_runtime.replay import read_log, replay
+from hgs_runtime.runtime import build_params
+from hgs_runtime.step import RECORD_FIELDS
+
+HGS = [sys.executable, "-m", "hgs_runtime.cli"]
+
+
+def _hgs(argv) -> int:
+    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
+    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
+    try:
+        return cli.main(list(argv))
+    finally:
+        structlog.reset_defaults()
+
+
+
+def _channel(tag: str) -> str:
+    return f"bus.channel={tag}-{uuid.uuid4().hex[:8]}"
+
+
+@pytest.fixture(scope="module")
+def live_trial(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rec") / "live"
+    rc = _hgs(["run", "--duration", "3", "--no-status", "--json", "--out", str(out),
+                   "--set", _channel("rec"), "--set", "sim.start_offset_m=0.5",
+                   "--participant", "p01", "--condition-id", "hg", "--trial", "3"])
+    assert rc == 0
+    return out
+
+
+def test_live_trial_folder(live_trial):
+    for name in ("frames.blf", "cycles.csv", "cycles.parquet", "manifest.json", "config.yaml"):
+        assert (live_trial / name).exists(), name
+    man = json.loads((live_trial / "manifest.json").read_text())
+    assert man["kind"] == "run" and man["complete"] is True
+    assert man["ids"] == {"participant": "p01", "condition": "hg", "trial": "3"}
+    assert man["rate_hz"] == 120.0
+    for key in ("start_utc", "stop_utc", "host", "command_line", "package_version", "git_commit", "summary",
+                "config"):
+        assert key in man
+    assert man["summary"]["cycles"] == man["cycles"]
+    cfg = load_config(None)
+    assert man["files"]["dbc"]["sha256"] == sha256_file(cfg.protocol.dbc)
+    assert man["files"]["config"]["sha256"] == sha256_file(cfg.source)
+    assert man["files"]["course"]["sha256"]
+    # the CSV: every record field plus the two timing columns, one row per cycle
+    header = (live_trial / "cycles.csv").read_text().split("\n", 1)[0].split(",")
+    assert tuple(header) == LIVE_COLUMNS == RECORD_FIELDS + ("lateness_s", "compute_s")
+    cycles, src = load_cycles(live_trial)
+    assert src.endswith("cycles.parquet")
+    assert cycles["cycle"].size == man["cycles"] > 300
+    assert np.all(np.diff(cycles["cycle"]) >= 1)
+    assert np.all(cycles["lateness_s"] >= 0) and np.all(cycles["compute_s"] > 0)
+    table = read_csv_table(live_trial / "cycles.csv")
+    assert table.num_rows == cycles["cycle"].size
+    np.testing.assert_array_equal(np.asarray(table.column("guidance_torque_nm")), cycles["guidance_torque_nm"])
+
+
+def test_recorded_config_loads(live_trial):
+    cfg = load_config(live_trial / "config.yaml")
+    build_params(cfg)
+    assert Path(cfg.protocol.dbc).is_absolute()
+
+
+def test_log_order_is_cycle_order(live_trial):
+    msgs = list(can.BLFReader(str(live_trial / "frames.blf")))
+    cfg = load_config(None)
+    p = build_params(cfg)
+    cmd, st = p.protocol.command.frame_id, p.protocol.status.frame_id
+    sent = [(m.arbitration_id, m.is_rx) for m in msgs if not m.is_rx]
+    assert all(i in (cmd, st) for i, _ in sent)
+    # per cycle: received frames, then command, then status; the final zero frame last
+    kinds = "".join("c" if (not m.is_rx and m.arbitration_id == cmd) else "s" if not m.is_rx else "r"
+                    for m in msgs)
+    assert kinds.replace("r", "").startswith("cs" * 10)
+    assert kinds.rstrip("r").endswith("csc")
+    man = json.loads((live_trial / "manifest.json").read_text())
+    assert kinds.count("c") == man["cycles"] + 1
+
+
+def test_default_trial_dir(tmp_path):
+    import datetime as dt
+
+    now = dt.datetime(2025, 1, 2, 3, 4, 5)
+    assert default_trial_dir(base=tmp_path, now=now).name == "20250102-030405"
+    p = default_trial_dir("p 1", "hg", "2", base=tmp_path, now=now)
+    assert p.name == "20250102-030405-p_1-hg-2"
+
+
+def test_partial_csv_line_and_missing_parquet(tmp_path):
+    out = tmp_path / "sim"
+    assert _hgs(["sim", "--duration", "2", "--no-progress", "--json", "--out", str(out)]) == 0
+    header = (out / "cycles.csv").read_text().split("\n", 1)[0].split(",")
+    assert tuple(header) == SIM_COLUMNS
+    (out / "cycles.parquet").unlink()
+    with open(out / "cycles.csv", "a") as f:
+        f.write("240,2.0,5,0,0.1")  # a killed recorder's half line
+    cycles, src = load_cycles(out)
+    assert src.endswith("cycles.csv") and cycles["cycle"].size == 240
+    assert (out / "cycles.parquet").exists()  # regenerated
+
+
+@pytest.mark.parametrize("fmt", ["asc", "log", "mf4"])
+def test_formats_round_trip(tmp_path, fmt):
+    if fmt == "mf4":
+        pytest.importorskip("asammdf")
+    out = tmp_path / fmt
+    assert _hgs(["sim", "--duration", "4", "--no-progress", "--json", "--out", str(out), "--can-log", fmt,
+                     "--set", "sim.start_offset_m=0.4"]) == 0
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["frames"]["file"] == f"frames.{fmt}"
+    log = read_log(out / man["frames"]["file"])
+    assert log.has_direction and log.damage is None
+    cfg = load_config(out / "config.yaml")
+    res = replay(build_params(cfg), log)
+    cmp_ = res.report["compare"]
+    assert cmp_["compared_commands"] == 480 and cmp_["identical"], cmp_
+    assert max(abs(r.guidance_torque_nm) for r in res.records) > 0.05
+
+
+def test_sigkill_loses_at_most_the_last_second(tmp_path):
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(HGS + ["run", "--no-status", "--out", str(out), "--set", _channel("kill")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:  # until the loop has written rows
+            csv = out / "cycles.csv"
+            if csv.exists() and csv.read_text().count("\n") > 2:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the recorder wrote nothing")
+        man = json.loads((out / "manifest.json").read_text())
+        time.sleep(2.5)
+        t_kill = time.time()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    import datetime as dt
+
+    t_start = dt.datetime.fromisoformat(man["start_utc"]).timestamp()
+    assert man["complete"] is False
+    # the CSV: readable, whole rows, up to at most ~1 s before the kill
+    cycles, _ = load_cycles(out, regenerate=False)
+    n = cycles["cycle"].size
+    assert n > 0
+    last_t = cycles["t_s"][-1]
+    assert last_t >= (t_kill - t_start) - 1.0 - 0.8, (last_t, t_kill - t_start)
+    # the BLF: python-can reads it, and so does the replay (reporting the unfinished header)
+    msgs = list(can.BLFReader(str(out / "frames.blf")))
+    assert msgs and msgs[-1].timestamp - msgs[0].timestamp >= last_t - 1.0
+    log = read_log(out / "frames.blf")
+    assert len(log.frames) == len(msgs)
+    assert any("never finalised" in n_ for n_ in log.notes)
+    res = replay(build_params(load_config(out / "config.yaml")), log)
+    assert res.report["compare"]["identical"]
+    assert res.report["cycles"]["count"] >= n - 130

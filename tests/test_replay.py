@@ -1,0 +1,415 @@
+"""Replay: identical commands from live and simulated trials, what-ifs, bad input, real-time play."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+import structlog
+
+from hgs_runtime import cli
+from hgs_runtime.replay import ConfigMismatch, LogError, load_trial_config, play, read_log, replay
+from hgs_runtime.runtime import build_params
+
+EPS_ID = 0x110
+CMD_ID = 0x100
+
+
+def _hgs(argv) -> int:
+    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
+    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
+    try:
+        return cli.main(list(argv))
+    finally:
+        structlog.reset_defaults()
+
+
+
+def _channel(tag: str) -> str:
+    return f"{tag}-{uuid.uuid4().hex[:8]}"
+
+
+def _replay_json(capsys, *argv) -> tuple[int, dict, str]:
+    capsys.readouterr()
+    rc = _hgs(["replay", *argv, "--json", "--no-progress"])
+    cap = capsys.readouterr()
+    return rc, (json.loads(cap.out) if cap.out.strip() else {}), cap.err
+
+
+@pytest.fixture(scope="module")
+def live_trial(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("replay") / "live"
+    rc = _hgs(["run", "--duration", "3", "--no-status", "--json", "--out", str(out),
+                   "--set", f"bus.channel={_channel('rp')}", "--set", "sim.start_offset_m=0.5"])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def sim_trial(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("replay") / "sim"
+    rc = _hgs(["sim", "--duration", "12", "--pulse", "--set", "sim.pulse_start_s=1", "--no-progress",
+                   "--json", "--out", str(out)])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def sim_log(sim_trial):
+    return read_log(sim_trial / "frames.blf")
+
+
+@pytest.fixture(scope="module")
+def params(sim_trial):
+    return build_params(load_trial_config(sim_trial / "config.yaml"))
+
+
+def _write_blf(path: Path, log, *, edit=None) -> Path:
+    """Re-write a log (optionally edited: ``edit(i, msg) -> msg | list | None``) as BLF."""
+    with can.BLFWriter(str(path)) as w:
+        for i, f in enumerate(log.frames):
+            m = can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                            data=f.data, dlc=f.dlc, is_error_frame=f.is_error_frame, is_rx=bool(log.rx[i]))
+            out = edit(i, m) if edit else m
+            for o in (out if isinstance(out, list) else [out] if out is not None else []):
+                w.on_message_received(o)
+    return path
+
+
+# -- identical replays ----------------------------------------------------------------
+
+
+def test_live_trial_replays_to_identical_commands(live_trial, capsys, tmp_path):
+    rc, rep, err = _replay_json(capsys, str(live_trial), "--compare", "--out", str(tmp_path / "r"))
+    assert rc == 0, err
+    cmp_ = rep["compare"]
+    man = json.loads((live_trial / "manifest.json").read_text())
+    assert cmp_["compared_commands"] == man["cycles"]
+    assert cmp_["differing_commands"] == 0 and cmp_["identical"] and cmp_["first_divergence"] is None
+    assert cmp_["max_abs_torque_diff_nm"] == 0.0
+    assert rep["cycles"]["index_source"] == "status MissedCycles"
+    assert rep["cycles"]["final_zero_frame"] is not None
+    # every command frame byte-equal, checked here against the raw log as well
+    log = read_log(live_trial / "frames.blf")
+    recorded = [f.data for i, f in enumerate(log.frames) if not log.rx[i] and f.arbitration_id == CMD_ID][:-1]
+    res = replay(build_params(load_trial_config(live_trial / "config.yaml")), log)
+    assert res.commands == recorded
+    # the recomputed records equal the recorded ones (timing columns aside)
+    from hgs_runtime.record import load_cycles
+
+    rec, _ = load_cycles(live_trial)
+    again, _ = load_cycles(tmp_path / "r")
+    np.testing.assert_array_equal(rec["cycle"], again["cycle"])
+    np.testing.assert_array_equal(rec["guidance_torque_nm"], again["guidance_torque_nm"])
+    np.testing.assert_array_equal(rec["late"], again["late"])
+    assert np.max(np.abs(rec["guidance_torque_nm"])) > 0.01
+
+
+def test_sim_trial_replays_identically(sim_trial, capsys):
+    rc, rep, _ = _replay_json(capsys, str(sim_trial), "--compare", "--no-out")
+    assert rc == 0 and rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+    assert rep["warnings"] == []
+
+
+def test_what_if_k1_doubled_gives_larger_torques(sim_trial, capsys, sim_log, params):
+    base = replay(params, sim_log)
+    rc, rep, err = _replay_json(capsys, str(sim_trial), "--compare", "--no-out", "--set", "guidance.gains.k1=0.5")
+    assert rc == 0
+    cmp_ = rep["compare"]
+    assert not cmp_["identical"] and cmp_["differing_commands"] > 100
+    fd = cmp_["first_divergence"]
+    assert abs(fd["replayed_torque_nm"]) > abs(fd["recorded_torque_nm"])
+    assert cmp_["max_abs_torque_diff_nm"] > 0.05
+    cfg = load_trial_config(sim_trial / "config.yaml", None, ["guidance.gains.k1=0.5", "preset=null"])
+    doubled = replay(build_params(cfg), sim_log)
+    t0 = np.array([r.torque_raw_nm for r in base.records])
+    t1 = np.array([r.torque_raw_nm for r in doubled.records])
+    # the same inputs (recorded frames, open loop): the raw guidance torque scales with K1
+    np.testing.assert_allclose(t1, 2.0 * t0, rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs([r.guidance_torque_nm for r in doubled.records])) > \
+        1.5 * np.max(np.abs([r.guidance_torque_nm for r in base.records]))
+    # the preset what-if does the same
+    rc, rep2, _ = _replay_json(capsys, str(sim_trial), "--compare", "--no-out", "--preset", "hg-strong")
+    assert rep2["compare"]["differing_commands"] == cmp_["differing_commands"]
+
+
+# -- bad input ------------------------------------------------------------------------
+
+
+def test_truncated_blf(sim_trial, tmp_path, capsys, params, sim_log):
+    data = (sim_trial / "frames.blf").read_bytes()
+    cut = tmp_path / "cut.blf"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    log = read_log(cut)
+    assert log.damage and log.damage.startswith("truncated")
+    assert 0 < len(log.frames) < len(sim_log.frames)
+    assert log.damage_offset is not None and log.bytes_read <= len(data) * 0.6
+    assert list(log.frames) == list(sim_log.frames[: len(log.frames)])  # read up to the damage
+    rc, rep, err = _replay_json(capsys, str(cut), "--config", str(sim_trial / "config.yaml"), "--compare",
+                                "--no-out")
+    assert rc == 0
+    assert rep["log"]["complete"] is False and rep["log"]["frames"] == len(log.frames)
+    assert "damaged log: truncated" in err and "bytes" in err
+    assert rep["compare"]["identical"]
+
+
+def test_corrupted_blf(sim_trial, tmp_path, params):
+    data = bytearray((sim_trial / "frames.blf").read_bytes())
+    # the second container: damage its compressed data
+    first = data.index(b"LOBJ", 144)
+    size = int.from_bytes(data[first + 8:first + 12], "little")
+    second = first + size + size % 4
+    assert data[second:second + 4] == b"LOBJ"
+    for i in range(second + 40, second + 80):
+        data[i] ^= 0x5A
+    bad = tmp_path / "corrupt.blf"
+    bad.write_bytes(bytes(data))
+    log = read_log(bad)
+    assert log.damage.startswith("corrupt") and log.damage_offset == second
+    assert len(log.frames) > 1000
+    rep = replay(params, log).report
+    assert any("damaged log: corrupt" in w for w in rep["warnings"])
+
+
+def test_unreadable_logs(tmp_path, capsys):
+    junk = tmp_path / "junk.blf"
+    junk.write_bytes(b"not a log at all" * 10)
+    with pytest.raises(LogError):
+        read_log(junk)
+    rc, _, err = _replay_json(capsys, str(junk))
+    assert rc == 1 and "not a BLF file" in err
+    rc, _, err = _replay_json(capsys, str(tmp_path / "missing.blf"))
+    assert rc == 1 and "no such file" in err
+
+
+def test_backwards_and_jumping_timestamps(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 500:
+            m.timestamp -= 0.1
+        if i >= 3000:
+            m.timestamp += 2.0  # a 2 s jump
+        return m
+
+    log = read_log(_write_blf(tmp_path / "ts.blf", sim_log, edit=edit))
+    rep = replay(params, log).report
+    ts = rep["timestamps"]
+    assert ts["backwards"] == 1 and ts["first_backwards"]["frame"] == 500
+    assert ts["jumps"] == 1 and ts["first_jump"]["frame"] == 3000 and abs(ts["first_jump"]["gap_s"] - 2.0) < 0.01
+    assert any("backwards" in w for w in rep["warnings"]) and any("jump" in w for w in rep["warnings"])
+    assert rep["compare"]["identical"]  # the cycle index comes from the status frames
+
+
+def test_unknown_ids_are_counted(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i % 50 == 0:
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x7AB, is_extended_id=False, data=b"\x01\x02",
+                                                            is_rx=True)]
+        return m
+
+    log = read_log(_write_blf(tmp_path / "unknown.blf", sim_log, edit=edit))
+    rep = replay(params, log).report
+    n = len(range(0, len(sim_log.frames), 50))
+    assert rep["ids"]["unknown"] == {"0x7AB": n} and rep["ids"]["unknown_frames"] == n
+    assert rep["compare"]["identical"]
+    assert any("0x7AB" in w for w in rep["warnings"])
+
+
+def test_missing_steering_frames_fault(sim_log, tmp_path, params):
+    log = read_log(_write_blf(tmp_path / "nosteer.blf", sim_log,
+                              edit=lambda i, m: None if m.arbitration_id == EPS_ID and m.timestamp - sim_log.ts[0] > 5.0
+                              else m))
+    res = replay(params, log)
+    faults = res.report["faults"]
+    assert "STEERING_STALE" in faults
+    first = faults["STEERING_STALE"]["first_cycle"]
+    assert 600 < first <= 605
+    assert any("STEERING_STALE" in w for w in res.report["warnings"])
+    # after the fault the replayed command is zero torque, where the recording had guidance
+    assert all(r.guidance_torque_nm == 0.0 for r in res.records[first:])
+
+
+def test_error_frame_in_log_is_a_bus_error(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 2000:
+            return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0, dlc=0, is_rx=True)]
+        return m
+
+    log = read_log(_write_blf(tmp_path / "err.blf", sim_log, edit=edit))
+    assert sum(f.is_error_frame for f in log.frames) == 1
+    faults = replay(params, log).report["faults"]
+    assert "BUS_ERROR" in faults
+
+
+def test_config_that_does_not_match_the_log(sim_trial, sim_log, tmp_path, capsys, params):
+    # (a) a log without any of the config's input IDs: an error, exit status 2
+    only = read_log(_write_blf(tmp_path / "foreign.blf", sim_log,
+                               edit=lambda i, m: can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id + 0x400, is_extended_id=False,
+                                                             data=m.data, is_rx=m.is_rx)))
+    with pytest.raises(ConfigMismatch):
+        replay(params, only)
+    rc, _, err = _replay_json(capsys, str(tmp_path / "foreign.blf"), "--config", str(sim_trial / "config.yaml"))
+    assert rc == 2 and "does not match the log" in err
+    # (b) most frames rejected (their CRC does not fit): a warning
+    def bad_crc(i, m):
+        if m.is_rx:
+            d = bytearray(m.data)
+            d[7] ^= 0xFF
+            m.data = d
+        return m
+
+    rep = replay(params, read_log(_write_blf(tmp_path / "crc.blf", sim_log, edit=bad_crc))).report
+    assert any("rejected" in w for w in rep["warnings"]) and rep["config"]["rejected_frames"] > 1000
+    # (c) files that differ from the recorded ones (another course)
+    cfg_text = (sim_trial / "config.yaml").read_text()
+    other = tmp_path / "other.yaml"
+    import yaml
+
+    d = yaml.safe_load(cfg_text)
+    d["course"] = "study2"
+    d["preset"] = None
+    other.write_text(yaml.safe_dump(d))
+    rc, rep, err = _replay_json(capsys, str(sim_trial), "--config", str(other), "--compare", "--no-out")
+    assert rc == 0 and "course file differs" in err
+    # (d) a config that does not load: exit 2
+    rc, _, err = _replay_json(capsys, str(sim_trial), "--set", "limits.max_torque_nm=-1")
+    assert rc == 2 and "config error" in err
+
+
+def test_log_without_direction_flags(sim_log, tmp_path, params):
+    path = tmp_path / "candump.log"
+    with open(path, "w") as f:  # candump -l style: no R/T column
+        for fr in sim_log.frames:
+            f.write(f"({fr.timestamp:.6f}) can0 {fr.arbitration_id:03X}#{fr.data.hex().upper()}\n")
+    log = read_log(path)
+    assert not log.has_direction
+    rep = replay(params, log).report
+    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+    assert any("no direction flags" in w for w in rep["warnings"])
+
+
+def test_foreign_command_frames_fault(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 3000:  # a second controller's command, received by the runtime
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=CMD_ID, is_extended_id=False,
+                                   data=bytes(8), is_rx=True)]
+        return m
+
+    rep = replay(params, read_log(_write_blf(tmp_path / "second.blf", sim_log, edit=edit))).report
+    assert "FOREIGN_COMMAND" in rep["faults"]
+    assert rep["compare"]["compared_commands"] == 1440
+
+
+def test_fallback_to_timestamps_without_status(sim_log, tmp_path, params):
+    log = read_log(_write_blf(tmp_path / "nostatus.blf", sim_log,
+                              edit=lambda i, m: None if m.arbitration_id == 0x310 else m))
+    rep = replay(params, log).report
+    assert rep["cycles"]["index_source"].startswith("command time stamps")
+    # the status frames are gone, but the commands are all there and still identical
+    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+
+
+# -- real-time playback -----------------------------------------------------------------
+
+
+def test_realtime_playback_timing(sim_trial, capsys):
+    ch = _channel("play")
+    observer = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    got: list = []
+    stop = threading.Event()
+
+    def listen():
+        while not stop.is_set():
+            m = observer.recv(0.05)
+            if m is not None:
+                got.append((time.perf_counter(), m))
+
+    th = threading.Thread(target=listen, daemon=True)
+    th.start()
+    try:
+        rc, stats, _ = _replay_json(capsys, str(sim_trial), "--realtime", "--speed", "10", "--interface", "virtual",
+                                    "--channel", ch)
+        time.sleep(0.1)
+    finally:
+        stop.set()
+        th.join(2)
+        observer.shutdown()
+    assert rc == 0
+    log = read_log(sim_trial / "frames.blf")
+    rx = [f for i, f in enumerate(log.frames) if log.rx[i]]
+    assert stats["frames_sent"] == len(rx) == len(got)  # only what the runtime received
+    assert all(m.arbitration_id != CMD_ID for _, m in got)
+    t_obs = np.array([t for t, _ in got]) - got[0][0]
+    t_exp = (np.array([f.timestamp for f in rx]) - rx[0].timestamp) / 10.0
+    err = t_obs - t_exp
+    assert abs(err[-1]) < 0.05  # no drift over the log (1.2 s of playing)
+    assert np.median(np.abs(err - np.median(err))) < 0.005
+    assert abs(stats["wall_duration_s"] - t_exp[-1]) < 0.05
+
+
+def test_play_keeps_pauses_scaled(sim_log, tmp_path):
+    def edit(i, m):
+        if i >= 100:
+            m.timestamp += 1.0  # a 1 s pause
+        return m
+
+    log = read_log(_write_blf(tmp_path / "pause.blf", sim_log, edit=edit))
+    log.frames, log.rx = log.frames[:200], log.rx[:200]
+    log.ts = log.ts[:200]
+    ch = _channel("pause")
+    bus = can.Bus(interface="virtual", channel=ch)
+    obs = can.Bus(interface="virtual", channel=ch)
+    try:
+        stats = play(log, bus, speed=4.0, all_frames=True)
+        times = []
+        while (m := obs.recv(0)) is not None:
+            times.append(m.timestamp)
+    finally:
+        bus.shutdown()
+        obs.shutdown()
+    assert stats["frames_sent"] == 200 == len(times)
+    gap = times[100] - times[99]
+    assert 0.24 <= gap < 0.28  # (1 s + at most 1/120 s) / 4
+
+
+def test_sigterm_stopped_run_replays_identically(tmp_path, capsys):
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "term"
+    proc = subprocess.Popen([sys.executable, "-m", "hgs_runtime.cli", "run", "--no-status", "--out", str(out),
+                             "--set", f"bus.channel={_channel('term')}", "--set", "sim.start_offset_m=0.5"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            csv = out / "cycles.csv"
+            if csv.exists() and csv.read_text().count("\n") > 2:
+                break
+            time.sleep(0.05)
+        time.sleep(2.0)  # into the guidance (ramp-in 1 s)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["complete"] and man["shutdown_after_cycle"] is not None
+    rc, rep, err = _replay_json(capsys, str(out), "--compare", "--no-out")
+    assert rc == 0, err
+    assert rep["compare"]["identical"], rep["compare"]
+    assert rep["compare"]["compared_commands"] == man["cycles"]
+    from hgs_runtime.record import load_cycles
+    from hgs_runtime.supervisor import State
+
+    cyc, _ = load_cycles(out)
+    after = cyc["cycle"] > man["shutdown_after_cycle"]
+    assert after.any() and set(cyc["state"][after].tolist()) <= {int(State.RAMP_OUT), int(State.STANDBY),
+                                                                  int(State.FAULT)}
