@@ -8,8 +8,18 @@ import sys
 import structlog
 
 
+class _Stderr:
+    """Writes to whatever ``sys.stderr`` is at the time (it may be replaced, e.g. by pytest)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
 def configure(fmt: str = "console", level: str = "info", stream=None) -> None:
-    stream = stream or sys.stderr
+    stream = stream or _Stderr()
     processors = [
         structlog.contextvars.merge_contextvars,
         structlog.processors.add_log_level,

@@ -989,13 +989,6 @@ def run_cli(args) -> int:
     if man and abs(float(man.get("rate_hz", cfg.rate_hz)) - cfg.rate_hz) > 1e-9:
         config_warnings.append(f"the trial ran at {man.get('rate_hz')} Hz, the config says {cfg.rate_hz} Hz")
     params = build_params(cfg)
-    if any(o.split("=", 1)[0].strip().startswith("guidance.gains") for o in args.overrides) \
-            and cfg.preset in cfg.control.presets:
-        # the step takes the gains of an active listed preset from its file; a --set of
-        # the gains is meant to change them, so the config's (merged) gains are used
-        params = dataclasses.replace(params, initial_preset=-1)
-        config_warnings.append(f"--set guidance.gains.* over the preset {cfg.preset!r}: replaying with the "
-                               "config's gains instead of the preset file's")
 
     if args.realtime:
         return _run_realtime(args, cfg, src, warn)

@@ -57,6 +57,10 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     protocol = protocol or load_protocol(cfg)
     course = course or load_course_for(cfg)
     names, gains = preset_gains(cfg)
+    initial = names.index(cfg.preset) if cfg.preset in names else -1
+    if initial >= 0:
+        # the run starts with the merged config's gains (preset + --set), not the bare preset file
+        gains = gains[:initial] + (Gains.from_config(cfg.guidance.gains),) + gains[initial + 1:]
     cmd = protocol.command
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
@@ -83,7 +87,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         gains=Gains.from_config(cfg.guidance.gains),
         preset_gains=gains,
         preset_names=names,
-        initial_preset=names.index(cfg.preset) if cfg.preset in names else -1,
+        initial_preset=initial,
         t_near=le.near_time_s,
         t_far=le.far_time_s,
         use_sideslip=le.movement_direction == "yaw+sideslip" and veh_layout[5][0] >= 0,

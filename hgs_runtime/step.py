@@ -21,7 +21,8 @@ from .guidance import Differentiator, Gains, differentiate, guidance_terms
 from .lane import LaneHints, lane_errors
 from .limits import Limits, limit
 from .protocol import MessageCodec, Protocol, RejectReason, counter_step_ok
-from .supervisor import Fault, Inhibit, Mode, State, Supervision, SupervisorInputs, supervise
+from .supervisor import (F_NONE, I_NONE, M_FAULT, Fault, Inhibit, Mode, State, Supervision,
+                         SupervisorInputs, supervise)
 
 
 class Frame(NamedTuple):
@@ -172,6 +173,8 @@ class CycleRecord(NamedTuple):
     preset: int
     missed: int
     late: bool
+    bus_error: bool
+    shutdown: bool
 
 
 RECORD_FIELDS = CycleRecord._fields
@@ -191,6 +194,8 @@ G_STEERING, G_VEHICLE, G_COMMAND, G_STATUS, G_CONTROL = range(5)
 GROUP_CODES = {"steering": G_STEERING, "vehicle": G_VEHICLE, "command": G_COMMAND,
                "status": G_STATUS, "control": G_CONTROL}
 OK = RejectReason.NONE
+V_OK = Violation.OK
+I_OFF_COURSE = Inhibit.OFF_COURSE
 
 
 def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, stale_after: float,
@@ -330,7 +335,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if misses and misses[0] <= inputs.cycle - p.miss_window:
         misses = tuple(c for c in misses if c > inputs.cycle - p.miss_window)
 
-    fault = Fault.NONE
+    fault = F_NONE
     steer_age = (t - steer_t) if steer_t is not None else _NAN
     veh_age = (t - vehicle_t) if vehicle_t is not None else _NAN
     unit_state = -1
@@ -358,7 +363,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     elif len(misses) >= p.misses_to_fault:
         fault = Fault.DEADLINE_MISSED
 
-    inhibit = Inhibit.NONE
+    inhibit = I_NONE
     lane_change = False
     if steer is None or vehicle is None:
         inhibit = Inhibit.WAITING_FOR_INPUTS
@@ -368,10 +373,10 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         elif vehicle[3] < p.min_speed:
             inhibit = Inhibit.LOW_SPEED
         elif lane[6] != 0 or abs(offset) > p.max_course_offset:
-            inhibit = Inhibit.OFF_COURSE
+            inhibit = I_OFF_COURSE
         # a lane change is judged on the course only: far off it (a reset or another road),
         # the vehicle is inhibited and guidance resumes by itself when it is back
-        lane_change = inhibit != Inhibit.OFF_COURSE and (
+        lane_change = inhibit != I_OFF_COURSE and (
             abs(offset) > p.lane_half_width + p.lane_change_margin
             or (p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active))
 
@@ -385,12 +390,12 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
 
     # ---- limiter, encode, independent check ------------------------------
     prev = state.prev_cmd
-    if sup.mode == Mode.FAULT:
+    if sup.mode == M_FAULT:
         target, exact, cmd = 0.0, 0.0, 0.0
     else:
         target, exact, cmd = limit(state.prev_exact, raw, sup.gain, dt_cmd, p.limits,
                                    fading=sup.gain < sup_prev.gain)
-    enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != Mode.FAULT)
+    enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != M_FAULT)
     cmd_counter = state.cmd_counter
     codec = proto.command
     if inputs.tx_failed & 1 and codec.counter is not None:
@@ -401,13 +406,13 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     sent_torque, sent_enable = _read_back(p, codec, payload)
     violation = check_command(sent_torque, sent_enable, prev, dt_cmd, p.limits)
     violation_count = state.violation_count
-    if violation != Violation.OK:
+    if violation != V_OK:
         violation_count += 1
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": prev}))
         payload = _encode_command(p, codec, 0.0, False, cmd_counter)
         sent_torque, sent_enable, exact = 0.0, False, 0.0
-        sup = Supervision(Mode.FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
+        sup = Supervision(M_FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
     if codec.counter is not None:
         cmd_counter = (cmd_counter + 1) % codec.counter_modulus()
 
@@ -452,7 +457,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate, raw,
         sup.gain, target, sent_torque, sent_enable, int(violation),
         int(sup.state), int(sup.fault), int(inhibit), lane_change, requested, preset,
-        inputs.missed, inputs.late,
+        inputs.missed, inputs.late, bus_error, inputs.shutdown,
     )
     return new_state, out, rec
 

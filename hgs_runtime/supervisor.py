@@ -87,6 +87,14 @@ class SupervisorInputs(NamedTuple):
     shutdown: bool
 
 
+# Members as module constants: an IntEnum attribute lookup costs ~0.1 µs, and the
+# supervisor runs every cycle.
+M_NORMAL, M_LANE_CHANGE, M_FAULT = Mode.NORMAL, Mode.LANE_CHANGE, Mode.FAULT
+S_STANDBY, S_RAMP_IN, S_ACTIVE, S_RAMP_OUT = State.STANDBY, State.RAMP_IN, State.ACTIVE, State.RAMP_OUT
+S_INHIBITED, S_LANE_CHANGE, S_FAULT = State.INHIBITED, State.LANE_CHANGE, State.FAULT
+F_NONE, I_NONE, I_SHUTDOWN = Fault.NONE, Inhibit.NONE, Inhibit.SHUTDOWN
+
+
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
               ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
     """One supervisor cycle. Pure."""
@@ -95,26 +103,26 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
     request_edge = inp.requested and not sv.requested_prev
     in_lane_since = sv.in_lane_since
 
-    if inp.fault != Fault.NONE:
-        mode, fault = Mode.FAULT, (fault if mode == Mode.FAULT else inp.fault)
-    elif mode == Mode.FAULT and reset_edge:
-        mode, fault = Mode.NORMAL, Fault.NONE
+    if inp.fault != F_NONE:
+        mode, fault = M_FAULT, (fault if mode == M_FAULT else inp.fault)
+    elif mode == M_FAULT and reset_edge:
+        mode, fault = M_NORMAL, F_NONE
 
-    if mode == Mode.FAULT:
-        return Supervision(mode, fault, 0.0, inp.requested, inp.reset, None, State.FAULT)
+    if mode == M_FAULT:
+        return Supervision(mode, fault, 0.0, inp.requested, inp.reset, None, S_FAULT)
 
     if inp.lane_change:
-        mode = Mode.LANE_CHANGE
+        mode = M_LANE_CHANGE
         in_lane_since = None
-    elif mode == Mode.LANE_CHANGE:
+    elif mode == M_LANE_CHANGE:
         if reset_edge or request_edge:
-            mode = Mode.NORMAL
+            mode = M_NORMAL
         elif rearm_s is not None:
             if in_lane_since is None:
                 in_lane_since = t
             elif t - in_lane_since >= rearm_s - 1e-9:
-                mode = Mode.NORMAL
-    if mode == Mode.NORMAL:
+                mode = M_NORMAL
+    if mode == M_NORMAL:
         in_lane_since = None
 
     down = dt / ramp_out_s if ramp_out_s > 0 else 1.0
@@ -123,18 +131,18 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
     # (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
     up += 1e-9
     down += 1e-9
-    inhibit = Inhibit.SHUTDOWN if inp.shutdown else inp.inhibit
-    if mode == Mode.LANE_CHANGE:
+    inhibit = I_SHUTDOWN if inp.shutdown else inp.inhibit
+    if mode == M_LANE_CHANGE:
         gain = max(0.0, gain - down)
-        state = State.LANE_CHANGE
-    elif inhibit != Inhibit.NONE:
+        state = S_LANE_CHANGE
+    elif inhibit != I_NONE:
         gain = max(0.0, gain - down)
-        state = State.INHIBITED if inhibit != Inhibit.SHUTDOWN else (
-            State.RAMP_OUT if gain > 0.0 else State.STANDBY)
+        state = S_INHIBITED if inhibit != I_SHUTDOWN else (
+            S_RAMP_OUT if gain > 0.0 else S_STANDBY)
     elif inp.requested:
         gain = min(1.0, gain + up)
-        state = State.ACTIVE if gain >= 1.0 else State.RAMP_IN
+        state = S_ACTIVE if gain >= 1.0 else S_RAMP_IN
     else:
         gain = max(0.0, gain - down)
-        state = State.RAMP_OUT if gain > 0.0 else State.STANDBY
-    return Supervision(mode, Fault.NONE, gain, inp.requested, inp.reset, in_lane_since, state)
+        state = S_RAMP_OUT if gain > 0.0 else S_STANDBY
+    return Supervision(mode, F_NONE, gain, inp.requested, inp.reset, in_lane_since, state)
