@@ -102,7 +102,7 @@ sim:
   plant: plant.yaml
   driver: driver.yaml
   condition: normal
-  pulse: false
+  pulse: true                    # the thesis' 1 N·m, 2 s torque pulse (a driver error) on the straight
   pulse_start_s: 20.0
   emulate: true
   duration_s: 60.0

@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--course", default=None, help="course name (config/courses) or file")
     p.add_argument("--condition", default=None,
                    choices=("normal", "low-visibility", "declined-attention", "hands-off"))
-    p.add_argument("--pulse", action="store_true", help="add the 1 N·m, 2 s torque pulse on the straight")
+    p.add_argument("--pulse", action=argparse.BooleanOptionalAction, default=None,
+                   help="the 1 N·m, 2 s torque pulse on the straight at sim.pulse_start_s (default: sim.pulse)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: to the end of the course)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--no-progress", action="store_true")

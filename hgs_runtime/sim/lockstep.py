@@ -145,14 +145,14 @@ def run_cli(args) -> int:
         overrides.append(f"course={args.course}")
     cfg = load_config(args.config, args.preset, overrides)
     params = build_params(cfg)
-    node = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
+    node = build_node(cfg, params, condition=args.condition, pulse=args.pulse)
     progress = None if args.no_progress else Progress(1.0, f"sim {params.course.name}")
     record = not getattr(args, "no_record", False)
     start_time = time.time()
     res = simulate(params, node, args.duration, keep_frames=record, progress=progress)
     summary = summarize(params, res)
     condition = args.condition or cfg.sim.condition
-    pulse = bool(args.pulse or cfg.sim.pulse)
+    pulse = cfg.sim.pulse if args.pulse is None else args.pulse
     summary.update({"course": params.course.name, "condition": condition,
                     "preset": cfg.preset, "pulse": pulse})
     if record:
