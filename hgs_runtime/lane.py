@@ -62,7 +62,7 @@ def lane_errors(course, x: float, y: float, chi: float, speed: float,
     pn = _project(course, x + dn * c, y + dn * s, hints.near if hints.near is not None else pv.station)
     df = speed * t_far
     pf = _project(course, x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
-    status = max(int(pv.status), int(pn.status), int(pf.status))
+    status = pv.status or pn.status or pf.status  # the first that is not ON_COURSE (0)
     return LaneErrors(
         lateral_error_from_offset(pn.offset),
         heading_error(pf.heading, chi),

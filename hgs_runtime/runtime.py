@@ -78,7 +78,8 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1))
     wd = cfg.watchdog
     le = cfg.lane_errors
-    status_order = protocol.status.logical if protocol.status is not None else ()
+    status_values = ("state", "fault_code", "e_y", "e_theta", "late_cycles", "missed_cycles")
+    status_order = tuple(status_values.index(n) for n in protocol.status.logical) if protocol.status else ()
     return StepParams(
         period=cfg.period_s,
         protocol=protocol,
@@ -113,5 +114,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         cmd_enable_i=cmd.logical.index("enable") if "enable" in cmd.logical else -1,
         status_order=status_order,
         steer_index={n: i for i, n in enumerate(protocol.steering.logical)},
+        steer_record=tuple(protocol.steering.logical.index(n) if n in protocol.steering.logical else -1
+                           for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque")),
         ctrl_index={n: i for i, n in enumerate(protocol.control.logical)} if protocol.control else {},
     )

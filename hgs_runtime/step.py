@@ -72,8 +72,9 @@ class StepParams:
     veh_layout: tuple  # (message index, field index) of x, y, yaw, speed, yaw_rate, sideslip, turn_signal
     cmd_torque_i: int
     cmd_enable_i: int
-    status_order: tuple[str, ...]
+    status_order: tuple[int, ...]  # per status field: index into (state, fault, e_y, e_theta, late, missed)
     steer_index: dict  # steering logical name -> field index
+    steer_record: tuple[int, ...]  # field index (or -1) of driver_torque, wheel_angle, wheel_rate, motor_torque
     ctrl_index: dict  # control logical name -> field index
 
 
@@ -286,10 +287,13 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     veh_seq = state.veh_seq
     new_sample = False
     if veh_any_fresh:
-        seqs = {part[0] for part in veh_parts}
         seq0 = veh_parts[0][0]
-        if (len(seqs) == 1 and all(part[1] is not None for part in veh_parts)
-                and (seq0 < 0 or seq0 != veh_seq)):
+        complete = True
+        for part in veh_parts:
+            if part[0] != seq0 or part[1] is None:
+                complete = False
+                break
+        if complete and (seq0 < 0 or seq0 != veh_seq):
             veh_seq = seq0
             vehicle = tuple([veh_parts[mi][1][fi] if mi >= 0 else 0.0 for mi, fi in p.veh_layout])
             vehicle_t, new_sample = t, True
@@ -426,9 +430,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     status_counter = state.status_counter
     if proto.status is not None and inputs.cycle % p.status_every == 0:
         sc = proto.status
-        vals = {"state": int(sup.state), "fault_code": int(sup.fault), "e_y": e_y, "e_theta": e_theta,
-                "late_cycles": late_count % 256, "missed_cycles": missed_count % 256}
-        status = sc.encode([vals[n] for n in p.status_order], status_counter)
+        vals = (sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)
+        status = sc.encode([vals[i] for i in p.status_order], status_counter)
         if sc.counter is not None:
             status_counter = (status_counter + 1) % sc.counter_modulus()
 
@@ -444,7 +447,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     out = CycleOutputs(payload, status, sent_torque, sent_enable, tuple(events))
 
     if steer is not None:
-        sv = [steer[si[n]] if n in si else _NAN for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque")]
+        sv = [steer[i] if i >= 0 else _NAN for i in p.steer_record]
     else:
         sv = (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
@@ -456,7 +459,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         station, offset, lane[6], e_y, d_y.derivative, e_theta, d_theta.derivative,
         terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate, raw,
         sup.gain, target, sent_torque, sent_enable, int(violation),
-        int(sup.state), int(sup.fault), int(inhibit), lane_change, requested, preset,
+        sup.state, sup.fault, inhibit, lane_change, requested, preset,
         inputs.missed, inputs.late, bus_error, inputs.shutdown,
     )
     return new_state, out, rec
