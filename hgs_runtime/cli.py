@@ -217,7 +217,10 @@ def cmd_run(args) -> int:
             summary.update(status.summary())
             if emulator is not None:
                 summary.update(emulator.summary())
-            recorder.finish(summary, shutdown_after_cycle=relay.after)
+            after = relay.after
+            if after is None and loop.first_shutdown_cycle is not None:
+                after = loop.first_shutdown_cycle - 1  # the timed ramp-out at the end of --duration
+            recorder.finish(summary, shutdown_after_cycle=after)
     if recorder is None:
         summary.update(status.summary())
         if emulator is not None:

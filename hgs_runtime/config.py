@@ -103,7 +103,7 @@ class LimitsConfig:
 
 @dataclass(frozen=True)
 class WatchdogConfig:
-    stale_periods: float = fld(3.0, gt=0.0)
+    stale_periods: float = fld(3.0, lo=1.5, hi=120.0, doc="below 1.5 normal jitter trips it")
     invalid_window_frames: int = fld(10, lo=1, hi=64)
     invalid_frames_to_fault: int = fld(3, lo=1, hi=64)
     lane_change_margin_m: float = fld(0.3, lo=0.0)
@@ -114,6 +114,8 @@ class WatchdogConfig:
     deadline_misses_to_fault: int = fld(3, lo=1)
     late_threshold_s: float = fld(0.002, gt=0.0, doc="a cycle starting later than this counts as late")
     enable_on_start: bool = fld(True, doc="request guidance from the start when no control message is mapped")
+    control_timeout_s: float | None = fld(1.0, gt=0.0, doc="a control message silent this long withdraws the "
+                                          "enable request (ramp-out); null: never")
     foreign_command_faults: bool = fld(True)
 
 
@@ -383,7 +385,7 @@ def find_preset(name: str, near: Path, file: str | Path | None = None) -> Path:
     raise ConfigError(file or near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
 
 
-def _read_with_base(path: Path, seen: tuple = ()) -> dict:
+def read_with_base(path: Path, seen: tuple = ()) -> dict:
     """A config file merged over the file its ``base`` key names (recursively)."""
     path = path.resolve()
     if path in seen:
@@ -400,7 +402,7 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     bpath = Path(base) if Path(base).is_absolute() else path.parent / base
     if not bpath.exists():
         raise ConfigError(path, "base", "an existing config file", str(bpath))
-    merged = deep_merge(_read_with_base(bpath, (*seen, path)), raw)
+    merged = deep_merge(read_with_base(bpath, (*seen, path)), raw)
     merged["base"] = str(bpath)
     return merged
 
@@ -421,7 +423,7 @@ def load_config(
     """Load, merge and validate a config. ``path=None`` uses ``config/default.yaml``."""
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
-    raw = _read_with_base(path) if data is None else _absolutise(data, folder)
+    raw = read_with_base(path) if data is None else _absolutise(data, folder)
     parsed = [parse_override(ov) for ov in overrides]
     # `--set preset=NAME` chooses the preset like `--preset NAME` (which wins if both are given);
     # every other override applies after the preset, so a what-if can change a preset's values.
@@ -470,13 +472,28 @@ def resolve_course_path(cfg: Config) -> Path:
 def validate(cfg: Config, file) -> None:
     """Cross-field checks that a single key cannot express."""
     lim = cfg.limits
-    if lim.ramp_out_s > 0 and lim.rate_down_nm_per_s < lim.max_torque_nm / lim.ramp_out_s:
+    shortest = min(x for x in (lim.ramp_out_s, cfg.live.shutdown_ramp_s) if x > 0)
+    if lim.rate_down_nm_per_s < lim.max_torque_nm / shortest:
         raise ConfigError(
             file, "limits.rate_down_nm_per_s",
-            f"at least max_torque_nm / ramp_out_s = {lim.max_torque_nm / lim.ramp_out_s:g} "
-            "so that a ramp-out is never slowed by the rate limit",
+            f"at least max_torque_nm / min(ramp_out_s, live.shutdown_ramp_s) = {lim.max_torque_nm / shortest:g} "
+            "so that no ramp-out is slowed by the rate limit",
             lim.rate_down_nm_per_s,
         )
+    if lim.ramp_out_s > cfg.live.shutdown_ramp_s:
+        raise ConfigError(
+            file, "limits.ramp_out_s",
+            f"at most live.shutdown_ramp_s ({cfg.live.shutdown_ramp_s:g} s), so that a stop ramps out "
+            "completely before the final zero frame", lim.ramp_out_s)
+    period = 1.0 / cfg.rate_hz
+    if cfg.guidance.max_derivative_dt_s < 2 * period:
+        raise ConfigError(
+            file, "guidance.max_derivative_dt_s",
+            f"at least two periods ({2 * period:g} s), or the differentiator restarts on every sample",
+            cfg.guidance.max_derivative_dt_s)
+    if cfg.watchdog.late_threshold_s >= period:
+        raise ConfigError(file, "watchdog.late_threshold_s", f"less than one period ({period:g} s)",
+                          cfg.watchdog.late_threshold_s)
     le = cfg.lane_errors
     if le.far_time_s < le.near_time_s:
         raise ConfigError(file, "lane_errors.far_time_s", f"a value >= near_time_s ({le.near_time_s})", le.far_time_s)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import queue
 import signal
 import threading
 import time
@@ -139,6 +140,33 @@ def undo_realtime(done: dict) -> None:
             pass
 
 
+class EventLog:
+    """Logs the step's events from a thread of its own, so a slow or broken stderr
+    (a stalled pipe, a closed terminal) can never stall or kill the control loop."""
+
+    def __init__(self):
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.thread = threading.Thread(target=self._run, name="hgs-events", daemon=True)
+        self.thread.start()
+
+    def put(self, name: str, fields: dict) -> None:
+        self.queue.put((name, fields))
+
+    def _run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            try:
+                log.info(item[0], **item[1])
+            except Exception:  # noqa: BLE001 - logging must never matter to the loop
+                pass
+
+    def close(self, timeout: float = 1.0) -> None:
+        self.queue.put(None)
+        self.thread.join(timeout)
+
+
 class LiveLoop:
     """Runs the step at a fixed rate on a python-can bus."""
 
@@ -161,6 +189,7 @@ class LiveLoop:
         self.on_cycle = on_cycle
         self.clock = clock
         self.on_final: Callable | None = None  # (sent) -> None, for the final zero frame
+        self.first_shutdown_cycle: int | None = None  # the first cycle the step saw ``shutdown``
         self.state = initial_state(params)
         self.stats = LoopStats()
         self._stop = threading.Event()
@@ -215,6 +244,7 @@ class LiveLoop:
         k = 0
         t0 = clock() + period
         log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
+        events = EventLog()
         try:
             while not self._stop.is_set():
                 deadline = t0 + k * period
@@ -248,10 +278,13 @@ class LiveLoop:
                         break
                 stats.frames += len(frames)
                 bus_error = self._bus_in_error()
-                shutdown = self._shutdown_requested.is_set()
+                # a timed run ramps out over its last shutdown_ramp_s, like a signalled stop
+                shutdown = self._shutdown_requested.is_set() or (
+                    max_cycles is not None and k >= max_cycles - shutdown_cycles)
                 if shutdown and shutdown_left is None:
                     shutdown_left = shutdown_cycles
-                    log.info("shutdown_requested")
+                    self.first_shutdown_cycle = k
+                    events.put("shutdown_requested", {"cycle": k})
                 inputs = CycleInputs(k, frames, missed, late, tx_failed, bus_error, shutdown)
                 state, out, rec = step(p, state, inputs, k * period)
                 sent: list = []
@@ -266,7 +299,7 @@ class LiveLoop:
                 if newest_steer_ts is not None:
                     age_a(max(0.0, time.time() - newest_steer_ts))
                 for name, fields in out.events:
-                    log.info(name, cycle=k, t_s=round(k * period, 4), **fields)
+                    events.put(name, {"cycle": k, "t_s": round(k * period, 4), **fields})
                 if self.on_cycle is not None:
                     self.on_cycle(rec, out, (lateness, compute, missed), frames, sent)
                 stats.cycles += 1
@@ -279,22 +312,36 @@ class LiveLoop:
                     break
         finally:
             self.state = state
-            self._final_frame()
+            self._final_frame(tx_failed)
+            events.close()
         summary = stats.summary()
         log.info("loop_stopped", **{k_: (round(v, 7) if isinstance(v, float) else v) for k_, v in summary.items()})
         return summary
 
-    def _final_frame(self) -> None:
-        """A zero, disabled command with the next counter, whatever happened."""
+    def _final_frame(self, tx_failed: int = 0, attempts: int = 20) -> None:
+        """A zero, disabled command, whatever happened: retried every millisecond for up to
+        ``attempts`` ms while the bus refuses it (e.g. a full transmit queue), with the
+        counter a receiver expects (the failed last command's, if it never went out)."""
         from .step import _encode_command
 
-        st = self.state
-        payload = _encode_command(self.p, self.p.protocol.command, 0.0, False, st.cmd_counter)
+        codec = self.p.protocol.command
+        counter = self.state.cmd_counter
+        if tx_failed & 1 and codec.counter is not None:
+            counter = (counter - 1) % codec.counter_modulus()
+        payload = _encode_command(self.p, codec, 0.0, False, counter)
         sent: list = []
-        self._send(self._cmd_id, self._cmd_ext, payload, sent)
+        for _ in range(attempts):
+            if self._send(self._cmd_id, self._cmd_ext, payload, sent):
+                log.info("final_zero_frame_sent")
+                break
+            time.sleep(0.001)
+        else:
+            log.error("final_zero_frame_not_sent", attempts=attempts)
         if self.on_final is not None:
-            self.on_final(sent)
-        log.info("final_zero_frame_sent")
+            try:
+                self.on_final(sent)
+            except Exception as e:  # noqa: BLE001 - the recorder must not hide the loop's own outcome
+                log.error("on_final_failed", error=str(e))
 
     def _bus_in_error(self) -> bool:
         try:

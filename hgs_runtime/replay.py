@@ -501,7 +501,7 @@ def _reconstruct(params, log: LogData) -> Cycles:
     elif status_ok and mi >= 0:
         check = st.check
         prev_k, prev_m, prev_l = -1, 0, 0
-        prev_tx_failed = False
+        prev_tx_failed = 0
         for j in range(n):
             s = cyc_st[j]
             dm = 0
@@ -521,7 +521,8 @@ def _reconstruct(params, log: LogData) -> Cycles:
             missed.append(dm)
             late.append(lt)
             txf.append(prev_tx_failed)
-            prev_tx_failed = cyc_cmd[j] is None
+            # CycleInputs.tx_failed bits, as live sets them: 1 command lost, 2 status lost
+            prev_tx_failed = (1 if cyc_cmd[j] is None else 0) | (2 if s is None else 0)
             prev_k = kj
         c.index_source = "status MissedCycles"
     else:

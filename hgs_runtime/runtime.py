@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-from .config import Config, ConfigError, find_preset, from_mapping, read_yaml, resolve_course_path, GuidanceConfig
+from dataclasses import asdict
+
+from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
+                     read_yaml, resolve_course_path)
 from .guidance import Gains
 from .limits import Limits
 from .protocol import ProtocolError, build_protocol, load_dbc
@@ -46,11 +50,44 @@ def preset_gains(cfg: Config) -> tuple[tuple[str, ...], tuple[Gains, ...]]:
             path = find_preset(name, base, cfg.source)
         except ConfigError as e:
             raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, name) from None
-        raw = read_yaml(path).get("guidance", {})
-        g = from_mapping(GuidanceConfig, raw, "guidance", path)
+        # merged as --preset would merge it, so a partial preset keeps the file's other gains
+        gcfg = from_mapping(GuidanceConfig, deep_merge(asdict(cfg_without_preset(cfg).guidance),
+                                                       read_yaml(path).get("guidance", {})), "guidance", path)
         names.append(name)
-        gains.append(Gains.from_config(g.gains))
+        gains.append(Gains.from_config(gcfg.gains))
     return tuple(names), tuple(gains)
+
+
+def cfg_without_preset(cfg: Config) -> Config:
+    """The config as its file gives it, before any preset (the base a preset merges over)."""
+    path = Path(cfg.source)
+    if not cfg.preset or not path.is_file():
+        return cfg
+    raw = read_with_base(path)
+    raw.pop("preset", None)
+    return from_mapping(Config, raw, "", path)
+
+
+def check_command_signal(cfg: Config, cmd, field, limits: Limits) -> None:
+    """The command signal must carry ±max_torque exactly enough, and a zero frame must read
+    back as exactly 0 N·m and disabled; otherwise no frame the checker passes would mean
+    what it says."""
+    key = f"protocol.signals.command.torque_request ({cmd.name}.{field.name})"
+    lo_raw = -(field.mask + 1) // 2 if field.sign_bit else 0
+    hi_raw = field.mask // 2 if field.sign_bit else field.mask
+    ends = sorted((lo_raw * field.factor + field.offset, hi_raw * field.factor + field.offset))
+    lo, hi = max(ends[0], field.minimum), min(ends[1], field.maximum)
+    if not (lo <= -limits.max_torque and limits.max_torque <= hi):
+        raise ConfigError(cfg.source, key, f"a signal whose range covers ±limits.max_torque_nm "
+                          f"({limits.max_torque:g} N·m); it carries {lo:g}..{hi:g} N·m")
+    if abs(field.factor) > limits.max_torque / 100.0:
+        raise ConfigError(cfg.source, key, f"a resolution of at most 1 % of the bound "
+                          f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
+    from .step import zero_frame_reads_back
+
+    if not zero_frame_reads_back(cmd):
+        raise ConfigError(cfg.source, key, "a layout in which a zero, disabled command encodes to exactly "
+                          "0 N·m and enable 0 (check the signal's offset)")
 
 
 def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
@@ -64,10 +101,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     cmd = protocol.command
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
-    if limits.max_torque > torque_field.maximum or -limits.max_torque < torque_field.minimum:
-        raise ConfigError(cfg.source, "limits.max_torque_nm",
-                          f"a bound the command signal can carry ({torque_field.minimum:g}..{torque_field.maximum:g} N·m)",
-                          limits.max_torque)
+    check_command_signal(cfg, cmd, torque_field, limits)
     veh_layout = tuple(protocol.vehicle_index(n) for n in VEHICLE_FIELDS)
     veh_msg = {m.name: i for i, m in enumerate(protocol.vehicle)}
     by_id = {}
@@ -78,6 +112,11 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1))
     wd = cfg.watchdog
     le = cfg.lane_errors
+    if le.max_course_offset_m <= course.lane_width / 2.0 + wd.lane_change_margin_m:
+        raise ConfigError(cfg.source, "lane_errors.max_course_offset_m",
+                          f"more than half the lane width plus watchdog.lane_change_margin_m "
+                          f"({course.lane_width / 2.0 + wd.lane_change_margin_m:g} m), or a lane change "
+                          "would look like leaving the course", le.max_course_offset_m)
     status_values = ("state", "fault_code", "e_y", "e_theta", "late_cycles", "missed_cycles")
     status_order = tuple(status_values.index(n) for n in protocol.status.logical) if protocol.status else ()
     return StepParams(
@@ -96,6 +135,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         diff_tau=cfg.guidance.derivative_time_constant_s,
         diff_max_dt=cfg.guidance.max_derivative_dt_s,
         stale_after=wd.stale_periods * cfg.period_s + 1e-9,
+        pair_window=2 * cfg.period_s + 1e-9,
         invalid_window=wd.invalid_window_frames,
         invalid_to_fault=wd.invalid_frames_to_fault,
         lane_half_width=course.lane_width / 2.0,
@@ -106,6 +146,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         miss_window=wd.deadline_miss_window_cycles,
         misses_to_fault=wd.deadline_misses_to_fault,
         enable_on_start=wd.enable_on_start,
+        control_timeout=wd.control_timeout_s if wd.control_timeout_s is not None else math.inf,
         foreign_command_faults=wd.foreign_command_faults,
         status_every=cfg.live.status_every,
         by_id=by_id,

@@ -55,6 +55,7 @@ class StepParams:
     diff_tau: float
     diff_max_dt: float
     stale_after: float  # s
+    pair_window: float  # s; the parts of one vehicle-state instant arrive within this of each other
     invalid_window: int
     invalid_to_fault: int
     lane_half_width: float
@@ -65,6 +66,7 @@ class StepParams:
     miss_window: int
     misses_to_fault: int
     enable_on_start: bool
+    control_timeout: float  # s; a silent control message withdraws the request (inf: never)
     foreign_command_faults: bool
     status_every: int
     # derived lookups
@@ -83,7 +85,7 @@ class StepState(NamedTuple):
     steer_t: float | None = None
     steer_track: tuple = (-1, 0, None)  # counter tracking: (last counter, unreadable since, last seen t)
     steer_hist: int = 0  # bit history of bad frames (1 = bad), newest in bit 0
-    veh_parts: tuple = ()  # per vehicle message: (seq, values, fresh)
+    veh_parts: tuple = ()  # per vehicle message: (seq, values, time received or None once used)
     veh_tracks: tuple = ()  # one counter tracking tuple per vehicle message
     veh_hist: int = 0
     vehicle: tuple | None = None  # combined (x, y, yaw, speed, yaw_rate, sideslip, turn_signal)
@@ -92,6 +94,7 @@ class StepState(NamedTuple):
     ctrl: tuple | None = None
     ctrl_track: tuple = (-1, 0, None)
     ctrl_hist: int = 0
+    ctrl_t: float | None = None  # time of the last valid control frame
     preset: int = -1
     hints: LaneHints = LaneHints()
     lane: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)  # last LaneErrors without hints
@@ -185,7 +188,7 @@ _NAN = math.nan
 def initial_state(params: StepParams) -> StepState:
     nveh = len(params.protocol.vehicle)
     return StepState(
-        veh_parts=tuple((-1, None, False) for _ in range(nveh)),
+        veh_parts=tuple((-1, None, None) for _ in range(nveh)),
         veh_tracks=tuple((-1, 0, None) for _ in range(nveh)),
         preset=params.initial_preset,
     )
@@ -228,7 +231,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     veh_parts = list(state.veh_parts)
     veh_tracks = list(state.veh_tracks)
     veh_hist = state.veh_hist
-    ctrl, ctrl_track, ctrl_hist = state.ctrl, state.ctrl_track, state.ctrl_hist
+    ctrl, ctrl_track, ctrl_hist, ctrl_t = state.ctrl, state.ctrl_track, state.ctrl_hist, state.ctrl_t
     vehicle_t = state.vehicle_t
     rejected = 0
     unknown = 0
@@ -267,7 +270,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             if codec.counter is not None:
                 reason, veh_tracks[vi] = track_counter(reason, counter, veh_tracks[vi], t, stale, codec, max_step)
             if reason == OK:
-                veh_parts[vi] = (seq, values, True)
+                veh_parts[vi] = (seq, values, t)
                 veh_any_fresh = True
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
@@ -276,7 +279,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             if codec.counter is not None:
                 reason, ctrl_track = track_counter(reason, counter, ctrl_track, t, math.inf, codec, max_step)
             if reason == OK:
-                ctrl = values
+                ctrl, ctrl_t = values, t
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
         if reason != OK:
             rejected += 1
@@ -289,15 +292,16 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if veh_any_fresh:
         seq0 = veh_parts[0][0]
         complete = True
-        for part in veh_parts:
-            if part[0] != seq0 or part[1] is None:
+        window = p.pair_window
+        for part in veh_parts:  # every part of one instant, each unused and received just now
+            if part[0] != seq0 or part[2] is None or t - part[2] > window:
                 complete = False
                 break
         if complete and (seq0 < 0 or seq0 != veh_seq):
             veh_seq = seq0
             vehicle = tuple([veh_parts[mi][1][fi] if mi >= 0 else 0.0 for mi, fi in p.veh_layout])
             vehicle_t, new_sample = t, True
-            veh_parts = [(part[0], part[1], False) for part in veh_parts]
+            veh_parts = [(part[0], part[1], None) for part in veh_parts]  # used
 
     # ---- lane errors and guidance ----------------------------------------
     hints = state.hints
@@ -318,6 +322,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if ctrl is not None:
         ci = p.ctrl_index
         requested = bool(ctrl[ci["enable_request"]]) if "enable_request" in ci else p.enable_on_start
+        if t - ctrl_t > p.control_timeout:
+            requested = False  # the host went silent: withdraw its request (ramp-out)
         reset = bool(ctrl[ci["fault_reset"]]) if "fault_reset" in ci else False
         if "preset" in ci:
             idx = int(ctrl[ci["preset"]])
@@ -438,7 +444,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     new_state = StepState(
         steer, steer_t, steer_track, steer_hist,
         tuple(veh_parts), tuple(veh_tracks), veh_hist, vehicle, vehicle_t, veh_seq,
-        ctrl, ctrl_track, ctrl_hist, preset,
+        ctrl, ctrl_track, ctrl_hist, ctrl_t, preset,
         hints, lane, d_y, d_theta, sup,
         sent_torque, exact, t, cmd_counter, status_counter, misses,
         late_count, missed_count,
@@ -471,6 +477,15 @@ def _encode_command(p: StepParams, codec: MessageCodec, torque: float, enable: b
     if p.cmd_enable_i >= 0:
         vals[p.cmd_enable_i] = 1.0 if enable else 0.0
     return codec.encode(vals, counter)
+
+
+def zero_frame_reads_back(codec: MessageCodec) -> bool:
+    """Does a zero, disabled command of this layout decode back as exactly that?"""
+    ti = codec.logical.index("torque_request")
+    ei = codec.logical.index("enable") if "enable" in codec.logical else -1
+    vals = [0.0] * len(codec.logical)
+    reason, values, _, _ = codec.check(codec.encode(vals, 0), codec.length)
+    return reason == OK and values[ti] == 0.0 and (ei < 0 or values[ei] == 0)
 
 
 def _read_back(p: StepParams, codec: MessageCodec, payload: bytes) -> tuple[float, bool]:

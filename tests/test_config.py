@@ -299,7 +299,7 @@ BAD = [
     ("priority", _set(["live", "sched_fifo_priority"], 100), "live.sched_fifo_priority", "<= 99"),
     # cross-field
     ("rate_down too low", _set(["limits", "rate_down_nm_per_s"], 5.0), "limits.rate_down_nm_per_s",
-     "max_torque_nm / ramp_out_s = 10"),
+     "min(ramp_out_s, live.shutdown_ramp_s) = 10"),
     ("far before near", _set(["lane_errors", "far_time_s"], 0.2), "lane_errors.far_time_s", "near_time_s"),
     ("invalid frames", _set(["watchdog", "invalid_frames_to_fault"], 11), "watchdog.invalid_frames_to_fault",
      "invalid_window_frames"),
@@ -329,8 +329,11 @@ def test_rate_down_cross_field_boundary(base, tmp_path):
     base["limits"]["rate_down_nm_per_s"] = 9.99
     with pytest.raises(ConfigError):
         load_config(write_cfg(tmp_path, base))
-    # a zero ramp-out disables the rule (an immediate cut)
+    # a zero ramp-out (an immediate cut) still leaves the stop's ramp (live.shutdown_ramp_s) to the rule
     base["limits"]["ramp_out_s"] = 0.0
+    with pytest.raises(ConfigError):
+        load_config(write_cfg(tmp_path, base))
+    base["limits"]["rate_down_nm_per_s"] = 10.0
     assert load_config(write_cfg(tmp_path, base)).limits.ramp_out_s == 0.0
 
 

@@ -99,7 +99,8 @@ def test_live_trial_replays_to_identical_commands(live_trial, capsys, tmp_path):
     # every command frame byte-equal, checked here against the raw log as well
     log = read_log(live_trial / "frames.blf")
     recorded = [f.data for i, f in enumerate(log.frames) if not log.rx[i] and f.arbitration_id == CMD_ID][:-1]
-    res = replay(build_params(load_trial_config(live_trial / "config.yaml")), log)
+    res = replay(build_params(load_trial_config(live_trial / "config.yaml")), log,
+                 shutdown_after_cycle=man["shutdown_after_cycle"])  # a timed run ramps out at its end
     assert res.commands == recorded
     # the recomputed records equal the recorded ones (timing columns aside)
     from hgs_runtime.record import load_cycles
