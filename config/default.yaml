@@ -92,6 +92,7 @@ control:
 live:
   spin_s: 0.001
   gc: freeze
+  gil_switch_interval_s: 0.0005  # another thread (emulator, recorder) holds the GIL at most this long
   sched_fifo_priority: null
   cpu_affinity: null
   duration_s: null

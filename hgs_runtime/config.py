@@ -129,6 +129,9 @@ class ControlConfig:
 class LiveConfig:
     spin_s: float = fld(0.001, lo=0.0, hi=0.008, doc="sleep until this long before a deadline, then spin")
     gc: Literal["default", "freeze", "disable"] = fld("freeze")
+    gil_switch_interval_s: float | None = fld(0.0005, gt=0.0, hi=0.005,
+                                              doc="how long another thread may hold the GIL while the loop "
+                                                  "waits for it (Python's default is 5 ms); null: unchanged")
     sched_fifo_priority: int | None = fld(None, lo=1, hi=99)
     cpu_affinity: list[int] | None = fld(None)
     duration_s: float | None = fld(None, gt=0.0)

@@ -22,6 +22,7 @@ import math
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 from array import array
@@ -104,6 +105,9 @@ class LoopStats:
 def apply_realtime(live_cfg) -> dict:
     """GC control, SCHED_FIFO (with SCHED_RESET_ON_FORK) and CPU affinity; harmless when refused."""
     done = {}
+    if live_cfg.gil_switch_interval_s:
+        done["switch_interval"] = sys.getswitchinterval()
+        sys.setswitchinterval(live_cfg.gil_switch_interval_s)
     if live_cfg.gc == "freeze":
         gc.collect()
         gc.freeze()
@@ -129,6 +133,8 @@ def apply_realtime(live_cfg) -> dict:
 
 
 def undo_realtime(done: dict) -> None:
+    if "switch_interval" in done:
+        sys.setswitchinterval(done["switch_interval"])
     if done.get("gc") == "frozen":
         gc.unfreeze()
     elif done.get("gc") == "disabled":
