@@ -283,6 +283,17 @@ class LiveLoop:
                     if len(frames) >= 4096:  # a flood: leave the rest for the next cycle
                         break
                 stats.frames += len(frames)
+                # The cycle is the moment its inputs were sampled: the end of the drain. A
+                # cycle held up before that (preemption, the GIL, a backlog) would otherwise
+                # date frames that arrived during the hold-up to its nominal start, and the
+                # next cycle would judge them older than they are (a false stale fault).
+                held = clock() - deadline
+                if held >= period:
+                    extra = int(held // period)
+                    k += extra
+                    missed += extra
+                    stats.missed += extra
+                    deadline = t0 + k * period
                 bus_error = self._bus_in_error()
                 # a timed run ramps out over its last shutdown_ramp_s, like a signalled stop
                 shutdown = self._shutdown_requested.is_set() or (

@@ -14,6 +14,8 @@ each other's frames. The pieces:
                  cycle record its ``on_cycle`` hook reports.
 ``FailingBus``   a bus wrapper whose ``send`` raises ``can.CanOperationError``
                  (ENOBUFS) for the next N frames of one identifier.
+``HeldUpBus``    a bus wrapper whose ``recv`` holds up one drain for a while (as
+                 preemption or a backlog would), then runs a callback.
 
 Decoders (``decode_command``, ``decode_status``, ``decode_steering``) turn recorded
 frames back into values with the same codecs.
@@ -453,6 +455,32 @@ class FailingBus:
             raise can.CanOperationError("Failed to transmit: [Errno 105] No buffer space available",
                                         error_code=105)
         self._inner.send(msg, timeout)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+class HeldUpBus:
+    """Wraps a bus; after ``arm(hold_s, then)`` the next ``recv`` sleeps ``hold_s`` (the
+    frames sent meanwhile wait in the queue and are drained by the same cycle), then
+    calls ``then()`` and receives as usual. ``held`` is (start, end) in time.time()."""
+
+    def __init__(self, inner: can.BusABC):
+        self._inner = inner
+        self._arm: tuple[float, Callable[[], None]] | None = None
+        self.held: tuple[float, float] | None = None
+
+    def arm(self, hold_s: float, then: Callable[[], None]) -> None:
+        self._arm = (hold_s, then)
+
+    def recv(self, timeout: float | None = None):
+        arm, self._arm = self._arm, None
+        if arm is not None:
+            t = time.time()
+            time.sleep(arm[0])
+            self.held = (t, time.time())
+            arm[1]()
+        return self._inner.recv(timeout)
 
     def __getattr__(self, name):
         return getattr(self._inner, name)

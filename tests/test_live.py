@@ -24,6 +24,7 @@ import math
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from livekit import (
     PERIOD,
     FailingBus,
     FakeUnit,
+    HeldUpBus,
     LoopRunner,
     Observer,
     decode_command,
@@ -450,6 +452,46 @@ def test_a_stalled_cycle_is_skipped_not_caught_up(rigs):
         assert nxt.fault == Fault.DEADLINE_MISSED
 
     scenario(rigs, body, *DEADLINE_TEST, on_cycle=on_cycle)
+
+
+def test_inputs_drained_late_in_a_held_up_cycle_are_not_judged_stale(rigs):
+    """A cycle held up inside its drain for 4.5 periods drains the frames that arrived
+    meanwhile; the unit then pauses for 1.5 periods. No steering or vehicle frame is ever
+    older than 3 periods (the stale limit) when a cycle looks at it, so no stale fault
+    may follow: the held-up cycle counts as the cycle in which its drain ended (the
+    skipped deadlines are reported as missed by that cycle), not as its nominal one."""
+    hold = 4.5 * PERIOD
+
+    def body(rig):
+        fake = rig.fake
+
+        def pause_unit():
+            fake.send_steering = fake.send_vehicle = False
+
+            def resume():
+                fake.send_steering = fake.send_vehicle = True
+            threading.Timer(1.5 * PERIOD, resume).start()
+
+        n0 = len(rig.runner.records)
+        rig.bus.arm(hold, pause_unit)
+        assert wait_until(lambda: rig.bus.held is not None, 1.0)
+        time.sleep(20 * PERIOD)
+        rig.runner.stop()
+        recs = rig.runner.records[n0:]
+        held_end = rig.bus.held[1]
+        stale = [(r.cycle, Fault(r.fault).name) for r in recs
+                 if r.fault in (Fault.STEERING_STALE, Fault.VEHICLE_STALE)]
+        if stale:
+            gaps = [b - a for a, b in zip(fake.times("steer"), fake.times("steer")[1:])
+                    if b > held_end - 1.0]
+            assert max(gaps) > 3 * PERIOD, f"stale fault {stale[:2]} with unit frames at most " \
+                f"{max(gaps) * 1e3:.1f} ms apart (limit {3 * PERIOD * 1e3:.1f} ms)"
+        # the hold-up shows as (at least 4) missed cycles, on the cycle that was held up
+        assert sum(r.missed for r in recs[:3]) >= 4, [(r.cycle, r.missed) for r in recs[:3]]
+        assert all(r.state == State.ACTIVE for r in recs[-5:]), [State(r.state).name for r in recs[-5:]]
+
+    scenario(rigs, body, SHORT_RAMP_IN, RELAXED_DEADLINE, "watchdog.deadline_miss_window_cycles=120",
+             "watchdog.stale_periods=3", bus_wrapper=HeldUpBus)
 
 
 # ---------------------------------------------------------------------------
