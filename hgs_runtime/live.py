@@ -155,8 +155,8 @@ class EventLog:
         self.thread = threading.Thread(target=self._run, name="hgs-events", daemon=True)
         self.thread.start()
 
-    def put(self, name: str, fields: dict) -> None:
-        self.queue.put((name, fields))
+    def put(self, name: str, fields: dict, level: str = "info") -> None:
+        self.queue.put((name, fields, level))
 
     def _run(self) -> None:
         while True:
@@ -164,7 +164,7 @@ class EventLog:
             if item is None:
                 return
             try:
-                log.info(item[0], **item[1])
+                getattr(log, item[2])(item[0], **item[1])
             except Exception:  # noqa: BLE001 - logging must never matter to the loop
                 pass
 
@@ -198,6 +198,7 @@ class LiveLoop:
         self.first_shutdown_cycle: int | None = None  # the first cycle the step saw ``shutdown``
         self.state = initial_state(params)
         self.stats = LoopStats()
+        self._events: EventLog | None = None  # while run() runs: the loop thread never writes logs
         self._stop = threading.Event()
         self._shutdown_requested = threading.Event()
         proto = params.protocol
@@ -227,7 +228,11 @@ class LiveLoop:
             self.bus.send(msg, timeout=0)
         except (can.CanError, OSError) as e:
             self.stats.tx_failures += 1
-            log.error("send_failed", arbitration_id=hex(arb_id), error=str(e))
+            fields = {"arbitration_id": hex(arb_id), "error": str(e)}
+            if self._events is not None:
+                self._events.put("send_failed", fields, "error")
+            else:
+                log.error("send_failed", **fields)
             return False
         if sent is not None:
             sent.append(msg)
@@ -250,7 +255,7 @@ class LiveLoop:
         k = 0
         t0 = clock() + period
         log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
-        events = EventLog()
+        events = self._events = EventLog()
         try:
             while not self._stop.is_set():
                 deadline = t0 + k * period
@@ -330,6 +335,7 @@ class LiveLoop:
         finally:
             self.state = state
             self._final_frame(tx_failed)
+            self._events = None
             events.close()
         summary = stats.summary()
         log.info("loop_stopped", **{k_: (round(v, 7) if isinstance(v, float) else v) for k_, v in summary.items()})
