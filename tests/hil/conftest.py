@@ -71,7 +71,14 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
     return [f"hil: channel={CHANNEL} kernel={os.uname().release} python-can={can.__version__}"]
 
 
+RUN_NOTES: list[str] = []  # what a long scenario run noted (timings, transitions): shown if a test failed
+
+
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:  # type: ignore[no-untyped-def]
+    if RUN_NOTES and exitstatus != 0:
+        terminalreporter.section("HIL run notes (shown because a test failed)")
+        for line in RUN_NOTES:
+            terminalreporter.write_line(line[:2000])
     if not _OBSERVATIONS:
         return
     terminalreporter.section("HIL observations (vcan)")

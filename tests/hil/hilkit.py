@@ -710,6 +710,27 @@ def nominal_cycles(cycles: list["Cycle"]) -> int:
     return n
 
 
+def ramp_span(cycles: list["Cycle"]) -> tuple[float, list[tuple[int, float, float]]]:
+    """How long a ramp-out took on the runtime's own clock, robust to stalls of its process.
+
+    ``cycles`` starts with the last frame before the ramp-out and goes on past its end.
+    Returns (seconds from the start to the first zero frame, counting only the cycles that
+    carried torque: a stall that skips cycles ends the ramp on its first frame after it,
+    because the ramp follows the runtime's clock) and the (cycle offset, bus time, torque)
+    of each frame up to the first zero one, for diagnostics."""
+    rows = []
+    off = 0
+    for i, c in enumerate(cycles):
+        if i:
+            a, b = cycles[i - 1], c
+            off += 1 + ((b.status.missed - a.status.missed) % 256 if a.status and b.status else 0)
+        rows.append((off, c.cmd.ts, c.cmd.torque))
+        if i and c.cmd.torque == 0.0:
+            break
+    last_torque = max((o for o, _, t in rows[1:] if t != 0.0), default=0)
+    return (last_torque + 1) * PERIOD, rows
+
+
 def delivery_times(msgs: list[can.Message]) -> list[float]:
     """When each frame reached the sockets, at the earliest.
 

@@ -57,6 +57,7 @@ from hgs_runtime.protocol import RejectReason
 from hgs_runtime.supervisor import Fault, State
 
 from . import hilkit as hk
+from .conftest import RUN_NOTES
 from .hilkit import PERIOD, RESET_DELAYS, WINDOWS, Cycle, Proto
 
 TOL_FRAMES = 3  # command frames (25 ms) of slack for "the next command frame is 0"
@@ -108,6 +109,7 @@ class HilRun:
     # -- helpers --------------------------------------------------------------
     def note(self, text: str) -> None:
         self.notes.append(text)
+        RUN_NOTES.append(text)
         print(f"[hil] {text}", flush=True)
 
     def wall(self, t_emu: float) -> float:
@@ -199,7 +201,8 @@ class HilRun:
             if w.name == "enobufs":
                 actions.append((w.start, "qdisc"))
             resets.append(w.start - hk.PRE_RESET)
-            if w.name != "enobufs":  # those follow the queue's real removal (`tc` is slow)
+            if w.name not in ("enobufs", "error-frame"):  # those follow the real action (`tc` is slow;
+                # the error frame waits for steady guidance)
                 resets += [w.start + w.duration + d for d in RESET_DELAYS]
         actions += [(t, "reset") for t in resets]
         actions.append((hk.SIGTERM_AT, "sigterm-run1"))
@@ -289,6 +292,10 @@ class HilRun:
             assert self.host is not None
             self.host.send(can.Message(arbitration_id=0x004, is_error_frame=True, is_extended_id=False,
                                        data=bytes(8)))
+            self.marks["error-frame"] = now
+            for d in RESET_DELAYS:
+                time.sleep(max(0.0, now + d - time.time()))
+                self.ctl.reset_edge()
         elif what == "flood":
             self.link_before_flood = hk.link_stats(self.channel)
             self.procs["flood"].go()
@@ -463,6 +470,13 @@ def fmt_ms(seconds: float) -> str:
     return f"{seconds * 1e3:.1f} ms"
 
 
+def fmt_rows(rows: list[tuple[int, float, float]]) -> str:
+    """(cycle offset, bus time, torque) rows of hilkit.ramp_span, shortened."""
+    t0 = rows[0][1] if rows else 0.0
+    txt = [f"{o}@{(ts - t0) * 1e3:.0f}ms:{t:+.3f}" for o, ts, t in rows]
+    return " ".join(txt if len(txt) <= 24 else txt[:12] + ["..."] + txt[-10:])
+
+
 # ---------------------------------------------------------------------------
 # nominal trial
 
@@ -612,9 +626,10 @@ def test_lane_change_ramps_out_and_stays_latched(hil: HilRun, hil_observe) -> No
     assert i_zero is not None
     # judged on the runtime's own clock (its cycles, skipped ones included): a stall of the
     # runtime process in the busy guest stretches the bus time, not the ramp
-    ramp = hk.nominal_cycles(cyc[i_lc:i_zero + 1]) * PERIOD
+    ramp, rows = hk.ramp_span(cyc[i_lc - 1:])
     wall = cyc[i_zero].cmd.ts - t_lc
-    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, f"ramp-out took {ramp:.3f} s ({wall:.3f} s on the bus)"
+    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, (
+        f"ramp-out took {ramp:.3f} s ({wall:.3f} s on the bus): {fmt_rows(rows)}")
     fade = [abs(c.cmd.torque) for c in cyc[i_lc - 1:i_zero + 1]]
     assert all(b <= a + 1e-9 for a, b in zip(fade, fade[1:])), f"|torque| grew during the ramp-out: {fade}"
 
@@ -664,8 +679,10 @@ def _gap(frames: list[can.Message]) -> tuple[float, float]:
 
 def analyse_window(hil: HilRun, name: str) -> dict:
     w = hk.window(name)
-    lo = hil.wall(w.start) - 0.5
-    hi = hil.wall(w.start + w.duration + RESET_DELAYS[-1] + 0.6)
+    # (the error frame is sent once guidance is steady: at its mark, on or after w.start)
+    start = hil.marks["error-frame"] if name == "error-frame" else hil.wall(w.start)
+    lo = start - 0.5
+    hi = start + w.duration + RESET_DELAYS[-1] + 0.6
     stale_after = hil.p.stale_after
     res: dict = {"window": w}
     if name in ("drop-steering", "drop-vehicle"):
@@ -771,7 +788,7 @@ def test_error_frame_on_vcan_reaches_the_runtime_as_bus_error(hil: HilRun, hil_o
     assert len(errs) == 1 and errs[0].arbitration_id == 0x004, errs
     r = analyse_window(hil, "error-frame")
     assert Fault(r["fault"]) == Fault.BUS_ERROR
-    lo, hi = hil.wall(w.start) - 0.1, hil.wall(w.start + RESET_DELAYS[-1] + 0.3)
+    lo, hi = hil.marks["error-frame"] - 0.1, hil.marks["error-frame"] + RESET_DELAYS[-1] + 0.3
     other = [s for s in hil.statuses(*hil.run1_span()) if s.fault == Fault.BUS_ERROR and not lo <= s.ts <= hi]
     assert not other, f"BUS_ERROR outside the error-frame window (the bus-state path fired?): {other[:3]}"
     hil_observe("error frame on vcan", f"delivered to the runtime; fault BUS_ERROR; "
@@ -896,9 +913,10 @@ def test_sigterm_ramps_out_and_sends_a_final_zero_frame(hil: HilRun, hil_observe
     i_zero = next((i for i, c in enumerate(after) if c.cmd.torque == 0.0), None)
     assert i_zero is not None, "the torque never reached 0 after SIGTERM"
     # on the runtime's own clock from the last frame before the signal (see the lane change)
-    ramp = hk.nominal_cycles([before[-1], *after[:i_zero + 1]]) * PERIOD
+    ramp, rows = hk.ramp_span([before[-1], *after])
     wall = after[i_zero].cmd.ts - t_sig
-    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, f"ramp-out after SIGTERM took {ramp:.3f} s ({wall:.3f} s on the bus)"
+    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, (
+        f"ramp-out after SIGTERM took {ramp:.3f} s ({wall:.3f} s on the bus): {fmt_rows(rows)}")
     # The cycle running when the signal lands may still be a normal one (the step sees the
     # shutdown from the next cycle on): the fade is judged from the first RAMP_OUT frame.
     i_ro = next((i for i, c in enumerate(after) if c.status and c.status.state == State.RAMP_OUT), None)
