@@ -253,7 +253,9 @@ class LiveLoop:
         tx_failed = 0
         state = self.state
         k = 0
-        t0 = clock() + period
+        # deadlines on a grid of whole periods of the clock, so that an emulator in this
+        # process can run half a period out of phase (sim.emulator.PHASE_EMBEDDED)
+        t0 = (math.floor(clock() / period) + 1) * period
         log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
         events = self._events = EventLog()
         try:

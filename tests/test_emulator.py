@@ -662,3 +662,46 @@ def test_node_resynchronises_the_counter_after_a_timeout(setup):
     assert node.applied_command(1.0) == (0.0, False)  # timed out
     node.receive(c.frame_id, cmd_payload(c, 1.0, True, 0), 8, 1.0)  # a restarted controller
     assert node.applied_command(1.0) == (1.0, True)
+
+
+def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
+    """Beside the live loop in one process, the plant's cycles fall between the loop's
+    deadlines (both on the grid of whole periods of perf_counter), so its python work
+    never holds the GIL at a deadline of the loop."""
+    from hgs_runtime.live import LiveLoop
+    from hgs_runtime.sim.emulator import PHASE_EMBEDDED
+
+    channel = new_channel()
+    cfg = make_config(channel)
+    params = build_params(cfg)
+    wakes: list[float] = []
+    node = build_node(cfg, params)
+    real_frames = node.frames
+
+    def frames(t):  # the emulator's cycle time on its clock, when it generates its frames
+        wakes.append(time.perf_counter())
+        return real_frames(t)
+
+    node.frames = frames
+    bus = virtual_bus(channel)
+    emu = Emulator(node, bus, params.period, phase=PHASE_EMBEDDED)
+    th = threading.Thread(target=emu.run, args=(0.25,), daemon=True)
+    lat: list[float] = []
+    loop_bus = virtual_bus(channel)
+    loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s,
+                    on_cycle=lambda *_: lat.append(time.perf_counter()))
+    th.start()
+    try:
+        loop.run(0.25)
+    finally:
+        th.join(2.0)
+        bus.shutdown()
+        loop_bus.shutdown()
+    T = params.period
+    phases = sorted((w / T) % 1.0 for w in wakes)
+    # the emulator wakes at (n + 0.5)·T, a little late at most; the loop at whole n·T
+    assert len(phases) >= 20
+    assert 0.5 <= phases[len(phases) // 2] < 0.75, phases[len(phases) // 2]
+    # the loop's cycles end shortly after whole n·T (wake, drain, step, send: well under T/2)
+    loop_phases = sorted((w / T) % 1.0 for w in lat)
+    assert loop_phases[len(loop_phases) // 2] < 0.3, loop_phases[len(loop_phases) // 2]

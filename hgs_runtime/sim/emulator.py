@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import heapq
 import json
+import math
 import os
 import signal
 import sys
@@ -27,11 +28,18 @@ from .node import Injection, PlantNode, build_node
 
 log = get_logger("hgs.emulate")
 
+# An emulator thread beside the live loop in one process runs its cycles half a period
+# after the loop's deadlines (both keep to a grid of whole periods of perf_counter), so
+# the plant's python work never holds the GIL when the loop's deadline comes.
+PHASE_EMBEDDED = 0.5
+
 
 class Emulator:
     def __init__(self, node: PlantNode, bus: can.BusABC, period: float, clock=time.perf_counter,
-                 fifo_priority: int | None = None):
+                 fifo_priority: int | None = None, phase: float | None = None):
         self.node = node
+        # None: the schedule starts now; a fraction of a period: cycles at (n + phase)·T of the clock
+        self.phase = phase
         self.fifo_priority = fifo_priority  # SCHED_FIFO for this thread (embedded use beside a FIFO loop)
         self.bus = bus
         self.period = period
@@ -57,6 +65,8 @@ class Emulator:
                 log.warning("emulator_sched_fifo_refused", error=str(e))
         cmd_id = node.protocol.command.frame_id
         t0 = self.clock()
+        if self.phase is not None:
+            t0 = (math.floor(t0 / T) + 1 + self.phase) * T
         k = 0
         n_max = None if duration_s is None else int(round(duration_s / T))
         while not self.stop_event.is_set() and (n_max is None or k < n_max):
@@ -132,8 +142,8 @@ def start_embedded_emulator(cfg, params, injections=None, condition=None) -> Emb
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     node = build_node(cfg, params, condition=condition, injections=injections)
     prio = cfg.live.sched_fifo_priority
-    return EmbeddedEmulator(Emulator(node, bus, params.period,
-                                     fifo_priority=max(1, prio - 1) if prio else None)).start()
+    return EmbeddedEmulator(Emulator(node, bus, params.period, fifo_priority=max(1, prio - 1) if prio else None,
+                                     phase=PHASE_EMBEDDED)).start()
 
 
 def run_cli(args) -> int:
