@@ -245,9 +245,10 @@ class MessageCodec:
     needs_be: bool  # some field is big-endian (Motorola)
     check: Callable[[bytes, int], tuple[RejectReason, tuple[float, ...], int, int]]
     encode: Callable[..., bytes]
+    modulus: int  # of the rolling counter, 0 without one (see counter_modulus)
 
     def counter_modulus(self) -> int:
-        return (self.counter.mask + 1) if self.counter is not None else 0
+        return self.modulus
 
 
 def _raw_expr(f: Field) -> str:
@@ -524,6 +525,7 @@ def build_protocol(
                     needs_be=any(f is not None and f.big_endian for f in (*fields, counter, crc, sequence)),
                     check=check,
                     encode=encode,
+                    modulus=(counter.mask + 1) if counter is not None else 0,
                 )
             )
         return codecs

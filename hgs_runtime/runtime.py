@@ -12,7 +12,7 @@ from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_prese
 from .guidance import Gains
 from .limits import Limits
 from .protocol import ProtocolError, build_protocol, load_dbc
-from .step import GROUP_CODES, StepParams
+from .step import GROUP_CODES, StepParams, step_lookups
 
 VEHICLE_FIELDS = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
 
@@ -119,6 +119,10 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
                           "would look like leaving the course", le.max_course_offset_m)
     status_values = ("state", "fault_code", "e_y", "e_theta", "late_cycles", "missed_cycles")
     status_order = tuple(status_values.index(n) for n in protocol.status.logical) if protocol.status else ()
+    steer_index = {n: i for i, n in enumerate(protocol.steering.logical)}
+    steer_record = tuple(protocol.steering.logical.index(n) if n in protocol.steering.logical else -1
+                         for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque"))
+    ctrl_index = {n: i for i, n in enumerate(protocol.control.logical)} if protocol.control else {}
     return StepParams(
         period=cfg.period_s,
         protocol=protocol,
@@ -154,8 +158,9 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         cmd_torque_i=cmd.logical.index("torque_request"),
         cmd_enable_i=cmd.logical.index("enable") if "enable" in cmd.logical else -1,
         status_order=status_order,
-        steer_index={n: i for i, n in enumerate(protocol.steering.logical)},
-        steer_record=tuple(protocol.steering.logical.index(n) if n in protocol.steering.logical else -1
-                           for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque")),
-        ctrl_index={n: i for i, n in enumerate(protocol.control.logical)} if protocol.control else {},
+        steer_index=steer_index,
+        steer_record=steer_record,
+        ctrl_index=ctrl_index,
+        **step_lookups(protocol, wd.invalid_window_frames, veh_layout, status_order, steer_record,
+                       ctrl_index, steer_index),
     )

@@ -14,15 +14,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Sequence
+from operator import itemgetter
+from typing import Any, Callable, NamedTuple, Sequence
 
 from .checker import Violation, check_command
 from .guidance import Differentiator, Gains, differentiate, guidance_terms
 from .lane import LaneHints, lane_errors
 from .limits import Limits, limit
 from .protocol import MessageCodec, Protocol, RejectReason, counter_step_ok
-from .supervisor import (F_NONE, I_NONE, M_FAULT, Fault, Inhibit, Mode, State, Supervision,
-                         SupervisorInputs, supervise)
+from .supervisor import F_NONE, I_NONE, M_FAULT, Fault, Inhibit, State, Supervision, supervise_values
 
 
 class Frame(NamedTuple):
@@ -78,6 +78,17 @@ class StepParams:
     steer_index: dict  # steering logical name -> field index
     steer_record: tuple[int, ...]  # field index (or -1) of driver_torque, wheel_angle, wheel_rate, motor_torque
     ctrl_index: dict  # control logical name -> field index
+    # derived from the above by build_params (see step_lookups), so the step does no lookups by name
+    invalid_mask: int  # (1 << invalid_window) - 1
+    cmd_modulus: int  # command counter modulus (0: no counter)
+    status_modulus: int  # status counter modulus (0: no counter or no status message)
+    ctrl_enable_i: int  # control field indices (-1: not mapped)
+    ctrl_reset_i: int
+    ctrl_preset_i: int
+    steer_unit_i: int  # steering unit_state field index (-1: not mapped)
+    veh_pick: Callable[[tuple], tuple]  # vehicle parts' values concatenated, plus (0.0,) -> vehicle tuple
+    steer_pick: Callable[[tuple], tuple]  # steering values plus (nan,) -> the four recorded values
+    status_pick: Callable[[tuple], tuple]  # step's status values -> status codec's field order
 
 
 class StepState(NamedTuple):
@@ -216,8 +227,47 @@ def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, st
     if counter < 0:  # unreadable: its counter is unknown
         return reason, (prev, lost + 1, seen)
     if reason == OK and prev >= 0 and seen is not None and t - seen <= stale_after:
-        reason = counter_step_ok(prev, counter, codec.counter_modulus(), max_step + lost)
+        reason = counter_step_ok(prev, counter, codec.modulus, max_step + lost)
     return reason, (counter, 0, t)
+
+
+def _picker(indices: Sequence[int]) -> Callable[[tuple], tuple]:
+    """A function picking ``indices`` out of a tuple, always returning a tuple."""
+    if len(indices) == 0:
+        return lambda values: ()
+    if len(indices) == 1:
+        i = indices[0]
+        return lambda values: (values[i],)
+    return itemgetter(*indices)
+
+
+def step_lookups(protocol: Protocol, invalid_window: int, veh_layout: tuple,
+                 status_order: tuple[int, ...], steer_record: tuple[int, ...], ctrl_index: dict,
+                 steer_index: dict) -> dict:
+    """The derived :class:`StepParams` fields (keyword arguments) for these lookups."""
+    offsets = []  # start of each vehicle message's values in the concatenation
+    n = 0
+    for m in protocol.vehicle:
+        offsets.append(n)
+        n += len(m.logical)
+    veh_idx = [offsets[mi] + fi if mi >= 0 else n for mi, fi in veh_layout]  # n: the appended 0.0
+    nsteer = len(protocol.steering.logical)
+    return {
+        "invalid_mask": (1 << invalid_window) - 1,
+        "cmd_modulus": protocol.command.modulus,
+        "status_modulus": protocol.status.modulus if protocol.status is not None else 0,
+        "ctrl_enable_i": ctrl_index.get("enable_request", -1),
+        "ctrl_reset_i": ctrl_index.get("fault_reset", -1),
+        "ctrl_preset_i": ctrl_index.get("preset", -1),
+        "steer_unit_i": steer_index.get("unit_state", -1),
+        "veh_pick": _picker(veh_idx),
+        "steer_pick": _picker([i if i >= 0 else nsteer for i in steer_record]),  # nsteer: the appended nan
+        "status_pick": _picker(status_order),
+    }
+
+
+_ZERO_TAIL = (0.0,)
+_NAN_TAIL = (math.nan,)
 
 
 def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
@@ -225,11 +275,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     p = params
     proto = p.protocol
     events: list = []
-    wmask = (1 << p.invalid_window) - 1
+    wmask = p.invalid_mask
 
     steer, steer_t, steer_track, steer_hist = state.steer, state.steer_t, state.steer_track, state.steer_hist
-    veh_parts = list(state.veh_parts)
-    veh_tracks = list(state.veh_tracks)
+    veh_parts = state.veh_parts
+    veh_tracks = state.veh_tracks
     veh_hist = state.veh_hist
     ctrl, ctrl_track, ctrl_hist, ctrl_t = state.ctrl, state.ctrl_track, state.ctrl_hist, state.ctrl_t
     vehicle_t = state.vehicle_t
@@ -243,7 +293,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     by_id = p.by_id
     max_step = proto.max_counter_step
     stale = p.stale_after
-    for f in inputs.frames:
+    frames = inputs.frames
+    for f in frames:
         if f.is_error_frame:
             bus_error = True
             continue
@@ -268,9 +319,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
         elif group == G_VEHICLE:
             if codec.counter is not None:
-                reason, veh_tracks[vi] = track_counter(reason, counter, veh_tracks[vi], t, stale, codec, max_step)
+                track = track_counter(reason, counter, veh_tracks[vi], t, stale, codec, max_step)
+                reason = track[0]
+                veh_tracks = veh_tracks[:vi] + (track[1],) + veh_tracks[vi + 1:]
             if reason == OK:
-                veh_parts[vi] = (seq, values, t)
+                veh_parts = veh_parts[:vi] + ((seq, values, t),) + veh_parts[vi + 1:]
                 veh_any_fresh = True
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
@@ -299,9 +352,15 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                 break
         if complete and (seq0 < 0 or seq0 != veh_seq):
             veh_seq = seq0
-            vehicle = tuple([veh_parts[mi][1][fi] if mi >= 0 else 0.0 for mi, fi in p.veh_layout])
+            if len(veh_parts) == 1:
+                vehicle = p.veh_pick(veh_parts[0][1] + _ZERO_TAIL)
+            else:
+                values = ()
+                for part in veh_parts:
+                    values += part[1]
+                vehicle = p.veh_pick(values + _ZERO_TAIL)
             vehicle_t, new_sample = t, True
-            veh_parts = [(part[0], part[1], None) for part in veh_parts]  # used
+            veh_parts = tuple([(part[0], part[1], None) for part in veh_parts])  # used
 
     # ---- lane errors and guidance ----------------------------------------
     hints = state.hints
@@ -320,13 +379,15 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     # control frame: enable request, preset, reset
     preset = state.preset
     if ctrl is not None:
-        ci = p.ctrl_index
-        requested = bool(ctrl[ci["enable_request"]]) if "enable_request" in ci else p.enable_on_start
+        i = p.ctrl_enable_i
+        requested = bool(ctrl[i]) if i >= 0 else p.enable_on_start
         if t - ctrl_t > p.control_timeout:
             requested = False  # the host went silent: withdraw its request (ramp-out)
-        reset = bool(ctrl[ci["fault_reset"]]) if "fault_reset" in ci else False
-        if "preset" in ci:
-            idx = int(ctrl[ci["preset"]])
+        i = p.ctrl_reset_i
+        reset = bool(ctrl[i]) if i >= 0 else False
+        i = p.ctrl_preset_i
+        if i >= 0:
+            idx = int(ctrl[i])
             if 0 <= idx < len(p.preset_gains):
                 if idx != preset:
                     events.append(("preset_changed", {"preset": p.preset_names[idx]}))
@@ -339,19 +400,20 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     raw = terms.total
 
     # ---- watchdog: faults, inhibits, lane change ------------------------
+    cycle = inputs.cycle
+    missed = inputs.missed
     misses = state.misses
-    if inputs.missed:
-        misses = misses + tuple(range(inputs.cycle - inputs.missed, inputs.cycle))
-    if misses and misses[0] <= inputs.cycle - p.miss_window:
-        misses = tuple(c for c in misses if c > inputs.cycle - p.miss_window)
+    if missed:
+        misses = misses + tuple(range(cycle - missed, cycle))
+    if misses and misses[0] <= cycle - p.miss_window:
+        misses = tuple([c for c in misses if c > cycle - p.miss_window])
 
     fault = F_NONE
     steer_age = (t - steer_t) if steer_t is not None else _NAN
     veh_age = (t - vehicle_t) if vehicle_t is not None else _NAN
     unit_state = -1
-    si = p.steer_index
-    if steer is not None and "unit_state" in si:
-        unit_state = int(steer[si["unit_state"]])
+    if steer is not None and p.steer_unit_i >= 0:
+        unit_state = int(steer[p.steer_unit_i])
     if bus_error:
         fault = Fault.BUS_ERROR
     elif inputs.tx_failed:
@@ -390,31 +452,31 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             abs(offset) > p.lane_half_width + p.lane_change_margin
             or (p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active))
 
-    dt_cmd = (t - state.prev_cmd_t) if state.prev_cmd_t is not None else p.period
+    prev_cmd_t = state.prev_cmd_t
+    dt_cmd = (t - prev_cmd_t) if prev_cmd_t is not None else p.period
     sup_prev = state.sup
-    sup = supervise(
-        sup_prev,
-        SupervisorInputs(fault, requested, reset, lane_change, inhibit, inputs.shutdown),
-        t, dt_cmd, p.limits.ramp_in_s, p.limits.ramp_out_s, p.lane_change_rearm_s,
-    )
+    lim = p.limits
+    sup = supervise_values(sup_prev, fault, requested, reset, lane_change, inhibit, inputs.shutdown,
+                           t, dt_cmd, lim.ramp_in_s, lim.ramp_out_s, p.lane_change_rearm_s)
 
     # ---- limiter, encode, independent check ------------------------------
     prev = state.prev_cmd
     if sup.mode == M_FAULT:
         target, exact, cmd = 0.0, 0.0, 0.0
     else:
-        target, exact, cmd = limit(state.prev_exact, raw, sup.gain, dt_cmd, p.limits,
+        target, exact, cmd = limit(state.prev_exact, raw, sup.gain, dt_cmd, lim,
                                    fading=sup.gain < sup_prev.gain)
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != M_FAULT)
     cmd_counter = state.cmd_counter
     codec = proto.command
+    modulus = p.cmd_modulus
     if inputs.tx_failed & 1 and codec.counter is not None:
         # the last command never reached the bus: reuse its counter, so the receiver sees
         # an unbroken sequence and accepts this (zero) command at once
-        cmd_counter = (cmd_counter - 1) % codec.counter_modulus()
+        cmd_counter = (cmd_counter - 1) % modulus
     payload = _encode_command(p, codec, cmd, enable, cmd_counter)
     sent_torque, sent_enable = _read_back(p, codec, payload)
-    violation = check_command(sent_torque, sent_enable, prev, dt_cmd, p.limits)
+    violation = check_command(sent_torque, sent_enable, prev, dt_cmd, lim)
     violation_count = state.violation_count
     if violation != V_OK:
         violation_count += 1
@@ -424,26 +486,26 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sup = Supervision(M_FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
     if codec.counter is not None:
-        cmd_counter = (cmd_counter + 1) % codec.counter_modulus()
+        cmd_counter = (cmd_counter + 1) % modulus
 
     if sup.state != sup_prev.state or sup.fault != sup_prev.fault:
         events.append(("state_changed", {"from": sup_prev.state.name, "to": sup.state.name,
                                          "fault": sup.fault.name, "inhibit": inhibit.name}))
 
     late_count = state.late_count + (1 if inputs.late else 0)
-    missed_count = state.missed_count + inputs.missed
+    missed_count = state.missed_count + missed
     status = None
     status_counter = state.status_counter
-    if proto.status is not None and inputs.cycle % p.status_every == 0:
-        sc = proto.status
-        vals = (sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)
-        status = sc.encode([vals[i] for i in p.status_order], status_counter)
+    sc = proto.status
+    if sc is not None and cycle % p.status_every == 0:
+        status = sc.encode(p.status_pick((sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)),
+                           status_counter)
         if sc.counter is not None:
-            status_counter = (status_counter + 1) % sc.counter_modulus()
+            status_counter = (status_counter + 1) % p.status_modulus
 
     new_state = StepState(
         steer, steer_t, steer_track, steer_hist,
-        tuple(veh_parts), tuple(veh_tracks), veh_hist, vehicle, vehicle_t, veh_seq,
+        veh_parts, veh_tracks, veh_hist, vehicle, vehicle_t, veh_seq,
         ctrl, ctrl_track, ctrl_hist, ctrl_t, preset,
         hints, lane, d_y, d_theta, sup,
         sent_torque, exact, t, cmd_counter, status_counter, misses,
@@ -452,13 +514,10 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     )
     out = CycleOutputs(payload, status, sent_torque, sent_enable, tuple(events))
 
-    if steer is not None:
-        sv = [steer[i] if i >= 0 else _NAN for i in p.steer_record]
-    else:
-        sv = (_NAN, _NAN, _NAN, _NAN)
+    sv = p.steer_pick(steer + _NAN_TAIL) if steer is not None else (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
     rec = CycleRecord(
-        inputs.cycle, t, len(inputs.frames), rejected,
+        cycle, t, len(frames), rejected,
         sv[0], sv[1], sv[2], sv[3], unit_state,
         steer_age,
         veh[0], veh[1], veh[2], veh[3], veh[4], veh[6], veh_age, new_sample,
@@ -466,16 +525,21 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate, raw,
         sup.gain, target, sent_torque, sent_enable, int(violation),
         sup.state, sup.fault, inhibit, lane_change, requested, preset,
-        inputs.missed, inputs.late, bus_error, inputs.shutdown,
+        missed, inputs.late, bus_error, inputs.shutdown,
     )
     return new_state, out, rec
 
 
 def _encode_command(p: StepParams, codec: MessageCodec, torque: float, enable: bool, counter: int) -> bytes:
-    vals = [0.0] * len(codec.logical)
-    vals[p.cmd_torque_i] = torque
-    if p.cmd_enable_i >= 0:
-        vals[p.cmd_enable_i] = 1.0 if enable else 0.0
+    ti, ei = p.cmd_torque_i, p.cmd_enable_i
+    n = len(codec.logical)
+    if n == 2 and ei >= 0:  # the usual layout: torque and enable, no tuple to fill
+        e = 1.0 if enable else 0.0
+        return codec.encode((torque, e) if ti == 0 else (e, torque), counter)
+    vals = [0.0] * n
+    vals[ti] = torque
+    if ei >= 0:
+        vals[ei] = 1.0 if enable else 0.0
     return codec.encode(vals, counter)
 
 
@@ -490,7 +554,7 @@ def zero_frame_reads_back(codec: MessageCodec) -> bool:
 
 def _read_back(p: StepParams, codec: MessageCodec, payload: bytes) -> tuple[float, bool]:
     reason, values, _, _ = codec.check(payload, len(payload))
-    if reason != RejectReason.NONE:
+    if reason != OK:
         return math.nan, False
     torque = values[p.cmd_torque_i]
     enable = bool(values[p.cmd_enable_i]) if p.cmd_enable_i >= 0 else torque != 0.0

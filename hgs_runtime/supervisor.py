@@ -98,20 +98,29 @@ F_NONE, I_NONE, I_SHUTDOWN = Fault.NONE, Inhibit.NONE, Inhibit.SHUTDOWN
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
               ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
     """One supervisor cycle. Pure."""
+    return supervise_values(sv, inp.fault, inp.requested, inp.reset, inp.lane_change, inp.inhibit,
+                            inp.shutdown, t, dt, ramp_in_s, ramp_out_s, rearm_s)
+
+
+def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: bool, lane_change: bool,
+                     in_inhibit: Inhibit, shutdown: bool, t: float, dt: float,
+                     ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
+    """:func:`supervise` with the :class:`SupervisorInputs` fields as arguments (the step's
+    call, without building the tuple)."""
     mode, fault, gain = sv.mode, sv.fault, sv.gain
-    reset_edge = inp.reset and not sv.reset_prev
-    request_edge = inp.requested and not sv.requested_prev
+    reset_edge = reset and not sv.reset_prev
+    request_edge = requested and not sv.requested_prev
     in_lane_since = sv.in_lane_since
 
-    if inp.fault != F_NONE:
-        mode, fault = M_FAULT, (fault if mode == M_FAULT else inp.fault)
+    if in_fault != F_NONE:
+        mode, fault = M_FAULT, (fault if mode == M_FAULT else in_fault)
     elif mode == M_FAULT and reset_edge:
         mode, fault = M_NORMAL, F_NONE
 
     if mode == M_FAULT:
-        return Supervision(mode, fault, 0.0, inp.requested, inp.reset, None, S_FAULT)
+        return Supervision(mode, fault, 0.0, requested, reset, None, S_FAULT)
 
-    if inp.lane_change:
+    if lane_change:
         mode = M_LANE_CHANGE
         in_lane_since = None
     elif mode == M_LANE_CHANGE:
@@ -131,7 +140,7 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
     # (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
     up += 1e-9
     down += 1e-9
-    inhibit = I_SHUTDOWN if inp.shutdown else inp.inhibit
+    inhibit = I_SHUTDOWN if shutdown else in_inhibit
     if mode == M_LANE_CHANGE:
         gain = max(0.0, gain - down)
         state = S_LANE_CHANGE
@@ -139,10 +148,10 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
         gain = max(0.0, gain - down)
         state = S_INHIBITED if inhibit != I_SHUTDOWN else (
             S_RAMP_OUT if gain > 0.0 else S_STANDBY)
-    elif inp.requested:
+    elif requested:
         gain = min(1.0, gain + up)
         state = S_ACTIVE if gain >= 1.0 else S_RAMP_IN
     else:
         gain = max(0.0, gain - down)
         state = S_RAMP_OUT if gain > 0.0 else S_STANDBY
-    return Supervision(mode, F_NONE, gain, inp.requested, inp.reset, in_lane_since, state)
+    return Supervision(mode, F_NONE, gain, requested, reset, in_lane_since, state)
