@@ -118,7 +118,8 @@ from pathlib import Path
 from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
-import yaml
+import yaml  # type: ignore[import-untyped]
+from mypy_extensions import mypyc_attr
 
 from .conventions import deg_to_rad, kmh_to_mps, wrap_angle
 
@@ -270,6 +271,16 @@ _GL5 = tuple(
 
 class _Piece:
     __slots__ = ("s0", "length", "x0", "y0", "h0", "x1", "y1", "h1", "k0", "k1")
+    s0: float  # station of the piece's start, m
+    length: float  # m
+    x0: float  # start point and heading (rad)
+    y0: float
+    h0: float
+    x1: float  # end point and heading
+    y1: float
+    h1: float
+    k0: float  # curvature at the start and the end, 1/m
+    k1: float
 
     def local(self, px: float, py: float) -> tuple[float, float, float, float]:
         raise NotImplementedError
@@ -291,14 +302,14 @@ class _StraightPiece(_Piece):
         self.c, self.s = math.cos(h0), math.sin(h0)
         self._set_end()
 
-    def local(self, px, py):
+    def local(self, px: float, py: float) -> tuple[float, float, float, float]:
         dx = px - self.x0
         dy = py - self.y0
         c = self.c
         s = self.s
         return dx * c + dy * s, dy * c - dx * s, self.h0, 0.0
 
-    def frame(self, t):
+    def frame(self, t: float) -> tuple[float, float, float, float]:
         return self.x0 + t * self.c, self.y0 + t * self.s, self.h0, 0.0
 
 
@@ -318,7 +329,7 @@ class _ArcPiece(_Piece):
         self.half = 0.5 * length
         self._set_end()
 
-    def local(self, px, py):
+    def local(self, px: float, py: float) -> tuple[float, float, float, float]:
         rx = px - self.cx
         ry = py - self.cy
         mx = self.mx
@@ -328,7 +339,7 @@ class _ArcPiece(_Piece):
         off = (1.0 - abs(k) * math.hypot(rx, ry)) / k
         return t, off, self.h0 + k * t, k
 
-    def frame(self, t):
+    def frame(self, t: float) -> tuple[float, float, float, float]:
         k = self.k
         h = self.h0 + k * t
         return self.cx + math.sin(h) / k, self.cy - math.cos(h) / k, h, k
@@ -367,7 +378,7 @@ class _ClothoidPiece(_Piece):
     def _heading(self, t: float) -> float:
         return self.h0 + t * (self.k0 + 0.5 * self.rate * t)
 
-    def frame(self, t):
+    def frame(self, t: float) -> tuple[float, float, float, float]:
         step = self.step
         j = int(t / step + 0.5)
         if j < 0:
@@ -392,7 +403,7 @@ class _ClothoidPiece(_Piece):
             y += d * sy
         return x, y, h0 + t * (k0 + hr * t), k0 + self.rate * t
 
-    def local(self, px, py):
+    def local(self, px: float, py: float) -> tuple[float, float, float, float]:
         dx = px - self.x0
         dy = py - self.y0
         a0 = dx * self.c0 + dy * self.s0h
@@ -444,7 +455,7 @@ class _EdgePiece(_Piece):
         self.dk = k1 - k0
         self.cb = self.ex * self.n0y - self.ey * self.n0x  # cross(E, n0)
 
-    def local(self, px, py):
+    def local(self, px: float, py: float) -> tuple[float, float, float, float]:
         qx = px - self.x0
         qy = py - self.y0
         ex = self.ex
@@ -472,7 +483,7 @@ class _EdgePiece(_Piece):
         off = ((qx - u * ex) * nx + (qy - u * ey) * ny) / nn
         return u * self.length, off, math.atan2(-nx, ny), self.k0 + u * self.dk
 
-    def frame(self, t):
+    def frame(self, t: float) -> tuple[float, float, float, float]:
         u = t / self.length
         nx = self.n0x + u * self.dnx
         ny = self.n0y + u * self.dny
@@ -520,7 +531,7 @@ def _num(v: Any, key: str, file: str | None, *, kind: str = "number", allow_inf:
 
 def _int(v: Any, key: str, file: str | None, lo: int, hi: int | None = None) -> int:
     rng = f"an integer >= {lo}" if hi is None else f"an integer from {lo} to {hi}"
-    if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+    if not isinstance(v, numbers.Integral) or isinstance(v, bool) or int(v) < lo or (hi is not None and int(v) > hi):
         raise CourseError(f"expected {rng}, got {_describe(v)}", file=file, key=key)
     return int(v)
 
@@ -536,6 +547,9 @@ def _str(v: Any, key: str, file: str | None) -> str:
 # ---------------------------------------------------------------------------
 
 
+# An ordinary Python class also when compiled: from_polyline builds one without __init__,
+# and tests instrument its search; the pieces it calls are the compiled part.
+@mypyc_attr(native_class=False)
 class Course:
     """Reference line (ego-lane centreline) with lane layout, sections and parts.
 
@@ -575,7 +589,7 @@ class Course:
             key = f"segments[{i}]"
             if isinstance(seg, Straight):
                 L = _num(seg.length, key + ".length", source, kind="positive")
-                new = [_StraightPiece(s, L, x, y, h)]
+                new: list[_Piece] = [_StraightPiece(s, L, x, y, h)]
                 raw_sections.append(Section("straight", s, s + L, 0.0))
                 k_end = 0.0
             elif isinstance(seg, Arc):
@@ -583,7 +597,7 @@ class Course:
                 k = _num(seg.curvature, key + ".curvature", source)
                 if k == 0.0:
                     raise CourseError("expected a non-zero curvature (use Straight)", file=source, key=key + ".curvature")
-                new = _split(L, abs(k), lambda s0, l, x0, y0, h0, a, kk=k: _ArcPiece(s0, l, x0, y0, h0, kk), s, x, y, h)
+                new = _split(L, abs(k), _arc_maker(k), s, x, y, h)
                 raw_sections.append(Section("curve", s, s + L, k))
                 k_end = k
             elif isinstance(seg, Clothoid):
@@ -591,11 +605,7 @@ class Course:
                 k1 = _num(seg.end_curvature, key + ".end_curvature", source)
                 k0 = k_prev
                 rate = (k1 - k0) / L
-
-                def make(s0, l, x0, y0, h0, a, k0=k0, rate=rate):
-                    return _ClothoidPiece(s0, l, x0, y0, h0, k0 + rate * a, k0 + rate * (a + l))
-
-                new = _split(L, max(abs(k0), abs(k1)), make, s, x, y, h)
+                new = _split(L, max(abs(k0), abs(k1)), _clothoid_maker(k0, rate), s, x, y, h)
                 kc = k1 if abs(k1) >= abs(k0) else k0
                 raw_sections.append(Section("transition", s, s + L, kc))
                 k_end = k1
@@ -624,7 +634,8 @@ class Course:
             max_offset=max_offset,
             source=source,
         )
-        self._vx = self._vy = None
+        self._vx: np.ndarray | None = None
+        self._vy: np.ndarray | None = None
 
     # -- alternative constructors ------------------------------------------------
 
@@ -900,7 +911,7 @@ class Course:
         return p.s0, off, wrap_angle(h), k, CourseStatus.ON_COURSE
 
     def _global(self, x: float, y: float):
-        if self._vx is not None:  # polyline: start at the nearest chord
+        if self._vx is not None and self._vy is not None:  # polyline: start at the nearest chord
             X, Y = self._vx, self._vy
             ax, ay = X[:-1], Y[:-1]
             ex, ey = X[1:] - ax, Y[1:] - ay
@@ -1008,6 +1019,20 @@ class Course:
         return s, out[:, 0], out[:, 1], np.unwrap(out[:, 2])
 
 
+def _arc_maker(k: float):
+    """Piece factory for _split: arc pieces of curvature ``k``."""
+    def make(s0, l, x0, y0, h0, a):
+        return _ArcPiece(s0, l, x0, y0, h0, k)
+    return make
+
+
+def _clothoid_maker(k0: float, rate: float):
+    """Piece factory for _split: clothoid pieces whose curvature starts at ``k0`` and changes at ``rate``."""
+    def make(s0, l, x0, y0, h0, a):
+        return _ClothoidPiece(s0, l, x0, y0, h0, k0 + rate * a, k0 + rate * (a + l))
+    return make
+
+
 def _split(L, kmax, make, s, x, y, h) -> list[_Piece]:
     """Pieces turning at most _MAX_PIECE_TURN each, chained from (s, x, y, h)."""
     n = max(1, math.ceil(kmax * L / _MAX_PIECE_TURN - 1e-9))
@@ -1103,11 +1128,12 @@ def _classify_polyline(st: np.ndarray, k: np.ndarray, k_straight: float, min_len
 # ---------------------------------------------------------------------------
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate mapping keys."""
+# SafeLoader that refuses duplicate mapping keys; made with type() so that mypyc, compiling
+# this module, leaves this subclass of a Python class to Python
+_StrictLoader: Any = type("_StrictLoader", (yaml.SafeLoader,), {"__doc__": "SafeLoader that refuses duplicate mapping keys."})
 
 
-def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False):
+def _construct_mapping(loader: Any, node: Any, deep: bool = False):
     loader.flatten_mapping(node)
     out = {}
     for key_node, value_node in node.value:
@@ -1378,7 +1404,7 @@ def load_course(path: str | Path, **overrides: Any) -> Course:
             ref = data.get("polyline") if isinstance(data, dict) else None
             if isinstance(ref, str) and (sib.parent / ref).resolve() == p.resolve():
                 return _course_from_yaml(sib, overrides)
-        kw = {"name": p.stem, "source": str(p)}
+        kw: dict[str, Any] = {"name": p.stem, "source": str(p)}
         kw.update(overrides)
         x, y = _read_csv(p)
         return Course.from_polyline(x, y, **kw)

@@ -23,6 +23,7 @@ import math
 from typing import NamedTuple
 
 from .conventions import heading_error, lateral_error_from_offset
+from .course import Course, CourseStatus, Projection
 
 
 class LaneHints(NamedTuple):
@@ -38,14 +39,14 @@ class LaneErrors(NamedTuple):
     lateral_offset: float  # vehicle centre, + left of the centreline
     path_heading: float  # centreline tangent at the vehicle
     curvature: float  # centreline curvature at the vehicle
-    status: int  # CourseStatus of the vehicle centre (worst of the three)
+    status: CourseStatus  # of the vehicle centre (worst of the three); an enum member, never a bare int
     hints: LaneHints
 
 
 _FAR = 3  # CourseStatus.FAR
 
 
-def _project(course, x: float, y: float, hint: float | None):
+def _project(course: Course, x: float, y: float, hint: float | None) -> Projection:
     """Hinted projection; a FAR result with a hint (the vehicle jumped, e.g. a simulator reset)
     is checked once by a global search."""
     pr = course.project(x, y, hint)
@@ -54,7 +55,7 @@ def _project(course, x: float, y: float, hint: float | None):
     return pr
 
 
-def lane_errors(course, x: float, y: float, chi: float, speed: float,
+def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,
                 t_near: float, t_far: float, hints: LaneHints) -> LaneErrors:
     c, s = math.cos(chi), math.sin(chi)
     pv = _project(course, x, y, hints.vehicle)
@@ -62,7 +63,7 @@ def lane_errors(course, x: float, y: float, chi: float, speed: float,
     pn = _project(course, x + dn * c, y + dn * s, hints.near if hints.near is not None else pv.station)
     df = speed * t_far
     pf = _project(course, x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
-    status = pv.status or pn.status or pf.status  # the first that is not ON_COURSE (0)
+    status: CourseStatus = pv.status or pn.status or pf.status  # the first that is not ON_COURSE (0)
     return LaneErrors(
         lateral_error_from_offset(pn.offset),
         heading_error(pf.heading, chi),

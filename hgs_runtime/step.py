@@ -366,7 +366,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     hints = state.hints
     lane = state.lane
     d_y, d_theta = state.d_y, state.d_theta
-    if new_sample:
+    if new_sample and vehicle is not None:  # (a new sample is never None)
         x, y, yaw, speed = vehicle[0], vehicle[1], vehicle[2], vehicle[3]
         chi = yaw + vehicle[5] if p.use_sideslip else yaw
         le = lane_errors(p.course, x, y, chi, speed, p.t_near, p.t_far, hints)
@@ -378,7 +378,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
 
     # control frame: enable request, preset, reset
     preset = state.preset
-    if ctrl is not None:
+    if ctrl is not None and ctrl_t is not None:  # (set together)
         i = p.ctrl_enable_i
         requested = bool(ctrl[i]) if i >= 0 else p.enable_on_start
         if t - ctrl_t > p.control_timeout:

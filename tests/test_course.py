@@ -21,6 +21,7 @@ from hgs_runtime.course import (
     Straight,
     load_course,
 )
+from hgs_runtime._accel import pure_python_only
 
 COURSES = Path(__file__).resolve().parents[1] / "config" / "courses"
 
@@ -279,6 +280,7 @@ def _segment_course_with_clothoids() -> Course:
     return Course(segs + [Straight(50.0)], lanes=2)
 
 
+@pure_python_only
 @pytest.mark.parametrize("kind", ["segments", "study2", "polyline"])
 def test_hinted_search_matches_global_along_trajectory(kind, monkeypatch):
     if kind == "segments":

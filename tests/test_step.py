@@ -23,6 +23,7 @@ from hgs_runtime.protocol import RejectReason
 from hgs_runtime.step import Frame
 from hgs_runtime.supervisor import Fault, Inhibit, State
 from stepkit import ControlValues, Rig, params_for
+from hgs_runtime._accel import pure_python_only
 
 CFG = load_config()
 PERIOD = 1.0 / CFG.rate_hz
@@ -836,6 +837,7 @@ def test_determinism_same_inputs_same_outputs():
 # the independent output checker
 
 
+@pure_python_only
 def test_output_checker_in_path_over_bound(monkeypatch):
     rig, _ = active_rig(control=True)
     calls = []
@@ -861,6 +863,7 @@ def test_output_checker_in_path_over_bound(monkeypatch):
     assert rig.run().sup_state == State.RAMP_IN
 
 
+@pure_python_only
 def test_output_checker_in_path_rate(monkeypatch):
     rig, t0 = active_rig()
 

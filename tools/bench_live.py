@@ -13,12 +13,15 @@
 
     python tools/bench_live.py              # 60 s per variant (about 8 minutes)
     python tools/bench_live.py --duration 10
+    python tools/bench_live.py --step-only  # the step benchmark only
+    python tools/bench_live.py --variants   # the step, compiled and pure side by side
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import os
 import resource
 import statistics
@@ -27,6 +30,7 @@ import sys
 import time
 import uuid
 
+from hgs_runtime import _accel
 from hgs_runtime.config import load_config
 from hgs_runtime.live import LiveLoop, apply_realtime, open_bus, undo_realtime
 from hgs_runtime.logs import configure
@@ -68,6 +72,35 @@ def bench_step(seconds: float = 60.0) -> dict:
     gc.unfreeze()
     return {"calls": len(times), "median_us": pct(times, 0.5) * 1e6, "p99_us": pct(times, 0.99) * 1e6,
             "max_us": max(times) * 1e6}
+
+
+def step_variants(seconds: float, rounds: int = 2) -> int:
+    """The step benchmark under the compiled and the pure build, alternately; best of ``rounds`` each."""
+    best: dict[str, dict] = {}
+    for _ in range(rounds):
+        for pure in (False, True):
+            env = dict(os.environ)
+            env.pop("HGS_PURE_PYTHON", None)
+            if pure:
+                env["HGS_PURE_PYTHON"] = "1"
+            r = subprocess.run([sys.executable, __file__, "--json", "--step-seconds", str(seconds)], env=env,
+                               capture_output=True, text=True, check=True)
+            res = json.loads(r.stdout.strip().splitlines()[-1])
+            key = "pure" if pure else "default"
+            if key not in best or res["median_us"] < best[key]["median_us"]:
+                best[key] = res
+    print("\n== control step in a hot loop, both builds (best of %d, alternately) ==" % rounds)
+    print(f"{'build':<10} {'median µs':>10} {'p99 µs':>10} {'max µs':>10}")
+    for key in ("default", "pure"):
+        b = best[key]
+        print(f"{b['variant']:<10} {b['median_us']:10.1f} {b['p99_us']:10.1f} {b['max_us']:10.0f}")
+    if best["default"]["variant"] == "compiled":
+        print(f"pure / compiled: median {best['pure']['median_us'] / best['default']['median_us']:.2f}x, "
+              f"p99 {best['pure']['p99_us'] / best['default']['p99_us']:.2f}x")
+    else:
+        print("(no usable compiled build: both ran pure Python)")
+    print("targets: median ≤ 30 µs, p99 ≤ 100 µs")
+    return 0
 
 
 def naive_loop(duration: float, period: float) -> dict:
@@ -129,13 +162,26 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds per live variant")
     ap.add_argument("--step-seconds", type=float, default=60.0, help="simulated seconds for the step benchmark")
+    ap.add_argument("--step-only", action="store_true", help="only the step benchmark (no live loop)")
+    ap.add_argument("--variants", action="store_true",
+                    help="step benchmark of the compiled and the pure-Python build side by side (alternately, "
+                         "in subprocesses), with the ratio; implies --step-only")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # one JSON line (for --variants)
     args = ap.parse_args()
     configure("console", "warning")
+    if args.json:
+        print(json.dumps({"variant": _accel.variant(), **bench_step(args.step_seconds)}))
+        return 0
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, pid {os.getpid()}")
+    if args.variants:
+        return step_variants(args.step_seconds)
+    print(f"hot modules: {_accel.describe()}")
     print("\n== control step in a hot loop (as replay runs it) ==")
     s = bench_step(args.step_seconds)
     print(f"calls {s['calls']}: median {s['median_us']:.1f} µs, p99 {s['p99_us']:.1f} µs, max {s['max_us']:.0f} µs"
           f"   (targets: median ≤ 30 µs, p99 ≤ 100 µs)")
+    if args.step_only:
+        return 0
 
     period = 1.0 / 120.0
     rows = []

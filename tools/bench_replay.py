@@ -171,6 +171,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     log_s = 300.0 if args.quick else 36 * 60.0
     live_s = args.live_s or (5.0 if args.quick else 20.0)
+    from hgs_runtime import _accel
+
+    print(f"hot modules: {_accel.describe()}  (HGS_PURE_PYTHON=1 runs the pure-Python build)")
     tmp = Path(tempfile.mkdtemp(prefix="hgs-bench-"))
     folder = Path(args.keep) if args.keep else tmp / "study3"
     try:

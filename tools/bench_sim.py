@@ -48,6 +48,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
+from hgs_runtime import _accel  # noqa: E402
 from hgs_runtime.config import load_config  # noqa: E402
 from hgs_runtime.runtime import build_params  # noqa: E402
 from hgs_runtime.sim import lockstep  # noqa: E402
@@ -132,26 +133,35 @@ def instrumented(node, timers: Timers):
     plant = node.plant
     saved_plant_cls = type(plant)
 
-    class TimedPlant(saved_plant_cls):  # Plant has __slots__: swap the class, not the method
-        __slots__ = ()
-        step = timers.wrap("plant", saved_plant_cls.step)
+    try:
+        class TimedPlant(saved_plant_cls):  # Plant has __slots__: swap the class, not the method
+            __slots__ = ()
+            step = timers.wrap("plant", saved_plant_cls.step)
+    except TypeError:  # a compiled Plant cannot be subclassed in Python
+        TimedPlant = saved_plant_cls
 
     lockstep.step = timers.wrap("step", saved_step)
     node_mod.lane_errors = timers.wrap("lane", saved_lane)
     node.frames = timers.wrap("frames", node.frames)
     node.receive = timers.wrap("receive", node.receive)
     node.advance = timers.wrap("advance", node.advance)
-    node.driver.step = timers.wrap("driver", node.driver.step)
-    plant.__class__ = TimedPlant
+    # compiled (mypyc) Driver and Plant are native classes: their methods cannot be wrapped, so
+    # with the compiled build Driver.step and Plant.step stay in "rest of advance"
+    if _accel.variant() != "compiled":
+        node.driver.step = timers.wrap("driver", node.driver.step)
+    if _accel.variant() != "compiled":
+        plant.__class__ = TimedPlant
     try:
         yield
     finally:
         lockstep.step = saved_step
         node_mod.lane_errors = saved_lane
-        plant.__class__ = saved_plant_cls
+        if type(plant) is TimedPlant:
+            plant.__class__ = saved_plant_cls
         for name in ("frames", "receive", "advance"):
             node.__dict__.pop(name, None)
-        node.driver.__dict__.pop("step", None)
+        if hasattr(node.driver, "__dict__"):
+            node.driver.__dict__.pop("step", None)
 
 
 # ---------------------------------------------------------------------------------------
@@ -324,6 +334,9 @@ def main(argv=None) -> int:
     wrapper_cost = calibrate_wrapper()
     print(f"lock-step simulation benchmark (Python {sys.version.split()[0]}); target >= {TARGET_X:.0f} x real time;"
           f" timing wrapper {wrapper_cost * 1e9:.0f} ns/call")
+    from hgs_runtime import _accel
+
+    print(f"hot modules: {_accel.describe()}  (HGS_PURE_PYTHON=1 runs the pure-Python build)")
     results = []
     for course in args.courses:
         dur = args.duration

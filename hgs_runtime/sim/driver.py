@@ -159,12 +159,12 @@ def load_driver_params(path: str | Path) -> DriverParams:
             c.finish()
             conditions.append(ConditionParams(name=name, hands_off=True, far_lookahead=None))
             continue
-        a1 = c.take_number("a1", 0.0, 10.0)
-        a2 = c.take_number("a2", 0.0, 10.0)
-        a3 = c.take_number("a3", 0.0, 10.0)
-        a4 = c.take_number("a4", 0.0, 20.0)
-        t_p = c.take_number("processing_delay_s", 0.005, 2.0)
-        t_n = c.take_number("near_lookahead_s", 0.0, 5.0)
+        a1 = c.take_float("a1", 0.0, 10.0)
+        a2 = c.take_float("a2", 0.0, 10.0)
+        a3 = c.take_float("a3", 0.0, 10.0)
+        a4 = c.take_float("a4", 0.0, 20.0)
+        t_p = c.take_float("processing_delay_s", 0.005, 2.0)
+        t_n = c.take_float("near_lookahead_s", 0.0, 5.0)
         t_f = c.take_number("far_lookahead_s", 0.0, 10.0, lo_open=True, allow_none=True)
         if t_f is None and a4 != 0.0:
             raise c.fail("a4", "0 when far_lookahead_s is null (no far point)", a4)
@@ -174,22 +174,22 @@ def load_driver_params(path: str | Path) -> DriverParams:
 
     nm = root.section("neuromuscular")
     nmp = NeuromuscularParams(
-        k_d_manual=nm.take_number("k_d_manual", 0.0, 50.0),
-        k_d_assisted=nm.take_number("k_d_assisted", 0.0, 50.0),
-        k_hf=nm.take_number("k_hf", 0.0, 1.0),
-        k_nms=nm.take_number("k_nms", 0.0, 50.0),
-        t_nms=nm.take_number("t_nms_s", 0.005, 2.0),
+        k_d_manual=nm.take_float("k_d_manual", 0.0, 50.0),
+        k_d_assisted=nm.take_float("k_d_assisted", 0.0, 50.0),
+        k_hf=nm.take_float("k_hf", 0.0, 1.0),
+        k_nms=nm.take_float("k_nms", 0.0, 50.0),
+        t_nms=nm.take_float("t_nms_s", 0.005, 2.0),
     )
     nm.finish()
 
-    deriv = root.take_number("derivative_filter_s", 0.0, 1.0)
+    deriv = root.take_float("derivative_filter_s", 0.0, 1.0)
 
     pulse: PulseParams | None = None
     if root.has("pulse"):
         pr = root.section("pulse")
         enabled = pr.take_bool("enabled")
-        magnitude = pr.take_number("magnitude_nm", -20.0, 20.0)
-        duration = pr.take_number("duration_s", 0.0, 600.0)
+        magnitude = pr.take_float("magnitude_nm", -20.0, 20.0)
+        duration = pr.take_float("duration_s", 0.0, 600.0)
         start_time = pr.take_number("start_time_s", 0.0, 1e6, default=None)
         start_station = pr.take_number("start_station_m", -1e7, 1e7, default=None)
         if (start_time is None) == (start_station is None):
@@ -411,7 +411,7 @@ class Driver:
                 else:
                     if station is None:
                         raise ValueError("a station-triggered pulse needs the station argument")
-                    if station >= pulse.start_station:
+                    if pulse.start_station is not None and station >= pulse.start_station:
                         t0 = self._pulse_t0 = t
             if t0 is not None and t0 - _EPS_T <= t < t0 + pulse.duration - _EPS_T:
                 extra = pulse.magnitude

@@ -94,7 +94,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple
 
-import yaml
+import yaml  # type: ignore[import-untyped]
 
 from hgs_runtime.config import ConfigError
 from hgs_runtime.conventions import DEG, KMH
@@ -218,6 +218,12 @@ class ConfigReader:
             raise self.error(self.file, self._path(key), expected, value)
         return v
 
+    def take_float(self, key: str, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False) -> float:
+        """A required number (:meth:`take_number` without ``allow_none`` or ``default``)."""
+        v = self.take_number(key, lo, hi, lo_open=lo_open, hi_open=hi_open)
+        assert v is not None  # a missing required key raised
+        return v
+
     def take_int(self, key: str, lo: int, hi: int) -> int:
         if key not in self._data:
             raise self.error(self.file, self._path(key), f"an integer in [{lo}, {hi}]", None,
@@ -311,33 +317,33 @@ def load_plant_params(path: str | Path) -> PlantParams:
     root = ConfigReader.from_file(path, PlantConfigError)
 
     veh = root.section("vehicle")
-    mass = veh.take_number("mass_kg", 0.0, 1e5, lo_open=True)
-    yaw_inertia = veh.take_number("yaw_inertia_kg_m2", 0.0, 1e6, lo_open=True)
-    lf = veh.take_number("cg_to_front_axle_m", 0.0, 20.0, lo_open=True)
-    lr = veh.take_number("cg_to_rear_axle_m", 0.0, 20.0, lo_open=True)
-    kf = veh.take_number("front_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
-    kr = veh.take_number("rear_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
-    speed_kmh = veh.take_number("speed_kmh", MIN_SPEED / KMH, 300.0)
+    mass = veh.take_float("mass_kg", 0.0, 1e5, lo_open=True)
+    yaw_inertia = veh.take_float("yaw_inertia_kg_m2", 0.0, 1e6, lo_open=True)
+    lf = veh.take_float("cg_to_front_axle_m", 0.0, 20.0, lo_open=True)
+    lr = veh.take_float("cg_to_rear_axle_m", 0.0, 20.0, lo_open=True)
+    kf = veh.take_float("front_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
+    kr = veh.take_float("rear_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
+    speed_kmh = veh.take_float("speed_kmh", MIN_SPEED / KMH, 300.0)
     veh.finish()
 
     st = root.section("steering")
-    js = st.take_number("column_inertia_kg_m2", 0.0, 10.0, lo_open=True)
-    bs = st.take_number("column_damping_nm_s_per_rad", 0.0, 100.0)
-    ratio = st.take_number("steering_ratio", 1.0, 100.0)
-    et = st.take_number("total_trail_m", 0.0, 0.5)
-    ks = st.take_number("kingpin_stiffness_nm_per_rad", 0.0, 1e8, lo_open=True)
+    js = st.take_float("column_inertia_kg_m2", 0.0, 10.0, lo_open=True)
+    bs = st.take_float("column_damping_nm_s_per_rad", 0.0, 100.0)
+    ratio = st.take_float("steering_ratio", 1.0, 100.0)
+    et = st.take_float("total_trail_m", 0.0, 0.5)
+    ks = st.take_float("kingpin_stiffness_nm_per_rad", 0.0, 1e8, lo_open=True)
     st.finish()
 
     mo = root.section("motor")
-    tau_ms = mo.take_number("time_constant_ms", 0.0, 1000.0)
-    limit = mo.take_number("torque_limit_nm", 0.0, 100.0, lo_open=True)
+    tau_ms = mo.take_float("time_constant_ms", 0.0, 1000.0)
+    limit = mo.take_float("torque_limit_nm", 0.0, 100.0, lo_open=True)
     mo.finish()
 
     se = root.section("sensors")
-    res_td = se.take_number("driver_torque_resolution_nm", 0.0, 1.0)
-    res_phi_deg = se.take_number("wheel_angle_resolution_deg", 0.0, 10.0)
-    res_rate_deg = se.take_number("wheel_rate_resolution_deg_per_s", 0.0, 100.0)
-    res_tm = se.take_number("motor_torque_resolution_nm", 0.0, 1.0)
+    res_td = se.take_float("driver_torque_resolution_nm", 0.0, 1.0)
+    res_phi_deg = se.take_float("wheel_angle_resolution_deg", 0.0, 10.0)
+    res_rate_deg = se.take_float("wheel_rate_resolution_deg_per_s", 0.0, 100.0)
+    res_tm = se.take_float("motor_torque_resolution_nm", 0.0, 1.0)
     se.finish()
 
     it = root.section("integration")

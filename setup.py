@@ -1,0 +1,129 @@
+"""Build hook: the package is pure Python; the hot modules are also compiled with mypyc when possible.
+
+Everything else is in pyproject.toml. The compiled build is optional:
+
+* ``HGS_PURE_PYTHON=1`` (at build time) skips it;
+* without mypyc, or when mypyc or the C compiler fails, the install goes on pure Python
+  (a warning says why), so ``pip install`` never breaks on it;
+* after a successful build, ``hgs_runtime/_compiled.json`` records the hash of every
+  compiled source; at import :mod:`hgs_runtime._accel` uses the compiled modules only while
+  the ``.py`` files still match it (an edited source falls back to pure Python, with a warning).
+
+In an editable install the extension modules are built in place (next to the ``.py`` files,
+ignored by git); a later build whose sources match the recorded hashes is skipped.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+ROOT = Path(__file__).resolve().parent
+PKG = ROOT / "hgs_runtime"
+
+
+def _compiled_modules() -> tuple[str, ...]:
+    """COMPILED_MODULES of hgs_runtime/_accel.py (read, not imported: the package needs its dependencies)."""
+    tree = ast.parse((PKG / "_accel.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "COMPILED_MODULES" for t in node.targets):
+            return tuple(ast.literal_eval(node.value))
+    raise RuntimeError("COMPILED_MODULES not found in hgs_runtime/_accel.py")
+
+
+MODULES = _compiled_modules()
+SOURCES = [f"hgs_runtime/{m.replace('.', '/')}.py" for m in MODULES]
+
+
+def _note(msg: str) -> None:
+    print(f"hgs_runtime build: {msg}", file=sys.stderr, flush=True)
+
+
+def _hashes() -> dict[str, str]:
+    return {m: hashlib.sha256((ROOT / s).read_bytes()).hexdigest() for m, s in zip(MODULES, SOURCES)}
+
+
+def _fresh_inplace_build() -> bool:
+    """Extension modules for every source next to it, built from these very sources."""
+    import importlib.machinery
+
+    try:
+        info = json.loads((PKG / "_compiled.json").read_text())
+    except (OSError, ValueError):
+        return False
+    if info.get("sources") != _hashes() or info.get("python") != sys.version:
+        return False
+    for s in SOURCES:
+        base = (ROOT / s).with_suffix("")
+        if not any(base.with_name(base.name + x).exists() for x in importlib.machinery.EXTENSION_SUFFIXES):
+            return False
+    return True
+
+
+class BuildExt(build_ext):
+    """build_ext that never fails the install and records what it compiled."""
+
+    def finalize_options(self) -> None:
+        # mypyc runs here, not when setup.py is read: pip reads it for metadata several times
+        if not getattr(self.distribution, "_hgs_mypyc_done", False):
+            self.distribution._hgs_mypyc_done = True  # type: ignore[attr-defined]
+            self.distribution.ext_modules = ext_modules()
+        super().finalize_options()
+
+    def run(self) -> None:
+        if not self.extensions:
+            return
+        info_path = Path(self.get_ext_fullpath("hgs_runtime.step")).parent / "_compiled.json"
+        info_path.unlink(missing_ok=True)  # no record while the extension modules may be half-built
+        try:
+            super().run()
+        except Exception as e:  # noqa: BLE001 - any build failure means pure Python
+            _note(f"compiling failed ({e}); installing pure Python")
+            return
+        built = all(Path(self.get_ext_fullpath(ext.name)).exists() for ext in self.extensions)
+        if not built:
+            _note("some extension modules were not built; the package runs pure Python")
+            return
+        import mypy.version
+
+        info_path.write_text(json.dumps({"sources": _hashes(), "python": sys.version,
+                                         "mypy": mypy.version.__version__}, indent=1) + "\n")
+        _note(f"compiled {len(MODULES)} modules with mypyc {mypy.version.__version__}")
+
+
+def ext_modules() -> list:
+    if os.environ.get("HGS_PURE_PYTHON", "") not in ("", "0"):
+        _note("HGS_PURE_PYTHON is set: pure Python, nothing compiled")
+        return []
+    if _fresh_inplace_build():
+        _note("the compiled modules in the tree match the sources: not rebuilt")
+        return []
+    try:
+        from mypyc.build import mypycify
+    except Exception as e:  # noqa: BLE001
+        _note(f"mypyc is not available ({e}); installing pure Python")
+        return []
+    try:
+        exts = mypycify(["--ignore-missing-imports", "--follow-imports=silent", *SOURCES],
+                        opt_level="3", debug_level="0")
+    except BaseException as e:  # mypy reports type errors with SystemExit  # noqa: BLE001
+        if isinstance(e, KeyboardInterrupt):
+            raise
+        _note(f"mypyc could not compile the sources ({type(e).__name__}: {e}); installing pure Python")
+        return []
+    for ext in exts:
+        ext.optional = True  # a C compiler error is a warning, not a failed install
+    return exts
+
+
+# A stand-in, so that setuptools runs build_ext (and tags the wheel for this platform);
+# BuildExt replaces it with mypyc's extensions, or builds nothing.
+setup(ext_modules=[Extension("hgs_runtime._mypyc_standin", sources=[], optional=True)],
+      cmdclass={"build_ext": BuildExt})

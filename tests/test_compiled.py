@@ -1,0 +1,108 @@
+"""The mypyc-compiled build (setup.py) against the pure-Python sources it was built from.
+
+Each check runs the same lock-step simulation and replay in two subprocesses, one with the
+compiled modules and one with ``HGS_PURE_PYTHON=1``, and compares every output bit for bit.
+Skipped, with the reason, when there is no usable compiled build.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import pytest
+
+from hgs_runtime import _accel
+
+SCRIPT = r"""
+import hashlib, json, sys, tempfile
+from pathlib import Path
+from hgs_runtime import _accel
+from hgs_runtime.config import load_config
+from hgs_runtime.runtime import build_params
+from hgs_runtime.sim.node import Injection, build_node
+from hgs_runtime.sim.lockstep import simulate, summarize
+from hgs_runtime.record import record_sim
+from hgs_runtime.replay import load_trial_config, read_log, replay
+
+def digest(items):
+    h = hashlib.sha256()
+    for it in items:
+        h.update(repr(tuple(it) if isinstance(it, tuple) else it).encode())
+    return h.hexdigest()
+
+out = {"variant": _accel.variant()}
+cfg = load_config(None, None, ["sim.pulse=true"])
+params = build_params(cfg)
+inj = [Injection.parse(s) for s in ("crc@3:0.5", "flood@4:0.2:30", "turn-signal@6:1", "unit-fault@9:0.3")]
+node = build_node(cfg, params, condition="low-visibility", injections=inj)
+res = simulate(params, node, duration_s=12.0, keep_frames=True)
+out["records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in res.records])
+out["frames"] = digest(res.frames)
+out["offsets"] = digest(res.true_offsets)
+with tempfile.TemporaryDirectory() as tmp:
+    folder = Path(tmp) / "trial"
+    record_sim(folder, cfg, params, res, argv=["test"], summary=summarize(params, res))
+    rparams = build_params(load_trial_config(folder / "config.yaml"))
+    rp = replay(rparams, read_log(folder / "frames.blf"))
+    out["replay_records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in rp.records])
+    out["replay_commands"] = digest(rp.commands)
+    out["replay_identical"] = rp.report["compare"]["identical"]
+print(json.dumps(out))
+"""
+
+
+def _run(pure: bool) -> dict:
+    env = dict(os.environ)
+    env.pop("HGS_PURE_PYTHON", None)
+    if pure:
+        env["HGS_PURE_PYTHON"] = "1"
+    r = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _compiled_reason() -> str | None:
+    env = dict(os.environ)
+    env.pop("HGS_PURE_PYTHON", None)
+    r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel; print(_accel.describe())"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    line = r.stdout.strip()
+    return None if line.startswith("compiled") else line or r.stderr.strip()
+
+
+@pytest.mark.slow
+def test_compiled_outputs_bit_identical_to_pure():
+    why = _compiled_reason()
+    if why is not None:
+        pytest.skip(f"no usable compiled build: {why}")
+    compiled, pure = _run(False), _run(True)
+    assert compiled.pop("variant") == "compiled"
+    assert pure.pop("variant") == "pure"
+    assert compiled["replay_identical"] and pure["replay_identical"]
+    assert compiled == pure
+
+
+def test_pure_python_switch_and_stale_guard(tmp_path):
+    """HGS_PURE_PYTHON=1 imports the .py files; a changed source hash falls back with a warning."""
+    env = dict(os.environ, HGS_PURE_PYTHON="1")
+    r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel; print(_accel.variant())"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "pure", r.stderr
+    # the guard's decision on a build record that does not match the sources
+    info = _accel.PACKAGE_DIR / _accel.BUILD_INFO
+    if not info.exists():
+        pytest.skip("no compiled build: the stale guard has nothing to guard")
+    real = _accel.source_hashes
+    try:
+        _accel.source_hashes = lambda: {m: "0" * 64 for m in _accel.COMPILED_MODULES}
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            variant, reason = _accel._decide()
+        assert variant == "pure" and "stale" in reason
+        assert any(issubclass(x.category, _accel.StaleBuildWarning) for x in w)
+    finally:
+        _accel.source_hashes = real
