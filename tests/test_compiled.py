@@ -86,7 +86,7 @@ def test_compiled_outputs_bit_identical_to_pure():
     assert compiled == pure
 
 
-def test_pure_python_switch_and_stale_guard(tmp_path):
+def test_pure_python_switch_and_stale_guard(monkeypatch):
     """HGS_PURE_PYTHON=1 imports the .py files; a changed source hash falls back with a warning."""
     env = dict(os.environ, HGS_PURE_PYTHON="1")
     r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel; print(_accel.variant())"],
@@ -96,6 +96,7 @@ def test_pure_python_switch_and_stale_guard(tmp_path):
     info = _accel.PACKAGE_DIR / _accel.BUILD_INFO
     if not info.exists():
         pytest.skip("no compiled build: the stale guard has nothing to guard")
+    monkeypatch.delenv("HGS_PURE_PYTHON", raising=False)  # judge the build, not the switch
     real = _accel.source_hashes
     try:
         _accel.source_hashes = lambda: {m: "0" * 64 for m in _accel.COMPILED_MODULES}
