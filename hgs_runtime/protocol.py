@@ -253,8 +253,17 @@ class MessageCodec:
 
 def _raw_expr(f: Field) -> str:
     src = "be" if f.big_endian else "le"
-    e = f"(({src} >> {f.shift}) & {f.mask})"
-    return e
+    if f.shift == 0:
+        return f"({src} & {f.mask})"
+    return f"(({src} >> {f.shift}) & {f.mask})"
+
+
+def _crc_lines(init: int, clear_mask: int, length: int) -> list[str]:
+    """CRC-8 (J1850 table ``T``) over the ``length`` little-endian bytes of ``le & clear_mask``
+    into ``c`` (a loop over the bytes object: faster in CPython than the unrolled form)."""
+    return [f"    c = {init}",
+            f"    for b in (le & {clear_mask}).to_bytes({length}, 'little'):",
+            f"        c = T[c ^ b]"]
 
 
 def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field | None,
@@ -274,10 +283,8 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
     if needs_be:
         c.append(f"    be = from_bytes(data[:{L}], 'big')")
     if crc is not None:
-        c += [f"    c = {crc_init}",
-              f"    for b in (le & {clear_mask}).to_bytes({L}, 'little'):",
-              f"        c = T[c ^ b]",
-              f"    if {_raw_expr(crc)} != (c ^ 255):",
+        c += _crc_lines(crc_init, clear_mask, L)
+        c += [f"    if {_raw_expr(crc)} != (c ^ 255):",
               f"        return R.CRC, (), -1, -1"]
     names = []
     for i, f in enumerate(fields):
@@ -289,7 +296,8 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
         expr = v if f.factor == 1.0 else f"{v} * {f.factor!r}"
         if f.offset != 0.0:
             expr += f" + {f.offset!r}"
-        c.append(f"    {v} = {expr}")
+        if expr != v:
+            c.append(f"    {v} = {expr}")
         lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
         hi_raw = f.mask // 2 if f.sign_bit else f.mask
         ends = sorted((lo_raw * f.factor + f.offset, hi_raw * f.factor + f.offset))
@@ -309,8 +317,12 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
         v = f"v{i}"
         lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
         hi_raw = f.mask // 2 if f.sign_bit else f.mask
+        # (v - 0.0) and v / 1.0 are v exactly, so those terms are left out
+        scaled = v if f.offset == 0.0 else f"({v} - {f.offset!r})"
+        if f.factor != 1.0:
+            scaled = f"{scaled} / {f.factor!r}"
         e += [f"    if not -1e300 < {v} < 1e300: {v} = 0.0  # NaN or inf: never a crash in the loop",
-              f"    r = rnd(({v} - {f.offset!r}) / {f.factor!r})",
+              f"    r = rnd({scaled})",
               f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
               f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
     for f, arg in ((counter, "counter"), (sequence, "sequence")):
@@ -319,10 +331,8 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
     if needs_be:
         e.append(f"    le |= from_bytes(be.to_bytes({L}, 'big'), 'little')")
     if crc is not None:
-        e += [f"    c = {crc_init}",
-              f"    for b in (le & {clear_mask}).to_bytes({L}, 'little'):",
-              f"        c = T[c ^ b]",
-              f"    c ^= 255"]
+        e += _crc_lines(crc_init, clear_mask, L)
+        e += ["    c ^= 255"]
         if crc.big_endian:
             e.append(f"    le |= from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little')")
         else:
