@@ -192,6 +192,12 @@ def read_blf(path: str | Path, progress=None) -> LogData:
             p = 0
             n = len(data)
             while p + 16 <= n:
+                if n - p >= _RUN_MIN * 48:  # a run of plain CAN messages, read with numpy at once
+                    q = _can_run(data, p, start, fa, rx, ts)
+                    if q != p:
+                        nobj += (q - p) // 48
+                        p = q
+                        continue
                 if p + 48 <= n:  # the common case: a CAN_MESSAGE with a version-1 header, 48 bytes
                     o = unpack_can(data, p)
                     if o[0] == b"LOBJ" and o[3] == 48 and o[2] == 1 and (o[4] == 1 or o[4] == 86):
@@ -248,6 +254,40 @@ def read_blf(path: str | Path, progress=None) -> LogData:
                              "e.g. the process was killed); read up to the last complete container")
     out.first_timestamp = start
     return out
+
+
+_RUN_MIN = 16  # objects: shorter runs are not worth numpy's set-up
+_CAN48 = None  # numpy dtype of a 48-byte CAN_MESSAGE object with a version-1 header (built on first use)
+
+
+def _can_run(data: bytes, p: int, start: float, fa, rx: bytearray, ts: array) -> int:
+    """Read the run of 48-byte CAN_MESSAGE objects (version-1 header) at ``p`` in ``data``
+    with numpy; return where the run ends (``p`` if there is none). Frames, directions and
+    time stamps come out exactly as the object-by-object path makes them."""
+    import numpy as np
+
+    global _CAN48
+    if _CAN48 is None:
+        _CAN48 = np.dtype([("sig", "S4"), ("hsz", "<u2"), ("hver", "<u2"), ("osz", "<u4"), ("otype", "<u4"),
+                           ("tflags", "<u4"), ("cv", "<u4"), ("tstamp", "<u8"), ("ch", "<u2"),
+                           ("mflags", "u1"), ("dlc", "u1"), ("cid", "<u4"), ("payload", "V8")])
+    m = (len(data) - p) // 48
+    a = np.frombuffer(data, dtype=_CAN48, count=m, offset=p)
+    ok = (a["sig"] == b"LOBJ") & (a["osz"] == 48) & (a["hver"] == 1) & ((a["otype"] == 1) | (a["otype"] == 86))
+    if not ok[0]:
+        return p
+    r = m if ok.all() else int(np.argmin(ok))
+    a = a[:r]
+    t = start + a["tstamp"].astype(np.float64) * np.where(a["tflags"] == 1, 1e-5, 1e-9)
+    cid = a["cid"]
+    offs = range(p + 40, p + 40 + 48 * r, 48)  # payload offsets in data
+    mk = Frame._make
+    for c, ext, d, o, tt in zip((cid & _MASK29).tolist(), (cid >= _EXT).tolist(), a["dlc"].tolist(), offs,
+                                t.tolist()):
+        fa(mk((c, data[o:o + (d if d < 8 else 8)], d, ext, False, tt)))
+    rx.extend(np.where(a["mflags"] & 1, 0, 1).astype(np.uint8).tobytes())
+    ts.frombytes(t.tobytes())
+    return p + 48 * r
 
 
 def _blf_other(data, p, hsz, hver, osz, ot, start, fa, ra, ta) -> None:

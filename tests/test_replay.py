@@ -414,3 +414,39 @@ def test_sigterm_stopped_run_replays_identically(tmp_path, capsys):
     after = cyc["cycle"] > man["shutdown_after_cycle"]
     assert after.any() and set(cyc["state"][after].tolist()) <= {int(State.RAMP_OUT), int(State.STANDBY),
                                                                   int(State.FAULT)}
+
+
+def test_blf_reader_gives_what_python_can_reads(sim_trial, tmp_path):
+    """The replay's own BLF reader (numpy for runs of plain CAN messages, object by object
+    otherwise) against python-can's reader, frame by frame, on a log with extended IDs,
+    short frames, error frames and both directions mixed in."""
+    def edit(i, m):
+        if i % 97 == 5:
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x1ABCDE01, is_extended_id=True,
+                                   data=bytes([i % 256, 0, 0]), is_rx=False)]
+        if i % 1013 == 7:
+            return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0x4, data=bytes(8))]
+        if i % 211 == 3:
+            m.data, m.dlc = bytes(m.data[:2]) + b"\x00", 3  # a short frame ending in a zero byte
+        return m
+
+    # the source frames come from python-can's reader too: nothing here passes through ours first
+    source = list(can.LogReader(str(sim_trial / "frames.blf")))
+    path = tmp_path / "mixed.blf"
+    with can.BLFWriter(str(path)) as w:
+        for i, m in enumerate(source):
+            out = edit(i, m)
+            for o in (out if isinstance(out, list) else [out]):
+                w.on_message_received(o)
+    ours = read_log(path)
+    assert ours.damage is None
+    theirs = list(can.LogReader(str(path)))
+    assert len(ours.frames) == len(theirs) > len(source)
+    for i, (f, m) in enumerate(zip(ours.frames, theirs)):
+        assert (f.arbitration_id, bytes(f.data), f.dlc, f.is_extended_id, f.is_error_frame) == (
+            m.arbitration_id, bytes(m.data), m.dlc, m.is_extended_id, m.is_error_frame), i
+        assert f.timestamp == m.timestamp and ours.ts[i] == m.timestamp, i
+        assert ours.rx[i] == (1 if m.is_rx else 0), i
+    assert sum(1 for f in ours.frames if f.is_extended_id) == sum(1 for m in theirs if m.is_extended_id) > 0
+    assert sum(1 for f in ours.frames if not f.is_extended_id) > len(source) // 2
+    assert any(f.is_error_frame for f in ours.frames)

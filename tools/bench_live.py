@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import math
 import os
 import resource
 import statistics
@@ -119,6 +120,46 @@ def naive_loop(duration: float, period: float) -> dict:
     return {"cycles": k, "rate_hz": k / el, "lateness": late}
 
 
+def bare_spin_loop(duration: float, period: float) -> dict:
+    """The platform's floor: sleep to 1 ms before each deadline, then busy-spin, with
+    SCHED_FIFO where permitted, doing no work at all and with no other thread in the
+    process. Whatever lateness this shows comes from the machine (its scheduler, its
+    hypervisor), not from the runtime."""
+    fifo = False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        fifo = True
+    except (OSError, AttributeError):
+        pass
+    pc = time.perf_counter
+    n = int(round(duration / period))
+    late = []
+    missed = 0
+    t0 = (math.floor(pc() / period) + 1) * period
+    w0 = pc()
+    try:
+        k = 0
+        while k < n:
+            deadline = t0 + k * period
+            now = pc()
+            if deadline - now > 0.001:
+                time.sleep(deadline - now - 0.001)
+            while pc() < deadline:
+                pass
+            lateness = pc() - deadline
+            if lateness >= period:
+                skip = int(lateness // period)
+                missed += skip
+                k += skip
+                lateness -= skip * period
+            late.append(lateness)
+            k += 1
+    finally:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return {"rate_hz": (len(late) + missed) / (pc() - w0), "lateness": late, "missed": missed, "fifo": fifo}
+
+
 def live_variant(duration: float, spin_s: float, fifo: bool) -> dict:
     ch = f"bench-{uuid.uuid4().hex[:8]}"
     overrides = [f"bus.channel={ch}", f"live.spin_s={spin_s}"]
@@ -191,6 +232,9 @@ def main() -> int:
             time.sleep(0.5)
             nv = naive_loop(args.duration, period)
             rows.append((load, "naive time.sleep(T)", nv["rate_hz"], nv["lateness"], None, 0, None, None))
+            fl = bare_spin_loop(args.duration, period)
+            rows.append((load, "floor: bare spin" + (" + FIFO" if fl["fifo"] else ""), fl["rate_hz"],
+                         fl["lateness"], None, fl["missed"], None, None))
             for name, spin, fifo in (("absolute sleep", 0.0, False), ("sleep + spin", 0.001, False),
                                      ("sleep + spin + SCHED_FIFO", 0.001, True)):
                 r = live_variant(args.duration, spin, fifo)
@@ -204,21 +248,27 @@ def main() -> int:
 
     print(f"\n== live loop, {args.duration:.0f} s per variant, virtual bus + in-process emulator ==")
     hdr = (f"{'load':<16} {'variant':<28} {'rate Hz':>8} {'late med':>9} {'late p99':>9} {'late max':>9} "
-           f"{'missed':>6} {'cycle p99':>9} {'CPU %':>6} {'p99 vs naive':>12}")
+           f"{'missed':>6} {'cycle p99':>9} {'CPU %':>6} {'p99 vs naive':>12} {'p99 / floor':>11}")
     print(hdr)
     print("-" * len(hdr))
     naive_p99 = {}
+    floor_p99: dict = {}
     for load, name, rate, late, comp, missed, cpu, _ in rows:
         med, p99, mx = pct(late, 0.5), pct(late, 0.99), max(late)
         if name.startswith("naive"):
             naive_p99[load] = p99
             # the naive loop's lateness grows without bound (drift): report its last value as max
+        if name.startswith("floor"):
+            floor_p99[load] = p99
         ratio = naive_p99[load] / p99 if p99 > 0 else float("inf")
+        vs_floor = f"{p99 / floor_p99[load]:10.2f}×" if floor_p99.get(load) else f"{'-':>11}"
         cyc = f"{pct(comp, 0.99) * 1e3:8.3f}ms" if comp else f"{'-':>9}"
         cpu_s = f"{cpu:6.1f}" if cpu is not None else f"{'-':>6}"
         print(f"{load:<16} {name:<28} {rate:8.2f} {med * 1e3:8.3f}ms {p99 * 1e3:8.3f}ms {mx * 1e3:8.3f}ms "
-              f"{missed:>6} {cyc} {cpu_s} {ratio:11.0f}×")
-    print("\nlateness: wake time minus the cycle's absolute deadline t0 + k·T (the naive loop drifts, so its"
+              f"{missed:>6} {cyc} {cpu_s} {ratio:11.0f}× {vs_floor}")
+    print("\nfloor: the same sleep-then-spin timing with no work and no other thread (SCHED_FIFO where"
+          " permitted): the machine's own jitter, which no loop on it can beat.")
+    print("lateness: wake time minus the cycle's absolute deadline t0 + k·T (the naive loop drifts, so its"
           " lateness grows through the run); cycle: drain + decode + step + encode + send.")
     print("targets: whole cycle p99 ≤ 1 ms; lateness idle p99 ≤ 20 µs and max ≤ 0.5 ms with SCHED_FIFO,"
           " p99 ≤ 0.3 ms without; no missed cycle.")
