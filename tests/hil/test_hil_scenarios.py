@@ -169,7 +169,7 @@ class HilRun:
         if not self.jam.setup():
             self.jam_error = self.jam.error
             self.note(f"qdisc for the ENOBUFS scenario not set up: {self.jam.error}")
-        self.stap = hk.BusTap(ch, (self.proto.STATUS,), rcvbuf=4 << 20)
+        self.stap = hk.BusTap(ch, (self.proto.STATUS, self.proto.EPS), rcvbuf=4 << 20)
         t_launch = time.monotonic()
         # run1 drives the timeline; run2 is the restarted controller killed with SIGKILL;
         # run3 restarts once more as a default `hgs run` (recording a trial folder) and gets SIGTERM.
@@ -215,7 +215,9 @@ class HilRun:
 
         # the restarted controller, killed once it steers
         self.start_runtime("run2")
-        self.wait_guidance("run2 before SIGKILL")
+        # (killed while the unit applies its torque: a command gap the busy guest made may
+        # have tripped the unit's own timeout just before)
+        self.wait_guidance("run2 before SIGKILL", unit_applying=True)
         self.marks["sigkill"] = hk.signal_group(self.proc("run2"), signal.SIGKILL)
         self.proc("run2").wait(timeout=60)
         self.marks["run2-exit"] = time.time()
@@ -244,21 +246,27 @@ class HilRun:
                 parts.append(f"{name} {cpu:.1f} s CPU in {time.time() - wp.t_go:.1f} s")
         self.note("CPU: " + "; ".join(parts) + f" (guest CPUs: {os.cpu_count()})")
 
-    def wait_guidance(self, what: str, timeout: float = 10.0, steady: float = 0.6) -> bool:
+    def wait_guidance(self, what: str, timeout: float = 10.0, steady: float = 0.6,
+                      unit_applying: bool = False) -> bool:
         """Wait (live, from the status frames) until guidance has been ACTIVE for ``steady`` s,
-        giving fault-reset edges while a fault the slow guest made is latched."""
+        giving fault-reset edges while a fault the slow guest made is latched; with
+        ``unit_applying`` also until the unit's last frames show it applying torque."""
         assert self.stap is not None and self.ctl is not None
         deadline = time.monotonic() + hk.scaled(timeout)
         last_reset = -math.inf
         while time.monotonic() < deadline:
             self.stap.drain()
             del self.stap.msgs[:-int(4 / PERIOD)]
-            sts = [self.proto.dec_status(m) for m in self.stap.msgs if m.timestamp >= time.time() - steady - 0.2]
+            recent = [m for m in self.stap.msgs if m.timestamp >= time.time() - steady - 0.2]
+            sts = [self.proto.dec_status(m) for m in recent if m.arbitration_id == self.proto.STATUS]
+            unit = [self.proto.dec_steering(m) for m in recent if m.arbitration_id == self.proto.EPS][-3:]
+            applying = not unit_applying or (len(unit) == 3 and all(
+                u.unit_state == 2 and abs(u.motor_torque) >= 0.05 for u in unit))
             if sts and sts[-1].state == State.FAULT and time.monotonic() - last_reset > 1.5:
                 self.ctl.reset_edge()
                 last_reset = time.monotonic()
             if (sts and sts[-1].ts >= time.time() - 0.15 and sts[-1].ts - sts[0].ts >= steady
-                    and all(s.state == State.ACTIVE for s in sts)):
+                    and all(s.state == State.ACTIVE for s in sts) and applying):
                 return True
             time.sleep(0.05)
         self.note(f"{what}: guidance not steadily ACTIVE within {timeout} s")
@@ -912,15 +920,16 @@ def test_sigterm_ramps_out_and_sends_a_final_zero_frame(hil: HilRun, hil_observe
     assert abs(t_from) > 0.05, f"no torque to ramp out ({t_from} N·m)"
     i_zero = next((i for i, c in enumerate(after) if c.cmd.torque == 0.0), None)
     assert i_zero is not None, "the torque never reached 0 after SIGTERM"
-    # on the runtime's own clock from the last frame before the signal (see the lane change)
-    ramp, rows = hk.ramp_span([before[-1], *after])
+    # The cycle running when the signal lands may still be a normal one (the step sees the
+    # shutdown from the next cycle on): the ramp-out is judged from the last frame before the
+    # first RAMP_OUT frame, on the runtime's own clock (see the lane change): in the busy guest
+    # the process may skip cycles between the signal and its next cycle.
+    i_ro = next((i for i, c in enumerate(after) if c.status and c.status.state == State.RAMP_OUT), None)
+    assert i_ro is not None and i_ro <= 2, f"no RAMP_OUT within 2 frames of the signal: {after[:4]}"
+    ramp, rows = hk.ramp_span([before[-1], *after][i_ro:])
     wall = after[i_zero].cmd.ts - t_sig
     assert ramp <= hil.p.limits.ramp_out_s + TOL_S, (
         f"ramp-out after SIGTERM took {ramp:.3f} s ({wall:.3f} s on the bus): {fmt_rows(rows)}")
-    # The cycle running when the signal lands may still be a normal one (the step sees the
-    # shutdown from the next cycle on): the fade is judged from the first RAMP_OUT frame.
-    i_ro = next((i for i, c in enumerate(after) if c.status and c.status.state == State.RAMP_OUT), None)
-    assert i_ro is not None and i_ro <= 2, f"no RAMP_OUT within 2 frames of the signal: {after[:4]}"
     fade = [abs(c.cmd.torque) for c in after[max(0, i_ro - 1):i_zero + 1]]
     assert all(b <= a + 1e-9 for a, b in zip(fade, fade[1:])), f"|torque| grew during the ramp-out: {fade}"
     assert after[-1].cmd.zero, f"the runtime's last frame is not zero/disabled: {after[-1].cmd}"
