@@ -864,7 +864,9 @@ def test_full_send_queue_faults_send_failed_without_burst_retry(hil: HilRun, hil
     summ = hk.summary_of(hil.proc("run1"), "tx_failures")
     assert summ is not None and summ["tx_failures"] == len(fails), (summ, len(fails))
 
-    cyc = hil.cycles(t_off, t_off + RESET_DELAYS[-1] + 1.5)
+    # from the queue's release until runtime 1 was signalled (the busy guest may stall the
+    # runtime's process for seconds around the slow `tc` calls: the window is not cut short)
+    cyc = hil.cycles(t_off, hil.marks.get("sigterm-run1", t_off + RESET_DELAYS[-1] + 1.5))
     sts = [c.status for c in cyc if c.status]
     assert sts and sts[0].state == State.FAULT, sts[:3]
     if sts[0].fault != Fault.SEND_FAILED:
