@@ -150,7 +150,7 @@ RUNTIME_NICE = -5
 # carries it), so on the guest's one CPU a flooder at the runtime's own priority
 # measures the runtime's share of a CPU, not its handling of a flood: the flooder gets
 # what the plant and the runtime leave (its achieved rate is reported).
-FLOOD_NICE = 19
+FLOOD_NICE = 10
 
 
 def scaled(seconds: float) -> float:
