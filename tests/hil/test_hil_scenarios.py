@@ -1008,10 +1008,12 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     plant = Emulator(build_node(cfg, params), plant_bus, period)
     loop_bus = hk.HeldUpDrainBus(open_bus(cfg.bus, params.protocol))
     eps_id = params.protocol.steering.frame_id
-    seen: list[tuple[float, object, list[float]]] = []
+    veh_ids = {v.frame_id for v in params.protocol.vehicle}
+    seen: list[tuple[float, object, list[float], list[float]]] = []
 
     def on_cycle(rec, out, timing, received, sent) -> None:  # type: ignore[no-untyped-def]
-        seen.append((time.time(), rec, [m.timestamp for m in received if m.arbitration_id == eps_id]))
+        seen.append((time.time(), rec, [m.timestamp for m in received if m.arbitration_id == eps_id],
+                     [m.timestamp for m in received if m.arbitration_id in veh_ids]))
 
     loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=on_cycle)
     threads = [threading.Thread(target=plant.run, daemon=True), threading.Thread(target=loop.run, daemon=True)]
@@ -1036,19 +1038,26 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
             th.join(timeout=5.0)
         loop_bus.bus.shutdown()
 
-    newest = -math.inf
+    # judged where a stale fault begins (a latched one stays on), against the real age of
+    # the input it names: the newest steering or vehicle frame drained so far
+    newest = {Fault.STEERING_STALE: -math.inf, Fault.VEHICLE_STALE: -math.inf}
     false_stale = []
     worst_real = 0.0
-    for i, (t_hook, rec, eps) in enumerate(seen):
+    prev_fault = Fault.NONE
+    for i, (t_hook, rec, eps, veh) in enumerate(seen):
         if eps:
-            newest = max(newest, max(eps))
-        real_age = t_hook - newest  # at the cycle's end: an upper bound of the age it saw
+            newest[Fault.STEERING_STALE] = max(newest[Fault.STEERING_STALE], max(eps))
+        if veh:
+            newest[Fault.VEHICLE_STALE] = max(newest[Fault.VEHICLE_STALE], max(veh))
         if i >= armed_at:
-            worst_real = max(worst_real, real_age)
-            if rec.fault in (Fault.STEERING_STALE, Fault.VEHICLE_STALE) and real_age <= stale:
-                false_stale.append((rec.cycle, Fault(rec.fault).name, rec.steering_age_s, real_age, rec.missed))
+            worst_real = max(worst_real, t_hook - newest[Fault.STEERING_STALE])
+            if rec.fault in newest and rec.fault != prev_fault:
+                real_age = t_hook - newest[rec.fault]  # at the cycle's end: an upper bound of the age it saw
+                if real_age <= stale:
+                    false_stale.append((rec.cycle, Fault(rec.fault).name, rec.steering_age_s, real_age, rec.missed))
+        prev_fault = rec.fault
     hil_observe("held-up cycle (20 Hz)", "; ".join(
         f"cycle {c}: {code} with the runtime's age {age * 1e3:.0f} ms, the frame's real age "
         f"{real * 1e3:.0f} ms (limit {stale * 1e3:.0f} ms), {missed} cycles skipped"
         for c, code, age, real, missed in false_stale[:2]) or f"no false stale (worst real age {worst_real * 1e3:.0f} ms)")
-    assert not false_stale, f"stale fault although the newest steering frame was younger than the limit: {false_stale[:3]}"
+    assert not false_stale, f"stale fault although the newest frame of that input was younger than the limit: {false_stale[:3]}"
