@@ -1022,7 +1022,7 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     try:
         deadline = time.monotonic() + hk.scaled(30.0)
         while time.monotonic() < deadline:
-            recent = [r for _, r, _ in seen[-int(1.0 / period):]]
+            recent = [r for _, r, _, _ in seen[-int(1.0 / period):]]
             if len(recent) >= int(1.0 / period) and all(r.state == State.ACTIVE for r in recent):
                 break
             time.sleep(0.1)
