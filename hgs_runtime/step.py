@@ -287,7 +287,12 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     unknown = 0
     foreign = False
     bus_error = inputs.bus_error
-    veh_any_fresh = False
+    # the vehicle state: combined from its parts when every part carries the same, new
+    # sequence value (see the drain below)
+    vehicle = state.vehicle
+    veh_seq = state.veh_seq
+    new_sample = False
+    window = p.pair_window
 
     # ---- decode -----------------------------------------------------------
     by_id = p.by_id
@@ -324,7 +329,27 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                 veh_tracks = veh_tracks[:vi] + (track[1],) + veh_tracks[vi + 1:]
             if reason == OK:
                 veh_parts = veh_parts[:vi] + ((seq, values, t),) + veh_parts[vi + 1:]
-                veh_any_fresh = True
+                # Combined as soon as an instant is complete, not only at the end of the
+                # drain: a drain that ends between the parts of the next instant (after a
+                # held-up cycle, say) still yields the complete one it holds.
+                seq0 = veh_parts[0][0]
+                complete = True
+                for part in veh_parts:  # every part of one instant, each unused and received just now
+                    if part[0] != seq0 or part[2] is None or t - part[2] > window:
+                        complete = False
+                        break
+                # (a simulator repeating the same frames is not fresh: it goes stale)
+                if complete and (seq0 < 0 or seq0 != veh_seq):
+                    veh_seq = seq0
+                    if len(veh_parts) == 1:
+                        vehicle = p.veh_pick(veh_parts[0][1] + _ZERO_TAIL)
+                    else:
+                        combined: tuple = ()
+                        for part in veh_parts:
+                            combined += part[1]
+                        vehicle = p.veh_pick(combined + _ZERO_TAIL)
+                    vehicle_t, new_sample = t, True
+                    veh_parts = tuple([(part[0], part[1], None) for part in veh_parts])  # used
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
@@ -336,31 +361,6 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
         if reason != OK:
             rejected += 1
-
-    # combine the vehicle state when every part carries the same, new sequence value
-    # (a simulator repeating the same frames is not fresh: it goes stale)
-    vehicle = state.vehicle
-    veh_seq = state.veh_seq
-    new_sample = False
-    if veh_any_fresh:
-        seq0 = veh_parts[0][0]
-        complete = True
-        window = p.pair_window
-        for part in veh_parts:  # every part of one instant, each unused and received just now
-            if part[0] != seq0 or part[2] is None or t - part[2] > window:
-                complete = False
-                break
-        if complete and (seq0 < 0 or seq0 != veh_seq):
-            veh_seq = seq0
-            if len(veh_parts) == 1:
-                vehicle = p.veh_pick(veh_parts[0][1] + _ZERO_TAIL)
-            else:
-                values = ()
-                for part in veh_parts:
-                    values += part[1]
-                vehicle = p.veh_pick(values + _ZERO_TAIL)
-            vehicle_t, new_sample = t, True
-            veh_parts = tuple([(part[0], part[1], None) for part in veh_parts])  # used
 
     # ---- lane errors and guidance ----------------------------------------
     hints = state.hints

@@ -377,6 +377,29 @@ def test_vehicle_frames_paired_by_sequence():
     assert c.record.new_vehicle_sample
 
 
+def test_complete_instant_used_when_the_drain_ends_between_parts_of_the_next():
+    """A cycle held up for 4 periods drains the frames of several instants; the drain
+    ends after the pose of the newest one, before its motion frame. The newest complete
+    instant it holds is a fresh sample: no VEHICLE_STALE (its motion follows next cycle)."""
+    rig, t0 = active_rig(overrides=("watchdog.deadline_misses_to_fault=120",
+                                    "watchdog.deadline_miss_window_cycles=120"))
+    backlog = []
+    for _ in range(4):
+        backlog += [rig.steering_frame(), *rig.vehicle_frames()]
+        x_seen = rig.vehicle_xy()[0]
+        rig.vehicle.station += rig.vehicle.speed * PERIOD
+    x_next = rig.vehicle_xy()[0]
+    newest = rig.vehicle_frames()  # pose, motion of the next instant
+    c = rig.run([*backlog, rig.steering_frame(), newest[0]], missed=4)
+    assert c.fault == Fault.NONE and c.sup_state == State.ACTIVE
+    assert c.record.new_vehicle_sample and c.record.vehicle_age_s == 0.0
+    assert c.record.x_m == pytest.approx(x_seen, abs=0.01)  # the last complete instant
+    # its motion frame arrives in the next cycle: that instant is combined then
+    c = rig.run([rig.steering_frame(), newest[1]])
+    assert c.record.new_vehicle_sample and c.fault == Fault.NONE
+    assert c.record.x_m == pytest.approx(x_next, abs=0.01) and abs(x_next - x_seen) > 0.1
+
+
 def test_vehicle_frames_never_paired_go_stale():
     rig, _ = active_rig()
     for k in range(4):
