@@ -108,3 +108,4 @@ sim:
   emulate: true
   duration_s: 60.0
   start_offset_m: 0.0
+  unit_command_timeout_s: 0.05   # the emulated unit applies 0 N·m when no valid command came for this long

@@ -149,6 +149,8 @@ class SimConfig:
     emulate: bool = fld(False, doc="hgs run starts the emulator in-process on the same virtual bus")
     duration_s: float = fld(60.0, gt=0.0)
     start_offset_m: float = fld(0.0)
+    unit_command_timeout_s: float = fld(0.05, gt=0.0, hi=1.0, doc="the emulated steering unit applies 0 N·m "
+                                        "when no valid command arrived for this long")
 
 
 @dataclass(frozen=True)

@@ -591,6 +591,25 @@ def test_node_times_out_50_ms_after_the_last_valid_command(setup):
     assert node.counters.commands_ok == 2 and node.counters.commands_rejected == 0
 
 
+def test_node_timeout_comes_from_the_config():
+    cfg = make_config("unused", "sim.unit_command_timeout_s=0.1")
+    params = build_params(cfg)
+    node, c = build_node(cfg, params), params.protocol.command
+    assert node.command_timeout_s == 0.1
+    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    for k in range(0, 13):  # up to 12 periods = 100 ms: still applied
+        assert node.applied_command(k * PERIOD) == (2.0, True), k
+    assert node.applied_command(13 * PERIOD) == (0.0, False)  # 108.3 ms > 100 ms
+    assert node.counters.timeouts == 1
+    # the counter rule resynchronises after the same timeout: a jump 90 ms on is still a
+    # bad counter, one 110 ms on (a restarted controller) is taken at once
+    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 1), 8, 0.2)
+    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 9), 8, 0.29)
+    assert node.counters.commands_rejected == 1
+    node.receive(c.frame_id, cmd_payload(c, -1.0, True, 5), 8, 0.41)
+    assert node.applied_command(0.41) == (-1.0, True)
+
+
 def test_node_timeout_is_measured_from_the_last_valid_frame(setup):
     node, c = make_node(setup)
     node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)

@@ -9,7 +9,8 @@ frames in. The lock-step simulator calls it directly; the emulator
 The emulated steering unit enforces its own safety, independent of the runtime:
 
 * a command frame with a bad DLC, CRC or counter is ignored (and counted);
-* no valid command for more than ``command_timeout_s`` (50 ms) → applied torque 0;
+* no valid command for more than ``command_timeout_s`` (``sim.unit_command_timeout_s``,
+  50 ms) → applied torque 0;
 * the command is clamped to the motor's own limit (``config/plant.yaml``);
 * a disabled command → 0 at once.
 
@@ -254,6 +255,7 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
     return PlantNode(params.protocol, course, plant, driver, params.period,
                      driver_t_near=driver.near_lookahead,
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
+                     command_timeout_s=cfg.sim.unit_command_timeout_s,
                      injections=list(injections or []))
 
 

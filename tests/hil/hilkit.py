@@ -48,12 +48,20 @@ from hgs_runtime.protocol import RejectReason
 from .conftest import REPO, SLOW_FACTOR, HilProcess, venv_python
 
 CONFIG = REPO / "config" / "hil-vcan.yaml"
-# The runtime and the plant cost about 5 ms of the emulated CPU each per cycle (python
-# under TCG): with one guest CPU, 120 Hz would need ~125 % of it, so a one-CPU guest runs
-# the whole scenario suite at 60 Hz (every tolerance below is in periods or frames);
-# HGS_VCAN_CPUS=2 runs it at the protocol's 120 Hz. HGS_HIL_RATE_HZ overrides.
-RATE_HZ = float(os.environ.get("HGS_HIL_RATE_HZ") or (120.0 if (os.cpu_count() or 1) >= 2 else 60.0))
+# Python under TCG emulation is slow, and slowest where the step is: one control step costs
+# about 1 ms of the emulated CPU in a hot loop and 5 ms in the live loop (every process
+# switch empties the emulator's caches); a whole runtime cycle costs about 11 ms and one of
+# the plant about 10 ms. With one guest CPU for both (and the observer, the control host,
+# the flooder) 60 Hz asks for ~125 % of it, so the emulated guest (tools/vcan-test sets
+# HGS_VCAN_GUEST=1) runs the scenario suite at 30 Hz, about 65 %; every tolerance below is
+# in periods or frames. Natively (a lab machine with vcan) it runs at the protocol's 120 Hz.
+# HGS_HIL_RATE_HZ overrides.
+IN_GUEST = os.environ.get("HGS_VCAN_GUEST") == "1"
+RATE_HZ = float(os.environ.get("HGS_HIL_RATE_HZ") or (30.0 if IN_GUEST else 120.0))
 PERIOD = 1.0 / RATE_HZ
+# The emulated unit's command timeout: the protocol's 50 ms, or 3 periods if longer (at
+# 30 Hz one late cycle would otherwise time the unit out): sim.unit_command_timeout_s.
+UNIT_TIMEOUT_S = max(0.05, 3 * PERIOD)
 
 # A course with a long bend, so that guidance has real work to do (about 0.5 N·m
 # with hg-normal in the steady state) and the torque bound, rate limit, ramp-outs

@@ -32,11 +32,11 @@ latched does nothing, so the resets are sent blind at fixed times.
 Timing in the emulated guest is loose (vcan round trip median 0.5 ms, max 10 ms;
 one emulated CPU is shared by both processes and this one), so the checks count
 **command frames**, not milliseconds: "the next command frame is 0" allows
-``TOL_FRAMES`` (3) non-zero command frames (25 ms at 120 Hz) after the moment the
+``TOL_FRAMES`` (3) non-zero command frames (100 ms at the guest's 30 Hz) after the moment the
 README's fault condition holds on the bus (a stale input: the last frame + 3
 periods; invalid frames: the third bad frame; a foreign command or an error frame:
 that frame). The deadline watchdog is loosened for the whole run
-(``watchdog.deadline_misses_to_fault=60`` of 120 cycles instead of 3): no scenario
+(``watchdog.deadline_misses_to_fault=120`` of 120 cycles instead of 3): no scenario
 here is about the runtime's own deadlines, and under emulation it misses cycles
 whenever the guest is busy; the flood scenario reports the misses instead.
 """
@@ -60,12 +60,12 @@ from . import hilkit as hk
 from .conftest import RUN_NOTES
 from .hilkit import PERIOD, RESET_DELAYS, WINDOWS, Cycle, Proto
 
-TOL_FRAMES = 3  # command frames (25 ms) of slack for "the next command frame is 0"
+TOL_FRAMES = 3  # command frames (100 ms at 30 Hz) of slack for "the next command frame is 0"
 TOL_S = TOL_FRAMES * PERIOD
-UNIT_TIMEOUT_S = 0.05  # the emulated steering unit's own command timeout (sim/node.py)
-# The unit judges the timeout once per 120 Hz cycle and reports the applied torque in
-# its next frame: it takes the command up to one cycle after it arrived, notices the
-# timeout in the first cycle more than 50 ms later and reports it one cycle on.
+UNIT_TIMEOUT_S = hk.UNIT_TIMEOUT_S  # the emulated steering unit's own command timeout
+# The unit judges the timeout once per cycle and reports the applied torque in its next
+# frame: it takes the command up to one cycle after it arrived, notices the timeout in
+# the first cycle more than UNIT_TIMEOUT_S later and reports it one cycle on.
 UNIT_REPORT_TOL_S = 4 * PERIOD
 # Settings for the emulated guest (see the module docstring): the loop sleeps up to each
 # deadline instead of spinning its last millisecond away on the one emulated CPU the
@@ -75,7 +75,7 @@ UNIT_REPORT_TOL_S = 4 * PERIOD
 GUEST_SETS = ["live.spin_s=0", "watchdog.deadline_misses_to_fault=120", "watchdog.deadline_miss_window_cycles=120"]
 FLOOD_RATE = 8000.0  # frames/s: a classic CAN bus at 1 Mbit/s carries at most ~8000 8-byte frames/s
 # What the flooder must reach on what CPU the guest leaves it (hilkit.FLOOD_NICE): more than the
-# runtime's own traffic (3 input frames per cycle, 180 frames/s at 60 Hz). Seen: 290-2000 frames/s.
+# runtime's own traffic (3 input frames per cycle, 90 frames/s at 30 Hz). Seen: 290-2000 frames/s.
 FLOOD_MIN_RATE = 250.0
 
 
@@ -140,7 +140,8 @@ class HilRun:
         argv = ["emulate", "--config", str(hk.CONFIG), "--log-format", "json"]
         # The emulated unit takes in only command frames (a real unit filters in hardware):
         # the plant's python loop must not drown in the flood meant for the runtime.
-        sets = [*self.common, "bus.options={can_filters: [{can_id: %d, can_mask: 2047}]}" % self.proto.CMD]
+        sets = [*self.common, "bus.options={can_filters: [{can_id: %d, can_mask: 2047}]}" % self.proto.CMD,
+                f"sim.unit_command_timeout_s={UNIT_TIMEOUT_S:g}"]
         for s in sets:
             argv += ["--set", s]
         for inj in hk.EMULATOR_INJECTIONS:
@@ -813,8 +814,8 @@ def test_flood_keeps_deadlines_or_faults_safely(hil: HilRun, hil_observe) -> Non
 
     The runtime's kernel filters keep them out of its socket (its frame count shows it);
     what the flood can still cost it in the guest is CPU. Outcomes accepted: it keeps its
-    deadlines (command frames at >= 90 % of 120 Hz and of its own rate just before the
-    flood, no gap over 4 periods), or it faults and commands 0 N·m."""
+    deadlines (command frames at >= 90 % of its own rate just before the flood, no gap
+    over 4 periods or twice the largest gap before it), or it faults and commands 0 N·m."""
     hil.require("timeline")
     fl = hk.summary_of(hil.proc("flood"), "flood_sent")
     assert fl is not None, hil.output("flood")
@@ -835,7 +836,7 @@ def test_flood_keeps_deadlines_or_faults_safely(hil: HilRun, hil_observe) -> Non
         assert all(c.cmd.zero for c in after[TOL_FRAMES:]), "non-zero torque while faulted during the flood"
         outcome = f"faulted safely ({Fault(faulted[0].status.fault).name}), 0 N·m"
     else:
-        # In the emulated guest the runtime runs short of 120 Hz even without a flood (it
+        # In the emulated guest the runtime runs short of its rate even without a flood (it
         # skips cycles when the one CPU is busy, see the nominal trial): "keeps its
         # deadlines" is judged against its own rate just before the flood.
         base_gap = max(b.cmd.ts - a.cmd.ts for a, b in zip(base, base[1:]))
@@ -976,7 +977,7 @@ def test_sigkill_unit_applies_zero_within_its_timeout(hil: HilRun, hil_observe) 
     emu = hk.summary_of(hil.proc("emu"), "emulator_command_timeouts")
     assert emu is not None and emu["emulator_command_timeouts"] >= 1
     hil_observe("SIGKILL", f"MotorTorque {before[-1].motor_torque:+.2f} -> 0 N·m {fmt_ms(held)} after the last "
-                f"command frame (limit 50 ms + {UNIT_REPORT_TOL_S * 1e3:.0f} ms)")
+                f"command frame (limit {UNIT_TIMEOUT_S * 1e3:.0f} ms + {UNIT_REPORT_TOL_S * 1e3:.0f} ms)")
 
 
 # ---------------------------------------------------------------------------
@@ -1013,7 +1014,7 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
 
     def on_cycle(rec, out, timing, received, sent) -> None:  # type: ignore[no-untyped-def]
         seen.append((time.time(), rec, [m.timestamp for m in received if m.arbitration_id == eps_id],
-                     [m.timestamp for m in received if m.arbitration_id in veh_ids]))
+                     [(m.arbitration_id, m.timestamp) for m in received if m.arbitration_id in veh_ids]))
 
     loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=on_cycle)
     threads = [threading.Thread(target=plant.run, daemon=True), threading.Thread(target=loop.run, daemon=True)]
@@ -1039,16 +1040,19 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
         loop_bus.bus.shutdown()
 
     # judged where a stale fault begins (a latched one stays on), against the real age of
-    # the input it names: the newest steering or vehicle frame drained so far
+    # the input it names: the newest steering frame drained so far; for the vehicle state,
+    # the oldest of its messages' newest frames (a sample needs every part of one instant)
     newest = {Fault.STEERING_STALE: -math.inf, Fault.VEHICLE_STALE: -math.inf}
+    newest_veh = dict.fromkeys(veh_ids, -math.inf)
     false_stale = []
     worst_real = 0.0
     prev_fault = Fault.NONE
     for i, (t_hook, rec, eps, veh) in enumerate(seen):
         if eps:
             newest[Fault.STEERING_STALE] = max(newest[Fault.STEERING_STALE], max(eps))
-        if veh:
-            newest[Fault.VEHICLE_STALE] = max(newest[Fault.VEHICLE_STALE], max(veh))
+        for fid, ts in veh:
+            newest_veh[fid] = max(newest_veh[fid], ts)
+        newest[Fault.VEHICLE_STALE] = min(newest_veh.values())
         if i >= armed_at:
             worst_real = max(worst_real, t_hook - newest[Fault.STEERING_STALE])
             if rec.fault in newest and rec.fault != prev_fault:
