@@ -226,8 +226,9 @@ class MessageCodec:
     ``encode(values, counter=0, sequence=0) -> bytes`` encodes logical values (in
     ``logical`` order) with counter, sequence and CRC.
 
-    Both are generated at build time as straight-line Python for this message's
-    layout (see :func:`_generate`), so the 120 Hz path does no per-field looping.
+    Both are generated when the protocol is built, as straight-line Python for this
+    message's layout (see :func:`codec_source`), so the 120 Hz path does no per-field
+    looping; the compiled build has those of the shipped configs compiled.
     """
 
     group: str
@@ -246,6 +247,7 @@ class MessageCodec:
     check: Callable[[bytes, int], tuple[RejectReason, tuple[float, ...], int, int]]
     encode: Callable[..., bytes]
     modulus: int  # of the rolling counter, 0 without one (see counter_modulus)
+    source: str = ""  # the generated source of check and encode (see codec_source)
 
     def counter_modulus(self) -> int:
         return self.modulus
@@ -261,56 +263,71 @@ def _raw_expr(f: Field) -> str:
 def _crc_lines(init: int, clear_mask: int, length: int) -> list[str]:
     """CRC-8 (J1850 table ``T``) over the ``length`` little-endian bytes of ``le & clear_mask``
     into ``c`` (a loop over the bytes object: faster in CPython than the unrolled form)."""
-    return [f"    c = {init}",
+    return [f"    c: int = {init}",
             f"    for b in (le & {clear_mask}).to_bytes({length}, 'little'):",
             f"        c = T[c ^ b]"]
 
 
-def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field | None,
-              crc: Field | None, sequence: Field | None, clear_mask: int, id_prefix: bytes):
-    """Generate the check and encode functions of one message."""
+# The names a generated codec uses besides builtins (the exec namespace, and the header of
+# the generated module hgs_runtime/_codecs.py).
+_CODEC_GLOBALS = "R_NONE R_DLC R_CRC R_RANGE T".split()
+
+
+def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Field | None,
+                 crc: Field | None, sequence: Field | None, clear_mask: int, id_prefix: bytes) -> str:
+    """The check and encode functions of one message, as Python source.
+
+    The source is typed (``int`` raw values, ``float`` scaled ones) so that mypyc can
+    compile it as it stands: ``tools/gen_codecs.py`` puts the codecs of the shipped
+    configs into ``hgs_runtime/_codecs.py``, which the compiled build compiles; any other
+    layout runs this same source through ``exec``. A raw value that is not scaled stays an
+    ``int`` in the decoded tuple either way."""
     needs_be = any(f is not None and f.big_endian for f in (*fields, counter, crc, sequence))
     crc_init = 0xFF
     for b in id_prefix:
         crc_init = _J1850_TABLE[crc_init ^ b]
-    ns = {"R": RejectReason, "T": _J1850_TABLE, "from_bytes": int.from_bytes, "rnd": round}
     L = length
     # ---- check
-    c = [f"def check(data, dlc):",
+    c = ["def check(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:",
          f"    if dlc != {L} or len(data) < {L}:",
-         f"        return R.DLC, (), -1, -1",
-         f"    le = from_bytes(data[:{L}] if len(data) > {L} else data, 'little')"]
+         "        return R_DLC, (), -1, -1",
+         f"    le: int = int.from_bytes(data[:{L}] if len(data) > {L} else data, 'little')"]
     if needs_be:
-        c.append(f"    be = from_bytes(data[:{L}], 'big')")
+        c.append(f"    be: int = int.from_bytes(data[:{L}], 'big')")
     if crc is not None:
         c += _crc_lines(crc_init, clear_mask, L)
         c += [f"    if {_raw_expr(crc)} != (c ^ 255):",
-              f"        return R.CRC, (), -1, -1"]
+              "        return R_CRC, (), -1, -1"]
     names = []
     for i, f in enumerate(fields):
-        v = f"v{i}"
-        names.append(v)
-        c.append(f"    {v} = {_raw_expr(f)}")
+        r = f"r{i}"
+        c.append(f"    {r}: int = {_raw_expr(f)}")
         if f.sign_bit:
-            c.append(f"    if {v} & {f.sign_bit}: {v} -= {f.mask + 1}")
-        expr = v if f.factor == 1.0 else f"{v} * {f.factor!r}"
+            c.append(f"    if {r} & {f.sign_bit}: {r} -= {f.mask + 1}")
+        expr = r if f.factor == 1.0 else f"{r} * {f.factor!r}"
         if f.offset != 0.0:
             expr += f" + {f.offset!r}"
-        if expr != v:
-            c.append(f"    {v} = {expr}")
+        if expr == r:
+            names.append(r)
+        else:
+            names.append(f"v{i}")
+            c.append(f"    v{i}: float = {expr}")
         lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
         hi_raw = f.mask // 2 if f.sign_bit else f.mask
         ends = sorted((lo_raw * f.factor + f.offset, hi_raw * f.factor + f.offset))
         if not (f.minimum <= ends[0] and ends[1] <= f.maximum):
-            c.append(f"    if not ({f.minimum!r} <= {v} <= {f.maximum!r}):")
-            c.append(f"        return R.RANGE, (), -1, -1")
+            c.append(f"    if not ({f.minimum!r} <= {names[-1]} <= {f.maximum!r}):")
+            c.append("        return R_RANGE, (), -1, -1")
     cnt = _raw_expr(counter) if counter is not None else "-1"
     seq = _raw_expr(sequence) if sequence is not None else "-1"
     tup = "(" + ", ".join(names) + ("," if len(names) == 1 else "") + ")"
-    c.append(f"    return R.NONE, {tup}, {cnt}, {seq}")
+    c.append(f"    return R_NONE, {tup}, {cnt}, {seq}")
     # ---- encode
-    e = ["def encode(values, counter=0, sequence=0):",
-         "    le = 0", "    be = 0"]
+    e = ["def encode(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:",
+         "    le: int = 0", "    be: int = 0", "    r: int"]
+    names = [f"v{i}" for i in range(len(fields))]
+    for v in names:
+        e.append(f"    {v}: float")
     if fields:
         e.append("    " + ", ".join(names) + ("," if len(names) == 1 else "") + " = values")
     for i, f in enumerate(fields):
@@ -322,27 +339,64 @@ def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field 
         if f.factor != 1.0:
             scaled = f"{scaled} / {f.factor!r}"
         e += [f"    if not -1e300 < {v} < 1e300: {v} = 0.0  # NaN or inf: never a crash in the loop",
-              f"    r = rnd({scaled})",
+              f"    r = round({scaled})",
               f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
               f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
     for f, arg in ((counter, "counter"), (sequence, "sequence")):
         if f is not None:
             e.append(f"    {'be' if f.big_endian else 'le'} |= ({arg} & {f.mask}) << {f.shift}")
     if needs_be:
-        e.append(f"    le |= from_bytes(be.to_bytes({L}, 'big'), 'little')")
+        e.append(f"    le |= int.from_bytes(be.to_bytes({L}, 'big'), 'little')")
     if crc is not None:
         e += _crc_lines(crc_init, clear_mask, L)
         e += ["    c ^= 255"]
         if crc.big_endian:
-            e.append(f"    le |= from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little')")
+            e.append(f"    le |= int.from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little')")
         else:
             e.append(f"    le |= c << {crc.shift}")
     e.append(f"    return le.to_bytes({L}, 'little')")
-    src = "\n".join(c) + "\n\n" + "\n".join(e) + "\n"
+    return "\n".join(c) + "\n\n\n" + "\n".join(e) + "\n"
+
+
+def codec_key(src: str) -> str:
+    """The name of a generated codec in hgs_runtime/_codecs.py: a hash of its source."""
+    import hashlib
+
+    return hashlib.sha256(src.encode()).hexdigest()[:16]
+
+
+def _compiled_codec(key: str):
+    """(check, encode) of the compiled build for this source, or None."""
+    from . import _accel
+
+    if _accel.VARIANT != "compiled":
+        return None
+    try:
+        from . import _codecs
+    except ImportError:
+        return None
+    return _codecs.CODECS.get(key)
+
+
+def _generate(name: str, length: int, fields: tuple[Field, ...], counter: Field | None,
+              crc: Field | None, sequence: Field | None, clear_mask: int, id_prefix: bytes):
+    """The check and encode functions of one message, and their source: the compiled ones
+    when the build holds this exact source, else the source run through ``exec``."""
+    src = codec_source(name, length, fields, counter, crc, sequence, clear_mask, id_prefix)
+    built = _compiled_codec(codec_key(src))
+    if built is not None:
+        return built[0], built[1], src
+    check, encode = exec_codec(name, src)
+    return check, encode, src
+
+
+def exec_codec(name: str, src: str):
+    """(check, encode) of a generated source, run as Python."""
+    ns = {"R_NONE": RejectReason.NONE, "R_DLC": RejectReason.DLC, "R_CRC": RejectReason.CRC,
+          "R_RANGE": RejectReason.RANGE, "T": _J1850_TABLE}
     exec(compile(src, f"<codec {name}>", "exec"), ns)
     ns["check"].__doc__ = f"Check and decode a {name} payload."
     ns["encode"].__doc__ = f"Encode a {name} payload."
-    ns["check"].source = src
     return ns["check"], ns["encode"]
 
 
@@ -517,7 +571,7 @@ def build_protocol(
             fields = tuple(compile_field(s, msg.length, f) for _, (s, f) in items)
             counter, sequence = integrity("counter"), integrity("sequence")
             prefix = id_bytes(msg.frame_id, bool(msg.is_extended_frame))
-            check, encode = _generate(mname, msg.length, fields, counter, crc, sequence, clear, prefix)
+            check, encode, source = _generate(mname, msg.length, fields, counter, crc, sequence, clear, prefix)
             codecs.append(
                 MessageCodec(
                     group=group,
@@ -536,6 +590,7 @@ def build_protocol(
                     check=check,
                     encode=encode,
                     modulus=(counter.mask + 1) if counter is not None else 0,
+                    source=source,
                 )
             )
         return codecs
@@ -613,3 +668,48 @@ def describe(protocol: Protocol) -> list[tuple[str, ...]]:
                 )
             )
     return rows
+
+
+# ---------------------------------------------------------------------------
+# The codecs of the shipped configs, for the compiled build
+
+SHIPPED_CONFIGS = ("default.yaml", "hil-vcan.yaml")  # in config/
+
+
+def shipped_codecs_module() -> str:
+    """The text of ``hgs_runtime/_codecs.py`` for the configs in :data:`SHIPPED_CONFIGS`
+    (``tools/gen_codecs.py`` writes it; a test checks that it is current)."""
+    from .config import config_dir, load_config
+    from .runtime import load_protocol
+
+    sources: dict[str, tuple[str, str]] = {}  # key -> (message name, source)
+    for name in SHIPPED_CONFIGS:
+        proto = load_protocol(load_config(str(config_dir() / name)))
+        for codec in proto.by_id().values():
+            sources.setdefault(codec_key(codec.source), (codec.name, codec.source))
+    out = ['"""The codecs of the shipped configs, compiled by the compiled build: do not edit.',
+           "",
+           f"Written by tools/gen_codecs.py from {', '.join('config/' + n for n in SHIPPED_CONFIGS)}:",
+           "the source of each message's check and encode (hgs_runtime.protocol.codec_source), one",
+           "pair of functions per source, named by its hash. hgs_runtime.protocol takes a codec from",
+           "CODECS when the compiled build is in use and holds that exact source; any other layout",
+           'runs its source through exec."""',
+           "",
+           "from typing import Final, Sequence",
+           "",
+           "from .protocol import _J1850_TABLE, RejectReason",
+           "",
+           "R_NONE: Final = RejectReason.NONE",
+           "R_DLC: Final = RejectReason.DLC",
+           "R_CRC: Final = RejectReason.CRC",
+           "R_RANGE: Final = RejectReason.RANGE",
+           "T: Final = _J1850_TABLE",
+           ""]
+    for key, (mname, src) in sorted(sources.items(), key=lambda kv: (kv[1][0], kv[0])):
+        out += ["", f"# {mname}",
+                src.replace("def check(", f"def check_{key}(").replace("def encode(", f"def encode_{key}(")]
+    out += ["", "CODECS: Final = {"]
+    for key, (mname, _) in sorted(sources.items(), key=lambda kv: (kv[1][0], kv[0])):
+        out.append(f'    "{key}": (check_{key}, encode_{key}),  # {mname}')
+    out.append("}")
+    return "\n".join(out) + "\n"

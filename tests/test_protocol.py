@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import struct
 import textwrap
@@ -122,6 +123,9 @@ def test_crc_check_value():
 def test_crc_accepts_bytearray_and_int_iterables():
     assert pr.crc8_j1850(bytearray(b"123456789")) == 0x4B
     assert pr.crc8_j1850(list(b"123456789")) == 0x4B
+
+
+_exec_codec = functools.lru_cache(maxsize=None)(pr.exec_codec)
 
 
 @settings(max_examples=300)
@@ -841,3 +845,62 @@ def test_describe_marks_motorola_and_no_integrity(moto, narrow):
     _, q = narrow
     rows = {r[3]: r for r in pr.describe(q)}
     assert rows["torque_request"][7] == "-"
+
+
+# ---------------------------------------------------------------------------
+# the generated codecs of the shipped configs (hgs_runtime/_codecs.py)
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_codecs():
+    from hgs_runtime.config import config_dir, load_config
+    from hgs_runtime.runtime import load_protocol
+
+    out = {}
+    for name in pr.SHIPPED_CONFIGS:
+        for c in load_protocol(load_config(str(config_dir() / name))).by_id().values():
+            out[pr.codec_key(c.source)] = c
+    return tuple(out.values())
+
+
+def test_shipped_codecs_module_is_current():
+    path = Path(pr.__file__).with_name("_codecs.py")
+    assert path.read_text() == pr.shipped_codecs_module(), "run tools/gen_codecs.py (then tools/setup)"
+
+
+def test_shipped_codecs_come_from_the_build_in_use():
+    import types
+
+    from hgs_runtime import _accel
+
+    codecs = _shipped_codecs()
+    assert len(codecs) == 6
+    for c in codecs:
+        compiled = not isinstance(c.check, types.FunctionType)
+        assert compiled == (_accel.VARIANT == "compiled"), (c.name, c.check)
+        assert compiled == (not isinstance(c.encode, types.FunctionType))
+
+
+_VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-70000, 70000), st.booleans(),
+                   st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 1e-9, -0.0]))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_shipped_codecs_equal_their_source_run_as_python(data):
+    """The codecs in use (compiled, with the compiled build) against their own source run
+    through exec: the same results, value types included, on any payload and any values."""
+    for c in _shipped_codecs():
+        check, encode = _exec_codec(c.name, c.source)
+        payload = data.draw(st.binary(min_size=c.length, max_size=c.length))
+        dlc = data.draw(st.sampled_from([c.length, c.length - 1]))
+        for p in (payload, bytearray(payload)):
+            got, want = c.check(p, dlc), check(p, dlc)
+            assert got == want and [type(v) for v in got[1]] == [type(v) for v in want[1]], c.name
+        # a frame that passes its checks: encoded from values, decoded back
+        vals = [data.draw(_VALUE) for _ in c.logical]
+        counter, seq = data.draw(st.integers(0, 255)), data.draw(st.integers(0, 255))
+        for v in (vals, tuple(vals)):
+            assert c.encode(v, counter, seq) == encode(v, counter, seq), (c.name, v)
+        frame = encode(vals, counter, seq)
+        assert c.check(frame, c.length) == check(frame, c.length)
