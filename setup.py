@@ -60,6 +60,9 @@ def _fresh_inplace_build() -> bool:
         return False
     if info.get("sources") != _hashes() or info.get("python") != sys.version:
         return False
+    native = info.get("native")
+    if not native or not any((ROOT / f"{native}{x}").exists() for x in importlib.machinery.EXTENSION_SUFFIXES):
+        return False
     for s in SOURCES:
         base = (ROOT / s).with_suffix("")
         if not any(base.with_name(base.name + x).exists() for x in importlib.machinery.EXTENSION_SUFFIXES):
@@ -93,8 +96,12 @@ class BuildExt(build_ext):
             return
         import mypy.version
 
+        # mypyc's shared library is a top-level module beside the package; an editable
+        # install's import finder does not map it, so hgs_runtime/_accel.py loads it by path
+        native = [ext.name for ext in self.extensions if ext.name.endswith("__mypyc")]
         info_path.write_text(json.dumps({"sources": _hashes(), "python": sys.version,
-                                         "mypy": mypy.version.__version__}, indent=1) + "\n")
+                                         "mypy": mypy.version.__version__,
+                                         "native": native[0] if native else None}, indent=1) + "\n")
         _note(f"compiled {len(MODULES)} modules with mypyc {mypy.version.__version__}")
 
 

@@ -10,7 +10,10 @@ This module, imported first by the package, decides per process:
 * a compiled build whose recorded source hashes (``_compiled.json``, written by the
   build) do not match the ``.py`` files now: pure Python, with a :class:`StaleBuildWarning`
   -- a compiled module is never used after its source was edited;
-* otherwise: the compiled modules.
+* a compiled build whose shared library (mypyc's ``<hash>__mypyc`` module) is missing
+  or does not load: pure Python, with a warning;
+* otherwise: the compiled modules (the shared library loaded from beside the package
+  if ``sys.path`` does not reach it, as with an editable install run from elsewhere).
 
 For pure Python it puts a finder first on ``sys.meta_path`` that loads these modules from
 their ``.py`` files, so a stale or unwanted extension module is never imported. The
@@ -92,7 +95,45 @@ def _decide() -> tuple[str, str]:
             f"{', '.join(stale)}); using pure Python. Run tools/setup to rebuild, or set "
             f"HGS_PURE_PYTHON=1 to silence this.", StaleBuildWarning, stacklevel=3)
         return "pure", f"stale compiled build ({', '.join(stale)} changed)"
+    problem = _load_native(info.get("native"))
+    if problem:
+        warnings.warn(f"hgs_runtime: {problem}; using pure Python. Run tools/setup to rebuild.",
+                      StaleBuildWarning, stacklevel=3)
+        return "pure", problem
     return "compiled", "mypyc build matches the sources"
+
+
+def _load_native(name: object) -> str | None:
+    """Make mypyc's shared library (a top-level module, ``<hash>__mypyc``) importable.
+
+    A regular install puts it in site-packages, where ``import`` finds it. An editable
+    install (``tools/setup``) leaves it beside the package, in the repository, which is on
+    ``sys.path`` only when Python runs from there: ``hgs`` started in any other folder
+    would fail to import the compiled modules. So it is loaded from its path here.
+    Returns what is wrong, or None."""
+    if not isinstance(name, str) or not name:
+        return f"the compiled build does not name its shared library in {BUILD_INFO} (an old build?)"
+    if name in sys.modules:
+        return None
+    try:
+        if importlib.util.find_spec(name) is not None:
+            return None
+    except (ImportError, ValueError):
+        pass
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = PACKAGE_DIR.parent / f"{name}{suffix}"
+        if path.exists():
+            try:
+                spec = importlib.util.spec_from_file_location(name, path)
+                assert spec is not None and spec.loader is not None
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[name] = module
+                spec.loader.exec_module(module)
+            except Exception as e:  # noqa: BLE001 - any failure means pure Python
+                sys.modules.pop(name, None)
+                return f"the compiled build's shared library {path.name} does not load ({e})"
+            return None
+    return f"the compiled build's shared library {name} is missing"
 
 
 class _SourceFirst:

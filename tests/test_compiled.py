@@ -107,3 +107,22 @@ def test_pure_python_switch_and_stale_guard(monkeypatch):
         assert any(issubclass(x.category, _accel.StaleBuildWarning) for x in w)
     finally:
         _accel.source_hashes = real
+
+
+def test_compiled_build_imports_from_any_folder(tmp_path):
+    """``hgs`` started outside the repository: an editable install leaves mypyc's shared
+    library beside the package, where ``sys.path`` does not reach from elsewhere."""
+    why = _compiled_reason()
+    if why is not None:
+        pytest.skip(f"no usable compiled build: {why}")
+    env = {k: v for k, v in os.environ.items() if k not in ("HGS_PURE_PYTHON", "PYTHONPATH")}
+    r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel, step; print(_accel.describe())"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("compiled"), r.stdout + r.stderr
+
+
+def test_missing_shared_library_is_reported():
+    assert "does not name its shared library" in _accel._load_native(None)
+    assert "is missing" in _accel._load_native("hgs_no_such_library__mypyc")
+    assert _accel._load_native("json") is None  # importable already: nothing to do
