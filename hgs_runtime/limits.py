@@ -61,9 +61,15 @@ def quantise(value: float, resolution: float, bound: float) -> float:
         return value
     n = round(value / resolution)
     q = n * resolution
-    while q > bound or q < -bound:
-        n -= 1 if n > 0 else -1
-        q = n * resolution
+    if q > bound or q < -bound:
+        # the largest step count m with m·resolution <= bound (the product grows with m,
+        # and -m·resolution is its exact negative): one step toward zero at most, as a rule
+        m = int(bound / resolution)
+        while m > 0 and m * resolution > bound:
+            m -= 1
+        while (m + 1) * resolution <= bound:
+            m += 1
+        q = (m if n > 0 else -m) * resolution
     return q
 
 

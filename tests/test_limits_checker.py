@@ -408,3 +408,20 @@ def test_checker_reversal_to_tiny_opposite_command():
     assert check_command(-1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
     # ... so crossing zero on top of it must be too
     assert check_command(1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
+
+
+def _quantise_by_steps(value, res, bound):
+    """The rule stated plainly: round, then step toward zero until inside the bound."""
+    n = round(value / res)
+    q = n * res
+    while q > bound or q < -bound:
+        n -= 1 if n > 0 else -1
+        q = n * res
+    return q
+
+
+@settings(max_examples=500)
+@given(st.floats(0.0, 50.0), st.floats(-200.0, 200.0), st.sampled_from([0.0005, 0.001, 0.003, 0.005, 0.1, 0.7]))
+def test_quantise_equals_stepping_toward_zero(bound, value, res):
+    """Far past the bound as well (a computed step count, not a walk of thousands of steps)."""
+    assert quantise(value, res, bound) == _quantise_by_steps(value, res, bound)
