@@ -47,6 +47,7 @@ import zlib
 from array import array
 from collections import Counter
 from contextlib import contextmanager
+from itertools import repeat
 from operator import itemgetter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -193,7 +194,7 @@ def read_blf(path: str | Path, progress=None) -> LogData:
             n = len(data)
             while p + 16 <= n:
                 if n - p >= _RUN_MIN * 48:  # a run of plain CAN messages, read with numpy at once
-                    q = _can_run(data, p, start, fa, rx, ts)
+                    q = _can_run(data, p, start, frames, rx, ts)
                     if q != p:
                         nobj += (q - p) // 48
                         p = q
@@ -260,7 +261,7 @@ _RUN_MIN = 16  # objects: shorter runs are not worth numpy's set-up
 _CAN48 = None  # numpy dtype of a 48-byte CAN_MESSAGE object with a version-1 header (built on first use)
 
 
-def _can_run(data: bytes, p: int, start: float, fa, rx: bytearray, ts: array) -> int:
+def _can_run(data: bytes, p: int, start: float, frames: list, rx: bytearray, ts: array) -> int:
     """Read the run of 48-byte CAN_MESSAGE objects (version-1 header) at ``p`` in ``data``
     with numpy; return where the run ends (``p`` if there is none). Frames, directions and
     time stamps come out exactly as the object-by-object path makes them."""
@@ -280,11 +281,16 @@ def _can_run(data: bytes, p: int, start: float, fa, rx: bytearray, ts: array) ->
     a = a[:r]
     t = start + a["tstamp"].astype(np.float64) * np.where(a["tflags"] == 1, 1e-5, 1e-9)
     cid = a["cid"]
-    offs = range(p + 40, p + 40 + 48 * r, 48)  # payload offsets in data
-    mk = Frame._make
-    for c, ext, d, o, tt in zip((cid & _MASK29).tolist(), (cid >= _EXT).tolist(), a["dlc"].tolist(), offs,
-                                t.tolist()):
-        fa(mk((c, data[o:o + (d if d < 8 else 8)], d, ext, False, tt)))
+    dlc = a["dlc"]
+    if bool((dlc >= 8).all()):  # the usual run: whole 8-byte payloads, sliced by numpy
+        payloads = a["payload"].tolist()
+    else:
+        payloads = [data[o:o + (d if d < 8 else 8)]
+                    for o, d in zip(range(p + 40, p + 40 + 48 * r, 48), dlc.tolist())]
+    # the Frame tuples are made in C (tuple.__new__ over zip), not one Python call each
+    frames.extend(map(tuple.__new__, repeat(Frame, r),
+                           zip((cid & _MASK29).tolist(), payloads, dlc.tolist(), (cid >= _EXT).tolist(),
+                               repeat(False, r), t.tolist())))
     rx.extend(np.where(a["mflags"] & 1, 0, 1).astype(np.uint8).tobytes())
     ts.frombytes(t.tobytes())
     return p + 48 * r
