@@ -450,3 +450,10 @@ def test_blf_reader_gives_what_python_can_reads(sim_trial, tmp_path):
     assert sum(1 for f in ours.frames if f.is_extended_id) == sum(1 for m in theirs if m.is_extended_id) > 0
     assert sum(1 for f in ours.frames if not f.is_extended_id) > len(source) // 2
     assert any(f.is_error_frame for f in ours.frames)
+    # and the unedited log: runs of whole 8-byte frames only
+    plain = read_log(sim_trial / "frames.blf")
+    original = list(can.LogReader(str(sim_trial / "frames.blf")))  # (edit changed the source's messages)
+    assert all(m.dlc == 8 for m in original)
+    assert [(f.arbitration_id, bytes(f.data), f.dlc, f.is_extended_id, f.timestamp) for f in plain.frames] == [
+        (m.arbitration_id, bytes(m.data), m.dlc, m.is_extended_id, m.timestamp) for m in original]
+    assert all(type(f.data) is bytes for f in plain.frames[:50])
