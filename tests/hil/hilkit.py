@@ -59,9 +59,11 @@ CONFIG = REPO / "config" / "hil-vcan.yaml"
 IN_GUEST = os.environ.get("HGS_VCAN_GUEST") == "1"
 RATE_HZ = float(os.environ.get("HGS_HIL_RATE_HZ") or (30.0 if IN_GUEST else 120.0))
 PERIOD = 1.0 / RATE_HZ
-# The emulated unit's command timeout: the protocol's 50 ms, or 3 periods if longer (at
-# 30 Hz one late cycle would otherwise time the unit out): sim.unit_command_timeout_s.
-UNIT_TIMEOUT_S = max(0.05, 3 * PERIOD)
+# The emulated unit's command timeout (sim.unit_command_timeout_s): the protocol's 50 ms, as
+# the issue asks, also at 30 Hz, where it is 1.5 periods: a command frame later than that
+# makes the unit apply 0 N·m for a moment (counted as emulator_command_timeouts); the runtime
+# is not affected (the unit stays ready), and only the SIGKILL check looks at applied torque.
+UNIT_TIMEOUT_S = 0.05
 
 # A course with a long bend, so that guidance has real work to do (about 0.5 N·m
 # with hg-normal in the steady state) and the torque bound, rate limit, ramp-outs

@@ -141,7 +141,7 @@ class HilRun:
         # The emulated unit takes in only command frames (a real unit filters in hardware):
         # the plant's python loop must not drown in the flood meant for the runtime.
         sets = [*self.common, "bus.options={can_filters: [{can_id: %d, can_mask: 2047}]}" % self.proto.CMD,
-                f"sim.unit_command_timeout_s={UNIT_TIMEOUT_S:g}"]
+                f"sim.unit_command_timeout_s={UNIT_TIMEOUT_S:g}"]  # (its default, stated here)
         for s in sets:
             argv += ["--set", s]
         for inj in hk.EMULATOR_INJECTIONS:
@@ -966,8 +966,9 @@ def test_sigkill_unit_applies_zero_within_its_timeout(hil: HilRun, hil_observe) 
     assert t_last <= t_kill + 0.05
     steer = hil.steering(t_last - 1.0, min(t_kill + 1.0, hil.marks.get("run3-loop", math.inf)))
     before = [s for s in steer if s.ts <= t_last]
-    assert before and abs(before[-1].motor_torque) >= 0.05, (
-        f"the unit applied no torque before the kill (restarted runtime not accepted?): {before[-3:]}")
+    # (one late command frame can time the unit out for a moment: any of its last 4 frames)
+    applied = [s for s in before[-4:] if abs(s.motor_torque) >= 0.05]
+    assert applied, f"the unit applied no torque before the kill (restarted runtime not accepted?): {before[-4:]}"
     first_zero = next((s for s in steer if s.ts > t_last and s.motor_torque == 0.0), None)
     assert first_zero is not None, "the unit kept applying torque after the runtime died"
     held = first_zero.ts - t_last
@@ -976,8 +977,9 @@ def test_sigkill_unit_applies_zero_within_its_timeout(hil: HilRun, hil_observe) 
     assert all(s.motor_torque == 0.0 for s in later)
     emu = hk.summary_of(hil.proc("emu"), "emulator_command_timeouts")
     assert emu is not None and emu["emulator_command_timeouts"] >= 1
-    hil_observe("SIGKILL", f"MotorTorque {before[-1].motor_torque:+.2f} -> 0 N·m {fmt_ms(held)} after the last "
-                f"command frame (limit {UNIT_TIMEOUT_S * 1e3:.0f} ms + {UNIT_REPORT_TOL_S * 1e3:.0f} ms)")
+    hil_observe("SIGKILL", f"MotorTorque {applied[-1].motor_torque:+.2f} -> 0 N·m {fmt_ms(held)} after the last "
+                f"command frame (limit {UNIT_TIMEOUT_S * 1e3:.0f} ms + {UNIT_REPORT_TOL_S * 1e3:.0f} ms); the unit "
+                f"timed out {emu['emulator_command_timeouts']} times in the whole run")
 
 
 # ---------------------------------------------------------------------------
