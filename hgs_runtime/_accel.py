@@ -115,13 +115,16 @@ def _load_native(name: object) -> str | None:
         return f"the compiled build does not name its shared library in {BUILD_INFO} (an old build?)"
     if name in sys.modules:
         return None
-    try:
-        if importlib.util.find_spec(name) is not None:
-            return None
-    except (ImportError, ValueError):
-        pass
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        path = PACKAGE_DIR.parent / f"{name}{suffix}"
+    # the one beside the package first: mypyc names it after the module list only, so a
+    # library of that name elsewhere on sys.path may come from another build
+    beside = [PACKAGE_DIR.parent / f"{name}{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
+    if not any(p.exists() for p in beside):
+        try:
+            if importlib.util.find_spec(name) is not None:
+                return None
+        except (ImportError, ValueError):
+            pass
+    for path in beside:
         if path.exists():
             try:
                 spec = importlib.util.spec_from_file_location(name, path)

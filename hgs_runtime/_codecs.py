@@ -6,7 +6,7 @@ pair of functions per source, named by its hash. hgs_runtime.protocol takes a co
 CODECS when the compiled build is in use and holds that exact source; any other layout
 runs its source through exec."""
 
-from typing import Final, Sequence
+from typing import Any, Final, Sequence
 
 from .protocol import _J1850_TABLE, RejectReason
 
@@ -18,7 +18,7 @@ T: Final = _J1850_TABLE
 
 
 # EPS_Status
-def check_e5703cb5bd048295(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_73499e9b827118f5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -43,33 +43,28 @@ def check_e5703cb5bd048295(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (v0, v1, v2, v3, r4), ((le >> 52) & 15), -1
 
 
-def encode_e5703cb5bd048295(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_73499e9b827118f5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v2: float
-    v3: float
-    v4: float
-    v0, v1, v2, v3, v4 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1, o2, o3, o4 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0 / 0.005)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1 / 0.0017453292519943296)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 16
-    if not -1e300 < v2 < 1e300: v2 = 0.0  # NaN or inf: never a crash in the loop
+    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     r = round(v2 / 0.03490658503988659)
     r = -512 if r < -512 else 511 if r > 511 else r
     le |= (r & 1023) << 32
-    if not -1e300 < v3 < 1e300: v3 = 0.0  # NaN or inf: never a crash in the loop
+    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     r = round(v3 / 0.05)
     r = -128 if r < -128 else 127 if r > 127 else r
     le |= (r & 255) << 42
-    if not -1e300 < v4 < 1e300: v4 = 0.0  # NaN or inf: never a crash in the loop
+    v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
     r = round(v4)
     r = 0 if r < 0 else 3 if r > 3 else r
     le |= (r & 3) << 50
@@ -83,7 +78,7 @@ def encode_e5703cb5bd048295(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 # HGS_Control
-def check_36bd16d717bd4ccc(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_9eb50091bda6b279(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -98,23 +93,20 @@ def check_36bd16d717bd4ccc(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (r0, r1, r2), ((le >> 52) & 15), -1
 
 
-def encode_36bd16d717bd4ccc(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_9eb50091bda6b279(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v2: float
-    v0, v1, v2 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1, o2 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0)
     r = 0 if r < 0 else 1 if r > 1 else r
     le |= (r & 1) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1)
     r = 0 if r < 0 else 15 if r > 15 else r
     le |= (r & 15) << 4
-    if not -1e300 < v2 < 1e300: v2 = 0.0  # NaN or inf: never a crash in the loop
+    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     r = round(v2)
     r = 0 if r < 0 else 1 if r > 1 else r
     le |= (r & 1) << 1
@@ -128,7 +120,7 @@ def encode_36bd16d717bd4ccc(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 # HGS_Status
-def check_243ab57b255b1067(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_b6f16c93eaab06a9(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -145,38 +137,32 @@ def check_243ab57b255b1067(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (r0, r1, v2, v3, r4, r5), ((le >> 4) & 15), -1
 
 
-def encode_243ab57b255b1067(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_b6f16c93eaab06a9(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v2: float
-    v3: float
-    v4: float
-    v5: float
-    v0, v1, v2, v3, v4, v5 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1, o2, o3, o4, o5 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0)
     r = 0 if r < 0 else 15 if r > 15 else r
     le |= (r & 15) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1)
     r = 0 if r < 0 else 255 if r > 255 else r
     le |= (r & 255) << 8
-    if not -1e300 < v2 < 1e300: v2 = 0.0  # NaN or inf: never a crash in the loop
+    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     r = round(v2 / 0.001)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 16
-    if not -1e300 < v3 < 1e300: v3 = 0.0  # NaN or inf: never a crash in the loop
+    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     r = round(v3 / 0.0001)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 32
-    if not -1e300 < v4 < 1e300: v4 = 0.0  # NaN or inf: never a crash in the loop
+    v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
     r = round(v4)
     r = 0 if r < 0 else 255 if r > 255 else r
     le |= (r & 255) << 48
-    if not -1e300 < v5 < 1e300: v5 = 0.0  # NaN or inf: never a crash in the loop
+    v5: float = float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0
     r = round(v5)
     r = 0 if r < 0 else 255 if r > 255 else r
     le |= (r & 255) << 56
@@ -185,7 +171,7 @@ def encode_243ab57b255b1067(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 # HGS_TorqueCommand
-def check_c29f687b0388d4e2(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_abe047838f6e5ee5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -201,18 +187,16 @@ def check_c29f687b0388d4e2(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (v0, r1), ((le >> 52) & 15), -1
 
 
-def encode_c29f687b0388d4e2(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_abe047838f6e5ee5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v0, v1 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0 / 0.001)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1)
     r = 0 if r < 0 else 1 if r > 1 else r
     le |= (r & 1) << 16
@@ -226,7 +210,7 @@ def encode_c29f687b0388d4e2(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 # SIM_VehicleMotion
-def check_ab09e116e604c839(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_511e145f7dd1fd4b(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -247,28 +231,24 @@ def check_ab09e116e604c839(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (v0, v1, v2, r3), -1, ((le >> 52) & 15)
 
 
-def encode_ab09e116e604c839(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_511e145f7dd1fd4b(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v2: float
-    v3: float
-    v0, v1, v2, v3 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1, o2, o3 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0 / 0.0001)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1 / 0.01)
     r = 0 if r < 0 else 65535 if r > 65535 else r
     le |= (r & 65535) << 16
-    if not -1e300 < v2 < 1e300: v2 = 0.0  # NaN or inf: never a crash in the loop
+    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     r = round(v2 / 0.0001)
     r = -32768 if r < -32768 else 32767 if r > 32767 else r
     le |= (r & 65535) << 32
-    if not -1e300 < v3 < 1e300: v3 = 0.0  # NaN or inf: never a crash in the loop
+    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     r = round(v3)
     r = 0 if r < 0 else 3 if r > 3 else r
     le |= (r & 3) << 48
@@ -282,7 +262,7 @@ def encode_ab09e116e604c839(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 # SIM_VehiclePose
-def check_be1a2a4a84279f46(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:
+def check_86afaca9ec0eafcd(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
@@ -300,18 +280,16 @@ def check_be1a2a4a84279f46(data: 'bytes | bytearray | memoryview', dlc: int) -> 
     return R_NONE, (v0, v1), -1, ((le >> 52) & 15)
 
 
-def encode_be1a2a4a84279f46(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_86afaca9ec0eafcd(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: int = 0
     be: int = 0
     r: int
-    v0: float
-    v1: float
-    v0, v1 = values
-    if not -1e300 < v0 < 1e300: v0 = 0.0  # NaN or inf: never a crash in the loop
+    o0, o1 = values
+    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     r = round(v0 / 0.001)
     r = -33554432 if r < -33554432 else 33554431 if r > 33554431 else r
     le |= (r & 67108863) << 0
-    if not -1e300 < v1 < 1e300: v1 = 0.0  # NaN or inf: never a crash in the loop
+    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     r = round(v1 / 0.001)
     r = -33554432 if r < -33554432 else 33554431 if r > 33554431 else r
     le |= (r & 67108863) << 26
@@ -325,10 +303,10 @@ def encode_be1a2a4a84279f46(values: 'Sequence[float]', counter: int = 0, sequenc
 
 
 CODECS: Final = {
-    "e5703cb5bd048295": (check_e5703cb5bd048295, encode_e5703cb5bd048295),  # EPS_Status
-    "36bd16d717bd4ccc": (check_36bd16d717bd4ccc, encode_36bd16d717bd4ccc),  # HGS_Control
-    "243ab57b255b1067": (check_243ab57b255b1067, encode_243ab57b255b1067),  # HGS_Status
-    "c29f687b0388d4e2": (check_c29f687b0388d4e2, encode_c29f687b0388d4e2),  # HGS_TorqueCommand
-    "ab09e116e604c839": (check_ab09e116e604c839, encode_ab09e116e604c839),  # SIM_VehicleMotion
-    "be1a2a4a84279f46": (check_be1a2a4a84279f46, encode_be1a2a4a84279f46),  # SIM_VehiclePose
+    "73499e9b827118f5": (check_73499e9b827118f5, encode_73499e9b827118f5),  # EPS_Status
+    "9eb50091bda6b279": (check_9eb50091bda6b279, encode_9eb50091bda6b279),  # HGS_Control
+    "b6f16c93eaab06a9": (check_b6f16c93eaab06a9, encode_b6f16c93eaab06a9),  # HGS_Status
+    "abe047838f6e5ee5": (check_abe047838f6e5ee5, encode_abe047838f6e5ee5),  # HGS_TorqueCommand
+    "511e145f7dd1fd4b": (check_511e145f7dd1fd4b, encode_511e145f7dd1fd4b),  # SIM_VehicleMotion
+    "86afaca9ec0eafcd": (check_86afaca9ec0eafcd, encode_86afaca9ec0eafcd),  # SIM_VehiclePose
 }

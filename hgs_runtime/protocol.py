@@ -288,7 +288,7 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
         crc_init = _J1850_TABLE[crc_init ^ b]
     L = length
     # ---- check
-    c = ["def check(data: 'bytes | bytearray | memoryview', dlc: int) -> tuple:",
+    c = ["def check(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:",
          f"    if dlc != {L} or len(data) < {L}:",
          "        return R_DLC, (), -1, -1",
          f"    le: int = int.from_bytes(data[:{L}] if len(data) > {L} else data, 'little')"]
@@ -323,13 +323,11 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
     tup = "(" + ", ".join(names) + ("," if len(names) == 1 else "") + ")"
     c.append(f"    return R_NONE, {tup}, {cnt}, {seq}")
     # ---- encode
-    e = ["def encode(values: 'Sequence[float]', counter: int = 0, sequence: int = 0) -> bytes:",
+    e = ["def encode(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:",
          "    le: int = 0", "    be: int = 0", "    r: int"]
-    names = [f"v{i}" for i in range(len(fields))]
-    for v in names:
-        e.append(f"    {v}: float")
+    objs = [f"o{i}" for i in range(len(fields))]
     if fields:
-        e.append("    " + ", ".join(names) + ("," if len(names) == 1 else "") + " = values")
+        e.append("    " + ", ".join(objs) + ("," if len(objs) == 1 else "") + " = values")
     for i, f in enumerate(fields):
         v = f"v{i}"
         lo_raw = -(f.mask + 1) // 2 if f.sign_bit else 0
@@ -338,7 +336,11 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
         scaled = v if f.offset == 0.0 else f"({v} - {f.offset!r})"
         if f.factor != 1.0:
             scaled = f"{scaled} / {f.factor!r}"
-        e += [f"    if not -1e300 < {v} < 1e300: {v} = 0.0  # NaN or inf: never a crash in the loop",
+        # each value as a float first, compiled or not (an int, bool, numpy scalar ...); NaN,
+        # inf or beyond ±1e300 (a huge int too): 0, never a crash in the loop
+        # (written o > lo and o < hi, so that the comparisons are the value's own: a numpy
+        # scalar answers with a numpy bool)
+        e += [f"    {v}: float = float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0",
               f"    r = round({scaled})",
               f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
               f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
@@ -695,7 +697,7 @@ def shipped_codecs_module() -> str:
            "CODECS when the compiled build is in use and holds that exact source; any other layout",
            'runs its source through exec."""',
            "",
-           "from typing import Final, Sequence",
+           "from typing import Any, Final, Sequence",
            "",
            "from .protocol import _J1850_TABLE, RejectReason",
            "",

@@ -10,6 +10,7 @@ import textwrap
 from pathlib import Path
 
 import cantools
+import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -882,9 +883,12 @@ def test_shipped_codecs_come_from_the_build_in_use():
 
 
 _VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-70000, 70000), st.booleans(),
-                   st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 1e-9, -0.0]))
+                   st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 1e-9, -0.0, 10**400, -10**400]),
+                   st.floats(-1e4, 1e4).map(np.float32), st.floats(allow_nan=True).map(np.float64),
+                   st.integers(-70000, 70000).map(np.int64), st.sampled_from(list(RejectReason)))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # 1e300 vs a float32
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_shipped_codecs_equal_their_source_run_as_python(data):
@@ -893,8 +897,8 @@ def test_shipped_codecs_equal_their_source_run_as_python(data):
     for c in _shipped_codecs():
         check, encode = _exec_codec(c.name, c.source)
         payload = data.draw(st.binary(min_size=c.length, max_size=c.length))
-        dlc = data.draw(st.sampled_from([c.length, c.length - 1]))
-        for p in (payload, bytearray(payload)):
+        dlc = data.draw(st.sampled_from([c.length, c.length - 1, np.int64(c.length)]))
+        for p in (payload, bytearray(payload), memoryview(payload)):
             got, want = c.check(p, dlc), check(p, dlc)
             assert got == want and [type(v) for v in got[1]] == [type(v) for v in want[1]], c.name
         # a frame that passes its checks: encoded from values, decoded back
@@ -903,4 +907,7 @@ def test_shipped_codecs_equal_their_source_run_as_python(data):
         for v in (vals, tuple(vals)):
             assert c.encode(v, counter, seq) == encode(v, counter, seq), (c.name, v)
         frame = encode(vals, counter, seq)
-        assert c.check(frame, c.length) == check(frame, c.length)
+        got, want = c.check(frame, c.length), check(frame, c.length)
+        assert got == want and [type(v) for v in got[1]] == [type(v) for v in want[1]], c.name
+        if c.crc is not None:
+            assert got[0] == RejectReason.NONE or got[0] == RejectReason.RANGE, got
