@@ -9,6 +9,7 @@ counted and logged: it is never sent.
 from __future__ import annotations
 
 import math
+from typing import Final
 from enum import IntEnum
 
 from .limits import Limits
@@ -22,7 +23,7 @@ class Violation(IntEnum):
     DISABLED_NONZERO = 4
 
 
-_EPS = 1e-9
+_EPS: Final = 1e-9
 
 
 def check_command(torque: float, enabled: bool, prev_sent: float, dt: float, lim: Limits) -> Violation:

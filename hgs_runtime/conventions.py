@@ -26,14 +26,15 @@ positive: a positive error asks for a positive (leftward) torque.
 from __future__ import annotations
 
 import math
+from typing import Final
 
-PI = math.pi
-TWO_PI = 2.0 * math.pi
+PI: Final = math.pi
+TWO_PI: Final = 2.0 * math.pi
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 """One degree in radians."""
 
-KMH = 1000.0 / 3600.0
+KMH: Final = 1000.0 / 3600.0
 """One km/h in m/s."""
 
 

@@ -115,13 +115,15 @@ from bisect import bisect_right
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
-from typing import Any, Iterable, NamedTuple, Sequence
+from typing import Any, Final, Iterable, NamedTuple, Sequence
 
 import numpy as np
 import yaml  # type: ignore[import-untyped]
 from mypy_extensions import mypyc_attr
 
 from .conventions import deg_to_rad, kmh_to_mps, wrap_angle
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 __all__ = [
     "Arc",
@@ -252,10 +254,10 @@ def curvature_from_radius(radius: float, turn: str) -> float:
 # "after it"; heading/curvature are only meaningful for 0 <= t <= length.
 # ---------------------------------------------------------------------------
 
-_MAX_PIECE_TURN = math.pi / 4.0
-_CLOTHOID_STEP = 0.5  # m, node spacing of the clothoid position table
-_EPS_T = 1e-9  # m, tolerance when deciding whether a foot point lies on a piece
-_MAX_WALK = 48  # pieces visited by a hinted search before falling back to global
+_MAX_PIECE_TURN: Final = math.pi / 4.0
+_CLOTHOID_STEP: Final = 0.5  # m, node spacing of the clothoid position table
+_EPS_T: Final = 1e-9  # m, tolerance when deciding whether a foot point lies on a piece
+_MAX_WALK: Final = 48  # pieces visited by a hinted search before falling back to global
 
 _G3 = math.sqrt(0.6)
 _GL3 = ((0.5 - 0.5 * _G3, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + 0.5 * _G3, 5.0 / 18.0))
@@ -831,14 +833,14 @@ class Course:
         i = bisect_right(self._starts, s) - 1
         p = self._pieces[i]
         x, y, h, k = p.frame(s - p.s0)
-        return Pose(x, y, wrap_angle(h), k)
+        return _tnew(Pose, (x, y, wrap_angle(h), k))
 
     def project(self, x: float, y: float, hint: float | None = None) -> Projection:
         """Project a point onto the reference line.  Pass the previous ``station`` as
         ``hint`` for the O(1) local search; without it the whole course is searched.
         A NaN coordinate gives NaN fields with status FAR."""
         if x != x or y != y:
-            return Projection(math.nan, math.nan, math.nan, math.nan, CourseStatus.FAR)
+            return _tnew(Projection, (math.nan, math.nan, math.nan, math.nan, CourseStatus.FAR))
         r = None
         if hint is not None:
             i = bisect_right(self._starts, hint) - 1
@@ -851,7 +853,7 @@ class Course:
         mo = self.max_offset
         if not -mo <= off <= mo:
             status = CourseStatus.FAR
-        return Projection(st, off, h, k, status)
+        return _tnew(Projection, (st, off, h, k, status))
 
     # internal search ------------------------------------------------------------------
 

@@ -13,9 +13,13 @@ noise. A gap longer than ``max_dt`` restarts the filter with a zero derivative.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from .conventions import wrap_angle
+
+# Hot-path named tuples are made with tuple.__new__: calling the class runs its
+# generated __new__ as interpreted Python (about 1 us for a record), this stays in C.
+_tnew: Final = tuple.__new__
 
 
 class Differentiator(NamedTuple):
@@ -29,16 +33,16 @@ def differentiate(
     d: Differentiator, value: float, t: float, tau: float, max_dt: float, angular: bool = False
 ) -> Differentiator:
     if not d.primed:
-        return Differentiator(value, t, 0.0, True)
+        return _tnew(Differentiator, (value, t, 0.0, True))
     dt = t - d.time
     if dt <= 0.0:
         return d
     if dt > max_dt:
-        return Differentiator(value, t, 0.0, True)
+        return _tnew(Differentiator, (value, t, 0.0, True))
     delta = wrap_angle(value - d.value) if angular else value - d.value
     raw = delta / dt
     alpha = dt / (tau + dt)
-    return Differentiator(value, t, d.derivative + alpha * (raw - d.derivative), True)
+    return _tnew(Differentiator, (value, t, d.derivative + alpha * (raw - d.derivative), True))
 
 
 class Gains(NamedTuple):
@@ -66,4 +70,4 @@ class GuidanceTerms(NamedTuple):
 
 def guidance_terms(g: Gains, e_y: float, de_y: float, e_theta: float, de_theta: float) -> GuidanceTerms:
     k = g.k1
-    return GuidanceTerms(k * g.a1 * e_y, k * g.a2 * de_y, k * g.a3 * e_theta, k * g.a4 * de_theta)
+    return _tnew(GuidanceTerms, (k * g.a1 * e_y, k * g.a2 * de_y, k * g.a3 * e_theta, k * g.a4 * de_theta))

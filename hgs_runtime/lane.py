@@ -20,10 +20,12 @@ Each projection keeps its own station hint, so a cycle costs three O(1) lookups.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from .conventions import heading_error, lateral_error_from_offset
 from .course import Course, CourseStatus, Projection
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 class LaneHints(NamedTuple):
@@ -43,7 +45,7 @@ class LaneErrors(NamedTuple):
     hints: LaneHints
 
 
-_FAR = 3  # CourseStatus.FAR
+_FAR: Final = 3  # CourseStatus.FAR
 
 
 def _project(course: Course, x: float, y: float, hint: float | None) -> Projection:
@@ -64,7 +66,7 @@ def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,
     df = speed * t_far
     pf = _project(course, x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
     status: CourseStatus = pv.status or pn.status or pf.status  # the first that is not ON_COURSE (0)
-    return LaneErrors(
+    return _tnew(LaneErrors, (
         lateral_error_from_offset(pn.offset),
         heading_error(pf.heading, chi),
         pv.station,
@@ -72,5 +74,5 @@ def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,
         pv.heading,
         pv.curvature,
         status,
-        LaneHints(pv.station, pn.station, pf.station),
-    )
+        _tnew(LaneHints, (pv.station, pn.station, pf.station)),
+    ))

@@ -17,7 +17,9 @@ the checker accepts one resolution step of slack for that rounding.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Final, NamedTuple
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 class Limits(NamedTuple):
@@ -120,4 +122,4 @@ def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
         elif abs(target) > abs(prev):
             target = prev
     exact = rate_limit(prev, target, dt, lim)
-    return Limited(target, exact, quantise(exact, lim.resolution, lim.max_torque))
+    return _tnew(Limited, (target, exact, quantise(exact, lim.resolution, lim.max_torque)))

@@ -402,18 +402,6 @@ def exec_codec(name: str, src: str):
     return ns["check"], ns["encode"]
 
 
-def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) -> RejectReason:
-    """Judge a rolling counter against the previous accepted value (-1: none yet)."""
-    if previous < 0 or modulus == 0:
-        return RejectReason.NONE
-    step = (current - previous) % modulus
-    if step == 0:
-        return RejectReason.REPEATED
-    if step > max_step:
-        return RejectReason.COUNTER
-    return RejectReason.NONE
-
-
 # ---------------------------------------------------------------------------
 # Building from config
 

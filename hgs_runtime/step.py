@@ -15,14 +15,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, Final, NamedTuple, Sequence
 
 from .checker import Violation, check_command
 from .guidance import Differentiator, Gains, differentiate, guidance_terms
 from .lane import LaneHints, lane_errors
 from .limits import Limits, limit
-from .protocol import MessageCodec, Protocol, RejectReason, counter_step_ok
+from .protocol import MessageCodec, Protocol, RejectReason
 from .supervisor import F_NONE, I_NONE, M_FAULT, Fault, Inhibit, State, Supervision, supervise_values
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 class Frame(NamedTuple):
@@ -205,12 +207,30 @@ def initial_state(params: StepParams) -> StepState:
     )
 
 
-G_STEERING, G_VEHICLE, G_COMMAND, G_STATUS, G_CONTROL = range(5)
+G_STEERING: Final = 0
+G_VEHICLE: Final = 1
+G_COMMAND: Final = 2
+G_STATUS: Final = 3
+G_CONTROL: Final = 4
 GROUP_CODES = {"steering": G_STEERING, "vehicle": G_VEHICLE, "command": G_COMMAND,
                "status": G_STATUS, "control": G_CONTROL}
-OK = RejectReason.NONE
-V_OK = Violation.OK
-I_OFF_COURSE = Inhibit.OFF_COURSE
+OK: Final = RejectReason.NONE
+R_REPEATED: Final = RejectReason.REPEATED
+R_COUNTER: Final = RejectReason.COUNTER
+V_OK: Final = Violation.OK
+I_OFF_COURSE: Final = Inhibit.OFF_COURSE
+
+
+def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) -> RejectReason:
+    """Judge a rolling counter against the previous accepted value (-1: none yet)."""
+    if previous < 0 or modulus == 0:
+        return OK
+    step = (current - previous) % modulus
+    if step == 0:
+        return R_REPEATED
+    if step > max_step:
+        return R_COUNTER
+    return OK
 
 
 def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, stale_after: float,
@@ -503,7 +523,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         if sc.counter is not None:
             status_counter = (status_counter + 1) % p.status_modulus
 
-    new_state = StepState(
+    new_state = _tnew(StepState, (
         steer, steer_t, steer_track, steer_hist,
         veh_parts, veh_tracks, veh_hist, vehicle, vehicle_t, veh_seq,
         ctrl, ctrl_track, ctrl_hist, ctrl_t, preset,
@@ -511,12 +531,12 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         sent_torque, exact, t, cmd_counter, status_counter, misses,
         late_count, missed_count,
         state.rejected_count + rejected, state.unknown_count + unknown, violation_count,
-    )
-    out = CycleOutputs(payload, status, sent_torque, sent_enable, tuple(events))
+    ))
+    out = _tnew(CycleOutputs, (payload, status, sent_torque, sent_enable, tuple(events)))
 
     sv = p.steer_pick(steer + _NAN_TAIL) if steer is not None else (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
-    rec = CycleRecord(
+    rec = _tnew(CycleRecord, (
         cycle, t, len(frames), rejected,
         sv[0], sv[1], sv[2], sv[3], unit_state,
         steer_age,
@@ -526,7 +546,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         sup.gain, target, sent_torque, sent_enable, int(violation),
         sup.state, sup.fault, inhibit, lane_change, requested, preset,
         missed, inputs.late, bus_error, inputs.shutdown,
-    )
+    ))
     return new_state, out, rec
 
 

@@ -23,7 +23,9 @@ FAULT          a fault: torque cut to 0 at once, latched until a fault reset
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import NamedTuple
+from typing import Final, NamedTuple
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 class State(IntEnum):
@@ -89,10 +91,19 @@ class SupervisorInputs(NamedTuple):
 
 # Members as module constants: an IntEnum attribute lookup costs ~0.1 µs, and the
 # supervisor runs every cycle.
-M_NORMAL, M_LANE_CHANGE, M_FAULT = Mode.NORMAL, Mode.LANE_CHANGE, Mode.FAULT
-S_STANDBY, S_RAMP_IN, S_ACTIVE, S_RAMP_OUT = State.STANDBY, State.RAMP_IN, State.ACTIVE, State.RAMP_OUT
-S_INHIBITED, S_LANE_CHANGE, S_FAULT = State.INHIBITED, State.LANE_CHANGE, State.FAULT
-F_NONE, I_NONE, I_SHUTDOWN = Fault.NONE, Inhibit.NONE, Inhibit.SHUTDOWN
+M_NORMAL: Final = Mode.NORMAL
+M_LANE_CHANGE: Final = Mode.LANE_CHANGE
+M_FAULT: Final = Mode.FAULT
+S_STANDBY: Final = State.STANDBY
+S_RAMP_IN: Final = State.RAMP_IN
+S_ACTIVE: Final = State.ACTIVE
+S_RAMP_OUT: Final = State.RAMP_OUT
+S_INHIBITED: Final = State.INHIBITED
+S_LANE_CHANGE: Final = State.LANE_CHANGE
+S_FAULT: Final = State.FAULT
+F_NONE: Final = Fault.NONE
+I_NONE: Final = Inhibit.NONE
+I_SHUTDOWN: Final = Inhibit.SHUTDOWN
 
 
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
@@ -118,7 +129,7 @@ def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: b
         mode, fault = M_NORMAL, F_NONE
 
     if mode == M_FAULT:
-        return Supervision(mode, fault, 0.0, requested, reset, None, S_FAULT)
+        return _tnew(Supervision, (mode, fault, 0.0, requested, reset, None, S_FAULT))
 
     if lane_change:
         mode = M_LANE_CHANGE
@@ -154,4 +165,4 @@ def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: b
     else:
         gain = max(0.0, gain - down)
         state = S_RAMP_OUT if gain > 0.0 else S_STANDBY
-    return Supervision(mode, F_NONE, gain, requested, reset, in_lane_since, state)
+    return _tnew(Supervision, (mode, F_NONE, gain, requested, reset, in_lane_since, state))

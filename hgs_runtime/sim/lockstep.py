@@ -11,15 +11,19 @@ trial replays like a live one.
 from __future__ import annotations
 
 import csv
+import gc
 import json
 import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Final
 
 from ..conventions import rad_to_deg
 from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, Frame, initial_state, step
 from .node import PlantNode, build_node
+
+_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 @dataclass
@@ -32,7 +36,11 @@ class SimResult:
 
 def simulate(params, node: PlantNode, duration_s: float | None = None, keep_frames: bool = False,
              progress=None, end_margin_m: float = 30.0) -> SimResult:
-    """Run the closed loop until ``duration_s`` or the end of the course."""
+    """Run the closed loop until ``duration_s`` or the end of the course.
+
+    The cyclic garbage collector is paused for the run: the loop makes no reference
+    cycles, and collecting while the record list grows costs about a tenth of the time.
+    """
     T = params.period
     course = params.course
     speed = node.plant.state.speed
@@ -43,31 +51,39 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     cmd = params.protocol.command
     st_codec = params.protocol.status
     cmd_id, cmd_ext, cmd_len = cmd.frame_id, cmd.is_extended, cmd.length
-    records = []
-    frames_log = []
-    true_off = []
-    hint = None
+    records: list[CycleRecord] = []
+    frames_log: list[tuple[float, int, bool, bytes, int, bool]] = []
+    true_off: list[float] = []
+    hint: float | None = None
     every = max(1, n // 200)
-    for k in range(n):
-        t = k * T
-        sent = node.frames(t)
-        frames = [Frame(fid, payload, dlc, ext) for fid, ext, payload, dlc in sent]
-        state, out, rec = step(params, state, CycleInputs(k, frames), t)
-        node.receive(cmd_id, out.command, cmd_len, t)
-        if keep_frames:
-            for fid, ext, payload, dlc in sent:
-                frames_log.append((t, fid, ext, payload, dlc, False))
-            frames_log.append((t, cmd_id, cmd_ext, out.command, cmd_len, True))
-            if out.status is not None and st_codec is not None:
-                frames_log.append((t, st_codec.frame_id, st_codec.is_extended, out.status, st_codec.length, True))
-        node.advance(T)
-        records.append(rec)
-        ps = node.plant.state
-        pr = course.project(ps.x, ps.y, hint)
-        hint = pr.station
-        true_off.append(pr.offset)
-        if progress is not None and k % every == 0:
-            progress.update(k / n)
+    plant = node.plant
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(n):
+            t = k * T
+            sent = node.frames(t)
+            # (every Frame field given: tuple.__new__ knows no defaults)
+            frames = [_tnew(Frame, (fid, payload, dlc, ext, False, 0.0)) for fid, ext, payload, dlc in sent]
+            state, out, rec = step(params, state, _tnew(CycleInputs, (k, frames, 0, False, 0, False, False, False)), t)
+            node.receive(cmd_id, out.command, cmd_len, t)
+            if keep_frames:
+                for fid, ext, payload, dlc in sent:
+                    frames_log.append((t, fid, ext, payload, dlc, False))
+                frames_log.append((t, cmd_id, cmd_ext, out.command, cmd_len, True))
+                if out.status is not None and st_codec is not None:
+                    frames_log.append((t, st_codec.frame_id, st_codec.is_extended, out.status, st_codec.length, True))
+            node.advance(T)
+            records.append(rec)
+            ps = plant.state
+            pr = course.project(ps.x, ps.y, hint)
+            hint = pr.station
+            true_off.append(pr.offset)
+            if progress is not None and k % every == 0:
+                progress.update(k / n)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     if progress is not None:
         progress.close()
     return SimResult(records, frames_log, true_off)

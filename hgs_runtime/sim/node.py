@@ -20,12 +20,15 @@ Fault injection (:class:`Injection`) makes it misbehave on purpose for tests.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
+from typing import Any, Callable
 
 from ..conventions import wrap_angle
+from ..course import Course
 from ..lane import LaneHints, lane_errors
-from ..protocol import Protocol, RejectReason
+from ..protocol import MessageCodec, Protocol, RejectReason
 from ..step import track_counter
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
@@ -80,25 +83,41 @@ class NodeCounters:
     frames_sent: int = 0
 
 
-@dataclass
-class PlantNode:
-    protocol: Protocol
-    course: object
-    plant: Plant
-    driver: Driver
-    period: float
-    driver_t_near: float = 0.3
-    driver_t_far: float = 1.0
-    command_timeout_s: float = 0.05
-    injections: list[Injection] = field(default_factory=list)
-    counters: NodeCounters = field(default_factory=NodeCounters)
+_NO_INJECTIONS: dict[str, Injection] = {}
+_STEER_SOURCES = ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque", "unit_state")
+_VEHICLE_SOURCES = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
 
-    def __post_init__(self):
+
+def _source_picker(codec: MessageCodec, sources: tuple[str, ...]) -> Callable[[tuple], Any]:
+    """Picks a codec's values, in its field order, out of a tuple laid out as ``sources``."""
+    idx = [sources.index(n) for n in codec.logical]
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda values: (values[i],)
+    return itemgetter(*idx)
+
+
+class PlantNode:
+    """Steering unit, vehicle and driver behind one bus node (see the module text)."""
+
+    def __init__(self, protocol: Protocol, course: Course, plant: Plant, driver: Driver, period: float,
+                 driver_t_near: float = 0.3, driver_t_far: float = 1.0, command_timeout_s: float = 0.05,
+                 injections: list[Injection] | None = None, counters: NodeCounters | None = None) -> None:
+        self.protocol = protocol
+        self.course = course
+        self.plant = plant
+        self.driver = driver
+        self.period = period
+        self.driver_t_near = driver_t_near
+        self.driver_t_far = driver_t_far
+        self.command_timeout_s = command_timeout_s
+        self.injections: list[Injection] = list(injections) if injections else []
+        self.counters: NodeCounters = counters if counters is not None else NodeCounters()
         self.t = 0.0
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
-        self.cmd_track = (-1, 0, None)  # see hgs_runtime.step.track_counter
+        self.cmd_track: tuple = (-1, 0, None)  # see hgs_runtime.step.track_counter
         self.timed_out = True
         self.steer_counter = 0
         self.seq = 0
@@ -109,10 +128,19 @@ class PlantNode:
         self.driver_torque = 0.0
         self._active_t = math.nan
         self._active_now: dict[str, Injection] = {}
-        p = self.protocol
+        p = protocol
         self._cmd = p.command
         self._ti = self._cmd.logical.index("torque_request")
         self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
+        sc = p.steering
+        self._steer_pick = _source_picker(sc, _STEER_SOURCES)
+        self._steer_modulus = sc.counter_modulus() if sc.counter is not None else 0
+        self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
+        seq = p.vehicle[0].sequence
+        self._seq_modulus = seq.mask + 1 if seq is not None else 16
+        self._cmd_modulus = self._cmd.counter_modulus() if self._cmd.counter is not None else 0
+        self._max_step = p.max_counter_step
+        self._unit_fault_state = next(iter(p.unit_state_fault), 3)
 
     # -- inputs from the runtime --------------------------------------------
     def receive(self, arbitration_id: int, data: bytes, dlc: int, t: float, is_extended: bool = False) -> None:
@@ -124,7 +152,7 @@ class PlantNode:
         # unit's own timeout resynchronises at once
         if c.counter is not None:
             reason, self.cmd_track = track_counter(reason, counter, self.cmd_track, t,
-                                                   self.command_timeout_s + 1e-9, c, self.protocol.max_counter_step)
+                                                   self.command_timeout_s + 1e-9, c, self._max_step)
         if reason != RejectReason.NONE:
             self.counters.commands_rejected += 1
             return
@@ -135,8 +163,9 @@ class PlantNode:
 
     def applied_command(self, t: float) -> tuple[float, bool]:
         """The torque the unit's motor is asked for, after the unit's own checks."""
-        ignore_timeout = self._active("ignore-timeout", t)
-        if self.cmd_t is None or (t - self.cmd_t > self.command_timeout_s + 1e-9 and not ignore_timeout):
+        cmd_t = self.cmd_t
+        if cmd_t is None or (t - cmd_t > self.command_timeout_s + 1e-9
+                             and "ignore-timeout" not in self._actives(t)):
             if not self.timed_out:
                 self.counters.timeouts += 1
             self.timed_out = True
@@ -147,63 +176,69 @@ class PlantNode:
         return self.cmd_torque, True
 
     # -- outputs to the runtime ---------------------------------------------
-    def _active(self, kind: str, t: float) -> Injection | None:
+    def _actives(self, t: float) -> dict[str, Injection]:
+        """The injections active at ``t``, by kind (one shared empty dict when there are none)."""
+        if not self.injections:
+            return _NO_INJECTIONS
         if t != self._active_t:
             self._active_t = t
-            self._active_now = {i.kind: i for i in self.injections if i.active(t)} if self.injections else {}
-        return self._active_now.get(kind)
+            self._active_now = {i.kind: i for i in self.injections if i.active(t)}
+        return self._active_now
+
+    def _active(self, kind: str, t: float) -> Injection | None:
+        return self._actives(t).get(kind)
 
     def frames(self, t: float) -> list[tuple[int, bool, bytes, int]]:
         """Frames this node sends at time ``t``: (id, extended, payload, dlc)."""
         self.t = t
-        if self._active("stall", t):
+        act = self._actives(t)
+        if act and "stall" in act:
             return []
         p = self.protocol
-        out = []
-        s = self.plant.sensors()
-        if not self._active("drop-steering", t):
+        out: list[tuple[int, bool, bytes, int]] = []
+        plant = self.plant
+        if not (act and "drop-steering" in act):
+            s = plant.sensors()
             sc = p.steering
             unit_state = 2 if self.cmd_enable and not self.timed_out else 1
-            if self._active("unit-fault", t):
-                unit_state = next(iter(p.unit_state_fault), 3)
-            vals = {"driver_torque": s.driver_torque, "wheel_angle": s.wheel_angle, "wheel_rate": s.wheel_rate,
-                    "motor_torque": s.motor_torque, "unit_state": unit_state}
-            payload = sc.encode([vals[n] for n in sc.logical], self.steer_counter)
-            if sc.counter is not None and not self._active("counter", t):
-                self.steer_counter = (self.steer_counter + 1) % sc.counter_modulus()
-            if self._active("crc", t) and sc.crc is not None:
-                payload = _flip_crc(sc, payload)
+            if act and "unit-fault" in act:
+                unit_state = self._unit_fault_state
+            payload = sc.encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
+                                                  s.motor_torque, unit_state)), self.steer_counter)
+            if self._steer_modulus and not (act and "counter" in act):
+                self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
             dlc = sc.length
-            if self._active("wrong-dlc", t):
-                payload, dlc = payload[:-1], sc.length - 1
+            if act:
+                if "crc" in act and sc.crc is not None:
+                    payload = _flip_crc(sc, payload)
+                if "wrong-dlc" in act:
+                    payload, dlc = payload[:-1], sc.length - 1
             out.append((sc.frame_id, sc.is_extended, payload, dlc))
-        if not self._active("drop-vehicle", t):
-            st = self.plant.state
-            turn = 0
-            if self._active("turn-signal", t):
-                turn = 2
-            vals = {"x": st.x, "y": st.y, "yaw": wrap_angle(st.yaw), "speed": st.speed,
-                    "yaw_rate": st.yaw_rate, "sideslip": st.beta, "turn_signal": turn}
-            for vc in p.vehicle:
-                payload = vc.encode([vals[n] for n in vc.logical], 0, self.seq)
-                if self._active("vehicle-crc", t) and vc.crc is not None:
+        if not (act and "drop-vehicle" in act):
+            st = plant.state
+            turn = 2 if act and "turn-signal" in act else 0
+            source = (st.x, st.y, wrap_angle(st.yaw), st.speed, st.yaw_rate, st.beta, turn)
+            seq = self.seq
+            for vc, pick in self._veh_picks:
+                payload = vc.encode(pick(source), 0, seq)
+                if act and "vehicle-crc" in act and vc.crc is not None:
                     payload = _flip_crc(vc, payload)
                 out.append((vc.frame_id, vc.is_extended, payload, vc.length))
-            mod = p.vehicle[0].sequence.mask + 1 if p.vehicle[0].sequence is not None else 16
-            self.seq = (self.seq + 1) % mod
-        if self._active("second-controller", t):
-            c = self._cmd
-            vals = [0.0] * len(c.logical)
-            vals[self._ti] = 1.0
-            if self._ei >= 0:
-                vals[self._ei] = 1.0
-            out.append((c.frame_id, c.is_extended, c.encode(vals, self.foreign_counter), c.length))
-            if c.counter is not None:
-                self.foreign_counter = (self.foreign_counter + 1) % c.counter_modulus()
-        flood = self._active("flood", t)
-        if flood:
-            n = int(flood.value) if flood.value else 40
-            out.extend((0x7F0, False, bytes(8), 8) for _ in range(n))
+            self.seq = (seq + 1) % self._seq_modulus
+        if act:
+            if "second-controller" in act:
+                c = self._cmd
+                vals = [0.0] * len(c.logical)
+                vals[self._ti] = 1.0
+                if self._ei >= 0:
+                    vals[self._ei] = 1.0
+                out.append((c.frame_id, c.is_extended, c.encode(vals, self.foreign_counter), c.length))
+                if self._cmd_modulus:
+                    self.foreign_counter = (self.foreign_counter + 1) % self._cmd_modulus
+            flood = act.get("flood")
+            if flood is not None:
+                n = int(flood.value) if flood.value else 40
+                out.extend([(0x7F0, False, bytes(8), 8) for _ in range(n)])
         self.counters.frames_sent += len(out)
         return out
 
@@ -212,18 +247,21 @@ class PlantNode:
         """Advance plant and driver by ``dt`` with the command the unit accepted."""
         t = self.t
         torque, enabled = self.applied_command(t)
-        st = self.plant.state
+        plant = self.plant
+        st = plant.state
         shift = 0.0
-        lc = self._active("lane-change", t)
-        if lc:
-            shift = lc.value if lc.value is not None else -self.course.lane_width
+        act = self._actives(t)
+        if act:
+            lc = act.get("lane-change")
+            if lc is not None:
+                shift = lc.value if lc.value is not None else -self.course.lane_width
         le = lane_errors(self.course, st.x, st.y, st.yaw + st.beta, st.speed,
                          self.driver_t_near, self.driver_t_far, self.hints)
         self.hints = le.hints
-        felt = self.plant.state.motor_torque
+        felt = st.motor_torque
         self.guidance_felt = felt
         self.driver_torque = self.driver.step(dt, le.e_y + shift, le.e_theta, st.phi, felt, station=le.station)
-        self.plant.step(dt, self.driver_torque, torque, enabled)
+        plant.step(dt, self.driver_torque, torque, enabled)
 
 
 def _flip_crc(codec, payload: bytes) -> bytes:

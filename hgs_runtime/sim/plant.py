@@ -442,32 +442,68 @@ def quantize(value: float, resolution: float) -> float:
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
 class PlantState:
-    x: float  # m, course frame
-    y: float  # m, left positive
-    yaw: float  # rad, continuous (not wrapped)
-    beta: float  # rad, sideslip (velocity left of heading positive)
-    yaw_rate: float  # rad/s
-    phi: float  # steering-wheel angle, rad
-    phi_dot: float  # rad/s
-    motor_torque: float  # applied by the steering motor, N m
-    speed: float  # m/s
+    """A snapshot of the plant (read-only by convention; a plain class, so that the
+    compiled build constructs it in C: the lock-step loop takes several a cycle)."""
+
+    __slots__ = ("x", "y", "yaw", "beta", "yaw_rate", "phi", "phi_dot", "motor_torque", "speed")
+
+    def __init__(self, x: float, y: float, yaw: float, beta: float, yaw_rate: float, phi: float,
+                 phi_dot: float, motor_torque: float, speed: float) -> None:
+        self.x = x  # m, course frame
+        self.y = y  # m, left positive
+        self.yaw = yaw  # rad, continuous (not wrapped)
+        self.beta = beta  # rad, sideslip (velocity left of heading positive)
+        self.yaw_rate = yaw_rate  # rad/s
+        self.phi = phi  # steering-wheel angle, rad
+        self.phi_dot = phi_dot  # rad/s
+        self.motor_torque = motor_torque  # applied by the steering motor, N m
+        self.speed = speed  # m/s
 
     @property
     def movement_direction(self) -> float:
         """Course angle ``yaw + beta`` (rad, not wrapped)."""
         return self.yaw + self.beta
 
+    def values(self) -> tuple[float, ...]:
+        return (self.x, self.y, self.yaw, self.beta, self.yaw_rate, self.phi, self.phi_dot,
+                self.motor_torque, self.speed)
 
-@dataclass(frozen=True, slots=True)
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, PlantState) and self.values() == other.values()
+
+    def __hash__(self) -> int:
+        return hash(self.values())
+
+    def __repr__(self) -> str:
+        return (f"PlantState(x={self.x!r}, y={self.y!r}, yaw={self.yaw!r}, beta={self.beta!r}, "
+                f"yaw_rate={self.yaw_rate!r}, phi={self.phi!r}, phi_dot={self.phi_dot!r}, "
+                f"motor_torque={self.motor_torque!r}, speed={self.speed!r})")
+
+
 class PlantSensors:
     """What the steering unit reports, quantised at the configured resolutions."""
 
-    driver_torque: float  # N m (measured T_m = T_d - J phi'' ~ T_d, eq. 3.1; reported as T_d)
-    wheel_angle: float  # rad
-    wheel_rate: float  # rad/s
-    motor_torque: float  # applied motor torque, N m
+    __slots__ = ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque")
+
+    def __init__(self, driver_torque: float, wheel_angle: float, wheel_rate: float, motor_torque: float) -> None:
+        self.driver_torque = driver_torque  # N m (measured T_m = T_d - J phi'' ~ T_d, eq. 3.1; reported as T_d)
+        self.wheel_angle = wheel_angle  # rad
+        self.wheel_rate = wheel_rate  # rad/s
+        self.motor_torque = motor_torque  # applied motor torque, N m
+
+    def values(self) -> tuple[float, ...]:
+        return (self.driver_torque, self.wheel_angle, self.wheel_rate, self.motor_torque)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, PlantSensors) and self.values() == other.values()
+
+    def __hash__(self) -> int:
+        return hash(self.values())
+
+    def __repr__(self) -> str:
+        return (f"PlantSensors(driver_torque={self.driver_torque!r}, wheel_angle={self.wheel_angle!r}, "
+                f"wheel_rate={self.wheel_rate!r}, motor_torque={self.motor_torque!r})")
 
 
 class Plant:
