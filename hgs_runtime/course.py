@@ -549,6 +549,105 @@ def _str(v: Any, key: str, file: str | None) -> str:
 # ---------------------------------------------------------------------------
 
 
+_ON_COURSE: Final = CourseStatus.ON_COURSE
+_BEFORE_START: Final = CourseStatus.BEFORE_START
+_PAST_END: Final = CourseStatus.PAST_END
+_FAR_STATUS: Final = CourseStatus.FAR
+
+
+class _Locator:
+    """The hinted local search of :meth:`Course.project`, on the pieces of one course.
+
+    A class of its own so that the compiled build makes it native (typed fields, direct
+    calls into the pieces) while :class:`Course` stays an ordinary class. Results are
+    ``(station, offset, heading, curvature, status)``.
+    """
+
+    def __init__(self, pieces: list[_Piece], max_offset: float) -> None:
+        self.pieces = pieces
+        self.max_offset = max_offset
+        self.starts = [p.s0 for p in pieces]
+        self.last = len(pieces) - 1
+        first = pieces[0]
+        last = pieces[-1]
+        self.length = last.s0 + last.length
+        self.sx, self.sy, self.sh = first.x0, first.y0, wrap_angle(first.h0)
+        self.sc, self.ss = math.cos(first.h0), math.sin(first.h0)
+        self.ex, self.ey, self.eh = last.x1, last.y1, wrap_angle(last.h1)
+        self.ec, self.es = math.cos(last.h1), math.sin(last.h1)
+
+    def project(self, x: float, y: float, hint: float) -> Projection | None:
+        """:meth:`Course.project` by the local search from the piece holding station
+        ``hint``; None when that gives up or a coordinate is NaN (then ask the course)."""
+        if x != x or y != y:
+            return None
+        i = bisect_right(self.starts, hint) - 1
+        r = self.walk(x, y, i if i > 0 else 0, _MAX_WALK)
+        if r is None:
+            return None
+        st, off, h, k, status = r
+        mo = self.max_offset
+        if not -mo <= off <= mo:
+            status = _FAR_STATUS
+        return _tnew(Projection, (st, off, h, k, status))
+
+    def before(self, x: float, y: float) -> tuple[float, float, float, float, CourseStatus]:
+        dx = x - self.sx
+        dy = y - self.sy
+        c = self.sc
+        s = self.ss
+        return dx * c + dy * s, dy * c - dx * s, self.sh, 0.0, _BEFORE_START
+
+    def after(self, x: float, y: float) -> tuple[float, float, float, float, CourseStatus]:
+        dx = x - self.ex
+        dy = y - self.ey
+        c = self.ec
+        s = self.es
+        return self.length + dx * c + dy * s, dy * c - dx * s, self.eh, 0.0, _PAST_END
+
+    def walk(self, x: float, y: float, i: int, budget: int) -> tuple[float, float, float, float, CourseStatus] | None:
+        pieces = self.pieces
+        last = self.last
+        if i > last:
+            i = last
+        came = 0
+        for _ in range(budget):
+            p = pieces[i]
+            t, off, h, k = p.local(x, y)
+            length = p.length
+            if t < -_EPS_T:
+                if i == 0:
+                    return self.before(x, y)
+                if came == 1:
+                    return self.junction(x, y, i)
+                i -= 1
+                came = -1
+                continue
+            if t > length + _EPS_T:
+                if i == last:
+                    return self.after(x, y)
+                if came == -1:
+                    return self.junction(x, y, i + 1)
+                i += 1
+                came = 1
+                continue
+            if t < 0.0 or t > length:
+                t = 0.0 if t < 0.0 else length
+            return p.s0 + t, off, wrap_angle(h), k, _ON_COURSE
+        return None
+
+    def junction(self, x: float, y: float, i: int) -> tuple[float, float, float, float, CourseStatus]:
+        """The point lies in the gap outside the joint between pieces i-1 and i."""
+        p = self.pieces[i]
+        px, py, h, k = p.frame(0.0)
+        c = math.cos(h)
+        s = math.sin(h)
+        dx = x - px
+        dy = y - py
+        off = dy * c - dx * s
+        return p.s0, off, wrap_angle(h), k, _ON_COURSE
+
+
 # An ordinary Python class also when compiled: from_polyline builds one without __init__,
 # and tests instrument its search; the pieces it calls are the compiled part.
 @mypyc_attr(native_class=False)
@@ -773,7 +872,9 @@ class Course:
         self.speed = None if speed is None else _num(speed, "speed", source, kind="positive")
         self.max_offset = _num(max_offset, "max_offset", source, kind="positive", allow_inf=True)
         self._pieces = pieces
-        self._starts = [p.s0 for p in pieces]
+        # the compiled local search; project() is the way in, the lane errors call it directly
+        self.locator = _Locator(pieces, self.max_offset)
+        self._starts = self.locator.starts
         self._last = len(pieces) - 1
         last = pieces[-1]
         self.length = last.s0 + last.length
@@ -840,77 +941,27 @@ class Course:
         ``hint`` for the O(1) local search; without it the whole course is searched.
         A NaN coordinate gives NaN fields with status FAR."""
         if x != x or y != y:
-            return _tnew(Projection, (math.nan, math.nan, math.nan, math.nan, CourseStatus.FAR))
-        r = None
+            return _tnew(Projection, (math.nan, math.nan, math.nan, math.nan, _FAR_STATUS))
         if hint is not None:
-            i = bisect_right(self._starts, hint) - 1
-            if i < 0:
-                i = 0
-            r = self._walk(x, y, i, _MAX_WALK)
-        if r is None:
-            r = self._global(x, y)
-        st, off, h, k, status = r
+            pr = self.locator.project(x, y, hint)
+            if pr is not None:
+                return pr
+        st, off, h, k, status = self._global(x, y)
         mo = self.max_offset
         if not -mo <= off <= mo:
-            status = CourseStatus.FAR
+            status = _FAR_STATUS
         return _tnew(Projection, (st, off, h, k, status))
 
-    # internal search ------------------------------------------------------------------
+    # internal search (the local one is the locator's) ----------------------------------
 
     def _before(self, x: float, y: float):
-        dx = x - self._sx
-        dy = y - self._sy
-        c = self._sc
-        s = self._ss
-        return dx * c + dy * s, dy * c - dx * s, self._sh, 0.0, CourseStatus.BEFORE_START
+        return self.locator.before(x, y)
 
     def _after(self, x: float, y: float):
-        dx = x - self._ex
-        dy = y - self._ey
-        c = self._ec
-        s = self._es
-        return self.length + dx * c + dy * s, dy * c - dx * s, self._eh, 0.0, CourseStatus.PAST_END
+        return self.locator.after(x, y)
 
     def _walk(self, x: float, y: float, i: int, budget: int):
-        pieces = self._pieces
-        last = self._last
-        if i > last:
-            i = last
-        came = 0
-        for _ in range(budget):
-            p = pieces[i]
-            t, off, h, k = p.local(x, y)
-            if t < -_EPS_T:
-                if i == 0:
-                    return self._before(x, y)
-                if came == 1:
-                    return self._junction(x, y, i)
-                i -= 1
-                came = -1
-                continue
-            if t > p.length + _EPS_T:
-                if i == last:
-                    return self._after(x, y)
-                if came == -1:
-                    return self._junction(x, y, i + 1)
-                i += 1
-                came = 1
-                continue
-            if t < 0.0 or t > p.length:
-                t = 0.0 if t < 0.0 else p.length
-            return p.s0 + t, off, wrap_angle(h), k, CourseStatus.ON_COURSE
-        return None
-
-    def _junction(self, x: float, y: float, i: int):
-        """The point lies in the gap outside the joint between pieces i-1 and i."""
-        p = self._pieces[i]
-        px, py, h, k = p.frame(0.0)
-        c = math.cos(h)
-        s = math.sin(h)
-        dx = x - px
-        dy = y - py
-        off = dy * c - dx * s
-        return p.s0, off, wrap_angle(h), k, CourseStatus.ON_COURSE
+        return self.locator.walk(x, y, i, budget)
 
     def _global(self, x: float, y: float):
         if self._vx is not None and self._vy is not None:  # polyline: start at the nearest chord

@@ -51,10 +51,14 @@ _FAR: Final = 3  # CourseStatus.FAR
 def _project(course: Course, x: float, y: float, hint: float | None) -> Projection:
     """Hinted projection; a FAR result with a hint (the vehicle jumped, e.g. a simulator reset)
     is checked once by a global search."""
-    pr = course.project(x, y, hint)
-    if pr.status == _FAR and hint is not None:
-        pr = course.project(x, y, None)
-    return pr
+    if hint is not None:
+        pr = course.locator.project(x, y, hint)  # the compiled local search, without the method call
+        if pr is None:
+            pr = course.project(x, y, hint)
+        if pr.status == _FAR:
+            pr = course.project(x, y, None)
+        return pr
+    return course.project(x, y, None)
 
 
 def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,

@@ -339,19 +339,17 @@ LEAD_IN_M = 50.0
 
 
 class TruthNode:
-    """Records the plant's true state after every ``advance`` of a node (same object)."""
+    """Records the plant's true state after every cycle (a ``simulate`` observer)."""
 
     def __init__(self, node):
         self.samples = []
-        inner = node.advance
+        self.node = node
+
+    def __call__(self, k, node):
+        assert node is self.node
         plant = node.plant
-
-        def advance(dt):
-            inner(dt)
-            s = plant.state
-            self.samples.append((s.phi, plant.aligning_torque, s.yaw_rate))
-
-        node.advance = advance
+        s = plant.state
+        self.samples.append((s.phi, plant.aligning_torque, s.yaw_rate))
 
 
 def steady_run(tmp_path: Path, radius: float, turn: str, speed_kmh: float) -> dict:
@@ -376,7 +374,7 @@ def steady_run(tmp_path: Path, radius: float, turn: str, speed_kmh: float) -> di
     assert node.plant.state.speed == pytest.approx(v)  # the course's speed_kmh
     truth = TruthNode(node)
     arc_start, arc_end = LEAD_IN_M, LEAD_IN_M + arc
-    res = simulate(params, node, duration_s=(arc_end - 20.0) / v)
+    res = simulate(params, node, duration_s=(arc_end - 20.0) / v, observe=truth)
     recs = res.records
     idx = [i for i, r in enumerate(recs) if arc_start + 0.5 * arc <= r.station_m < arc_end - 50.0]
     assert len(idx) > 1000

@@ -124,6 +124,23 @@ class Commander:
         self.bus.shutdown()
 
 
+class FramesTap:
+    """A node as the emulator sees it, telling ``tap(t, frames)`` what each cycle generates
+    (the compiled build's node is a native class: its methods cannot be replaced)."""
+
+    def __init__(self, node, tap):
+        self._node = node
+        self._tap = tap
+
+    def frames(self, t):
+        out = self._node.frames(t)
+        self._tap(t, out)
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self._node, name)
+
+
 class EmuRig:
     def __init__(self, injections=(), duration_s: float | None = None):
         self.channel = new_channel()
@@ -133,18 +150,11 @@ class EmuRig:
         self.node = build_node(self.cfg, self.params, injections=[Injection.parse(s) for s in injections])
         # what the node generates each cycle, with its own time: (t, time.time(), frames)
         self.generated: list[tuple[float, float, list]] = []
-        frames = self.node.frames
-
-        def logged_frames(t):
-            out = frames(t)
-            self.generated.append((t, time.time(), out))
-            return out
-
-        self.node.frames = logged_frames
         self.obs = Observer(self.channel)
         self.cmd = Commander(self.channel, self.proto)
         self.emu_bus = virtual_bus(self.channel)
-        self.emu = Emulator(self.node, self.emu_bus, self.params.period)
+        tapped = FramesTap(self.node, lambda t, out: self.generated.append((t, time.time(), out)))
+        self.emu = Emulator(tapped, self.emu_bus, self.params.period)
         self.error: BaseException | None = None
         self._closed = False
 
@@ -695,15 +705,10 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
     params = build_params(cfg)
     wakes: list[float] = []
     node = build_node(cfg, params)
-    real_frames = node.frames
-
-    def frames(t):  # the emulator's cycle time on its clock, when it generates its frames
-        wakes.append(time.perf_counter())
-        return real_frames(t)
-
-    node.frames = frames
+    # the emulator's cycle time on its clock, when it generates its frames
+    tapped = FramesTap(node, lambda t, out: wakes.append(time.perf_counter()))
     bus = virtual_bus(channel)
-    emu = Emulator(node, bus, params.period, phase=PHASE_EMBEDDED)
+    emu = Emulator(tapped, bus, params.period, phase=PHASE_EMBEDDED)
     th = threading.Thread(target=emu.run, args=(0.25,), daemon=True)
     lat: list[float] = []
     loop_bus = virtual_bus(channel)

@@ -5,21 +5,22 @@
     tools/bench_sim.py --quick    # chapter4 30 s and study3 300 s of driving
     tools/bench_sim.py --json     # one JSON object per course on stdout as well
 
-Each course is simulated once with :func:`hgs_runtime.sim.lockstep.simulate`, exactly as
-``hgs sim`` runs it (same config, preset, condition; records and true offsets kept). In the
-same run the calls the loop makes are timed separately with ``time.perf_counter``:
+Each course is simulated with :func:`hgs_runtime.sim.lockstep.simulate`, exactly as
+``hgs sim`` runs it (same config, preset, condition; records and true offsets kept), and
+nothing else in the way: that run gives the speed. A second run on a fresh node, of at most
+``--split-s`` simulated seconds, makes the same calls from a loop of this tool's own with a
+clock read around each, for the per-cycle split:
 
 * ``step``            the runtime's control step (decode, lane errors, guidance, limiter,
                       supervisor, encode) -- the part that also runs live;
 * ``node.frames``     the plant node encoding the steering-unit and vehicle frames;
 * ``node.receive``    the node decoding and checking the command frame;
-* ``node.advance``    split into the driver's lane errors, ``Driver.step``, ``Plant.step``
-                      and the rest of ``advance``;
-* ``loop``            what is left: the loop itself, the ``Frame`` / record objects and the
-                      true-offset projection of the lock-step simulator.
+* ``node.advance``    the driver's lane errors, ``Driver.step`` and ``Plant.step``;
+* ``loop``            the rest of the first run's time per cycle: the loop itself, the
+                      ``Frame`` / record objects and the true-offset projection.
 
-Timing a call costs a wrapper and two clock reads; that overhead is calibrated at start-up
-and printed (it is included in the measured speed, so the speed is slightly pessimistic).
+(The compiled build's node, driver and plant are native classes: their methods cannot be
+wrapped, hence a loop of the tool's own rather than timers around ``simulate``'s calls.)
 The wall-clock speed is the headline; the process CPU time and the load average are printed
 beside it, because on a shared machine other processes stretch the wall clock.
 
@@ -40,8 +41,6 @@ import os
 import resource
 import sys
 import time
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,9 +51,8 @@ from hgs_runtime import _accel  # noqa: E402
 from hgs_runtime.config import load_config  # noqa: E402
 from hgs_runtime.runtime import build_params  # noqa: E402
 from hgs_runtime.sim import lockstep  # noqa: E402
-from hgs_runtime.sim import node as node_mod  # noqa: E402
 from hgs_runtime.sim.node import build_node  # noqa: E402
-from hgs_runtime.sim.plant import Plant  # noqa: E402
+from hgs_runtime.step import CycleInputs, Frame, initial_state, step  # noqa: E402
 
 TARGET_X = 500.0
 QUICK_S = {"chapter4": 30.0, "study3": 300.0}
@@ -62,11 +60,7 @@ SPLIT_LABELS = {
     "step": "step (control step)",
     "node.frames": "node.frames (encode)",
     "node.receive": "node.receive (decode)",
-    "node.advance": "node.advance",
-    "node.advance.lane_errors": "  driver's lane errors",
-    "node.advance.driver": "  Driver.step",
-    "node.advance.plant": "  Plant.step",
-    "node.advance.rest": "  rest of advance",
+    "node.advance": "node.advance (driver, plant)",
     "loop": "loop (records, truth offset)",
 }
 PROGRESS_MIN_SIM_S = 300.0  # show progress for runs at least this long (simulated time)
@@ -76,92 +70,55 @@ PROGRESS_MIN_SIM_S = 300.0  # show progress for runs at least this long (simulat
 # Instrumentation
 
 
-@dataclass
-class Slot:
-    seconds: float = 0.0
-    calls: int = 0
+SPLIT_S = 120.0  # simulated seconds of the split run (at most)
 
 
-@dataclass
-class Timers:
-    slots: dict[str, Slot] = field(default_factory=dict)
-
-    def wrap(self, name: str, fn):
-        slot = self.slots.setdefault(name, Slot())
-        pc = time.perf_counter
-
-        def timed(*args, **kwargs):
-            t0 = pc()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                slot.seconds += pc() - t0
-                slot.calls += 1
-
-        return timed
-
-    def get(self, name: str) -> float:
-        s = self.slots.get(name)
-        return s.seconds if s else 0.0
-
-
-def calibrate_wrapper(n: int = 200_000) -> float:
-    """Seconds a timing wrapper adds to one call (best of 5)."""
-    def f(a, b):
-        return a
-
-    t = Timers()
-    w = t.wrap("x", f)
-    best_plain = best_wrapped = math.inf
+def clock_cost(n: int = 200_000) -> float:
+    """Seconds one timed call of the split loop adds: a clock read and the sum (best of 5)."""
+    pc = time.perf_counter
+    best = math.inf
     for _ in range(5):
-        t0 = time.perf_counter()
+        acc = 0.0
+        t0 = pc()
         for _ in range(n):
-            f(1, 2)
-        best_plain = min(best_plain, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        for _ in range(n):
-            w(1, 2)
-        best_wrapped = min(best_wrapped, time.perf_counter() - t0)
-    return max(0.0, (best_wrapped - best_plain) / n)
+            a = pc()
+            acc += pc() - a
+        best = min(best, pc() - t0)
+    return best / n
 
 
-@contextmanager
-def instrumented(node, timers: Timers):
-    """Time the calls the lock-step loop and the node make, then restore everything."""
-    saved_step = lockstep.step
-    saved_lane = node_mod.lane_errors
-    plant = node.plant
-    saved_plant_cls = type(plant)
+def split_run(params, node, duration_s: float) -> dict[str, float]:
+    """Seconds spent in each call of the lock-step loop, summed over ``duration_s``.
 
-    try:
-        class TimedPlant(saved_plant_cls):  # Plant has __slots__: swap the class, not the method
-            __slots__ = ()
-            step = timers.wrap("plant", saved_plant_cls.step)
-    except TypeError:  # a compiled Plant cannot be subclassed in Python
-        TimedPlant = saved_plant_cls
-
-    lockstep.step = timers.wrap("step", saved_step)
-    node_mod.lane_errors = timers.wrap("lane", saved_lane)
-    node.frames = timers.wrap("frames", node.frames)
-    node.receive = timers.wrap("receive", node.receive)
-    node.advance = timers.wrap("advance", node.advance)
-    # compiled (mypyc) Driver and Plant are native classes: their methods cannot be wrapped, so
-    # with the compiled build Driver.step and Plant.step stay in "rest of advance"
-    if _accel.variant() != "compiled":
-        node.driver.step = timers.wrap("driver", node.driver.step)
-    if _accel.variant() != "compiled":
-        plant.__class__ = TimedPlant
-    try:
-        yield
-    finally:
-        lockstep.step = saved_step
-        node_mod.lane_errors = saved_lane
-        if type(plant) is TimedPlant:
-            plant.__class__ = saved_plant_cls
-        for name in ("frames", "receive", "advance"):
-            node.__dict__.pop(name, None)
-        if hasattr(node.driver, "__dict__"):
-            node.driver.__dict__.pop("step", None)
+    The same calls as :func:`lockstep.simulate`, in the same order, each between two clock
+    reads; also the number of cycles (``"cycles"``).
+    """
+    pc = time.perf_counter
+    T = params.period
+    cmd = params.protocol.command
+    cmd_id, cmd_len = cmd.frame_id, cmd.length
+    state = initial_state(params)
+    n = int(round(duration_s / T))
+    t_frames = t_step = t_recv = t_adv = 0.0
+    for k in range(n):
+        t = k * T
+        a = pc()
+        sent = node.frames(t)
+        b = pc()
+        frames = [Frame(fid, payload, dlc, ext) for fid, ext, payload, dlc in sent]
+        inputs = CycleInputs(k, frames)
+        c = pc()
+        state, out, rec = step(params, state, inputs, t)
+        d = pc()
+        node.receive(cmd_id, out.command, cmd_len, t)
+        e = pc()
+        node.advance(T)
+        f = pc()
+        t_frames += b - a
+        t_step += d - c
+        t_recv += e - d
+        t_adv += f - e
+    return {"cycles": n, "frames": t_frames, "step": t_step, "receive": t_recv, "advance": t_adv}
 
 
 # ---------------------------------------------------------------------------------------
@@ -214,7 +171,7 @@ class LineProgress:
 # One benchmark run
 
 
-def bench_course(course: str, duration_s: float | None, args, wrapper_cost: float) -> dict:
+def bench_course(course: str, duration_s: float | None, args, clock_cost: float) -> dict:
     overrides = [f"course={course}"] + list(args.overrides)
     cfg = load_config(args.config, args.preset, overrides)
     params = build_params(cfg)
@@ -233,34 +190,29 @@ def bench_course(course: str, duration_s: float | None, args, wrapper_cost: floa
         sim_s = duration_s
     progress = LineProgress(f"  {params.course.name}", sim_s) if sim_s >= PROGRESS_MIN_SIM_S else None
 
-    timers = Timers()
-    with instrumented(node, timers):
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        res = lockstep.simulate(params, node, duration_s, progress=progress)
-        wall = time.perf_counter() - t0
-        cpu = time.process_time() - c0
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    res = lockstep.simulate(params, node, duration_s, progress=progress)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     summary = lockstep.summarize(params, res)
 
     n = len(res.records)
     sim = n * params.period
     us = 1e6 / max(n, 1)
-    step_s, frames_s, recv_s, adv_s = (timers.get(k) for k in ("step", "frames", "receive", "advance"))
-    lane_s, drv_s, plant_s = timers.get("lane"), timers.get("driver"), timers.get("plant")
-    calls = sum(s.calls for s in timers.slots.values())
-    # each timed call carries its own wrapper cost; nested wrappers add theirs to the parent
-    overhead = calls * wrapper_cost
+    # the split, from a second run on a fresh node
+    node2 = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
+    node2.plant.set_speed(speed)
+    sp = split_run(params, node2, min(sim, args.split_s))
+    per = 1e6 / max(sp["cycles"], 1)
+    overhead = 4 * clock_cost * 1e6  # us per cycle: the split run's clock reads
     split = {
-        "step": step_s * us,
-        "node.frames": frames_s * us,
-        "node.receive": recv_s * us,
-        "node.advance": adv_s * us,
-        "node.advance.lane_errors": lane_s * us,
-        "node.advance.driver": drv_s * us,
-        "node.advance.plant": plant_s * us,
-        "node.advance.rest": (adv_s - lane_s - drv_s - plant_s) * us,
-        "loop": (wall - step_s - frames_s - recv_s - adv_s) * us,
+        "step": sp["step"] * per,
+        "node.frames": sp["frames"] * per,
+        "node.receive": sp["receive"] * per,
+        "node.advance": sp["advance"] * per,
     }
+    split["loop"] = wall * us - sum(split.values())
     return {
         "course": params.course.name,
         "course_length_m": params.course.length,
@@ -279,8 +231,8 @@ def bench_course(course: str, duration_s: float | None, args, wrapper_cost: floa
         "us_per_cycle": wall * us,
         "budget_us_per_cycle": params.period / TARGET_X * 1e6,
         "split_us_per_cycle": split,
-        "instrumentation_us_per_cycle": overhead * us,
-        "x_real_time_without_instrumentation_est": sim / max(wall - overhead, 1e-12),
+        "split_simulated_s": sp["cycles"] * params.period,
+        "split_clock_us_per_cycle": overhead,
         "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "stable": summary["stable"],
         "notes": notes,
@@ -305,8 +257,8 @@ def print_result(r: dict, out=sys.stdout) -> None:
     for k, v in r["split_us_per_cycle"].items():
         label = SPLIT_LABELS.get(k, k)
         print(f"    {label:<30} {v:8.2f} us  {100 * v / tot:5.1f} %", file=out)
-    print(f"  timing wrappers ~{r['instrumentation_us_per_cycle']:.2f} us/cycle (included above;"
-          f" without them ~{r['x_real_time_without_instrumentation_est']:.0f} x)", file=out)
+    print(f"  (split from a separate run of {r['split_simulated_s']:.0f} s; its clock reads add"
+          f" ~{r['split_clock_us_per_cycle']:.2f} us/cycle there, not to the speed above)", file=out)
     print(f"  max RSS {r['max_rss_mb']:.0f} MB, run stable: {r['stable']}", file=out)
 
 
@@ -328,12 +280,14 @@ def main(argv=None) -> int:
     ap.add_argument("--keep-node-speed", action="store_true",
                     help="do not set the course's nominal speed on the plant node")
     ap.add_argument("--json", action="store_true", help="also print one JSON line per course")
+    ap.add_argument("--split-s", type=float, default=SPLIT_S,
+                    help=f"simulated seconds of the split run (default {SPLIT_S:g})")
     ap.add_argument("--check", action="store_true", help="exit 1 if a course is below the target")
     args = ap.parse_args(argv)
 
-    wrapper_cost = calibrate_wrapper()
+    cc = clock_cost()
     print(f"lock-step simulation benchmark (Python {sys.version.split()[0]}); target >= {TARGET_X:.0f} x real time;"
-          f" timing wrapper {wrapper_cost * 1e9:.0f} ns/call")
+          f" a timed call of the split costs {cc * 1e9:.0f} ns")
     from hgs_runtime import _accel
 
     print(f"hot modules: {_accel.describe()}  (HGS_PURE_PYTHON=1 runs the pure-Python build)")
@@ -342,7 +296,7 @@ def main(argv=None) -> int:
         dur = args.duration
         if dur is None and args.quick:
             dur = QUICK_S.get(Path(course).stem, 60.0)
-        r = bench_course(course, dur, args, wrapper_cost)
+        r = bench_course(course, dur, args, cc)
         results.append(r)
         print_result(r)
         if args.json:

@@ -17,7 +17,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final
+from typing import Callable, Final
 
 from ..conventions import rad_to_deg
 from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, Frame, initial_state, step
@@ -35,8 +35,13 @@ class SimResult:
 
 
 def simulate(params, node: PlantNode, duration_s: float | None = None, keep_frames: bool = False,
-             progress=None, end_margin_m: float = 30.0) -> SimResult:
+             progress=None, end_margin_m: float = 30.0,
+             observe: Callable[[int, PlantNode], None] | None = None) -> SimResult:
     """Run the closed loop until ``duration_s`` or the end of the course.
+
+    ``observe(k, node)``, when given, is called after cycle ``k`` has advanced the plant
+    (to record, say, the plant's true state: the compiled build's node and plant are
+    native classes whose methods cannot be wrapped).
 
     The cyclic garbage collector is paused for the run: the loop makes no reference
     cycles, and collecting while the record list grows costs about a tenth of the time.
@@ -74,6 +79,8 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
                 if out.status is not None and st_codec is not None:
                     frames_log.append((t, st_codec.frame_id, st_codec.is_extended, out.status, st_codec.length, True))
             node.advance(T)
+            if observe is not None:
+                observe(k, node)
             records.append(rec)
             ps = plant.state
             pr = course.project(ps.x, ps.y, hint)

@@ -143,7 +143,8 @@ class PlantNode:
         self._unit_fault_state = next(iter(p.unit_state_fault), 3)
 
     # -- inputs from the runtime --------------------------------------------
-    def receive(self, arbitration_id: int, data: bytes, dlc: int, t: float, is_extended: bool = False) -> None:
+    def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
+                is_extended: bool = False) -> None:
         c = self._cmd
         if arbitration_id != c.frame_id or bool(is_extended) != c.is_extended:
             return
