@@ -8,6 +8,8 @@ runs its source through exec."""
 
 from typing import Any, Final, Sequence
 
+from mypy_extensions import i64
+
 from .protocol import _J1850_TABLE, RejectReason
 
 R_NONE: Final = RejectReason.NONE
@@ -18,12 +20,12 @@ T: Final = _J1850_TABLE
 
 
 # EPS_Status
-def check_73499e9b827118f5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_3f17f620f57164ca(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 232
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
@@ -43,47 +45,48 @@ def check_73499e9b827118f5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, v3, r4), ((le >> 52) & 15), -1
 
 
-def encode_73499e9b827118f5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_3f17f620f57164ca(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1, o2, o3, o4 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0 / 0.005)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v0 / 0.005
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1 / 0.0017453292519943296)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v1 / 0.0017453292519943296
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 16
     v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
-    r = round(v2 / 0.03490658503988659)
-    r = -512 if r < -512 else 511 if r > 511 else r
+    x = v2 / 0.03490658503988659
+    r = round(-512.0 if x < -512.0 else 511.0 if x > 511.0 else x)
     le |= (r & 1023) << 32
     v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
-    r = round(v3 / 0.05)
-    r = -128 if r < -128 else 127 if r > 127 else r
+    x = v3 / 0.05
+    r = round(-128.0 if x < -128.0 else 127.0 if x > 127.0 else x)
     le |= (r & 255) << 42
     v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
-    r = round(v4)
-    r = 0 if r < 0 else 3 if r > 3 else r
+    x = v4
+    r = round(0.0 if x < 0.0 else 3.0 if x > 3.0 else x)
     le |= (r & 3) << 50
     le |= (counter & 15) << 52
     c: int = 232
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     c ^= 255
-    le |= c << 56
-    return le.to_bytes(8, 'little')
+    le |= (((c & 255) ^ 128) - 128) << 56
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 # HGS_Control
-def check_9eb50091bda6b279(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_cd022799b21c4cf5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 31
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
@@ -93,37 +96,38 @@ def check_9eb50091bda6b279(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, r2), ((le >> 52) & 15), -1
 
 
-def encode_9eb50091bda6b279(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_cd022799b21c4cf5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1, o2 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0)
-    r = 0 if r < 0 else 1 if r > 1 else r
+    x = v0
+    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
     le |= (r & 1) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1)
-    r = 0 if r < 0 else 15 if r > 15 else r
+    x = v1
+    r = round(0.0 if x < 0.0 else 15.0 if x > 15.0 else x)
     le |= (r & 15) << 4
     v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
-    r = round(v2)
-    r = 0 if r < 0 else 1 if r > 1 else r
+    x = v2
+    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
     le |= (r & 1) << 1
     le |= (counter & 15) << 52
     c: int = 31
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     c ^= 255
-    le |= c << 56
-    return le.to_bytes(8, 'little')
+    le |= (((c & 255) ^ 128) - 128) << 56
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 # HGS_Status
-def check_b6f16c93eaab06a9(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_d02d218749fab001(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     r0: int = (le & 15)
     r1: int = ((le >> 8) & 255)
     r2: int = ((le >> 16) & 65535)
@@ -137,46 +141,47 @@ def check_b6f16c93eaab06a9(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, v2, v3, r4, r5), ((le >> 4) & 15), -1
 
 
-def encode_b6f16c93eaab06a9(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_d02d218749fab001(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1, o2, o3, o4, o5 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0)
-    r = 0 if r < 0 else 15 if r > 15 else r
+    x = v0
+    r = round(0.0 if x < 0.0 else 15.0 if x > 15.0 else x)
     le |= (r & 15) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1)
-    r = 0 if r < 0 else 255 if r > 255 else r
+    x = v1
+    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
     le |= (r & 255) << 8
     v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
-    r = round(v2 / 0.001)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v2 / 0.001
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 16
     v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
-    r = round(v3 / 0.0001)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v3 / 0.0001
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 32
     v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
-    r = round(v4)
-    r = 0 if r < 0 else 255 if r > 255 else r
+    x = v4
+    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
     le |= (r & 255) << 48
     v5: float = float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0
-    r = round(v5)
-    r = 0 if r < 0 else 255 if r > 255 else r
-    le |= (r & 255) << 56
+    x = v5
+    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
+    le |= (((r & 255) ^ 128) - 128) << 56
     le |= (counter & 15) << 4
-    return le.to_bytes(8, 'little')
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 # HGS_TorqueCommand
-def check_abe047838f6e5ee5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_cc8ee57df62fe32e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 92
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
@@ -187,35 +192,36 @@ def check_abe047838f6e5ee5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, r1), ((le >> 52) & 15), -1
 
 
-def encode_abe047838f6e5ee5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_cc8ee57df62fe32e(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0 / 0.001)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v0 / 0.001
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1)
-    r = 0 if r < 0 else 1 if r > 1 else r
+    x = v1
+    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
     le |= (r & 1) << 16
     le |= (counter & 15) << 52
     c: int = 92
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     c ^= 255
-    le |= c << 56
-    return le.to_bytes(8, 'little')
+    le |= (((c & 255) ^ 128) - 128) << 56
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 # SIM_VehicleMotion
-def check_511e145f7dd1fd4b(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_83254651792eeb09(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 55
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
@@ -231,43 +237,44 @@ def check_511e145f7dd1fd4b(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, r3), -1, ((le >> 52) & 15)
 
 
-def encode_511e145f7dd1fd4b(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_83254651792eeb09(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1, o2, o3 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0 / 0.0001)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v0 / 0.0001
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1 / 0.01)
-    r = 0 if r < 0 else 65535 if r > 65535 else r
+    x = v1 / 0.01
+    r = round(0.0 if x < 0.0 else 65535.0 if x > 65535.0 else x)
     le |= (r & 65535) << 16
     v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
-    r = round(v2 / 0.0001)
-    r = -32768 if r < -32768 else 32767 if r > 32767 else r
+    x = v2 / 0.0001
+    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
     le |= (r & 65535) << 32
     v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
-    r = round(v3)
-    r = 0 if r < 0 else 3 if r > 3 else r
+    x = v3
+    r = round(0.0 if x < 0.0 else 3.0 if x > 3.0 else x)
     le |= (r & 3) << 48
     le |= (sequence & 15) << 52
     c: int = 55
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     c ^= 255
-    le |= c << 56
-    return le.to_bytes(8, 'little')
+    le |= (((c & 255) ^ 128) - 128) << 56
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 # SIM_VehiclePose
-def check_86afaca9ec0eafcd(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_d5b405d389069d47(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
-    le: int = int.from_bytes(data[:8] if len(data) > 8 else data, 'little')
+    le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 123
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
@@ -280,33 +287,34 @@ def check_86afaca9ec0eafcd(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1), -1, ((le >> 52) & 15)
 
 
-def encode_86afaca9ec0eafcd(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
-    le: int = 0
-    be: int = 0
-    r: int
+def encode_d5b405d389069d47(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+    le: i64 = 0
+    be: i64 = 0
+    r: i64
+    x: float
     o0, o1 = values
     v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
-    r = round(v0 / 0.001)
-    r = -33554432 if r < -33554432 else 33554431 if r > 33554431 else r
+    x = v0 / 0.001
+    r = round(-33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x)
     le |= (r & 67108863) << 0
     v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
-    r = round(v1 / 0.001)
-    r = -33554432 if r < -33554432 else 33554431 if r > 33554431 else r
+    x = v1 / 0.001
+    r = round(-33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x)
     le |= (r & 67108863) << 26
     le |= (sequence & 15) << 52
     c: int = 123
-    for b in (le & 72057594037927935).to_bytes(8, 'little'):
+    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
         c = T[c ^ b]
     c ^= 255
-    le |= c << 56
-    return le.to_bytes(8, 'little')
+    le |= (((c & 255) ^ 128) - 128) << 56
+    return int(le).to_bytes(8, 'little', signed=True)
 
 
 CODECS: Final = {
-    "73499e9b827118f5": (check_73499e9b827118f5, encode_73499e9b827118f5),  # EPS_Status
-    "9eb50091bda6b279": (check_9eb50091bda6b279, encode_9eb50091bda6b279),  # HGS_Control
-    "b6f16c93eaab06a9": (check_b6f16c93eaab06a9, encode_b6f16c93eaab06a9),  # HGS_Status
-    "abe047838f6e5ee5": (check_abe047838f6e5ee5, encode_abe047838f6e5ee5),  # HGS_TorqueCommand
-    "511e145f7dd1fd4b": (check_511e145f7dd1fd4b, encode_511e145f7dd1fd4b),  # SIM_VehicleMotion
-    "86afaca9ec0eafcd": (check_86afaca9ec0eafcd, encode_86afaca9ec0eafcd),  # SIM_VehiclePose
+    "3f17f620f57164ca": (check_3f17f620f57164ca, encode_3f17f620f57164ca),  # EPS_Status
+    "cd022799b21c4cf5": (check_cd022799b21c4cf5, encode_cd022799b21c4cf5),  # HGS_Control
+    "d02d218749fab001": (check_d02d218749fab001, encode_d02d218749fab001),  # HGS_Status
+    "cc8ee57df62fe32e": (check_cc8ee57df62fe32e, encode_cc8ee57df62fe32e),  # HGS_TorqueCommand
+    "83254651792eeb09": (check_83254651792eeb09, encode_83254651792eeb09),  # SIM_VehicleMotion
+    "d5b405d389069d47": (check_d5b405d389069d47, encode_d5b405d389069d47),  # SIM_VehiclePose
 }

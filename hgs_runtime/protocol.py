@@ -264,7 +264,7 @@ def _crc_lines(init: int, clear_mask: int, length: int) -> list[str]:
     """CRC-8 (J1850 table ``T``) over the ``length`` little-endian bytes of ``le & clear_mask``
     into ``c`` (a loop over the bytes object: faster in CPython than the unrolled form)."""
     return [f"    c: int = {init}",
-            f"    for b in (le & {clear_mask}).to_bytes({length}, 'little'):",
+            f"    for b in int(le & {clear_mask}).to_bytes({length}, 'little'):",
             f"        c = T[c ^ b]"]
 
 
@@ -277,23 +277,38 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
                  crc: Field | None, sequence: Field | None, clear_mask: int, id_prefix: bytes) -> str:
     """The check and encode functions of one message, as Python source.
 
-    The source is typed (``int`` raw values, ``float`` scaled ones) so that mypyc can
-    compile it as it stands: ``tools/gen_codecs.py`` puts the codecs of the shipped
+    The source is typed so that mypyc can compile it as it stands: the payload as one
+    ``i64`` (mypyc's native 64-bit integer; a plain ``int`` when run as Python), raw values
+    ``int``, scaled ones ``float``. ``tools/gen_codecs.py`` puts the codecs of the shipped
     configs into ``hgs_runtime/_codecs.py``, which the compiled build compiles; any other
     layout runs this same source through ``exec``. A raw value that is not scaled stays an
-    ``int`` in the decoded tuple either way."""
+    ``int`` in the decoded tuple either way.
+
+    An 8-byte payload is read and written as a *signed* 64-bit integer, so that it fits an
+    ``i64``; a value placed in the top bit is written sign-extended (``((v ^ s) - s) << shift``),
+    which gives the same bits in both builds, as Python's integers are two's complement too."""
     needs_be = any(f is not None and f.big_endian for f in (*fields, counter, crc, sequence))
     crc_init = 0xFF
     for b in id_prefix:
         crc_init = _J1850_TABLE[crc_init ^ b]
     L = length
+    sg = ", signed=True" if L == 8 else ""
+
+    def placed(value: str, f: Field) -> str:
+        """``value & mask`` shifted into place, sign-extended when it reaches bit 63."""
+        bits = f.mask.bit_length()
+        if L == 8 and f.shift + bits == 64:
+            sbit = 1 << (bits - 1)
+            return f"((({value} & {f.mask}) ^ {sbit}) - {sbit}) << {f.shift}"
+        return f"({value} & {f.mask}) << {f.shift}"
+
     # ---- check
     c = ["def check(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:",
          f"    if dlc != {L} or len(data) < {L}:",
          "        return R_DLC, (), -1, -1",
-         f"    le: int = int.from_bytes(data[:{L}] if len(data) > {L} else data, 'little')"]
+         f"    le: i64 = int.from_bytes(data[:{L}] if len(data) > {L} else data, 'little'{sg})"]
     if needs_be:
-        c.append(f"    be: int = int.from_bytes(data[:{L}], 'big')")
+        c.append(f"    be: i64 = int.from_bytes(data[:{L}], 'big'{sg})")
     if crc is not None:
         c += _crc_lines(crc_init, clear_mask, L)
         c += [f"    if {_raw_expr(crc)} != (c ^ 255):",
@@ -324,7 +339,7 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
     c.append(f"    return R_NONE, {tup}, {cnt}, {seq}")
     # ---- encode
     e = ["def encode(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:",
-         "    le: int = 0", "    be: int = 0", "    r: int"]
+         "    le: i64 = 0", "    be: i64 = 0", "    r: i64", "    x: float"]
     objs = [f"o{i}" for i in range(len(fields))]
     if fields:
         e.append("    " + ", ".join(objs) + ("," if len(objs) == 1 else "") + " = values")
@@ -339,24 +354,25 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
         # each value as a float first, compiled or not (an int, bool, numpy scalar ...); NaN,
         # inf or beyond ±1e300 (a huge int too): 0, never a crash in the loop
         # (written o > lo and o < hi, so that the comparisons are the value's own: a numpy
-        # scalar answers with a numpy bool)
+        # scalar answers with a numpy bool). Clamped to the raw range before rounding: the
+        # same integer as rounding first, and it always fits the i64.
         e += [f"    {v}: float = float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0",
-              f"    r = round({scaled})",
-              f"    r = {lo_raw} if r < {lo_raw} else {hi_raw} if r > {hi_raw} else r",
-              f"    {'be' if f.big_endian else 'le'} |= (r & {f.mask}) << {f.shift}"]
+              f"    x = {scaled}",
+              f"    r = round({lo_raw}.0 if x < {lo_raw}.0 else {hi_raw}.0 if x > {hi_raw}.0 else x)",
+              f"    {'be' if f.big_endian else 'le'} |= {placed('r', f)}"]
     for f, arg in ((counter, "counter"), (sequence, "sequence")):
         if f is not None:
-            e.append(f"    {'be' if f.big_endian else 'le'} |= ({arg} & {f.mask}) << {f.shift}")
+            e.append(f"    {'be' if f.big_endian else 'le'} |= {placed(arg, f)}")
     if needs_be:
-        e.append(f"    le |= int.from_bytes(be.to_bytes({L}, 'big'), 'little')")
+        e.append(f"    le |= int.from_bytes(int(be).to_bytes({L}, 'big'{sg}), 'little'{sg})")
     if crc is not None:
         e += _crc_lines(crc_init, clear_mask, L)
         e += ["    c ^= 255"]
         if crc.big_endian:
-            e.append(f"    le |= int.from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little')")
+            e.append(f"    le |= int.from_bytes(((c & 255) << {crc.shift}).to_bytes({L}, 'big'), 'little'{sg})")
         else:
-            e.append(f"    le |= c << {crc.shift}")
-    e.append(f"    return le.to_bytes({L}, 'little')")
+            e.append(f"    le |= {placed('c', crc)}")
+    e.append(f"    return int(le).to_bytes({L}, 'little'{sg})")
     return "\n".join(c) + "\n\n\n" + "\n".join(e) + "\n"
 
 
@@ -686,6 +702,8 @@ def shipped_codecs_module() -> str:
            'runs its source through exec."""',
            "",
            "from typing import Any, Final, Sequence",
+           "",
+           "from mypy_extensions import i64",
            "",
            "from .protocol import _J1850_TABLE, RejectReason",
            "",

@@ -109,7 +109,8 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
         if fid in by_id:
             raise ConfigError(cfg.source, "protocol.signals",
                               "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
-        by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1))
+        by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1), codec.check,
+                      codec.is_extended, codec.modulus if codec.counter is not None else -1)
     wd = cfg.watchdog
     le = cfg.lane_errors
     if le.max_course_offset_m <= course.lane_width / 2.0 + wd.lane_change_margin_m:

@@ -72,7 +72,9 @@ class StepParams:
     foreign_command_faults: bool
     status_every: int
     # derived lookups
-    by_id: dict  # arbitration id -> (codec, group code, vehicle message index)
+    # arbitration id -> (codec, group code, vehicle message index, codec.check, codec.is_extended,
+    # codec.modulus if it has a counter else -1): the drain reads no codec attribute
+    by_id: dict[int, tuple[MessageCodec, int, int, Callable[..., tuple], bool, int]]
     veh_layout: tuple  # (message index, field index) of x, y, yaw, speed, yaw_rate, sideslip, turn_signal
     cmd_torque_i: int
     cmd_enable_i: int
@@ -234,7 +236,7 @@ def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) ->
 
 
 def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, stale_after: float,
-                  codec: MessageCodec, max_step: int) -> tuple[RejectReason, tuple]:
+                  modulus: int, max_step: int) -> tuple[RejectReason, tuple]:
     """Judge a frame's rolling counter and update the stream's tracking tuple.
 
     ``track = (last counter, frames unreadable since, time last seen)``. A readable
@@ -247,7 +249,7 @@ def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, st
     if counter < 0:  # unreadable: its counter is unknown
         return reason, (prev, lost + 1, seen)
     if reason == OK and prev >= 0 and seen is not None and t - seen <= stale_after:
-        reason = counter_step_ok(prev, counter, codec.modulus, max_step + lost)
+        reason = counter_step_ok(prev, counter, modulus, max_step + lost)
     return reason, (counter, 0, t)
 
 
@@ -320,31 +322,35 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     stale = p.stale_after
     frames = inputs.frames
     for f in frames:
-        if f.is_error_frame:
+        if isinstance(f, Frame):  # (read by index when compiled)
+            fid, data, dlc, ext, err = f.arbitration_id, f.data, f.dlc, f.is_extended_id, f.is_error_frame
+        else:  # a can.Message, or any frame alike
+            fid, data, dlc, ext, err = f.arbitration_id, f.data, f.dlc, f.is_extended_id, f.is_error_frame
+        if err:
             bus_error = True
             continue
-        entry = by_id.get(f.arbitration_id)
-        if entry is None or entry[0].is_extended != bool(f.is_extended_id):
+        entry = by_id.get(fid)
+        if entry is None or entry[4] != bool(ext):
             unknown += 1
             continue
-        codec, group, vi = entry
+        codec, group, vi, check, _, modulus = entry
         if group == G_COMMAND:
             foreign = True
             continue
         if group == G_STATUS:
             continue  # another runtime's status frame: its command frames are what matter
-        reason, values, counter, seq = codec.check(f.data, f.dlc)
+        reason, values, counter, seq = check(data, dlc)
         if group == G_STEERING:
-            if codec.counter is not None:
-                reason, steer_track = track_counter(reason, counter, steer_track, t, stale, codec, max_step)
+            if modulus >= 0:
+                reason, steer_track = track_counter(reason, counter, steer_track, t, stale, modulus, max_step)
             if reason == OK:
                 steer, steer_t = values, t
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
         elif group == G_VEHICLE:
-            if codec.counter is not None:
-                track = track_counter(reason, counter, veh_tracks[vi], t, stale, codec, max_step)
+            if modulus >= 0:
+                track = track_counter(reason, counter, veh_tracks[vi], t, stale, modulus, max_step)
                 reason = track[0]
                 veh_tracks = veh_tracks[:vi] + (track[1],) + veh_tracks[vi + 1:]
             if reason == OK:
@@ -374,8 +380,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
         else:  # control
-            if codec.counter is not None:
-                reason, ctrl_track = track_counter(reason, counter, ctrl_track, t, math.inf, codec, max_step)
+            if modulus >= 0:
+                reason, ctrl_track = track_counter(reason, counter, ctrl_track, t, math.inf, modulus, max_step)
             if reason == OK:
                 ctrl, ctrl_t = values, t
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
@@ -490,7 +496,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     cmd_counter = state.cmd_counter
     codec = proto.command
     modulus = p.cmd_modulus
-    if inputs.tx_failed & 1 and codec.counter is not None:
+    if inputs.tx_failed & 1 and modulus > 0:  # (a modulus of 0: no counter)
         # the last command never reached the bus: reuse its counter, so the receiver sees
         # an unbroken sequence and accepts this (zero) command at once
         cmd_counter = (cmd_counter - 1) % modulus
@@ -505,7 +511,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         payload = _encode_command(p, codec, 0.0, False, cmd_counter)
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sup = Supervision(M_FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
-    if codec.counter is not None:
+    if modulus > 0:
         cmd_counter = (cmd_counter + 1) % modulus
 
     if sup.state != sup_prev.state or sup.fault != sup_prev.fault:
@@ -520,7 +526,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if sc is not None and cycle % p.status_every == 0:
         status = sc.encode(p.status_pick((sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)),
                            status_counter)
-        if sc.counter is not None:
+        if p.status_modulus > 0:
             status_counter = (status_counter + 1) % p.status_modulus
 
     new_state = _tnew(StepState, (

@@ -153,7 +153,7 @@ class PlantNode:
         # unit's own timeout resynchronises at once
         if c.counter is not None:
             reason, self.cmd_track = track_counter(reason, counter, self.cmd_track, t,
-                                                   self.command_timeout_s + 1e-9, c, self._max_step)
+                                                   self.command_timeout_s + 1e-9, c.modulus, self._max_step)
         if reason != RejectReason.NONE:
             self.counters.commands_rejected += 1
             return
