@@ -321,6 +321,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     max_step = proto.max_counter_step
     stale = p.stale_after
     frames = inputs.frames
+    data: Any  # bytes, or a can.Message's bytearray
+    ext: Any
+    err: Any
     for f in frames:
         if isinstance(f, Frame):  # (read by index when compiled)
             fid, data, dlc, ext, err = f.arbitration_id, f.data, f.dlc, f.is_extended_id, f.is_error_frame

@@ -927,3 +927,26 @@ def test_status_frame_reports_cycle():
     assert last["missed_cycles"] == 1 and last["late_cycles"] == 1
     assert cs[-5].record.e_y_m < 0.0 and rig.decode_status(cs[-5].outputs.status)["e_y"] < 0.0
     assert all((b - a) % 16 == 1 for a, b in zip(counters, counters[1:]))
+
+
+def test_can_messages_step_exactly_like_frame_tuples():
+    """The live loop hands the step python-can Messages (bytearray data), the lock-step and
+    the replay Frame tuples: the same frames give the same commands and records."""
+    import can
+
+    def as_message(f: Frame) -> can.Message:
+        return can.Message(arbitration_id=f.arbitration_id, data=bytearray(f.data), dlc=f.dlc,
+                           is_extended_id=f.is_extended_id, is_error_frame=f.is_error_frame)
+
+    a, b = Rig(), Rig()
+    a.vehicle.offset = b.vehicle.offset = 0.8
+    for k in range(200):
+        frames = a.regular_frames()
+        if k == 50:
+            frames.append(a.steering_frame(corrupt="crc"))  # a rejected one, too
+        ca = a.run(frames)
+        cb = b.run([as_message(f) for f in frames])
+        assert ca.outputs == cb.outputs
+        assert ca.record == cb.record
+    assert a.cycles[-1].record.state == State.ACTIVE
+    assert a.state.rejected_count == b.state.rejected_count == 1
