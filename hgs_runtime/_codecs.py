@@ -20,7 +20,7 @@ T: Final = _J1850_TABLE
 
 
 # EPS_Status
-def check_3f17f620f57164ca(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_cfa08614e87467b7(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -45,31 +45,58 @@ def check_3f17f620f57164ca(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, v3, r4), ((le >> 52) & 15), -1
 
 
-def encode_3f17f620f57164ca(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_cfa08614e87467b7(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1, o2, o3, o4 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.005
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.0017453292519943296
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
+    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.03490658503988659
-    r = round(-512.0 if x < -512.0 else 511.0 if x > 511.0 else x)
+    x = -512.0 if x < -512.0 else 511.0 if x > 511.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1023) << 32
-    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
+    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3 / 0.05
-    r = round(-128.0 if x < -128.0 else 127.0 if x > 127.0 else x)
+    x = -128.0 if x < -128.0 else 127.0 if x > 127.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 42
-    v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
+    v4: float = o4 if isinstance(o4, float) else (float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0)
+    if not (v4 > -1e300 and v4 < 1e300): v4 = 0.0
     x = v4
-    r = round(0.0 if x < 0.0 else 3.0 if x > 3.0 else x)
+    x = 0.0 if x < 0.0 else 3.0 if x > 3.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 3) << 50
     le |= (counter & 15) << 52
     c: int = 232
@@ -81,7 +108,7 @@ def encode_3f17f620f57164ca(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_Control
-def check_cd022799b21c4cf5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_9c4cac1da8d2ba25(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -96,23 +123,40 @@ def check_cd022799b21c4cf5(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, r2), ((le >> 52) & 15), -1
 
 
-def encode_cd022799b21c4cf5(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_9c4cac1da8d2ba25(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1, o2 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0
-    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
+    x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
-    r = round(0.0 if x < 0.0 else 15.0 if x > 15.0 else x)
+    x = 0.0 if x < 0.0 else 15.0 if x > 15.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 15) << 4
-    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
+    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2
-    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
+    x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1) << 1
     le |= (counter & 15) << 52
     c: int = 31
@@ -124,7 +168,7 @@ def encode_cd022799b21c4cf5(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_Status
-def check_d02d218749fab001(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_89e5a71f25d196b0(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -141,42 +185,74 @@ def check_d02d218749fab001(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, v2, v3, r4, r5), ((le >> 4) & 15), -1
 
 
-def encode_d02d218749fab001(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1, o2, o3, o4, o5 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0
-    r = round(0.0 if x < 0.0 else 15.0 if x > 15.0 else x)
+    x = 0.0 if x < 0.0 else 15.0 if x > 15.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 15) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
-    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
+    x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 8
-    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
+    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.001
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
+    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3 / 0.0001
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 32
-    v4: float = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
+    v4: float = o4 if isinstance(o4, float) else (float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0)
+    if not (v4 > -1e300 and v4 < 1e300): v4 = 0.0
     x = v4
-    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
+    x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 48
-    v5: float = float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0
+    v5: float = o5 if isinstance(o5, float) else (float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0)
+    if not (v5 > -1e300 and v5 < 1e300): v5 = 0.0
     x = v5
-    r = round(0.0 if x < 0.0 else 255.0 if x > 255.0 else x)
+    x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (((r & 255) ^ 128) - 128) << 56
     le |= (counter & 15) << 4
     return int(le).to_bytes(8, 'little', signed=True)
 
 
 # HGS_TorqueCommand
-def check_cc8ee57df62fe32e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_91eef215ade91012(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -192,19 +268,31 @@ def check_cc8ee57df62fe32e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, r1), ((le >> 52) & 15), -1
 
 
-def encode_cc8ee57df62fe32e(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_91eef215ade91012(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.001
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
-    r = round(0.0 if x < 0.0 else 1.0 if x > 1.0 else x)
+    x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1) << 16
     le |= (counter & 15) << 52
     c: int = 92
@@ -216,7 +304,7 @@ def encode_cc8ee57df62fe32e(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # SIM_VehicleMotion
-def check_83254651792eeb09(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_20693a77effd2c78(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -237,27 +325,49 @@ def check_83254651792eeb09(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, r3), -1, ((le >> 52) & 15)
 
 
-def encode_83254651792eeb09(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_20693a77effd2c78(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1, o2, o3 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.0001
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.01
-    r = round(0.0 if x < 0.0 else 65535.0 if x > 65535.0 else x)
+    x = 0.0 if x < 0.0 else 65535.0 if x > 65535.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v2: float = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
+    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.0001
-    r = round(-32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x)
+    x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 32
-    v3: float = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
+    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3
-    r = round(0.0 if x < 0.0 else 3.0 if x > 3.0 else x)
+    x = 0.0 if x < 0.0 else 3.0 if x > 3.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 3) << 48
     le |= (sequence & 15) << 52
     c: int = 55
@@ -269,7 +379,7 @@ def encode_83254651792eeb09(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # SIM_VehiclePose
-def check_d5b405d389069d47(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_eca1645c73dbd97e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -287,19 +397,31 @@ def check_d5b405d389069d47(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1), -1, ((le >> 52) & 15)
 
 
-def encode_d5b405d389069d47(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_eca1645c73dbd97e(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
+    rb: int
     x: float
+    d: float
     o0, o1 = values
-    v0: float = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
+    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.001
-    r = round(-33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x)
+    x = -33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 67108863) << 0
-    v1: float = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
+    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.001
-    r = round(-33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x)
+    x = -33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x
+    r = int(x)
+    d = x - float(r)
+    if d > 0.5 or (d == 0.5 and r & 1): r += 1
+    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 67108863) << 26
     le |= (sequence & 15) << 52
     c: int = 123
@@ -311,10 +433,10 @@ def encode_d5b405d389069d47(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 CODECS: Final = {
-    "3f17f620f57164ca": (check_3f17f620f57164ca, encode_3f17f620f57164ca),  # EPS_Status
-    "cd022799b21c4cf5": (check_cd022799b21c4cf5, encode_cd022799b21c4cf5),  # HGS_Control
-    "d02d218749fab001": (check_d02d218749fab001, encode_d02d218749fab001),  # HGS_Status
-    "cc8ee57df62fe32e": (check_cc8ee57df62fe32e, encode_cc8ee57df62fe32e),  # HGS_TorqueCommand
-    "83254651792eeb09": (check_83254651792eeb09, encode_83254651792eeb09),  # SIM_VehicleMotion
-    "d5b405d389069d47": (check_d5b405d389069d47, encode_d5b405d389069d47),  # SIM_VehiclePose
+    "cfa08614e87467b7": (check_cfa08614e87467b7, encode_cfa08614e87467b7),  # EPS_Status
+    "9c4cac1da8d2ba25": (check_9c4cac1da8d2ba25, encode_9c4cac1da8d2ba25),  # HGS_Control
+    "89e5a71f25d196b0": (check_89e5a71f25d196b0, encode_89e5a71f25d196b0),  # HGS_Status
+    "91eef215ade91012": (check_91eef215ade91012, encode_91eef215ade91012),  # HGS_TorqueCommand
+    "20693a77effd2c78": (check_20693a77effd2c78, encode_20693a77effd2c78),  # SIM_VehicleMotion
+    "eca1645c73dbd97e": (check_eca1645c73dbd97e, encode_eca1645c73dbd97e),  # SIM_VehiclePose
 }

@@ -339,7 +339,7 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
     c.append(f"    return R_NONE, {tup}, {cnt}, {seq}")
     # ---- encode
     e = ["def encode(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:",
-         "    le: i64 = 0", "    be: i64 = 0", "    r: i64", "    x: float"]
+         "    le: i64 = 0", "    be: i64 = 0", "    r: i64", "    rb: int", "    x: float", "    d: float"]
     objs = [f"o{i}" for i in range(len(fields))]
     if fields:
         e.append("    " + ", ".join(objs) + ("," if len(objs) == 1 else "") + " = values")
@@ -356,10 +356,24 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
         # (written o > lo and o < hi, so that the comparisons are the value's own: a numpy
         # scalar answers with a numpy bool). Clamped to the raw range before rounding: the
         # same integer as rounding first, and it always fits the i64.
-        e += [f"    {v}: float = float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0",
+        # A float (numpy's float64 is one) is taken as it is, then the same bounds apply.
+        e += [f"    {v}: float = o{i} if isinstance(o{i}, float) else"
+              f" (float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0)",
+              f"    if not ({v} > -1e300 and {v} < 1e300): {v} = 0.0",
               f"    x = {scaled}",
-              f"    r = round({lo_raw}.0 if x < {lo_raw}.0 else {hi_raw}.0 if x > {hi_raw}.0 else x)",
-              f"    {'be' if f.big_endian else 'le'} |= {placed('r', f)}"]
+              f"    x = {lo_raw}.0 if x < {lo_raw}.0 else {hi_raw}.0 if x > {hi_raw}.0 else x"]
+        if f.mask.bit_length() <= 52:
+            # round half to even, as round() does, in native arithmetic: x - int(x) is exact
+            # below 2**52
+            e += ["    r = int(x)",
+                  "    d = x - float(r)",
+                  "    if d > 0.5 or (d == 0.5 and r & 1): r += 1",
+                  "    elif d < -0.5 or (d == -0.5 and r & 1): r -= 1"]
+            e += [f"    {'be' if f.big_endian else 'le'} |= {placed('r', f)}"]
+        else:  # a raw range beyond the i64 (a 64-bit signal): Python's int, masked into place
+            e += ["    rb = round(x)",
+                  f"    rb = {lo_raw} if rb < {lo_raw} else {hi_raw} if rb > {hi_raw} else rb",
+                  f"    {'be' if f.big_endian else 'le'} |= {placed('rb', f)}"]
     for f, arg in ((counter, "counter"), (sequence, "sequence")):
         if f is not None:
             e.append(f"    {'be' if f.big_endian else 'le'} |= {placed(arg, f)}")

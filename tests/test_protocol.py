@@ -912,3 +912,48 @@ def test_shipped_codecs_equal_their_source_run_as_python(data):
         assert got == want and [type(v) for v in got[1]] == [type(v) for v in want[1]], c.name
         if c.crc is not None:
             assert got[0] == RejectReason.NONE or got[0] == RejectReason.RANGE, got
+
+
+def _wide_field(name: str, shift: int, bits: int, signed: bool, big: bool = False) -> pr.Field:
+    mask = (1 << bits) - 1
+    return pr.Field(name, shift, mask, (1 << (bits - 1)) if signed else 0, big, 1.0, 0.0,
+                    -math.inf, math.inf, bits)
+
+
+@pytest.mark.parametrize("layout", [
+    [("A", 0, 64, False)],  # one 64-bit signal: beyond the i64 the codec computes in
+    [("A", 0, 64, True)],
+    [("A", 0, 60, True), ("B", 60, 4, False)],  # a field in the top bit, sign-extended when placed
+    [("A", 0, 8, False), ("B", 8, 55, True), ("C", 63, 1, False)],
+    [("A", 4, 60, False, True), ("B", 0, 4, True, True)],  # big-endian (Motorola) view
+])
+def test_wide_and_top_bit_fields_round_trip(layout):
+    """8-byte payloads are computed as signed 64-bit integers: every bit pattern of such a
+    layout decodes to its raw values, and encoding them gives the bytes of a plain-integer
+    reference (the same bytes again where the values are exact as floats: up to 53 bits)."""
+    fields = tuple(_wide_field(*spec) for spec in layout)
+    src = pr.codec_source("Wide", 8, fields, None, None, None, (1 << 64) - 1, b"")
+    check, encode = pr.exec_codec("Wide", src)
+
+    @settings(max_examples=300, deadline=None)
+    @given(st.binary(min_size=8, max_size=8))
+    def run(data):
+        reason, values, _, _ = check(data, 8)
+        assert reason == RejectReason.NONE
+        le, be = int.from_bytes(data, "little"), int.from_bytes(data, "big")
+        assert list(values) == [f.raw(le, be) for f in fields]
+        ref_le = ref_be = 0
+        for f, v in zip(fields, values):
+            lo = -(f.mask + 1) // 2 if f.sign_bit else 0
+            hi = f.mask // 2 if f.sign_bit else f.mask
+            r = min(max(round(float(v)), lo), hi)
+            if f.big_endian:
+                ref_be |= (r & f.mask) << f.shift
+            else:
+                ref_le |= (r & f.mask) << f.shift
+        ref = (ref_le | int.from_bytes(ref_be.to_bytes(8, "big"), "little")).to_bytes(8, "little")
+        assert encode(list(values)) == ref
+        if all(f.length_bits <= 53 for f in fields):
+            assert ref == data
+
+    run()
