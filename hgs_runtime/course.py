@@ -550,17 +550,26 @@ def _str(v: Any, key: str, file: str | None) -> str:
 
 
 _ON_COURSE: Final = CourseStatus.ON_COURSE
-_BEFORE_START: Final = CourseStatus.BEFORE_START
-_PAST_END: Final = CourseStatus.PAST_END
 _FAR_STATUS: Final = CourseStatus.FAR
+STATUS_BY_CODE: Final = (CourseStatus.ON_COURSE, CourseStatus.BEFORE_START, CourseStatus.PAST_END,
+                         CourseStatus.FAR)  # CourseStatus by its value, without the enum's call
+_C_ON: Final = 0
+_C_BEFORE: Final = 1
+_C_PAST: Final = 2
+_C_FAR: Final = 3
+_NAN: Final = math.nan
+
+# A search result: (found, station, offset, heading, curvature, status value). A tuple of
+# fixed types, so that the compiled build passes it unboxed: the lane errors' searches make
+# no object at all.
+Found = tuple[bool, float, float, float, float, int]
 
 
-class _Locator:
+class Locator:
     """The hinted local search of :meth:`Course.project`, on the pieces of one course.
 
     A class of its own so that the compiled build makes it native (typed fields, direct
-    calls into the pieces) while :class:`Course` stays an ordinary class. Results are
-    ``(station, offset, heading, curvature, status)``.
+    calls into the pieces) while :class:`Course` stays an ordinary class.
     """
 
     def __init__(self, pieces: list[_Piece], max_offset: float) -> None:
@@ -576,36 +585,40 @@ class _Locator:
         self.ex, self.ey, self.eh = last.x1, last.y1, wrap_angle(last.h1)
         self.ec, self.es = math.cos(last.h1), math.sin(last.h1)
 
-    def project(self, x: float, y: float, hint: float) -> Projection | None:
-        """:meth:`Course.project` by the local search from the piece holding station
-        ``hint``; None when that gives up or a coordinate is NaN (then ask the course)."""
+    def search(self, x: float, y: float, hint: float) -> Found:
+        """The local search from the piece holding station ``hint``, the status FAR beyond
+        ``max_offset``; not found when it gives up or a coordinate is NaN (ask the course)."""
         if x != x or y != y:
-            return None
+            return False, _NAN, _NAN, _NAN, _NAN, _C_FAR
         i = bisect_right(self.starts, hint) - 1
-        r = self.walk(x, y, i if i > 0 else 0, _MAX_WALK)
-        if r is None:
-            return None
-        st, off, h, k, status = r
+        found, st, off, h, k, code = self.walk(x, y, i if i > 0 else 0, _MAX_WALK)
         mo = self.max_offset
-        if not -mo <= off <= mo:
-            status = _FAR_STATUS
-        return _tnew(Projection, (st, off, h, k, status))
+        if found and not -mo <= off <= mo:
+            code = _C_FAR
+        return found, st, off, h, k, code
 
-    def before(self, x: float, y: float) -> tuple[float, float, float, float, CourseStatus]:
+    def project(self, x: float, y: float, hint: float) -> Projection | None:
+        """:meth:`Course.project` by :meth:`search`; None when that finds nothing."""
+        found, st, off, h, k, code = self.search(x, y, hint)
+        if not found:
+            return None
+        return _tnew(Projection, (st, off, h, k, STATUS_BY_CODE[code]))
+
+    def before(self, x: float, y: float) -> Found:
         dx = x - self.sx
         dy = y - self.sy
         c = self.sc
         s = self.ss
-        return dx * c + dy * s, dy * c - dx * s, self.sh, 0.0, _BEFORE_START
+        return True, dx * c + dy * s, dy * c - dx * s, self.sh, 0.0, _C_BEFORE
 
-    def after(self, x: float, y: float) -> tuple[float, float, float, float, CourseStatus]:
+    def after(self, x: float, y: float) -> Found:
         dx = x - self.ex
         dy = y - self.ey
         c = self.ec
         s = self.es
-        return self.length + dx * c + dy * s, dy * c - dx * s, self.eh, 0.0, _PAST_END
+        return True, self.length + dx * c + dy * s, dy * c - dx * s, self.eh, 0.0, _C_PAST
 
-    def walk(self, x: float, y: float, i: int, budget: int) -> tuple[float, float, float, float, CourseStatus] | None:
+    def walk(self, x: float, y: float, i: int, budget: int) -> Found:
         pieces = self.pieces
         last = self.last
         if i > last:
@@ -633,10 +646,10 @@ class _Locator:
                 continue
             if t < 0.0 or t > length:
                 t = 0.0 if t < 0.0 else length
-            return p.s0 + t, off, wrap_angle(h), k, _ON_COURSE
-        return None
+            return True, p.s0 + t, off, wrap_angle(h), k, _C_ON
+        return False, _NAN, _NAN, _NAN, _NAN, _C_FAR
 
-    def junction(self, x: float, y: float, i: int) -> tuple[float, float, float, float, CourseStatus]:
+    def junction(self, x: float, y: float, i: int) -> Found:
         """The point lies in the gap outside the joint between pieces i-1 and i."""
         p = self.pieces[i]
         px, py, h, k = p.frame(0.0)
@@ -645,7 +658,13 @@ class _Locator:
         dx = x - px
         dy = y - py
         off = dy * c - dx * s
-        return p.s0, off, wrap_angle(h), k, _ON_COURSE
+        return True, p.s0, off, wrap_angle(h), k, _C_ON
+
+
+def _as_result(r: Found) -> tuple[float, float, float, float, CourseStatus] | None:
+    """A search result as Course's internal search gives it (None: not found)."""
+    found, st, off, h, k, code = r
+    return (st, off, h, k, STATUS_BY_CODE[code]) if found else None
 
 
 # An ordinary Python class also when compiled: from_polyline builds one without __init__,
@@ -873,7 +892,7 @@ class Course:
         self.max_offset = _num(max_offset, "max_offset", source, kind="positive", allow_inf=True)
         self._pieces = pieces
         # the compiled local search; project() is the way in, the lane errors call it directly
-        self.locator = _Locator(pieces, self.max_offset)
+        self.locator = Locator(pieces, self.max_offset)
         self._starts = self.locator.starts
         self._last = len(pieces) - 1
         last = pieces[-1]
@@ -955,13 +974,13 @@ class Course:
     # internal search (the local one is the locator's) ----------------------------------
 
     def _before(self, x: float, y: float):
-        return self.locator.before(x, y)
+        return _as_result(self.locator.before(x, y))
 
     def _after(self, x: float, y: float):
-        return self.locator.after(x, y)
+        return _as_result(self.locator.after(x, y))
 
     def _walk(self, x: float, y: float, i: int, budget: int):
-        return self.locator.walk(x, y, i, budget)
+        return _as_result(self.locator.walk(x, y, i, budget))
 
     def _global(self, x: float, y: float):
         if self._vx is not None and self._vy is not None:  # polyline: start at the nearest chord

@@ -23,7 +23,7 @@ import math
 from typing import Final, NamedTuple
 
 from .conventions import heading_error, lateral_error_from_offset
-from .course import Course, CourseStatus, Projection
+from .course import STATUS_BY_CODE, Course, CourseStatus, Locator
 
 _tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
@@ -48,35 +48,36 @@ class LaneErrors(NamedTuple):
 _FAR: Final = 3  # CourseStatus.FAR
 
 
-def _project(course: Course, x: float, y: float, hint: float | None) -> Projection:
-    """Hinted projection; a FAR result with a hint (the vehicle jumped, e.g. a simulator reset)
-    is checked once by a global search."""
+def _point(course: Course, loc: Locator, x: float, y: float,
+           hint: float | None) -> tuple[float, float, float, float, int]:
+    """(station, offset, heading, curvature, status value) of a point: the hinted local search,
+    or the course's global one without a hint, when that finds nothing, or when the local
+    result is FAR (the vehicle jumped, e.g. a simulator reset) -- as ``course.project``."""
     if hint is not None:
-        pr = course.locator.project(x, y, hint)  # the compiled local search, without the method call
-        if pr is None:
-            pr = course.project(x, y, hint)
-        if pr.status == _FAR:
-            pr = course.project(x, y, None)
-        return pr
-    return course.project(x, y, None)
+        found, st, off, h, k, code = loc.search(x, y, hint)
+        if found and code != _FAR:
+            return st, off, h, k, code
+    pr = course.project(x, y, None)
+    return pr.station, pr.offset, pr.heading, pr.curvature, int(pr.status)
 
 
 def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,
                 t_near: float, t_far: float, hints: LaneHints) -> LaneErrors:
+    loc: Locator = course.locator
     c, s = math.cos(chi), math.sin(chi)
-    pv = _project(course, x, y, hints.vehicle)
+    sv, ov, hv, kv, cv = _point(course, loc, x, y, hints.vehicle)
     dn = speed * t_near
-    pn = _project(course, x + dn * c, y + dn * s, hints.near if hints.near is not None else pv.station)
+    sn, on, _, _, cn = _point(course, loc, x + dn * c, y + dn * s, hints.near if hints.near is not None else sv)
     df = speed * t_far
-    pf = _project(course, x + df * c, y + df * s, hints.far if hints.far is not None else pn.station)
-    status: CourseStatus = pv.status or pn.status or pf.status  # the first that is not ON_COURSE (0)
+    sf, _, hf, _, cf = _point(course, loc, x + df * c, y + df * s, hints.far if hints.far is not None else sn)
+    code = cv or cn or cf  # the first that is not ON_COURSE (0)
     return _tnew(LaneErrors, (
-        lateral_error_from_offset(pn.offset),
-        heading_error(pf.heading, chi),
-        pv.station,
-        pv.offset,
-        pv.heading,
-        pv.curvature,
-        status,
-        _tnew(LaneHints, (pv.station, pn.station, pf.station)),
+        lateral_error_from_offset(on),
+        heading_error(hf, chi),
+        sv,
+        ov,
+        hv,
+        kv,
+        STATUS_BY_CODE[code],
+        _tnew(LaneHints, (sv, sn, sf)),
     ))
