@@ -312,6 +312,24 @@ def test_the_pulse_on_the_straight_does_not_change_the_curve(condition, preset):
 # ``course.speed_kmh`` instead of ``course.speed``), so study3 ran at 60 instead of 40 km/h.
 
 
+def test_true_offsets_are_the_plant_positions_projected_on_the_course():
+    """``SimResult.true_offsets`` (the summary's lateral errors) is the plant's own position
+    after each cycle, projected on the course: against course.project of the positions an
+    observer records."""
+    cfg = load_config(None, "hg-normal", ["course=chapter4"])
+    params = build_params(cfg)
+    node = build_node(cfg, params, condition="low-visibility")
+    xy = []
+    res = simulate(params, node, duration_s=70.0,
+                   observe=lambda k, n: xy.append((n.plant.state.x, n.plant.state.y)))
+    assert len(xy) == len(res.true_offsets) == len(res.records)
+    course = params.course
+    expect = [course.project(x, y).offset for x, y in xy]  # global searches, no hints
+    assert np.allclose(res.true_offsets, expect, rtol=0.0, atol=1e-9)
+    assert max(abs(o) for o in expect) > 0.05  # it drove off the centreline, along the curve too
+    assert max(r.station_m for r in res.records) > 1050.0
+
+
 def test_node_starts_at_the_course_speed(tmp_path):
     course = tmp_path / "slow.yaml"
     course.write_text("lane_width_m: 3.5\nspeed_kmh: 40\nsegments:\n  - {type: straight, length_m: 500}\n")

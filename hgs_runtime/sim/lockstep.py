@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Callable, Final
 
 from ..conventions import rad_to_deg
+from ..course import Locator
 from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, Frame, initial_state, step
 from .node import PlantNode, build_node
 
@@ -45,6 +46,8 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
 
     The cyclic garbage collector is paused for the run: the loop makes no reference
     cycles, and collecting while the record list grows costs about a tenth of the time.
+    The true lateral offset (``SimResult.true_offsets``) is the plant's own position
+    projected on the course after each cycle.
     """
     T = params.period
     course = params.course
@@ -62,6 +65,8 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     hint: float | None = None
     every = max(1, n // 200)
     plant = node.plant
+    loc: Locator = course.locator
+    st = off = math.nan
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
@@ -83,13 +88,23 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
                 observe(k, node)
             records.append(rec)
             ps = plant.state
-            pr = course.project(ps.x, ps.y, hint)
-            hint = pr.station
-            true_off.append(pr.offset)
+            found = False
+            if hint is not None:  # course.project's own local search, without its Projection
+                found, st, off, _, _, _ = loc.search(ps.x, ps.y, hint)
+            if not found:
+                pr = course.project(ps.x, ps.y, hint)
+                st, off = pr.station, pr.offset
+            hint = st
+            true_off.append(off)
             if progress is not None and k % every == 0:
                 progress.update(k / n)
     finally:
         if gc_was_enabled:
+            # everything made meanwhile would be "young": the first collection after
+            # enabling would walk every record (about 1 us a cycle). Frozen and unfrozen,
+            # it is old instead, and left to the (rare) full collections.
+            gc.freeze()
+            gc.unfreeze()
             gc.enable()
     if progress is not None:
         progress.close()
