@@ -321,6 +321,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     max_step = proto.max_counter_step
     stale = p.stale_after
     frames = inputs.frames
+    parts: list | None = None  # veh_parts and veh_tracks as lists, once a vehicle frame came
+    tracks: list | None = None
     data: Any  # bytes, or a can.Message's bytearray
     ext: Any
     err: Any
@@ -353,32 +355,33 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
         elif group == G_VEHICLE:
             if modulus >= 0:
-                track = track_counter(reason, counter, veh_tracks[vi], t, stale, modulus, max_step)
-                reason = track[0]
-                veh_tracks = veh_tracks[:vi] + (track[1],) + veh_tracks[vi + 1:]
+                if tracks is None:
+                    tracks = list(veh_tracks)
+                reason, tracks[vi] = track_counter(reason, counter, tracks[vi], t, stale, modulus, max_step)
             if reason == OK:
-                veh_parts = veh_parts[:vi] + ((seq, values, t),) + veh_parts[vi + 1:]
+                if parts is None:
+                    parts = list(veh_parts)
+                parts[vi] = (seq, values, t)
                 # Combined as soon as an instant is complete, not only at the end of the
                 # drain: a drain that ends between the parts of the next instant (after a
                 # held-up cycle, say) still yields the complete one it holds.
-                seq0 = veh_parts[0][0]
+                seq0 = parts[0][0]
                 complete = True
-                for part in veh_parts:  # every part of one instant, each unused and received just now
+                for part in parts:  # every part of one instant, each unused and received just now
                     if part[0] != seq0 or part[2] is None or t - part[2] > window:
                         complete = False
                         break
                 # (a simulator repeating the same frames is not fresh: it goes stale)
                 if complete and (seq0 < 0 or seq0 != veh_seq):
                     veh_seq = seq0
-                    if len(veh_parts) == 1:
-                        vehicle = p.veh_pick(veh_parts[0][1] + _ZERO_TAIL)
-                    else:
-                        combined: tuple = ()
-                        for part in veh_parts:
-                            combined += part[1]
-                        vehicle = p.veh_pick(combined + _ZERO_TAIL)
+                    combined: tuple = parts[0][1]
+                    for j in range(1, len(parts)):
+                        combined += parts[j][1]
+                    vehicle = p.veh_pick(combined + _ZERO_TAIL)
                     vehicle_t, new_sample = t, True
-                    veh_parts = tuple([(part[0], part[1], None) for part in veh_parts])  # used
+                    for j in range(len(parts)):  # used
+                        part = parts[j]
+                        parts[j] = (part[0], part[1], None)
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
             veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
@@ -390,6 +393,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
             ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
         if reason != OK:
             rejected += 1
+
+    if parts is not None:
+        veh_parts = tuple(parts)
+    if tracks is not None:
+        veh_tracks = tuple(tracks)
 
     # ---- lane errors and guidance ----------------------------------------
     hints = state.hints
