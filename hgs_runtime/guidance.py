@@ -69,5 +69,12 @@ class GuidanceTerms(NamedTuple):
 
 
 def guidance_terms(g: Gains, e_y: float, de_y: float, e_theta: float, de_theta: float) -> GuidanceTerms:
+    return _tnew(GuidanceTerms, guidance_values(g, e_y, de_y, e_theta, de_theta))
+
+
+def guidance_values(g: Gains, e_y: float, de_y: float, e_theta: float,
+                    de_theta: float) -> tuple[float, float, float, float]:
+    """The four terms of :class:`GuidanceTerms`, as plain values (their sum, in this order, is
+    ``GuidanceTerms.total``)."""
     k = g.k1
-    return _tnew(GuidanceTerms, (k * g.a1 * e_y, k * g.a2 * de_y, k * g.a3 * e_theta, k * g.a4 * de_theta))
+    return k * g.a1 * e_y, k * g.a2 * de_y, k * g.a3 * e_theta, k * g.a4 * de_theta

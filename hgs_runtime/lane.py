@@ -46,6 +46,7 @@ class LaneErrors(NamedTuple):
 
 
 _FAR: Final = 3  # CourseStatus.FAR
+_NAN: Final = math.nan
 
 
 def _point(course: Course, loc: Locator, x: float, y: float,
@@ -63,21 +64,27 @@ def _point(course: Course, loc: Locator, x: float, y: float,
 
 def lane_errors(course: Course, x: float, y: float, chi: float, speed: float,
                 t_near: float, t_far: float, hints: LaneHints) -> LaneErrors:
+    hv, hn, hf = hints
+    e_y, e_theta, sv, ov, headv, kv, code, sn, sf = lane_error_values(
+        course, x, y, chi, speed, t_near, t_far,
+        hv if hv is not None else _NAN, hn if hn is not None else _NAN, hf if hf is not None else _NAN)
+    return _tnew(LaneErrors, (e_y, e_theta, sv, ov, headv, kv, STATUS_BY_CODE[code],
+                              _tnew(LaneHints, (sv, sn, sf))))
+
+
+def lane_error_values(course: Course, x: float, y: float, chi: float, speed: float, t_near: float,
+                      t_far: float, hint_vehicle: float, hint_near: float, hint_far: float
+                      ) -> tuple[float, float, float, float, float, float, int, float, float]:
+    """:func:`lane_errors` as plain values, hints NaN for none: ``(e_y, e_theta, station,
+    lateral_offset, path_heading, curvature, status value, near station, far station)``;
+    the vehicle's station is its next vehicle hint. (One tuple of fixed types: the compiled
+    build returns it unboxed, so the step and the driver make no objects for it.)"""
     loc: Locator = course.locator
     c, s = math.cos(chi), math.sin(chi)
-    sv, ov, hv, kv, cv = _point(course, loc, x, y, hints.vehicle)
+    sv, ov, hv, kv, cv = _point(course, loc, x, y, hint_vehicle if hint_vehicle == hint_vehicle else None)
     dn = speed * t_near
-    sn, on, _, _, cn = _point(course, loc, x + dn * c, y + dn * s, hints.near if hints.near is not None else sv)
+    sn, on, _, _, cn = _point(course, loc, x + dn * c, y + dn * s, hint_near if hint_near == hint_near else sv)
     df = speed * t_far
-    sf, _, hf, _, cf = _point(course, loc, x + df * c, y + df * s, hints.far if hints.far is not None else sn)
+    sf, _, hf, _, cf = _point(course, loc, x + df * c, y + df * s, hint_far if hint_far == hint_far else sn)
     code = cv or cn or cf  # the first that is not ON_COURSE (0)
-    return _tnew(LaneErrors, (
-        lateral_error_from_offset(on),
-        heading_error(hf, chi),
-        sv,
-        ov,
-        hv,
-        kv,
-        STATUS_BY_CODE[code],
-        _tnew(LaneHints, (sv, sn, sf)),
-    ))
+    return lateral_error_from_offset(on), heading_error(hf, chi), sv, ov, hv, kv, code, sn, sf

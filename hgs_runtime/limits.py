@@ -106,6 +106,12 @@ class Limited(NamedTuple):
 
 def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
           fading: bool = False) -> Limited:
+    """The limiter (see :func:`limit_values`), as a :class:`Limited`."""
+    return _tnew(Limited, limit_values(prev, raw, gain, dt, lim, fading))
+
+
+def limit_values(prev: float, raw: float, gain: float, dt: float, lim: Limits,
+                 fading: bool = False) -> tuple[float, float, float]:
     """The limiter: clamp, ramp gain, rate limit, quantise.
 
     ``prev`` is the previous cycle's ``exact`` value: rate limiting continues from the
@@ -122,4 +128,4 @@ def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
         elif abs(target) > abs(prev):
             target = prev
     exact = rate_limit(prev, target, dt, lim)
-    return _tnew(Limited, (target, exact, quantise(exact, lim.resolution, lim.max_torque)))
+    return target, exact, quantise(exact, lim.resolution, lim.max_torque)

@@ -18,9 +18,10 @@ from operator import itemgetter
 from typing import Any, Callable, Final, NamedTuple, Sequence
 
 from .checker import Violation, check_command
-from .guidance import Differentiator, Gains, differentiate, guidance_terms
-from .lane import LaneHints, lane_errors
-from .limits import Limits, limit
+from .guidance import Differentiator, Gains, differentiate, guidance_values
+from .course import STATUS_BY_CODE
+from .lane import LaneHints, lane_error_values
+from .limits import Limits, limit_values
 from .protocol import MessageCodec, Protocol, RejectReason
 from .supervisor import F_NONE, I_NONE, M_FAULT, Fault, Inhibit, State, Supervision, supervise_values
 
@@ -197,7 +198,7 @@ class CycleRecord(NamedTuple):
 
 
 RECORD_FIELDS = CycleRecord._fields
-_NAN = math.nan
+_NAN: Final = math.nan
 
 
 def initial_state(params: StepParams) -> StepState:
@@ -406,11 +407,14 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if new_sample and vehicle is not None:  # (a new sample is never None)
         x, y, yaw, speed = vehicle[0], vehicle[1], vehicle[2], vehicle[3]
         chi = yaw + vehicle[5] if p.use_sideslip else yaw
-        le = lane_errors(p.course, x, y, chi, speed, p.t_near, p.t_far, hints)
-        hints = le.hints
-        lane = (le.e_y, le.e_theta, le.station, le.lateral_offset, le.path_heading, le.curvature, le.status)
-        d_y = differentiate(d_y, le.e_y, t, p.diff_tau, p.diff_max_dt)
-        d_theta = differentiate(d_theta, le.e_theta, t, p.diff_tau, p.diff_max_dt, angular=True)
+        hv, hn, hf = hints
+        ey, eth, s_veh, o_veh, h_veh, k_veh, code, s_near, s_far = lane_error_values(
+            p.course, x, y, chi, speed, p.t_near, p.t_far,
+            hv if hv is not None else _NAN, hn if hn is not None else _NAN, hf if hf is not None else _NAN)
+        hints = _tnew(LaneHints, (s_veh, s_near, s_far))
+        lane = (ey, eth, s_veh, o_veh, h_veh, k_veh, STATUS_BY_CODE[code])
+        d_y = differentiate(d_y, ey, t, p.diff_tau, p.diff_max_dt)
+        d_theta = differentiate(d_theta, eth, t, p.diff_tau, p.diff_max_dt, angular=True)
     e_y, e_theta, station, offset = lane[0], lane[1], lane[2], lane[3]
 
     # control frame: enable request, preset, reset
@@ -433,8 +437,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         requested, reset = p.enable_on_start, False
     reset = reset or inputs.reset
     gains = p.preset_gains[preset] if preset >= 0 else p.gains
-    terms = guidance_terms(gains, e_y, d_y.derivative, e_theta, d_theta.derivative)
-    raw = terms.total
+    t_lat, t_lat_rate, t_head, t_head_rate = guidance_values(gains, e_y, d_y.derivative, e_theta,
+                                                            d_theta.derivative)
+    raw = t_lat + t_lat_rate + t_head + t_head_rate  # GuidanceTerms.total
 
     # ---- watchdog: faults, inhibits, lane change ------------------------
     cycle = inputs.cycle
@@ -501,7 +506,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if sup.mode == M_FAULT:
         target, exact, cmd = 0.0, 0.0, 0.0
     else:
-        target, exact, cmd = limit(state.prev_exact, raw, sup.gain, dt_cmd, lim,
+        target, exact, cmd = limit_values(state.prev_exact, raw, sup.gain, dt_cmd, lim,
                                    fading=sup.gain < sup_prev.gain)
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != M_FAULT)
     cmd_counter = state.cmd_counter
@@ -559,7 +564,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         steer_age,
         veh[0], veh[1], veh[2], veh[3], veh[4], veh[6], veh_age, new_sample,
         station, offset, lane[6], e_y, d_y.derivative, e_theta, d_theta.derivative,
-        terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate, raw,
+        t_lat, t_lat_rate, t_head, t_head_rate, raw,
         sup.gain, target, sent_torque, sent_enable, int(violation),
         sup.state, sup.fault, inhibit, lane_change, requested, preset,
         missed, inputs.late, bus_error, inputs.shutdown,

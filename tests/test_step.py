@@ -869,9 +869,9 @@ def test_output_checker_in_path_over_bound(monkeypatch):
         calls.append(raw)
         return 50.0, 50.0, 50.0
 
-    monkeypatch.setattr(step_mod, "limit", bad_limit)
+    monkeypatch.setattr(step_mod, "limit_values", bad_limit)
     c = rig.run()
-    assert calls, "the step did not call hgs_runtime.step.limit"
+    assert calls, "the step did not call hgs_runtime.step.limit_values"
     cut(c)
     assert c.record.violation == Violation.OVER_BOUND
     assert c.fault == Fault.OUTPUT_CHECK and c.sup_state == State.FAULT
@@ -894,7 +894,7 @@ def test_output_checker_in_path_rate(monkeypatch):
         v = prev - 1.0  # 1 N·m in one cycle: far above 5 N·m/s
         return v, v, v
 
-    monkeypatch.setattr(step_mod, "limit", jump_limit)
+    monkeypatch.setattr(step_mod, "limit_values", jump_limit)
     c = rig.run()
     cut(c)
     assert c.record.violation == Violation.RATE and c.fault == Fault.OUTPUT_CHECK

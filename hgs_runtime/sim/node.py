@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 from ..conventions import wrap_angle
 from ..course import Course
-from ..lane import LaneHints, lane_errors
+from ..lane import lane_error_values
 from ..protocol import MessageCodec, Protocol, RejectReason
 from ..step import track_counter
 from .driver import Driver, PulseParams, load_driver_params
@@ -122,7 +122,9 @@ class PlantNode:
         self.steer_counter = 0
         self.seq = 0
         self.foreign_counter = 0
-        self.hints = LaneHints()
+        self._hint_vehicle = math.nan  # the driver's lane errors' station hints (NaN: none yet)
+        self._hint_near = math.nan
+        self._hint_far = math.nan
         self.lane_shift = 0.0
         self.guidance_felt = 0.0
         self.driver_torque = 0.0
@@ -256,12 +258,13 @@ class PlantNode:
             lc = act.get("lane-change")
             if lc is not None:
                 shift = lc.value if lc.value is not None else -self.course.lane_width
-        le = lane_errors(self.course, st.x, st.y, st.yaw + st.beta, st.speed,
-                         self.driver_t_near, self.driver_t_far, self.hints)
-        self.hints = le.hints
+        e_y, e_theta, station, _, _, _, _, near, far = lane_error_values(
+            self.course, st.x, st.y, st.yaw + st.beta, st.speed, self.driver_t_near, self.driver_t_far,
+            self._hint_vehicle, self._hint_near, self._hint_far)
+        self._hint_vehicle, self._hint_near, self._hint_far = station, near, far
         felt = st.motor_torque
         self.guidance_felt = felt
-        self.driver_torque = self.driver.step(dt, le.e_y + shift, le.e_theta, st.phi, felt, station=le.station)
+        self.driver_torque = self.driver.step(dt, e_y + shift, e_theta, st.phi, felt, station=station)
         plant.step(dt, self.driver_torque, torque, enabled)
 
 
