@@ -7,7 +7,9 @@ The live loop, the lock-step simulator and the replay all call this one function
 so a replayed log reproduces the live commands exactly.
 
 Frames are duck-typed: anything with ``arbitration_id``, ``is_extended_id``,
-``dlc``, ``data`` and ``is_error_frame`` (a ``can.Message`` or :class:`Frame`).
+``dlc``, ``data`` and ``is_error_frame`` (a ``can.Message`` or :class:`Frame`), or a
+plain tuple in :class:`Frame`'s field order (at least its first five), which the
+lock-step simulator passes because it is the cheapest to make.
 """
 
 from __future__ import annotations
@@ -328,8 +330,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     ext: Any
     err: Any
     for f in frames:
-        if isinstance(f, Frame):  # (read by index when compiled)
-            fid, data, dlc, ext, err = f.arbitration_id, f.data, f.dlc, f.is_extended_id, f.is_error_frame
+        if isinstance(f, tuple):  # a Frame, or a plain tuple in its field order
+            fid, data, dlc, ext, err = f[0], f[1], f[2], f[3], f[4]
         else:  # a can.Message, or any frame alike
             fid, data, dlc, ext, err = f.arbitration_id, f.data, f.dlc, f.is_extended_id, f.is_error_frame
         if err:

@@ -929,24 +929,26 @@ def test_status_frame_reports_cycle():
     assert all((b - a) % 16 == 1 for a, b in zip(counters, counters[1:]))
 
 
-def test_can_messages_step_exactly_like_frame_tuples():
-    """The live loop hands the step python-can Messages (bytearray data), the lock-step and
-    the replay Frame tuples: the same frames give the same commands and records."""
+def test_can_messages_and_plain_tuples_step_exactly_like_frame_tuples():
+    """The live loop hands the step python-can Messages (bytearray data), the replay Frame
+    tuples, the lock-step plain tuples in Frame's field order: the same frames give the same
+    commands and records."""
     import can
 
     def as_message(f: Frame) -> can.Message:
         return can.Message(arbitration_id=f.arbitration_id, data=bytearray(f.data), dlc=f.dlc,
                            is_extended_id=f.is_extended_id, is_error_frame=f.is_error_frame)
 
-    a, b = Rig(), Rig()
-    a.vehicle.offset = b.vehicle.offset = 0.8
+    a, b, c = Rig(), Rig(), Rig()
+    a.vehicle.offset = 0.8
     for k in range(200):
         frames = a.regular_frames()
         if k == 50:
             frames.append(a.steering_frame(corrupt="crc"))  # a rejected one, too
         ca = a.run(frames)
         cb = b.run([as_message(f) for f in frames])
-        assert ca.outputs == cb.outputs
-        assert ca.record == cb.record
+        cc = c.run([tuple(f)[:5] for f in frames])
+        assert ca.outputs == cb.outputs == cc.outputs
+        assert ca.record == cb.record == cc.record
     assert a.cycles[-1].record.state == State.ACTIVE
-    assert a.state.rejected_count == b.state.rejected_count == 1
+    assert a.state.rejected_count == b.state.rejected_count == c.state.rejected_count == 1

@@ -21,7 +21,7 @@ from typing import Callable, Final
 
 from ..conventions import rad_to_deg
 from ..course import Locator
-from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, Frame, initial_state, step
+from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, initial_state, step
 from .node import PlantNode, build_node
 
 _tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
@@ -73,8 +73,8 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
         for k in range(n):
             t = k * T
             sent = node.frames(t)
-            # (every Frame field given: tuple.__new__ knows no defaults)
-            frames = [_tnew(Frame, (fid, payload, dlc, ext, False, 0.0)) for fid, ext, payload, dlc in sent]
+            # plain tuples in Frame's field order (the step takes them; cheaper to make)
+            frames = [(fid, payload, dlc, ext, False) for fid, ext, payload, dlc in sent]
             state, out, rec = step(params, state, _tnew(CycleInputs, (k, frames, 0, False, 0, False, False, False)), t)
             node.receive(cmd_id, out.command, cmd_len, t)
             if keep_frames:
