@@ -353,7 +353,7 @@ class LiveLoop:
         counter = self.state.cmd_counter
         if tx_failed & 1 and codec.counter is not None:
             counter = (counter - 1) % codec.counter_modulus()
-        payload = _encode_command(self.p, codec, 0.0, False, counter)
+        payload = _encode_command(self.p, 0.0, False, counter)
         sent: list = []
         for _ in range(attempts):
             if self._send(self._cmd_id, self._cmd_ext, payload, sent):

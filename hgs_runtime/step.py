@@ -93,6 +93,14 @@ class StepParams:
     ctrl_reset_i: int
     ctrl_preset_i: int
     steer_unit_i: int  # steering unit_state field index (-1: not mapped)
+    max_counter_step: int  # the protocol's, and its sets of unit and turn-signal states
+    unit_state_fault: frozenset
+    unit_state_ready: frozenset
+    turn_signal_active: frozenset
+    cmd_encode: Callable[..., bytes]  # the command codec's encode and check
+    cmd_check: Callable[..., tuple]
+    cmd_nfields: int
+    status_encode: Callable[..., bytes] | None  # None: no status message
     veh_pick: Callable[[tuple], tuple]  # vehicle parts' values concatenated, plus (0.0,) -> vehicle tuple
     steer_pick: Callable[[tuple], tuple]  # steering values plus (nan,) -> the four recorded values
     status_pick: Callable[[tuple], tuple]  # step's status values -> status codec's field order
@@ -285,6 +293,14 @@ def step_lookups(protocol: Protocol, invalid_window: int, veh_layout: tuple,
         "ctrl_reset_i": ctrl_index.get("fault_reset", -1),
         "ctrl_preset_i": ctrl_index.get("preset", -1),
         "steer_unit_i": steer_index.get("unit_state", -1),
+        "max_counter_step": protocol.max_counter_step,
+        "unit_state_fault": frozenset(protocol.unit_state_fault),
+        "unit_state_ready": frozenset(protocol.unit_state_ready),
+        "turn_signal_active": frozenset(protocol.turn_signal_active),
+        "cmd_encode": protocol.command.encode,
+        "cmd_check": protocol.command.check,
+        "cmd_nfields": len(protocol.command.logical),
+        "status_encode": protocol.status.encode if protocol.status is not None else None,
         "veh_pick": _picker(veh_idx),
         "steer_pick": _picker([i if i >= 0 else nsteer for i in steer_record]),  # nsteer: the appended nan
         "status_pick": _picker(status_order),
@@ -298,7 +314,6 @@ _NAN_TAIL = (math.nan,)
 def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     """One control cycle. Returns ``(new_state, CycleOutputs, CycleRecord)``."""
     p = params
-    proto = p.protocol
     events: list = []
     wmask = p.invalid_mask
 
@@ -321,7 +336,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
 
     # ---- decode -----------------------------------------------------------
     by_id = p.by_id
-    max_step = proto.max_counter_step
+    max_step = p.max_counter_step
     stale = p.stale_after
     frames = inputs.frames
     parts: list | None = None  # veh_parts and veh_tracks as lists, once a vehicle frame came
@@ -474,7 +489,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         fault = Fault.VEHICLE_INVALID
     elif ctrl_hist.bit_count() >= p.invalid_to_fault:
         fault = Fault.CONTROL_INVALID
-    elif unit_state in proto.unit_state_fault:
+    elif unit_state in p.unit_state_fault:
         fault = Fault.STEERING_UNIT_FAULT
     elif len(misses) >= p.misses_to_fault:
         fault = Fault.DEADLINE_MISSED
@@ -484,7 +499,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     if steer is None or vehicle is None:
         inhibit = Inhibit.WAITING_FOR_INPUTS
     else:
-        if unit_state >= 0 and unit_state not in proto.unit_state_ready:
+        if unit_state >= 0 and unit_state not in p.unit_state_ready:
             inhibit = Inhibit.UNIT_NOT_READY
         elif vehicle[3] < p.min_speed:
             inhibit = Inhibit.LOW_SPEED
@@ -494,7 +509,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         # the vehicle is inhibited and guidance resumes by itself when it is back
         lane_change = inhibit != I_OFF_COURSE and (
             abs(offset) > p.lane_half_width + p.lane_change_margin
-            or (p.turn_signal_inhibits and vehicle[6] in proto.turn_signal_active))
+            or (p.turn_signal_inhibits and vehicle[6] in p.turn_signal_active))
 
     prev_cmd_t = state.prev_cmd_t
     dt_cmd = (t - prev_cmd_t) if prev_cmd_t is not None else p.period
@@ -512,21 +527,20 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                                    fading=sup.gain < sup_prev.gain)
     enable = cmd != 0.0 or (sup.gain > 0.0 and sup.mode != M_FAULT)
     cmd_counter = state.cmd_counter
-    codec = proto.command
     modulus = p.cmd_modulus
     if inputs.tx_failed & 1 and modulus > 0:  # (a modulus of 0: no counter)
         # the last command never reached the bus: reuse its counter, so the receiver sees
         # an unbroken sequence and accepts this (zero) command at once
         cmd_counter = (cmd_counter - 1) % modulus
-    payload = _encode_command(p, codec, cmd, enable, cmd_counter)
-    sent_torque, sent_enable = _read_back(p, codec, payload)
+    payload = _encode_command(p, cmd, enable, cmd_counter)
+    sent_torque, sent_enable = _read_back(p, payload)
     violation = check_command(sent_torque, sent_enable, prev, dt_cmd, lim)
     violation_count = state.violation_count
     if violation != V_OK:
         violation_count += 1
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": prev}))
-        payload = _encode_command(p, codec, 0.0, False, cmd_counter)
+        payload = _encode_command(p, 0.0, False, cmd_counter)
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sup = Supervision(M_FAULT, Fault.OUTPUT_CHECK, 0.0, sup.requested_prev, sup.reset_prev, None, State.FAULT)
     if modulus > 0:
@@ -540,9 +554,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     missed_count = state.missed_count + missed
     status = None
     status_counter = state.status_counter
-    sc = proto.status
-    if sc is not None and cycle % p.status_every == 0:
-        status = sc.encode(p.status_pick((sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)),
+    status_encode = p.status_encode
+    if status_encode is not None and cycle % p.status_every == 0:
+        status = status_encode(p.status_pick((sup.state, sup.fault, e_y, e_theta, late_count % 256, missed_count % 256)),
                            status_counter)
         if p.status_modulus > 0:
             status_counter = (status_counter + 1) % p.status_modulus
@@ -556,7 +570,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         late_count, missed_count,
         state.rejected_count + rejected, state.unknown_count + unknown, violation_count,
     ))
-    out = _tnew(CycleOutputs, (payload, status, sent_torque, sent_enable, tuple(events)))
+    out = _tnew(CycleOutputs, (payload, status, sent_torque, sent_enable, tuple(events) if events else ()))
 
     sv = p.steer_pick(steer + _NAN_TAIL) if steer is not None else (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
@@ -574,17 +588,19 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     return new_state, out, rec
 
 
-def _encode_command(p: StepParams, codec: MessageCodec, torque: float, enable: bool, counter: int) -> bytes:
+def _encode_command(p: StepParams, torque: float, enable: bool, counter: int) -> bytes:
+    """The command payload (the protocol's command codec, via ``p``)."""
     ti, ei = p.cmd_torque_i, p.cmd_enable_i
-    n = len(codec.logical)
+    n = p.cmd_nfields
+    encode = p.cmd_encode  # (codec.encode)
     if n == 2 and ei >= 0:  # the usual layout: torque and enable, no tuple to fill
         e = 1.0 if enable else 0.0
-        return codec.encode((torque, e) if ti == 0 else (e, torque), counter)
+        return encode((torque, e) if ti == 0 else (e, torque), counter)
     vals = [0.0] * n
     vals[ti] = torque
     if ei >= 0:
         vals[ei] = 1.0 if enable else 0.0
-    return codec.encode(vals, counter)
+    return encode(vals, counter)
 
 
 def zero_frame_reads_back(codec: MessageCodec) -> bool:
@@ -596,8 +612,9 @@ def zero_frame_reads_back(codec: MessageCodec) -> bool:
     return reason == OK and values[ti] == 0.0 and (ei < 0 or values[ei] == 0)
 
 
-def _read_back(p: StepParams, codec: MessageCodec, payload: bytes) -> tuple[float, bool]:
-    reason, values, _, _ = codec.check(payload, len(payload))
+def _read_back(p: StepParams, payload: bytes) -> tuple[float, bool]:
+    """Torque and enable as a receiver decodes them from the command payload."""
+    reason, values, _, _ = p.cmd_check(payload, len(payload))
     if reason != OK:
         return math.nan, False
     torque = values[p.cmd_torque_i]

@@ -165,4 +165,7 @@ def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: b
     else:
         gain = max(0.0, gain - down)
         state = S_RAMP_OUT if gain > 0.0 else S_STANDBY
+    if (mode == sv.mode and sv.fault == F_NONE and gain == sv.gain and requested == sv.requested_prev
+            and reset == sv.reset_prev and in_lane_since == sv.in_lane_since and state == sv.state):
+        return sv  # unchanged (a steady ACTIVE or STANDBY): the same tuple, none made
     return _tnew(Supervision, (mode, F_NONE, gain, requested, reset, in_lane_since, state))

@@ -135,6 +135,12 @@ class PlantNode:
         self._ti = self._cmd.logical.index("torque_request")
         self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
         sc = p.steering
+        # the codecs' functions and fields the cycle uses, looked up once
+        self._cmd_check = self._cmd.check
+        self._cmd_modulus_rx = self._cmd.modulus if self._cmd.counter is not None else -1
+        self._steer_encode = sc.encode
+        self._steer_id, self._steer_ext, self._steer_len = sc.frame_id, sc.is_extended, sc.length
+        self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
         self._steer_pick = _source_picker(sc, _STEER_SOURCES)
         self._steer_modulus = sc.counter_modulus() if sc.counter is not None else 0
         self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
@@ -150,12 +156,13 @@ class PlantNode:
         c = self._cmd
         if arbitration_id != c.frame_id or bool(is_extended) != c.is_extended:
             return
-        reason, values, counter, _ = c.check(bytes(data), dlc)
+        reason, values, counter, _ = self._cmd_check(bytes(data), dlc)
         # the runtime's counter rule; a controller restarted after a gap longer than the
         # unit's own timeout resynchronises at once
-        if c.counter is not None:
+        if self._cmd_modulus_rx >= 0:
             reason, self.cmd_track = track_counter(reason, counter, self.cmd_track, t,
-                                                   self.command_timeout_s + 1e-9, c.modulus, self._max_step)
+                                                   self.command_timeout_s + 1e-9, self._cmd_modulus_rx,
+                                                   self._max_step)
         if reason != RejectReason.NONE:
             self.counters.commands_rejected += 1
             return
@@ -197,36 +204,38 @@ class PlantNode:
         act = self._actives(t)
         if act and "stall" in act:
             return []
-        p = self.protocol
         out: list[tuple[int, bool, bytes, int]] = []
         plant = self.plant
         if not (act and "drop-steering" in act):
             s = plant.sensors()
-            sc = p.steering
             unit_state = 2 if self.cmd_enable and not self.timed_out else 1
             if act and "unit-fault" in act:
                 unit_state = self._unit_fault_state
-            payload = sc.encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
-                                                  s.motor_torque, unit_state)), self.steer_counter)
+            payload = self._steer_encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
+                                                           s.motor_torque, unit_state)), self.steer_counter)
             if self._steer_modulus and not (act and "counter" in act):
                 self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
-            dlc = sc.length
+            dlc = self._steer_len
             if act:
+                sc = self.protocol.steering
                 if "crc" in act and sc.crc is not None:
                     payload = _flip_crc(sc, payload)
                 if "wrong-dlc" in act:
                     payload, dlc = payload[:-1], sc.length - 1
-            out.append((sc.frame_id, sc.is_extended, payload, dlc))
+            out.append((self._steer_id, self._steer_ext, payload, dlc))
         if not (act and "drop-vehicle" in act):
             st = plant.state
             turn = 2 if act and "turn-signal" in act else 0
             source = (st.x, st.y, wrap_angle(st.yaw), st.speed, st.yaw_rate, st.beta, turn)
             seq = self.seq
-            for vc, pick in self._veh_picks:
-                payload = vc.encode(pick(source), 0, seq)
-                if act and "vehicle-crc" in act and vc.crc is not None:
-                    payload = _flip_crc(vc, payload)
-                out.append((vc.frame_id, vc.is_extended, payload, vc.length))
+            for j in range(len(self._veh)):
+                encode, fid, ext, length = self._veh[j]
+                payload = encode(self._veh_picks[j][1](source), 0, seq)
+                if act and "vehicle-crc" in act:
+                    vc = self._veh_picks[j][0]
+                    if vc.crc is not None:
+                        payload = _flip_crc(vc, payload)
+                out.append((fid, ext, payload, length))
             self.seq = (seq + 1) % self._seq_modulus
         if act:
             if "second-controller" in act:
