@@ -709,14 +709,21 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
     tapped = FramesTap(node, lambda t, out: wakes.append(time.perf_counter()))
     bus = virtual_bus(channel)
     emu = Emulator(tapped, bus, params.period, phase=PHASE_EMBEDDED)
-    th = threading.Thread(target=emu.run, args=(0.25,), daemon=True)
+    th = threading.Thread(target=emu.run, args=(0.35,), daemon=True)
     lat: list[float] = []
     loop_bus = virtual_bus(channel)
-    loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s,
-                    on_cycle=lambda *_: lat.append(time.perf_counter()))
+
+    def on_cycle(*_):
+        lat.append(time.perf_counter())
+        if len(lat) >= 30:
+            loop.stop_now()
+
+    # untimed, stopped after 30 cycles: a timed run shorter than live.shutdown_ramp_s would
+    # ramp out (and end) at its first cycle
+    loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=on_cycle)
     th.start()
     try:
-        loop.run(0.25)
+        loop.run()
     finally:
         th.join(2.0)
         bus.shutdown()
@@ -728,4 +735,5 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
     assert 0.5 <= phases[len(phases) // 2] < 0.75, phases[len(phases) // 2]
     # the loop's cycles end shortly after whole n·T (wake, drain, step, send: well under T/2)
     loop_phases = sorted((w / T) % 1.0 for w in lat)
+    assert len(loop_phases) == 30
     assert loop_phases[len(loop_phases) // 2] < 0.3, loop_phases[len(loop_phases) // 2]
