@@ -8,10 +8,10 @@ counted and logged: it is never sent.
 
 from __future__ import annotations
 
-import math
 from typing import Final
 from enum import IntEnum
 
+from .conventions import is_finite
 from .limits import Limits
 
 
@@ -28,7 +28,7 @@ _EPS: Final = 1e-9
 
 def check_command(torque: float, enabled: bool, prev_sent: float, dt: float, lim: Limits) -> Violation:
     """Judge one outgoing command against the previous *sent* command."""
-    if not math.isfinite(torque):
+    if not is_finite(torque):
         return Violation.NON_FINITE
     if torque == 0.0:
         return Violation.OK

@@ -54,8 +54,19 @@ def mps_to_kmh(mps: float) -> float:
     return mps / KMH
 
 
+def is_finite(x: float) -> bool:
+    """``math.isfinite`` for a float, in arithmetic the compiled build keeps native
+    (``x - x`` is 0 exactly for every finite ``x``, NaN for NaN and the infinities)."""
+    return x - x == 0.0
+
+
 def wrap_angle(angle: float) -> float:
-    """Wrap an angle in radians to the half-open interval (-pi, pi]."""
+    """Wrap an angle in radians to the half-open interval (-pi, pi]; one inside it is
+    returned as it is, NaN or an infinity as NaN."""
+    if -PI < angle <= PI:
+        return angle
+    if not angle - angle == 0.0:
+        return math.nan
     a = math.fmod(angle + PI, TWO_PI)
     if a <= 0.0:
         a += TWO_PI

@@ -590,8 +590,17 @@ class Locator:
         ``max_offset``; not found when it gives up or a coordinate is NaN (ask the course)."""
         if x != x or y != y:
             return False, _NAN, _NAN, _NAN, _NAN, _C_FAR
-        i = bisect_right(self.starts, hint) - 1
-        found, st, off, h, k, code = self.walk(x, y, i if i > 0 else 0, _MAX_WALK)
+        # bisect_right(starts, hint) - 1, in native comparisons
+        starts = self.starts
+        lo = 0
+        hi = len(starts)
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if hint < starts[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        found, st, off, h, k, code = self.walk(x, y, lo - 1 if lo > 1 else 0, _MAX_WALK)
         mo = self.max_offset
         if found and not -mo <= off <= mo:
             code = _C_FAR

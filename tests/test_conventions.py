@@ -56,6 +56,28 @@ def test_wrap_angle_exact_pi_bounds():
     assert 0.0 < cv.wrap_angle(inside_high) <= PI
 
 
+@given(st.floats(min_value=-PI, max_value=PI, exclude_min=True))
+def test_wrap_angle_leaves_an_angle_inside_the_interval_exactly_as_it_is(a):
+    assert cv.wrap_angle(a) == a
+    assert math.copysign(1.0, cv.wrap_angle(a)) == math.copysign(1.0, a)  # -0.0 stays -0.0
+
+
+def test_wrap_angle_of_nan_and_infinities_is_nan():
+    for a in (math.nan, math.inf, -math.inf):
+        assert math.isnan(cv.wrap_angle(a))
+
+
+@given(st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True))
+def test_is_finite_agrees_with_math_isfinite(x):
+    assert cv.is_finite(x) is math.isfinite(x)
+
+
+@pytest.mark.parametrize("x", [0.0, -0.0, 5e-324, -5e-324, 1.7976931348623157e308,
+                               -1.7976931348623157e308, math.inf, -math.inf, math.nan, -math.nan])
+def test_is_finite_at_the_edges(x):
+    assert cv.is_finite(x) is math.isfinite(x)
+
+
 @pytest.mark.parametrize("k", [1, 2, 3, 7, 10, 100, 1001, 10**5, 10**6])
 def test_wrap_angle_large_multiples(k):
     for base in (0.0, 0.3, -0.3, PI / 2, -PI / 2, 3.0, -3.0):

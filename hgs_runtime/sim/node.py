@@ -25,7 +25,7 @@ from operator import itemgetter
 from pathlib import Path
 from typing import Any, Callable
 
-from ..conventions import wrap_angle
+from ..conventions import is_finite, wrap_angle
 from ..course import Course
 from ..lane import lane_error_values
 from ..protocol import MessageCodec, Protocol, RejectReason
@@ -181,7 +181,7 @@ class PlantNode:
             self.timed_out = True
             return 0.0, False
         self.timed_out = False
-        if not self.cmd_enable or not math.isfinite(self.cmd_torque):
+        if not self.cmd_enable or not is_finite(self.cmd_torque):
             return 0.0, False
         return self.cmd_torque, True
 

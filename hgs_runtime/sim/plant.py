@@ -97,7 +97,7 @@ from typing import Any, Callable, Mapping, NamedTuple
 import yaml  # type: ignore[import-untyped]
 
 from hgs_runtime.config import ConfigError
-from hgs_runtime.conventions import DEG, KMH
+from hgs_runtime.conventions import DEG, KMH, is_finite
 
 __all__ = [
     "SimConfigError",
@@ -633,12 +633,12 @@ class Plant:
         """
         if dt != self._dt:
             self._prepare(dt)
-        if not math.isfinite(driver_torque):
+        if not is_finite(driver_torque):
             raise ValueError(f"driver_torque must be finite, got {driver_torque!r}")
         td = driver_torque
         self._td = td
 
-        if enabled and math.isfinite(torque_command):
+        if enabled and is_finite(torque_command):
             lim = self._limit
             c = lim if torque_command > lim else (-lim if torque_command < -lim else torque_command)
             tm = self._tm
