@@ -20,13 +20,19 @@ T: Final = _J1850_TABLE
 
 
 # EPS_Status
-def check_cfa08614e87467b7(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_4727745f110c42d2(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 232
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
     r0: int = (le & 65535)
@@ -45,7 +51,7 @@ def check_cfa08614e87467b7(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, v3, r4), ((le >> 52) & 15), -1
 
 
-def encode_cfa08614e87467b7(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -100,21 +106,33 @@ def encode_cfa08614e87467b7(values: 'Sequence[Any]', counter: int = 0, sequence:
     le |= (r & 3) << 50
     le |= (counter & 15) << 52
     c: int = 232
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     c ^= 255
     le |= (((c & 255) ^ 128) - 128) << 56
     return int(le).to_bytes(8, 'little', signed=True)
 
 
 # HGS_Control
-def check_9c4cac1da8d2ba25(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_28bd6da061b5597d(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 31
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
     r0: int = (le & 1)
@@ -123,7 +141,7 @@ def check_9c4cac1da8d2ba25(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, r2), ((le >> 52) & 15), -1
 
 
-def encode_9c4cac1da8d2ba25(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -160,8 +178,14 @@ def encode_9c4cac1da8d2ba25(values: 'Sequence[Any]', counter: int = 0, sequence:
     le |= (r & 1) << 1
     le |= (counter & 15) << 52
     c: int = 31
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     c ^= 255
     le |= (((c & 255) ^ 128) - 128) << 56
     return int(le).to_bytes(8, 'little', signed=True)
@@ -252,13 +276,19 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_TorqueCommand
-def check_91eef215ade91012(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_015273ae308e415f(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 92
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
     r0: int = (le & 65535)
@@ -268,7 +298,7 @@ def check_91eef215ade91012(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, r1), ((le >> 52) & 15), -1
 
 
-def encode_91eef215ade91012(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_015273ae308e415f(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -296,21 +326,33 @@ def encode_91eef215ade91012(values: 'Sequence[Any]', counter: int = 0, sequence:
     le |= (r & 1) << 16
     le |= (counter & 15) << 52
     c: int = 92
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     c ^= 255
     le |= (((c & 255) ^ 128) - 128) << 56
     return int(le).to_bytes(8, 'little', signed=True)
 
 
 # SIM_VehicleMotion
-def check_20693a77effd2c78(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_e42918fa584ae033(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 55
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
     r0: int = (le & 65535)
@@ -325,7 +367,7 @@ def check_20693a77effd2c78(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, r3), -1, ((le >> 52) & 15)
 
 
-def encode_20693a77effd2c78(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -371,21 +413,33 @@ def encode_20693a77effd2c78(values: 'Sequence[Any]', counter: int = 0, sequence:
     le |= (r & 3) << 48
     le |= (sequence & 15) << 52
     c: int = 55
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     c ^= 255
     le |= (((c & 255) ^ 128) - 128) << 56
     return int(le).to_bytes(8, 'little', signed=True)
 
 
 # SIM_VehiclePose
-def check_eca1645c73dbd97e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_24c805037d4e36b3(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
     c: int = 123
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     if ((le >> 56) & 255) != (c ^ 255):
         return R_CRC, (), -1, -1
     r0: int = (le & 67108863)
@@ -397,7 +451,7 @@ def check_eca1645c73dbd97e(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1), -1, ((le >> 52) & 15)
 
 
-def encode_eca1645c73dbd97e(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_24c805037d4e36b3(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -425,18 +479,24 @@ def encode_eca1645c73dbd97e(values: 'Sequence[Any]', counter: int = 0, sequence:
     le |= (r & 67108863) << 26
     le |= (sequence & 15) << 52
     c: int = 123
-    for b in int(le & 72057594037927935).to_bytes(8, 'little'):
-        c = T[c ^ b]
+    c = T[c ^ (le & 255)]
+    c = T[c ^ ((le >> 8) & 255)]
+    c = T[c ^ ((le >> 16) & 255)]
+    c = T[c ^ ((le >> 24) & 255)]
+    c = T[c ^ ((le >> 32) & 255)]
+    c = T[c ^ ((le >> 40) & 255)]
+    c = T[c ^ ((le >> 48) & 255)]
+    c = T[c]
     c ^= 255
     le |= (((c & 255) ^ 128) - 128) << 56
     return int(le).to_bytes(8, 'little', signed=True)
 
 
 CODECS: Final = {
-    "cfa08614e87467b7": (check_cfa08614e87467b7, encode_cfa08614e87467b7),  # EPS_Status
-    "9c4cac1da8d2ba25": (check_9c4cac1da8d2ba25, encode_9c4cac1da8d2ba25),  # HGS_Control
+    "4727745f110c42d2": (check_4727745f110c42d2, encode_4727745f110c42d2),  # EPS_Status
+    "28bd6da061b5597d": (check_28bd6da061b5597d, encode_28bd6da061b5597d),  # HGS_Control
     "89e5a71f25d196b0": (check_89e5a71f25d196b0, encode_89e5a71f25d196b0),  # HGS_Status
-    "91eef215ade91012": (check_91eef215ade91012, encode_91eef215ade91012),  # HGS_TorqueCommand
-    "20693a77effd2c78": (check_20693a77effd2c78, encode_20693a77effd2c78),  # SIM_VehicleMotion
-    "eca1645c73dbd97e": (check_eca1645c73dbd97e, encode_eca1645c73dbd97e),  # SIM_VehiclePose
+    "015273ae308e415f": (check_015273ae308e415f, encode_015273ae308e415f),  # HGS_TorqueCommand
+    "e42918fa584ae033": (check_e42918fa584ae033, encode_e42918fa584ae033),  # SIM_VehicleMotion
+    "24c805037d4e36b3": (check_24c805037d4e36b3, encode_24c805037d4e36b3),  # SIM_VehiclePose
 }

@@ -40,14 +40,15 @@ from .conventions import si_factor
 # CRC-8 SAE J1850
 
 
-def _crc8_table(poly: int) -> tuple[int, ...]:
+def _crc8_table(poly: int) -> bytes:
+    """The 256 CRC-8 values of ``poly`` (a bytes object: the compiled codecs index it natively)."""
     table = []
     for byte in range(256):
         crc = byte
         for _ in range(8):
             crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
         table.append(crc)
-    return tuple(table)
+    return bytes(table)
 
 
 _J1850_TABLE = _crc8_table(0x1D)
@@ -262,10 +263,19 @@ def _raw_expr(f: Field) -> str:
 
 def _crc_lines(init: int, clear_mask: int, length: int) -> list[str]:
     """CRC-8 (J1850 table ``T``) over the ``length`` little-endian bytes of ``le & clear_mask``
-    into ``c`` (a loop over the bytes object: faster in CPython than the unrolled form)."""
-    return [f"    c: int = {init}",
-            f"    for b in int(le & {clear_mask}).to_bytes({length}, 'little'):",
-            f"        c = T[c ^ b]"]
+    into ``c``, unrolled: each byte taken from the payload integer by shift and mask, which
+    the compiled build keeps native (no bytes object is made; as Python it is a little
+    slower than a loop over ``to_bytes``)."""
+    lines = [f"    c: int = {init}"]
+    for i in range(length):
+        bm = (clear_mask >> (8 * i)) & 0xFF
+        if bm == 0:  # a byte the CRC is computed with cleared (the CRC's own)
+            lines.append("    c = T[c]")
+        elif i == 0:
+            lines.append(f"    c = T[c ^ (le & {bm})]")
+        else:
+            lines.append(f"    c = T[c ^ ((le >> {8 * i}) & {bm})]")
+    return lines
 
 
 # The names a generated codec uses besides builtins (the exec namespace, and the header of
