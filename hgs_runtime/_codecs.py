@@ -20,7 +20,7 @@ T: Final = _J1850_TABLE
 
 
 # EPS_Status
-def check_4727745f110c42d2(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_60d5c2b4882749a1(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -51,7 +51,7 @@ def check_4727745f110c42d2(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, v3, r4), ((le >> 52) & 15), -1
 
 
-def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_60d5c2b4882749a1(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -59,7 +59,10 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1, o2, o3, o4 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.005
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -68,7 +71,10 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.0017453292519943296
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -77,7 +83,10 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    v2: float
+    if isinstance(o2, float): v2 = o2
+    elif isinstance(o2, int) and -4611686018427387904 <= o2 <= 4611686018427387903: v2 = float(o2)
+    else: v2 = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.03490658503988659
     x = -512.0 if x < -512.0 else 511.0 if x > 511.0 else x
@@ -86,7 +95,10 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1023) << 32
-    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    v3: float
+    if isinstance(o3, float): v3 = o3
+    elif isinstance(o3, int) and -4611686018427387904 <= o3 <= 4611686018427387903: v3 = float(o3)
+    else: v3 = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3 / 0.05
     x = -128.0 if x < -128.0 else 127.0 if x > 127.0 else x
@@ -95,7 +107,10 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 42
-    v4: float = o4 if isinstance(o4, float) else (float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0)
+    v4: float
+    if isinstance(o4, float): v4 = o4
+    elif isinstance(o4, int) and -4611686018427387904 <= o4 <= 4611686018427387903: v4 = float(o4)
+    else: v4 = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
     if not (v4 > -1e300 and v4 < 1e300): v4 = 0.0
     x = v4
     x = 0.0 if x < 0.0 else 3.0 if x > 3.0 else x
@@ -120,7 +135,7 @@ def encode_4727745f110c42d2(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_Control
-def check_28bd6da061b5597d(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_97719068c9e2dbb6(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -141,7 +156,7 @@ def check_28bd6da061b5597d(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, r2), ((le >> 52) & 15), -1
 
 
-def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_97719068c9e2dbb6(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -149,7 +164,10 @@ def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1, o2 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0
     x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
@@ -158,7 +176,10 @@ def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 1) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
     x = 0.0 if x < 0.0 else 15.0 if x > 15.0 else x
@@ -167,7 +188,10 @@ def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 15) << 4
-    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    v2: float
+    if isinstance(o2, float): v2 = o2
+    elif isinstance(o2, int) and -4611686018427387904 <= o2 <= 4611686018427387903: v2 = float(o2)
+    else: v2 = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2
     x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
@@ -192,7 +216,7 @@ def encode_28bd6da061b5597d(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_Status
-def check_89e5a71f25d196b0(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_cbb5e5195a45c0f3(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -209,7 +233,7 @@ def check_89e5a71f25d196b0(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (r0, r1, v2, v3, r4, r5), ((le >> 4) & 15), -1
 
 
-def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_cbb5e5195a45c0f3(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -217,7 +241,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1, o2, o3, o4, o5 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0
     x = 0.0 if x < 0.0 else 15.0 if x > 15.0 else x
@@ -226,7 +253,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 15) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
     x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
@@ -235,7 +265,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 8
-    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    v2: float
+    if isinstance(o2, float): v2 = o2
+    elif isinstance(o2, int) and -4611686018427387904 <= o2 <= 4611686018427387903: v2 = float(o2)
+    else: v2 = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.001
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -244,7 +277,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    v3: float
+    if isinstance(o3, float): v3 = o3
+    elif isinstance(o3, int) and -4611686018427387904 <= o3 <= 4611686018427387903: v3 = float(o3)
+    else: v3 = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3 / 0.0001
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -253,7 +289,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 32
-    v4: float = o4 if isinstance(o4, float) else (float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0)
+    v4: float
+    if isinstance(o4, float): v4 = o4
+    elif isinstance(o4, int) and -4611686018427387904 <= o4 <= 4611686018427387903: v4 = float(o4)
+    else: v4 = float(o4) if o4 > -1e300 and o4 < 1e300 else 0.0
     if not (v4 > -1e300 and v4 < 1e300): v4 = 0.0
     x = v4
     x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
@@ -262,7 +301,10 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 255) << 48
-    v5: float = o5 if isinstance(o5, float) else (float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0)
+    v5: float
+    if isinstance(o5, float): v5 = o5
+    elif isinstance(o5, int) and -4611686018427387904 <= o5 <= 4611686018427387903: v5 = float(o5)
+    else: v5 = float(o5) if o5 > -1e300 and o5 < 1e300 else 0.0
     if not (v5 > -1e300 and v5 < 1e300): v5 = 0.0
     x = v5
     x = 0.0 if x < 0.0 else 255.0 if x > 255.0 else x
@@ -276,7 +318,7 @@ def encode_89e5a71f25d196b0(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # HGS_TorqueCommand
-def check_015273ae308e415f(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_f035e8f68aae552d(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -298,7 +340,7 @@ def check_015273ae308e415f(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, r1), ((le >> 52) & 15), -1
 
 
-def encode_015273ae308e415f(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_f035e8f68aae552d(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -306,7 +348,10 @@ def encode_015273ae308e415f(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.001
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -315,7 +360,10 @@ def encode_015273ae308e415f(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1
     x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
@@ -340,7 +388,7 @@ def encode_015273ae308e415f(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # SIM_VehicleMotion
-def check_e42918fa584ae033(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_4b8975b018383870(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -367,7 +415,7 @@ def check_e42918fa584ae033(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1, v2, r3), -1, ((le >> 52) & 15)
 
 
-def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_4b8975b018383870(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -375,7 +423,10 @@ def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1, o2, o3 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.0001
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -384,7 +435,10 @@ def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.01
     x = 0.0 if x < 0.0 else 65535.0 if x > 65535.0 else x
@@ -393,7 +447,10 @@ def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 16
-    v2: float = o2 if isinstance(o2, float) else (float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0)
+    v2: float
+    if isinstance(o2, float): v2 = o2
+    elif isinstance(o2, int) and -4611686018427387904 <= o2 <= 4611686018427387903: v2 = float(o2)
+    else: v2 = float(o2) if o2 > -1e300 and o2 < 1e300 else 0.0
     if not (v2 > -1e300 and v2 < 1e300): v2 = 0.0
     x = v2 / 0.0001
     x = -32768.0 if x < -32768.0 else 32767.0 if x > 32767.0 else x
@@ -402,7 +459,10 @@ def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 65535) << 32
-    v3: float = o3 if isinstance(o3, float) else (float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0)
+    v3: float
+    if isinstance(o3, float): v3 = o3
+    elif isinstance(o3, int) and -4611686018427387904 <= o3 <= 4611686018427387903: v3 = float(o3)
+    else: v3 = float(o3) if o3 > -1e300 and o3 < 1e300 else 0.0
     if not (v3 > -1e300 and v3 < 1e300): v3 = 0.0
     x = v3
     x = 0.0 if x < 0.0 else 3.0 if x > 3.0 else x
@@ -427,7 +487,7 @@ def encode_e42918fa584ae033(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 # SIM_VehiclePose
-def check_24c805037d4e36b3(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
+def check_e9953274456da46d(data: 'bytes | bytearray | memoryview', dlc: 'Any') -> tuple:
     if dlc != 8 or len(data) < 8:
         return R_DLC, (), -1, -1
     le: i64 = int.from_bytes(data[:8] if len(data) > 8 else data, 'little', signed=True)
@@ -451,7 +511,7 @@ def check_24c805037d4e36b3(data: 'bytes | bytearray | memoryview', dlc: 'Any') -
     return R_NONE, (v0, v1), -1, ((le >> 52) & 15)
 
 
-def encode_24c805037d4e36b3(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
+def encode_e9953274456da46d(values: 'Sequence[Any]', counter: int = 0, sequence: int = 0) -> bytes:
     le: i64 = 0
     be: i64 = 0
     r: i64
@@ -459,7 +519,10 @@ def encode_24c805037d4e36b3(values: 'Sequence[Any]', counter: int = 0, sequence:
     x: float
     d: float
     o0, o1 = values
-    v0: float = o0 if isinstance(o0, float) else (float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0)
+    v0: float
+    if isinstance(o0, float): v0 = o0
+    elif isinstance(o0, int) and -4611686018427387904 <= o0 <= 4611686018427387903: v0 = float(o0)
+    else: v0 = float(o0) if o0 > -1e300 and o0 < 1e300 else 0.0
     if not (v0 > -1e300 and v0 < 1e300): v0 = 0.0
     x = v0 / 0.001
     x = -33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x
@@ -468,7 +531,10 @@ def encode_24c805037d4e36b3(values: 'Sequence[Any]', counter: int = 0, sequence:
     if d > 0.5 or (d == 0.5 and r & 1): r += 1
     elif d < -0.5 or (d == -0.5 and r & 1): r -= 1
     le |= (r & 67108863) << 0
-    v1: float = o1 if isinstance(o1, float) else (float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0)
+    v1: float
+    if isinstance(o1, float): v1 = o1
+    elif isinstance(o1, int) and -4611686018427387904 <= o1 <= 4611686018427387903: v1 = float(o1)
+    else: v1 = float(o1) if o1 > -1e300 and o1 < 1e300 else 0.0
     if not (v1 > -1e300 and v1 < 1e300): v1 = 0.0
     x = v1 / 0.001
     x = -33554432.0 if x < -33554432.0 else 33554431.0 if x > 33554431.0 else x
@@ -493,10 +559,10 @@ def encode_24c805037d4e36b3(values: 'Sequence[Any]', counter: int = 0, sequence:
 
 
 CODECS: Final = {
-    "4727745f110c42d2": (check_4727745f110c42d2, encode_4727745f110c42d2),  # EPS_Status
-    "28bd6da061b5597d": (check_28bd6da061b5597d, encode_28bd6da061b5597d),  # HGS_Control
-    "89e5a71f25d196b0": (check_89e5a71f25d196b0, encode_89e5a71f25d196b0),  # HGS_Status
-    "015273ae308e415f": (check_015273ae308e415f, encode_015273ae308e415f),  # HGS_TorqueCommand
-    "e42918fa584ae033": (check_e42918fa584ae033, encode_e42918fa584ae033),  # SIM_VehicleMotion
-    "24c805037d4e36b3": (check_24c805037d4e36b3, encode_24c805037d4e36b3),  # SIM_VehiclePose
+    "60d5c2b4882749a1": (check_60d5c2b4882749a1, encode_60d5c2b4882749a1),  # EPS_Status
+    "97719068c9e2dbb6": (check_97719068c9e2dbb6, encode_97719068c9e2dbb6),  # HGS_Control
+    "cbb5e5195a45c0f3": (check_cbb5e5195a45c0f3, encode_cbb5e5195a45c0f3),  # HGS_Status
+    "f035e8f68aae552d": (check_f035e8f68aae552d, encode_f035e8f68aae552d),  # HGS_TorqueCommand
+    "4b8975b018383870": (check_4b8975b018383870, encode_4b8975b018383870),  # SIM_VehicleMotion
+    "e9953274456da46d": (check_e9953274456da46d, encode_e9953274456da46d),  # SIM_VehiclePose
 }

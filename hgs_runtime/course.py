@@ -338,7 +338,7 @@ class _ArcPiece(_Piece):
         my = self.my
         k = self.k
         t = self.half + math.atan2(mx * ry - my * rx, mx * rx + my * ry) / k
-        off = (1.0 - abs(k) * math.hypot(rx, ry)) / k
+        off = (1.0 - abs(k) * math.sqrt(rx * rx + ry * ry)) / k
         return t, off, self.h0 + k * t, k
 
     def frame(self, t: float) -> tuple[float, float, float, float]:

@@ -29,20 +29,23 @@ class Differentiator(NamedTuple):
     primed: bool = False
 
 
+
+DIFFERENTIATOR: Final = Differentiator  # (a Final name: read natively when compiled)
+
 def differentiate(
     d: Differentiator, value: float, t: float, tau: float, max_dt: float, angular: bool = False
 ) -> Differentiator:
     if not d.primed:
-        return _tnew(Differentiator, (value, t, 0.0, True))
+        return _tnew(DIFFERENTIATOR, (value, t, 0.0, True))
     dt = t - d.time
     if dt <= 0.0:
         return d
     if dt > max_dt:
-        return _tnew(Differentiator, (value, t, 0.0, True))
+        return _tnew(DIFFERENTIATOR, (value, t, 0.0, True))
     delta = wrap_angle(value - d.value) if angular else value - d.value
     raw = delta / dt
     alpha = dt / (tau + dt)
-    return _tnew(Differentiator, (value, t, d.derivative + alpha * (raw - d.derivative), True))
+    return _tnew(DIFFERENTIATOR, (value, t, d.derivative + alpha * (raw - d.derivative), True))
 
 
 class Gains(NamedTuple):

@@ -61,7 +61,19 @@ def quantise(value: float, resolution: float, bound: float) -> float:
     """
     if resolution <= 0.0:
         return value
-    n = round(value / resolution)
+    x = value / resolution
+    n: int
+    if -4503599627370496.0 < x < 4503599627370496.0:
+        # round half to even, as round() does, in native arithmetic (below 2**52,
+        # x - int(x) is exact)
+        n = int(x)
+        d = x - n
+        if d > 0.5 or (d == 0.5 and n & 1):
+            n += 1
+        elif d < -0.5 or (d == -0.5 and n & 1):
+            n -= 1
+    else:  # already a whole number, or NaN / inf (round raises, as it always did)
+        n = round(x)
     q = n * resolution
     if q > bound or q < -bound:
         # the largest step count m with m·resolution <= bound (the product grows with m,

@@ -366,9 +366,13 @@ def codec_source(name: str, length: int, fields: tuple[Field, ...], counter: Fie
         # (written o > lo and o < hi, so that the comparisons are the value's own: a numpy
         # scalar answers with a numpy bool). Clamped to the raw range before rounding: the
         # same integer as rounding first, and it always fits the i64.
-        # A float (numpy's float64 is one) is taken as it is, then the same bounds apply.
-        e += [f"    {v}: float = o{i} if isinstance(o{i}, float) else"
-              f" (float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0)",
+        # A float (numpy's float64 is one) is taken as it is, then the same bounds apply; an
+        # int (an IntEnum too) within ±2**62 converts exactly as float() does, in native
+        # code when compiled (the general comparisons with a float are generic calls there).
+        e += [f"    {v}: float",
+              f"    if isinstance(o{i}, float): {v} = o{i}",
+              f"    elif isinstance(o{i}, int) and {-(1 << 62)} <= o{i} <= {(1 << 62) - 1}: {v} = float(o{i})",
+              f"    else: {v} = float(o{i}) if o{i} > -1e300 and o{i} < 1e300 else 0.0",
               f"    if not ({v} > -1e300 and {v} < 1e300): {v} = 0.0",
               f"    x = {scaled}",
               f"    x = {lo_raw}.0 if x < {lo_raw}.0 else {hi_raw}.0 if x > {hi_raw}.0 else x"]

@@ -256,10 +256,12 @@ def track_counter(reason: RejectReason, counter: int, track: tuple, t: float, st
     itself; after a gap with no frames longer than ``stale_after`` it resynchronises.
     A repeated counter (a frozen sender) is always rejected.
     """
-    prev, lost, seen = track
+    prev: int = track[0]
+    lost: int = track[1]
+    seen: float | None = track[2]
     if counter < 0:  # unreadable: its counter is unknown
         return reason, (prev, lost + 1, seen)
-    if reason == OK and prev >= 0 and seen is not None and t - seen <= stale_after:
+    if reason is OK and prev >= 0 and seen is not None and t - seen <= stale_after:
         reason = counter_step_ok(prev, counter, modulus, max_step + lost)
     return reason, (counter, 0, t)
 
@@ -307,11 +309,24 @@ def step_lookups(protocol: Protocol, invalid_window: int, veh_layout: tuple,
     }
 
 
-_ZERO_TAIL = (0.0,)
-_NAN_TAIL = (math.nan,)
+ZERO_TAIL: Final = (0.0,)
+NAN_TAIL: Final = (math.nan,)
+# the classes the step makes each cycle, as Final names (the compiled build reads a Final
+# module name natively; an ordinary one is a lookup in the module's dict)
+LANE_HINTS: Final = LaneHints
+STEP_STATE: Final = StepState
+CYCLE_OUTPUTS: Final = CycleOutputs
+CYCLE_RECORD: Final = CycleRecord
 
 
-def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
+def _speed_of(vehicle: tuple) -> float:
+    """The speed in a combined vehicle tuple (x, y, yaw, speed, ...)."""
+    return vehicle[3]
+
+
+
+def step(params: StepParams, state: StepState, inputs: CycleInputs,
+         t: float) -> tuple[StepState, CycleOutputs, CycleRecord]:
     """One control cycle. Returns ``(new_state, CycleOutputs, CycleRecord)``."""
     p = params
     events: list = []
@@ -366,27 +381,31 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         if group == G_STEERING:
             if modulus >= 0:
                 reason, steer_track = track_counter(reason, counter, steer_track, t, stale, modulus, max_step)
-            if reason == OK:
+            ok = reason is OK  # (an enum member: compared by identity, natively)
+            if ok:
                 steer, steer_t = values, t
             elif steer_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
-            steer_hist = ((steer_hist << 1) | (reason != OK)) & wmask
+            steer_hist = ((steer_hist << 1) | (0 if ok else 1)) & wmask
         elif group == G_VEHICLE:
             if modulus >= 0:
                 if tracks is None:
                     tracks = list(veh_tracks)
                 reason, tracks[vi] = track_counter(reason, counter, tracks[vi], t, stale, modulus, max_step)
-            if reason == OK:
+            ok = reason is OK
+            if ok:
                 if parts is None:
                     parts = list(veh_parts)
                 parts[vi] = (seq, values, t)
                 # Combined as soon as an instant is complete, not only at the end of the
                 # drain: a drain that ends between the parts of the next instant (after a
                 # held-up cycle, say) still yields the complete one it holds.
-                seq0 = parts[0][0]
+                seq0: int = parts[0][0]
                 complete = True
                 for part in parts:  # every part of one instant, each unused and received just now
-                    if part[0] != seq0 or part[2] is None or t - part[2] > window:
+                    part_seq: int = part[0]
+                    part_t: float | None = part[2]
+                    if part_seq != seq0 or part_t is None or t - part_t > window:
                         complete = False
                         break
                 # (a simulator repeating the same frames is not fresh: it goes stale)
@@ -395,21 +414,22 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
                     combined: tuple = parts[0][1]
                     for j in range(1, len(parts)):
                         combined += parts[j][1]
-                    vehicle = p.veh_pick(combined + _ZERO_TAIL)
+                    vehicle = p.veh_pick(combined + ZERO_TAIL)
                     vehicle_t, new_sample = t, True
                     for j in range(len(parts)):  # used
                         part = parts[j]
                         parts[j] = (part[0], part[1], None)
             elif veh_hist == 0:
                 events.append(("frame_rejected", {"message": codec.name, "reason": reason.name}))
-            veh_hist = ((veh_hist << 1) | (reason != OK)) & wmask
+            veh_hist = ((veh_hist << 1) | (0 if ok else 1)) & wmask
         else:  # control
             if modulus >= 0:
                 reason, ctrl_track = track_counter(reason, counter, ctrl_track, t, math.inf, modulus, max_step)
-            if reason == OK:
+            ok = reason is OK
+            if ok:
                 ctrl, ctrl_t = values, t
-            ctrl_hist = ((ctrl_hist << 1) | (reason != OK)) & wmask
-        if reason != OK:
+            ctrl_hist = ((ctrl_hist << 1) | (0 if ok else 1)) & wmask
+        if not ok:
             rejected += 1
 
     if parts is not None:
@@ -422,17 +442,27 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     lane = state.lane
     d_y, d_theta = state.d_y, state.d_theta
     if new_sample and vehicle is not None:  # (a new sample is never None)
-        x, y, yaw, speed = vehicle[0], vehicle[1], vehicle[2], vehicle[3]
-        chi = yaw + vehicle[5] if p.use_sideslip else yaw
+        x: float = vehicle[0]
+        y: float = vehicle[1]
+        yaw: float = vehicle[2]
+        speed: float = vehicle[3]
+        chi = yaw
+        if p.use_sideslip:
+            beta: float = vehicle[5]
+            chi = yaw + beta
         hv, hn, hf = hints
         ey, eth, s_veh, o_veh, h_veh, k_veh, code, s_near, s_far = lane_error_values(
             p.course, x, y, chi, speed, p.t_near, p.t_far,
             hv if hv is not None else _NAN, hn if hn is not None else _NAN, hf if hf is not None else _NAN)
-        hints = _tnew(LaneHints, (s_veh, s_near, s_far))
+        hints = _tnew(LANE_HINTS, (s_veh, s_near, s_far))
         lane = (ey, eth, s_veh, o_veh, h_veh, k_veh, STATUS_BY_CODE[code])
         d_y = differentiate(d_y, ey, t, p.diff_tau, p.diff_max_dt)
         d_theta = differentiate(d_theta, eth, t, p.diff_tau, p.diff_max_dt, angular=True)
-    e_y, e_theta, station, offset = lane[0], lane[1], lane[2], lane[3]
+    e_y: float = lane[0]
+    e_theta: float = lane[1]
+    station: float = lane[2]
+    offset: float = lane[3]
+    lane_code: int = lane[6]
 
     # control frame: enable request, preset, reset
     preset = state.preset
@@ -483,11 +513,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         fault = Fault.STEERING_STALE
     elif vehicle_t is not None and veh_age > p.stale_after:
         fault = Fault.VEHICLE_STALE
-    elif steer_hist.bit_count() >= p.invalid_to_fault:
+    elif steer_hist and steer_hist.bit_count() >= p.invalid_to_fault:  # (0: nothing to count)
         fault = Fault.STEERING_INVALID
-    elif veh_hist.bit_count() >= p.invalid_to_fault:
+    elif veh_hist and veh_hist.bit_count() >= p.invalid_to_fault:
         fault = Fault.VEHICLE_INVALID
-    elif ctrl_hist.bit_count() >= p.invalid_to_fault:
+    elif ctrl_hist and ctrl_hist.bit_count() >= p.invalid_to_fault:
         fault = Fault.CONTROL_INVALID
     elif unit_state in p.unit_state_fault:
         fault = Fault.STEERING_UNIT_FAULT
@@ -501,9 +531,9 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
     else:
         if unit_state >= 0 and unit_state not in p.unit_state_ready:
             inhibit = Inhibit.UNIT_NOT_READY
-        elif vehicle[3] < p.min_speed:
+        elif _speed_of(vehicle) < p.min_speed:
             inhibit = Inhibit.LOW_SPEED
-        elif lane[6] != 0 or abs(offset) > p.max_course_offset:
+        elif lane_code != 0 or abs(offset) > p.max_course_offset:
             inhibit = I_OFF_COURSE
         # a lane change is judged on the course only: far off it (a reset or another road),
         # the vehicle is inhibited and guidance resumes by itself when it is back
@@ -561,7 +591,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         if p.status_modulus > 0:
             status_counter = (status_counter + 1) % p.status_modulus
 
-    new_state = _tnew(StepState, (
+    new_state = _tnew(STEP_STATE, (
         steer, steer_t, steer_track, steer_hist,
         veh_parts, veh_tracks, veh_hist, vehicle, vehicle_t, veh_seq,
         ctrl, ctrl_track, ctrl_hist, ctrl_t, preset,
@@ -570,18 +600,18 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs, t: float):
         late_count, missed_count,
         state.rejected_count + rejected, state.unknown_count + unknown, violation_count,
     ))
-    out = _tnew(CycleOutputs, (payload, status, sent_torque, sent_enable, tuple(events) if events else ()))
+    out = _tnew(CYCLE_OUTPUTS, (payload, status, sent_torque, sent_enable, tuple(events) if events else ()))
 
-    sv = p.steer_pick(steer + _NAN_TAIL) if steer is not None else (_NAN, _NAN, _NAN, _NAN)
+    sv = p.steer_pick(steer + NAN_TAIL) if steer is not None else (_NAN, _NAN, _NAN, _NAN)
     veh = vehicle if vehicle is not None else (_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0)
-    rec = _tnew(CycleRecord, (
+    rec = _tnew(CYCLE_RECORD, (
         cycle, t, len(frames), rejected,
         sv[0], sv[1], sv[2], sv[3], unit_state,
         steer_age,
         veh[0], veh[1], veh[2], veh[3], veh[4], veh[6], veh_age, new_sample,
         station, offset, lane[6], e_y, d_y.derivative, e_theta, d_theta.derivative,
         t_lat, t_lat_rate, t_head, t_head_rate, raw,
-        sup.gain, target, sent_torque, sent_enable, int(violation),
+        sup.gain, target, sent_torque, sent_enable, 0 if violation is V_OK else int(violation),
         sup.state, sup.fault, inhibit, lane_change, requested, preset,
         missed, inputs.late, bus_error, inputs.shutdown,
     ))
@@ -614,9 +644,10 @@ def zero_frame_reads_back(codec: MessageCodec) -> bool:
 
 def _read_back(p: StepParams, payload: bytes) -> tuple[float, bool]:
     """Torque and enable as a receiver decodes them from the command payload."""
-    reason, values, _, _ = p.cmd_check(payload, len(payload))
-    if reason != OK:
+    reason, got, _, _ = p.cmd_check(payload, len(payload))
+    if reason is not OK:
         return math.nan, False
-    torque = values[p.cmd_torque_i]
+    values: tuple = got
+    torque: float = values[p.cmd_torque_i]
     enable = bool(values[p.cmd_enable_i]) if p.cmd_enable_i >= 0 else torque != 0.0
     return torque, enable

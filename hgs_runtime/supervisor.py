@@ -104,6 +104,7 @@ S_FAULT: Final = State.FAULT
 F_NONE: Final = Fault.NONE
 I_NONE: Final = Inhibit.NONE
 I_SHUTDOWN: Final = Inhibit.SHUTDOWN
+SUPERVISION: Final = Supervision  # (a Final name: read natively when compiled)
 
 
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
@@ -129,7 +130,7 @@ def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: b
         mode, fault = M_NORMAL, F_NONE
 
     if mode == M_FAULT:
-        return _tnew(Supervision, (mode, fault, 0.0, requested, reset, None, S_FAULT))
+        return _tnew(SUPERVISION, (mode, fault, 0.0, requested, reset, None, S_FAULT))
 
     if lane_change:
         mode = M_LANE_CHANGE
@@ -168,4 +169,4 @@ def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: b
     if (mode == sv.mode and sv.fault == F_NONE and gain == sv.gain and requested == sv.requested_prev
             and reset == sv.reset_prev and in_lane_since == sv.in_lane_since and state == sv.state):
         return sv  # unchanged (a steady ACTIVE or STANDBY): the same tuple, none made
-    return _tnew(Supervision, (mode, F_NONE, gain, requested, reset, in_lane_since, state))
+    return _tnew(SUPERVISION, (mode, F_NONE, gain, requested, reset, in_lane_since, state))

@@ -884,9 +884,27 @@ def test_shipped_codecs_come_from_the_build_in_use():
 
 
 _VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-70000, 70000), st.booleans(),
-                   st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 1e-9, -0.0, 10**400, -10**400]),
+                   st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 1e-9, -0.0, 10**400, -10**400, 2**62 - 1, 2**62,
+                                    -(2**62), -(2**62) - 1, 10**299, -(10**299), 2**70]),
                    st.floats(-1e4, 1e4).map(np.float32), st.floats(allow_nan=True).map(np.float64),
                    st.integers(-70000, 70000).map(np.int64), st.sampled_from(list(RejectReason)))
+
+
+@pytest.mark.parametrize("value, as_float", [
+    (3, 3.0), (-2, -2.0), (True, 1.0), (RejectReason.CRC, float(RejectReason.CRC)),
+    (2**62 - 1, float(2**62 - 1)), (2**62, float(2**62)), (-(2**62), float(-(2**62))),
+    (-(2**62) - 1, float(-(2**62) - 1)), (10**299, 1e299), (10**301, 0.0), (-(10**400), 0.0),
+    (np.int64(7), 7.0),
+])
+def test_an_int_value_encodes_as_its_float(value, as_float):
+    """Every value is taken as a float: an int (bool, IntEnum, numpy int) as float() gives
+    it, on either side of the compiled build's native range (±2**62); beyond ±1e300 as 0."""
+    for c in _shipped_codecs():
+        for i in range(len(c.logical)):
+            vals = [0.0] * len(c.logical)
+            ref = list(vals)
+            vals[i], ref[i] = value, as_float
+            assert c.encode(vals, 1, 2) == c.encode(ref, 1, 2), (c.name, c.logical[i], value)
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # 1e300 vs a float32

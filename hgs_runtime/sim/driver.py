@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -67,7 +67,7 @@ __all__ = [
 CONDITION_NAMES = ("normal", "low_visibility", "declined_attention", "hands_off")
 """The conditions of Table 4.3 plus hands-off; a config may add others."""
 
-_EPS_T = 1e-9  # tolerance on time comparisons (accumulated dt)
+_EPS_T: Final = 1e-9  # tolerance on time comparisons (accumulated dt)
 
 
 class DriverConfigError(SimConfigError):

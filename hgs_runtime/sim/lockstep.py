@@ -49,7 +49,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     The true lateral offset (``SimResult.true_offsets``) is the plant's own position
     projected on the course after each cycle.
     """
-    T = params.period
+    T: float = params.period
     course = params.course
     speed = node.plant.state.speed
     if duration_s is None:

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from ..conventions import is_finite, wrap_angle
 from ..course import Course
@@ -84,6 +84,7 @@ class NodeCounters:
 
 
 _NO_INJECTIONS: dict[str, Injection] = {}
+R_OK: Final = RejectReason.NONE
 _STEER_SOURCES = ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque", "unit_state")
 _VEHICLE_SOURCES = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
 
@@ -138,6 +139,7 @@ class PlantNode:
         # the codecs' functions and fields the cycle uses, looked up once
         self._cmd_check = self._cmd.check
         self._cmd_modulus_rx = self._cmd.modulus if self._cmd.counter is not None else -1
+        self._cmd_id, self._cmd_ext = self._cmd.frame_id, self._cmd.is_extended
         self._steer_encode = sc.encode
         self._steer_id, self._steer_ext, self._steer_len = sc.frame_id, sc.is_extended, sc.length
         self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
@@ -153,17 +155,16 @@ class PlantNode:
     # -- inputs from the runtime --------------------------------------------
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
                 is_extended: bool = False) -> None:
-        c = self._cmd
-        if arbitration_id != c.frame_id or bool(is_extended) != c.is_extended:
+        if arbitration_id != self._cmd_id or bool(is_extended) != self._cmd_ext:
             return
-        reason, values, counter, _ = self._cmd_check(bytes(data), dlc)
+        reason, values, counter, _ = self._cmd_check(data if isinstance(data, bytes) else bytes(data), dlc)
         # the runtime's counter rule; a controller restarted after a gap longer than the
         # unit's own timeout resynchronises at once
         if self._cmd_modulus_rx >= 0:
             reason, self.cmd_track = track_counter(reason, counter, self.cmd_track, t,
                                                    self.command_timeout_s + 1e-9, self._cmd_modulus_rx,
                                                    self._max_step)
-        if reason != RejectReason.NONE:
+        if reason is not R_OK:  # (an enum member: compared by identity)
             self.counters.commands_rejected += 1
             return
         self.counters.commands_ok += 1

@@ -657,8 +657,6 @@ class Plant:
         hh = 0.5 * h
         h6 = h / 6.0
         vh6 = v * h6
-        cos = math.cos
-        sin = math.sin
 
         x = self._x; y = self._y; psi = self._yaw
         b = self._beta; r = self._r; p = self._phi; w = self._w
@@ -675,28 +673,28 @@ class Plant:
             k1r = a21 * b + a22 * r + b2 * p
             k1w = (tq1 + kab * b + kar * r - kap * p) * ij - bj * w
             th = psi + b
-            cx = cos(th); cy = sin(th)
+            cx = math.cos(th); cy = math.sin(th)
             # stage 2
             b_ = b + hh * k1b; r2 = r + hh * k1r; p_ = p + hh * w; w2 = w + hh * k1w
             k2b = a11 * b_ + a12 * r2 + b1 * p_
             k2r = a21 * b_ + a22 * r2 + b2 * p_
             k2w = (tq2 + kab * b_ + kar * r2 - kap * p_) * ij - bj * w2
             th = psi + hh * r + b_
-            cx += 2.0 * cos(th); cy += 2.0 * sin(th)
+            cx += 2.0 * math.cos(th); cy += 2.0 * math.sin(th)
             # stage 3
             b_ = b + hh * k2b; r3 = r + hh * k2r; p_ = p + hh * w2; w3 = w + hh * k2w
             k3b = a11 * b_ + a12 * r3 + b1 * p_
             k3r = a21 * b_ + a22 * r3 + b2 * p_
             k3w = (tq2 + kab * b_ + kar * r3 - kap * p_) * ij - bj * w3
             th = psi + hh * r2 + b_
-            cx += 2.0 * cos(th); cy += 2.0 * sin(th)
+            cx += 2.0 * math.cos(th); cy += 2.0 * math.sin(th)
             # stage 4
             b_ = b + h * k3b; r4 = r + h * k3r; p_ = p + h * w3; w4 = w + h * k3w
             k4b = a11 * b_ + a12 * r4 + b1 * p_
             k4r = a21 * b_ + a22 * r4 + b2 * p_
             k4w = (tq4 + kab * b_ + kar * r4 - kap * p_) * ij - bj * w4
             th = psi + h * r3 + b_
-            cx += cos(th); cy += sin(th)
+            cx += math.cos(th); cy += math.sin(th)
             # combine
             x += vh6 * cx
             y += vh6 * cy
