@@ -425,3 +425,18 @@ def _quantise_by_steps(value, res, bound):
 def test_quantise_equals_stepping_toward_zero(bound, value, res):
     """Far past the bound as well (a computed step count, not a walk of thousands of steps)."""
     assert quantise(value, res, bound) == _quantise_by_steps(value, res, bound)
+
+
+@given(st.integers(-10**6, 10**6), st.sampled_from([0.5, 0.25, 0.125, 2.0**-10]))
+def test_quantise_rounds_exact_halves_to_even_as_round_does(k, res):
+    value = (k + 0.5) * res  # exactly half way between two steps (a power-of-two step)
+    bound = 1e9
+    assert quantise(value, res, bound) == round(value / res) * res
+    assert (quantise(value, res, bound) / res) % 2 == 0
+
+
+def test_quantise_of_nan_and_infinity_raises_as_round_does():
+    with pytest.raises(ValueError):
+        quantise(math.nan, 0.001, 5.0)
+    with pytest.raises(OverflowError):
+        quantise(math.inf, 0.001, 5.0)
