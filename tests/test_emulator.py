@@ -193,10 +193,16 @@ class EmuRig:
     def join(self, timeout: float = 5.0) -> None:
         self.thread.join(timeout)
         assert not self.thread.is_alive(), "Emulator.run did not return"
+        self._raise_error()
+
+    def _raise_error(self) -> None:
+        """An exception that ended the emulator's thread fails the test (once)."""
         if self.error is not None:
-            raise self.error
+            error, self.error = self.error, None
+            raise error
 
     def close(self) -> None:
+        """Stop and release everything; then fail if the emulator's thread had died."""
         if self._closed:
             return
         self._closed = True
@@ -205,6 +211,7 @@ class EmuRig:
         self.emu_bus.shutdown()
         self.cmd.close()
         self.obs.close()
+        self._raise_error()
 
 
 @pytest.fixture
@@ -219,6 +226,19 @@ def emu():
     yield make
     for r in made:
         r.close()
+
+
+def test_a_dead_emulator_thread_fails_the_test_that_closes_its_rig():
+    rig = EmuRig()
+
+    def broken_send(*_args, **_kwargs):
+        raise RuntimeError("emulator broke")
+
+    rig.emu.bus.send = broken_send
+    assert wait_until(lambda: not rig.thread.is_alive(), 3.0)
+    with pytest.raises(RuntimeError, match="emulator broke"):
+        rig.close()
+    rig.close()  # closed: nothing more to raise
 
 
 def on_unit(emu, body, attempts: int = 3):
