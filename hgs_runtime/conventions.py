@@ -64,7 +64,7 @@ def wrap_angle(angle: float) -> float:
     """Wrap an angle in radians to the half-open interval (-pi, pi]; one inside it is
     returned as it is, NaN or an infinity as NaN."""
     if -PI < angle <= PI:
-        return angle
+        return float(angle)  # (a float, as fmod gives: an int or numpy scalar as Python runs it)
     if not angle - angle == 0.0:
         return math.nan
     a = math.fmod(angle + PI, TWO_PI)

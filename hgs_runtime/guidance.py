@@ -29,8 +29,8 @@ class Differentiator(NamedTuple):
     primed: bool = False
 
 
-
 DIFFERENTIATOR: Final = Differentiator  # (a Final name: read natively when compiled)
+
 
 def differentiate(
     d: Differentiator, value: float, t: float, tau: float, max_dt: float, angular: bool = False

@@ -324,7 +324,6 @@ def _speed_of(vehicle: tuple) -> float:
     return vehicle[3]
 
 
-
 def step(params: StepParams, state: StepState, inputs: CycleInputs,
          t: float) -> tuple[StepState, CycleOutputs, CycleRecord]:
     """One control cycle. Returns ``(new_state, CycleOutputs, CycleRecord)``."""

@@ -62,6 +62,14 @@ def test_wrap_angle_leaves_an_angle_inside_the_interval_exactly_as_it_is(a):
     assert math.copysign(1.0, cv.wrap_angle(a)) == math.copysign(1.0, a)  # -0.0 stays -0.0
 
 
+def test_wrap_angle_returns_a_python_float_for_an_int_or_numpy_angle():
+    import numpy as np
+
+    for a in (1, True, np.float64(0.5), np.float32(0.25), np.int64(-2)):
+        w = cv.wrap_angle(a)
+        assert type(w) is float and w == float(a)
+
+
 def test_wrap_angle_of_nan_and_infinities_is_nan():
     for a in (math.nan, math.inf, -math.inf):
         assert math.isnan(cv.wrap_angle(a))

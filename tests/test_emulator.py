@@ -235,10 +235,12 @@ def test_a_dead_emulator_thread_fails_the_test_that_closes_its_rig():
         raise RuntimeError("emulator broke")
 
     rig.emu.bus.send = broken_send
-    assert wait_until(lambda: not rig.thread.is_alive(), 3.0)
-    with pytest.raises(RuntimeError, match="emulator broke"):
-        rig.close()
-    rig.close()  # closed: nothing more to raise
+    try:
+        assert wait_until(lambda: not rig.thread.is_alive(), 3.0)
+    finally:
+        with pytest.raises(RuntimeError, match="emulator broke"):
+            rig.close()
+    assert rig.error is None  # raised once: a fixture closing the rig again stays quiet
 
 
 def on_unit(emu, body, attempts: int = 3):
@@ -738,12 +740,12 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
         if len(lat) >= 30:
             loop.stop_now()
 
-    # untimed, stopped after 30 cycles: a timed run shorter than live.shutdown_ramp_s would
-    # ramp out (and end) at its first cycle
+    # stopped after 30 cycles: a timed run shorter than live.shutdown_ramp_s would ramp out
+    # (and end) at its first cycle
     loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=on_cycle)
     th.start()
     try:
-        loop.run()
+        loop.run(5.0)  # (a bound in case the loop stalls; stop_now ends it after 30 cycles)
     finally:
         th.join(2.0)
         bus.shutdown()

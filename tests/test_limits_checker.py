@@ -440,3 +440,8 @@ def test_quantise_of_nan_and_infinity_raises_as_round_does():
         quantise(math.nan, 0.001, 5.0)
     with pytest.raises(OverflowError):
         quantise(math.inf, 0.001, 5.0)
+
+
+@pytest.mark.parametrize("value", [2.0**52, 2.0**52 + 1.0, -(2.0**52) - 3.0, 2.0**60, -1e17])
+def test_quantise_of_a_step_count_beyond_2_to_52_is_the_value(value):
+    assert quantise(value, 1.0, 1e19) == value == round(value)
