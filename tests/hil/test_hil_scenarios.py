@@ -849,9 +849,18 @@ def test_flood_keeps_deadlines_or_faults_safely(hil: HilRun, hil_observe) -> Non
         outcome = "kept its deadlines, guidance ACTIVE"
     summ = hk.summary_of(hil.proc("run1"), "frames_received")
     assert summ is not None, hil.output("run1")
-    # its own traffic: 3 frames per cycle from the plant, the host's control frames, the
-    # second controller's, one error frame; a flood frame getting through would show
-    assert summ["frames_received"] < 3.5 * (summ["cycles"] + summ["missed_cycles"]), summ
+    # At most its own traffic, as this process saw it on the bus while runtime 1 ran: the
+    # plant's frames, the host's control frames, the second controller's commands (one per
+    # emulator cycle of its window) and the error frame. The flood (>= 750 frames) would
+    # show far beyond the slack.
+    lo, hi = hil.run1_span()
+    own = sum(len(hil.frames(fid, lo, hi)) for fid in (hil.proto.EPS, hil.proto.POSE, hil.proto.MOTION,
+                                                        hil.proto.CONTROL))
+    foreign = math.ceil(hk.window("second-controller").duration / PERIOD) + 2
+    bound = own + foreign + 1 + 10
+    assert summ["frames_received"] <= bound, (
+        f"the runtime received {summ['frames_received']} frames; its own traffic on the bus was at most "
+        f"{bound} ({own} plant and control frames); the flood sent {fl['flood_sent']}: {summ}")
     hil_observe("flood", f"{fl['flood_sent']} frames in {fe - fs:.2f} s ({rate:.0f}/s); commands at {hz:.1f} Hz "
                 f"({hz_base:.1f} Hz before), max gap {max(gaps) * 1e3:.1f} ms, {missed} cycles skipped; {outcome}; "
                 f"the runtime received {summ['frames_received']} frames in {summ['cycles']} cycles")
