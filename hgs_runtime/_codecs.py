@@ -10,13 +10,13 @@ from typing import Any, Final, Sequence
 
 from mypy_extensions import i64
 
-from .protocol import _J1850_TABLE, RejectReason
+from .protocol.integrity import J1850_TABLE, RejectReason
 
 R_NONE: Final = RejectReason.NONE
 R_DLC: Final = RejectReason.DLC
 R_CRC: Final = RejectReason.CRC
 R_RANGE: Final = RejectReason.RANGE
-T: Final = _J1850_TABLE
+T: Final = J1850_TABLE
 
 
 # EPS_Status

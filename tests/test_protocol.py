@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import ast
 import copy
 import functools
+import importlib.util
 import math
+import subprocess
+import sys
 import struct
 import textwrap
 from pathlib import Path
@@ -23,6 +27,7 @@ from hgs_runtime.step import counter_step_ok
 REPO = Path(__file__).resolve().parents[1]
 DBC_PATH = REPO / "dbc" / "hgs_eps.dbc"
 DEFAULT_YAML = REPO / "config" / "default.yaml"
+GEN_CODECS = REPO / "tools" / "gen_codecs.py"
 
 DEG = math.pi / 180.0
 # Unit factors written out here, independent of hgs_runtime.conventions.
@@ -727,6 +732,149 @@ def test_error_messages_are_helpful(db, mapping):
     assert "deg" in ei.value.message and "unit_overrides" in ei.value.message
 
 
+# What follows "<key>: expected " for each mapping error of BUILD_ERRORS ({dbc}: the DBC's path)
+_DBC_MESSAGES = "EPS_Status, HGS_Control, HGS_Status, HGS_TorqueCommand, SIM_VehicleMotion, SIM_VehiclePose"
+_EPS_SIGNALS = "DriverTorque, WheelAngle, WheelRate, MotorTorque, UnitState, Counter, CRC"
+_TORQUE_UNITS = "'nm', 'n·m', 'n.m', 'n*m'"
+BUILD_ERROR_MESSAGES = {
+    "unknown group": "a signal group (one of steering, vehicle, command, status, control), got 'brakes'",
+    "unknown logical signal": "a logical steering signal (one of driver_torque, wheel_angle, wheel_rate, "
+                              "motor_torque, unit_state), got 'column_torque'",
+    "missing required steering": "'Message.Signal' (a required steering signal), got nothing",
+    "missing required vehicle": "'Message.Signal' (a required vehicle signal), got nothing",
+    "missing required command": "'Message.Signal' (a required command signal), got nothing",
+    "message not in DBC (signal ref)": "'Message.Signal' naming a message of the DBC {dbc} "
+                                       f"(one of {_DBC_MESSAGES}), got 'EPS_Nope.WheelAngle'",
+    "message not in DBC (integrity)": f"a message of the DBC {{dbc}} (one of {_DBC_MESSAGES}), got 'EPS_Nope'",
+    "signal not in message": f"a signal of message EPS_Status in {{dbc}} (one of {_EPS_SIGNALS}), got 'Angle'",
+    "no dot": "'Message.Signal' (a string with one dot), got 'EPS_Status'",
+    "two dots": "'Message.Signal' (a string with one dot), got 'a.b.c'",
+    "not a string": "'Message.Signal' (a string with one dot), got 5",
+    "unitless torque": f"a torque unit (one of {_TORQUE_UNITS}; or set protocol.unit_overrides.steering.driver_torque), "
+                       "got EPS_Status.UnitState without a unit",
+    "angle unit for torque": f"a torque unit (one of {_TORQUE_UNITS}; or set "
+                             "protocol.unit_overrides.steering.driver_torque), got EPS_Status.WheelAngle in 'deg'",
+    "torque unit for length": "a length unit (one of 'm', 'mm', 'cm', 'km'; or set protocol.unit_overrides.vehicle.x), "
+                              "got EPS_Status.DriverTorque in 'Nm'",
+    "vehicle split without sequence": "a sequence signal that pairs the frames of one instant (the vehicle state "
+                                      "spans 2 messages), got nothing",
+    "crc not 8 bits": "an 8-bit CRC signal, got Counter, a 4-bit signal",
+    "integrity signal missing": f"a signal of message EPS_Status in {{dbc}} (one of {_EPS_SIGNALS}), got 'Cnt'",
+    "unknown integrity role": "an integrity role (one of 'counter', 'crc', 'sequence'), got 'checksum'",
+    "command over two messages": "all command signals in one message, got 2 messages (HGS_TorqueCommand, HGS_Control)",
+    "status shares the steering message": "the status signals in a message of their own, got EPS_Status, which the "
+                                          "steering signals use too",
+    "control shares the command message": "the control signals in a message of their own, got HGS_TorqueCommand, "
+                                          "which the command signals use too",
+}
+
+
+def _assert_reads_expected_got(e: ProtocolError) -> None:
+    """The message is "<what was expected>, got <what was found>" and says "expected" nowhere
+    itself: the config error puts "<file>: <key>: expected " before it."""
+    assert e.message == str(e) == f"{e.expected}, got {e.got}"
+    assert e.expected and e.got
+    assert "expected" not in e.message
+
+
+@pytest.mark.parametrize("what, mutate, key", BUILD_ERRORS, ids=[e[0] for e in BUILD_ERRORS])
+def test_build_protocol_error_wording(db, mapping, what, mutate, key):
+    """Every mapping error reads "<key>: expected <what>, got <what>" once the config error
+    prefixes "expected " (no doubled "expected", no sentence after it): the exact text per error."""
+    signals, messages, overrides = _mutated(mapping, mutate)
+    with pytest.raises(ProtocolError) as ei:
+        build_protocol(db, str(DBC_PATH), signals, messages, unit_overrides=overrides)
+    _assert_reads_expected_got(ei.value)
+    assert ei.value.message == BUILD_ERROR_MESSAGES[what].format(dbc=DBC_PATH)
+
+
+def test_wrong_unit_override_wording(db, mapping):
+    """A unit override of the wrong dimension names the override as the unit's origin."""
+    s, m, _ = _mutated(mapping, lambda *a: None)
+    with pytest.raises(ProtocolError) as ei:
+        build_protocol(db, str(DBC_PATH), s, m, unit_overrides={"steering.driver_torque": "deg"})
+    _assert_reads_expected_got(ei.value)
+    assert ei.value.key == "protocol.signals.steering.driver_torque"
+    assert ei.value.message == (f"a torque unit (one of {_TORQUE_UNITS}; or set "
+                                "protocol.unit_overrides.steering.driver_torque), got 'deg' for "
+                                "EPS_Status.DriverTorque (from protocol.unit_overrides.steering.driver_torque)")
+
+
+def test_dimensionless_signal_with_a_unit_wording(db, mapping):
+    """A dimensionless logical signal (unit_state) mapped onto a signal with a unit is refused,
+    listing the dimensionless units."""
+    s, m, _ = _mutated(mapping, _set(["signals", "steering", "unit_state"], "EPS_Status.MotorTorque"))
+    with pytest.raises(ProtocolError) as ei:
+        build_protocol(db, str(DBC_PATH), s, m)
+    _assert_reads_expected_got(ei.value)
+    assert ei.value.key == "protocol.signals.steering.unit_state"
+    assert ei.value.message == ("a dimensionless unit (one of '', '-'; or set "
+                                "protocol.unit_overrides.steering.unit_state), got EPS_Status.MotorTorque in 'Nm'")
+
+
+MUX_DBC = """
+VERSION ""
+
+NS_ :
+
+BS_:
+
+BU_: A B
+
+BO_ 272 S_Status: 8 A
+ SG_ Mux M : 0|2@1+ (1,0) [0|3] "" B
+ SG_ DriverTorque m0 : 8|16@1- (0.01,0) [-300|300] "Nm" B
+ SG_ WheelAngle : 24|16@1- (0.1,0) [-3000|3000] "deg" B
+
+BO_ 273 S_Float: 4 A
+ SG_ FloatTorque : 0|32@1- (1,0) [0|0] "Nm" B
+
+BO_ 512 V_State: 8 A
+ SG_ PosX : 0|16@1- (0.01,0) [-300|300] "m" B
+ SG_ PosY : 16|16@1- (0.01,0) [-300|300] "m" B
+ SG_ Yaw : 32|16@1- (0.0001,0) [-3.1416|3.1416] "rad" B
+ SG_ Speed : 48|8@1+ (0.2,0) [0|50] "m/s" B
+
+BO_ 256 C_Torque: 2 B
+ SG_ TorqueRequest : 0|16@1- (0.001,0) [-5|5] "Nm" A
+
+SIG_VALTYPE_ 273 FloatTorque : 1;
+"""
+
+
+@pytest.mark.parametrize("torque, got", [
+    ("S_Status.DriverTorque", "a multiplexed signal (S_Status.DriverTorque)"),
+    ("S_Float.FloatTorque", "a float signal (S_Float.FloatTorque)"),
+])
+def test_float_and_multiplexed_signals_are_refused(tmp_path, torque, got):
+    """Float and multiplexed signals are refused: "expected an integer signal that is not
+    multiplexed, got a float/multiplexed signal (Message.Signal)"."""
+    path = write_dbc(tmp_path, "mux.dbc", MUX_DBC)
+    mdb = cantools.database.load_file(str(path), strict=True)
+    signals = {"steering": {"driver_torque": torque, "wheel_angle": "S_Status.WheelAngle"},
+               "vehicle": {"x": "V_State.PosX", "y": "V_State.PosY", "yaw": "V_State.Yaw", "speed": "V_State.Speed"},
+               "command": {"torque_request": "C_Torque.TorqueRequest"}}
+    with pytest.raises(ProtocolError) as ei:
+        build_protocol(mdb, str(path), signals, {})
+    _assert_reads_expected_got(ei.value)
+    assert ei.value.key == "protocol.signals.steering.driver_torque"
+    assert ei.value.message == f"an integer signal that is not multiplexed, got {got}"
+
+
+def test_config_error_of_a_mapping_says_expected_once():
+    """Through the config loader a mapping error reads "<file>: <key>: expected <what>, got <what>"."""
+    from hgs_runtime.config import ConfigError, load_config
+    from hgs_runtime.runtime import load_protocol
+
+    cfg = load_config(overrides=["protocol.signals.steering.driver_torque=EPS_Status.WheelAngle"])
+    with pytest.raises(ConfigError) as ei:
+        load_protocol(cfg)
+    assert str(ei.value) == (f"{cfg.source}: protocol.signals.steering.driver_torque: expected a torque unit "
+                             f"(one of {_TORQUE_UNITS}; or set protocol.unit_overrides.steering.driver_torque), "
+                             "got EPS_Status.WheelAngle in 'deg'")
+    assert str(ei.value).count("expected") == 1
+
+
 def test_key_prefix(db, mapping):
     s, m, _ = _mutated(mapping, _del(["signals", "vehicle", "x"]))
     with pytest.raises(ProtocolError) as ei:
@@ -854,20 +1002,37 @@ def test_describe_marks_motorola_and_no_integrity(moto, narrow):
 
 
 @functools.lru_cache(maxsize=None)
+def _gen_codecs():
+    """tools/gen_codecs.py as a module (the tool is not part of the package)."""
+    spec = importlib.util.spec_from_file_location("gen_codecs", GEN_CODECS)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@functools.lru_cache(maxsize=None)
 def _shipped_codecs():
     from hgs_runtime.config import config_dir, load_config
     from hgs_runtime.runtime import load_protocol
 
     out = {}
-    for name in pr.SHIPPED_CONFIGS:
+    for name in _gen_codecs().SHIPPED_CONFIGS:
         for c in load_protocol(load_config(str(config_dir() / name))).by_id().values():
             out[pr.codec_key(c.source)] = c
     return tuple(out.values())
 
 
 def test_shipped_codecs_module_is_current():
-    path = Path(pr.__file__).with_name("_codecs.py")
-    assert path.read_text() == pr.shipped_codecs_module(), "run tools/gen_codecs.py (then tools/setup)"
+    path = REPO / "hgs_runtime" / "_codecs.py"
+    assert path.read_text() == _gen_codecs().shipped_codecs_module(), "run tools/gen_codecs.py (then tools/setup)"
+
+
+def test_gen_codecs_check_passes():
+    """`tools/gen_codecs.py --check` exits 0 on the checked-in hgs_runtime/_codecs.py."""
+    r = subprocess.run([sys.executable, str(GEN_CODECS), "--check"], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    assert "is current" in r.stdout
 
 
 def test_shipped_codecs_come_from_the_build_in_use():
@@ -881,6 +1046,24 @@ def test_shipped_codecs_come_from_the_build_in_use():
         compiled = not isinstance(c.check, types.FunctionType)
         assert compiled == (_accel.VARIANT == "compiled"), (c.name, c.check)
         assert compiled == (not isinstance(c.encode, types.FunctionType))
+
+
+def test_shipped_codecs_are_those_of_the_generated_module():
+    """A shipped layout takes its functions from hgs_runtime/_codecs.py in either build (the
+    import system picks its compiled or its .py variant), never a second copy through exec."""
+    from hgs_runtime import _codecs
+
+    for c in _shipped_codecs():
+        check, encode = _codecs.CODECS[pr.codec_key(c.source)]
+        assert c.check is check and c.encode is encode, c.name
+
+
+def test_other_layouts_run_their_source_through_exec(moto):
+    """A layout that is not in hgs_runtime/_codecs.py runs its generated source as Python."""
+    _, p = moto
+    for c in (p.steering, *p.vehicle, p.command):
+        assert c.check.__code__.co_filename == f"<codec {c.name}>"
+        assert c.encode.__code__.co_filename == f"<codec {c.name}>"
 
 
 _VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-70000, 70000), st.booleans(),
@@ -975,3 +1158,93 @@ def test_wide_and_top_bit_fields_round_trip(layout):
             assert ref == data
 
     run()
+
+
+# ---------------------------------------------------------------------------
+# the protocol package's imports
+
+PACKAGE_DIR = REPO / "hgs_runtime"
+PROTOCOL_DIR = PACKAGE_DIR / "protocol"
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(REPO).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_module(name: str) -> bool:
+    base = REPO.joinpath(*name.split("."))
+    return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module a source file imports, anywhere in it (inside functions too), by absolute
+    name; ``from a import b`` imports ``a``, and ``a.b`` as well when that is a module."""
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{anchor}.{base}" if base else anchor
+            out.add(base)
+            out.update(f"{base}.{a.name}" for a in node.names if _is_module(f"{base}.{a.name}"))
+    return out
+
+
+def _protocol_sources() -> list[Path]:
+    return sorted(PROTOCOL_DIR.glob("*.py"))
+
+
+def test_protocol_imports_no_runtime_step_accel_or_tool():
+    """The protocol package never imports the runtime, the step, the variant choice
+    (_accel) or the generator tool, not even inside a function."""
+    assert len(_protocol_sources()) >= 5
+    banned = {"hgs_runtime.runtime", "hgs_runtime.step", "hgs_runtime._accel", "gen_codecs", "tools"}
+    for path in _protocol_sources():
+        bad = {m for m in _imports(path) if m in banned or m.split(".")[0] in ("tools", "gen_codecs")}
+        assert not bad, (path.name, bad)
+
+
+def test_no_module_of_the_library_imports_the_generator_tool():
+    """tools/gen_codecs.py imports the library; the library never imports it."""
+    for path in PACKAGE_DIR.rglob("*.py"):
+        assert not {m for m in _imports(path) if m.split(".")[0] in ("tools", "gen_codecs")}, path
+
+
+def test_protocol_and_codecs_imports_have_no_cycle():
+    """The protocol modules and the generated hgs_runtime/_codecs.py import each other
+    without a cycle (counting imports inside functions)."""
+    paths = [*_protocol_sources(), PACKAGE_DIR / "_codecs.py"]
+    graph = {_module_name(p): _imports(p) for p in paths}
+    graph = {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
+    done: set[str] = set()
+
+    def visit(m: str, stack: tuple[str, ...]) -> None:
+        assert m not in stack, " -> ".join((*stack, m))
+        if m in done:
+            return
+        for d in sorted(graph[m]):
+            visit(d, (*stack, m))
+        done.add(m)
+
+    for m in sorted(graph):
+        visit(m, ())
+    assert "hgs_runtime._codecs" in graph["hgs_runtime.protocol.codegen"]
+
+
+def test_integrity_imports_nothing_of_the_package():
+    """protocol/integrity.py (which the generated _codecs.py imports) imports no module of hgs_runtime."""
+    assert not {m for m in _imports(PROTOCOL_DIR / "integrity.py") if m.startswith("hgs_runtime")}
+
+
+def test_generated_codecs_import_public_names_only():
+    """hgs_runtime/_codecs.py imports no private (_name) name of another module."""
+    tree = ast.parse((PACKAGE_DIR / "_codecs.py").read_text(encoding="utf-8"))
+    names = [a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names]
+    assert "J1850_TABLE" in names and "RejectReason" in names
+    assert not [n for n in names if n.startswith("_")]
