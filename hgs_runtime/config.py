@@ -1,35 +1,30 @@
 """Configuration: YAML files loaded into typed, validated, frozen objects.
 
-A config file is read with ``yaml.safe_load`` and checked against the dataclasses
-below: unknown keys, wrong types and out-of-range values are errors that name the
-file, the key path and what was expected (:class:`ConfigError`; the CLI exits 2).
+A config file is read with the project's one YAML loader (:mod:`hgs_runtime.yamlfile`:
+duplicate keys refused, numbers such as ``1e-3`` read as numbers) and checked against the
+dataclasses below: unknown keys, wrong types and out-of-range values are errors that name
+the file, the key path and what was expected (:class:`ConfigError`; the CLI exits 2).
 
 Presets (``config/presets/NAME.yaml``) are partial configs merged over the base
-file; ``--set key.path=value`` overrides single values after that. Relative paths
-inside a config file (DBC, course) are relative to that file's folder; a preset
-that sets a path has it resolved against the preset's folder.
+file; ``--set key.path=value`` overrides single values after that (the value is read as a
+YAML value, with the same rules). Relative paths inside a config file (DBC, course) are
+relative to that file's folder; a preset that sets a path has it resolved against the
+preset's folder.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
-import yaml
+import yaml  # type: ignore[import-untyped]
 
-
-class ConfigError(ValueError):
-    def __init__(self, file: str | Path | None, key: str, expected: str, got: Any = dataclasses.MISSING):
-        self.file = str(file) if file is not None else "<config>"
-        self.key = key or "<top level>"
-        self.expected = expected
-        got_s = "" if got is dataclasses.MISSING else f", got {got!r}"
-        super().__init__(f"{self.file}: {self.key}: expected {expected}{got_s}")
+from .yamlfile import (ConfigError, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
+                       string)
 
 
 def _num(lo=None, hi=None, *, gt=None, doc=""):
@@ -191,90 +186,99 @@ class Config:
 # Generic conversion with key paths
 
 
+def _optional_inner(tp) -> Any:
+    """T of ``T | None`` (the only unions of the schema), else None."""
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1 and len(typing.get_args(tp)) == 2:
+            return args[0]
+        raise TypeError(f"unsupported config type {tp} (only T | None)")
+    return None
+
+
 def _type_name(tp) -> str:
     origin = typing.get_origin(tp)
-    if tp is float:
-        return "a number"
-    if tp is int:
-        return "an integer"
-    if tp is bool:
-        return "true or false"
-    if tp is str:
-        return "a string"
-    if tp is Any:
-        return "any value"
+    inner = _optional_inner(tp)
+    if inner is not None:
+        return _type_name(inner) + " (or null)"
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return " or ".join(_type_name(a) for a in args) + " (or null)"
     if origin is list:
         return f"a list of {_type_name(typing.get_args(tp)[0]).removeprefix('a ').removeprefix('an ')}s"
-    if origin is dict:
+    if origin is dict or dataclasses.is_dataclass(tp):
         return "a mapping"
-    if dataclasses.is_dataclass(tp):
-        return "a mapping"
-    return str(tp)
+    return _SCALAR_NAMES.get(tp, str(tp))
+
+
+_SCALAR_NAMES = {float: "a number", int: "an integer", bool: "true or false", str: "a string", Any: "any value"}
+
+# scalar types: (value, file, key) -> the value, or a ConfigError
+_SCALARS: dict[Any, Any] = {
+    float: lambda v, file, key: number(v, file, key),
+    int: lambda v, file, key: integer(v, file, key),
+    bool: lambda v, file, key: boolean(v, file, key),
+    str: lambda v, file, key: string(v, file, key),
+    Any: lambda v, file, key: v,
+}
+
+
+def _convert_optional(inner, value, key: str, file) -> Any:
+    if value is None:
+        return None
+    try:
+        return _convert(inner, value, key, file)
+    except ConfigError as e:
+        if e.key != key:  # an error inside the value (a list item, a nested key)
+            raise
+        raise e.restated(expected=e.expected + " (or null)") from None
+
+
+def _convert_list(tp, value, key: str, file) -> list:
+    if not isinstance(value, list):
+        raise ConfigError(file, key, _type_name(tp), value)
+    (inner,) = typing.get_args(tp)
+    return [_convert(inner, v, item_key(key, i), file) for i, v in enumerate(value)]
+
+
+def _convert_dict(tp, value, key: str, file) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(file, key, "a mapping", value)
+    kt, vt = typing.get_args(tp)
+    return {_convert(kt, k, key, file): _convert(vt, v, join_key(key, k), file) for k, v in value.items()}
 
 
 def _convert(tp, value, key: str, file) -> Any:
+    """``value`` as type ``tp`` of the schema, or a ConfigError naming ``key``."""
+    if tp in _SCALARS:
+        return _SCALARS[tp](value, file, key)
     origin = typing.get_origin(tp)
-    if tp is Any:
-        return value
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _convert(a, value, key, file)
-            except ConfigError as e:
-                errors.append(e)
-        raise ConfigError(file, key, _type_name(tp), value)
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(file, key, "true or false", value)
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        raise ConfigError(file, key, "an integer", value)
-    if tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            v = float(value)
-            if math.isnan(v):
-                raise ConfigError(file, key, "a number (not NaN)", value)
-            return v
-        raise ConfigError(file, key, "a number", value)
-    if tp is str:
-        if isinstance(value, str):
-            return value
-        raise ConfigError(file, key, "a string", value)
+    inner = _optional_inner(tp)
+    if inner is not None:
+        return _convert_optional(inner, value, key, file)
     if origin is Literal:
-        if value in typing.get_args(tp):
-            return value
-        raise ConfigError(file, key, _type_name(tp), value)
-    if origin is list:
-        if not isinstance(value, list):
+        if isinstance(value, (dict, list)) or value not in typing.get_args(tp):
             raise ConfigError(file, key, _type_name(tp), value)
-        (inner,) = typing.get_args(tp)
-        return [_convert(inner, v, f"{key}[{i}]", file) for i, v in enumerate(value)]
+        return value
+    if origin is list:
+        return _convert_list(tp, value, key, file)
     if origin is dict:
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            raise ConfigError(file, key, "a mapping", value)
-        kt, vt = typing.get_args(tp)
-        return {
-            _convert(kt, k, f"{key}", file): _convert(vt, v, f"{key}.{k}", file)
-            for k, v in value.items()
-        }
+        return _convert_dict(tp, value, key, file)
     if dataclasses.is_dataclass(tp):
         return from_mapping(tp, value, key, file)
     raise TypeError(f"unsupported config type {tp}")
+
+
+def _check_range(value, meta: Mapping, key: str, file) -> None:
+    """The field's bounds (``gt``, ``lo``, ``hi`` of :func:`fld`) on a number."""
+    lo, hi, gt = meta.get("lo"), meta.get("hi"), meta.get("gt")
+    if gt is not None and not value > gt:
+        raise ConfigError(file, key, f"a value > {gt}", value)
+    if lo is not None and value < lo:
+        raise ConfigError(file, key, f"a value >= {lo}", value)
+    if hi is not None and value > hi:
+        raise ConfigError(file, key, f"a value <= {hi}", value)
 
 
 def from_mapping(cls, data, key: str = "", file=None):
@@ -285,27 +289,15 @@ def from_mapping(cls, data, key: str = "", file=None):
         raise ConfigError(file, key, "a mapping", data)
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
-    for k in data:
-        if k not in fields:
-            raise ConfigError(
-                file, f"{key}.{k}" if key else str(k),
-                f"a known key (one of: {', '.join(fields)})", "unknown key",
-            )
+    check_keys(data, fields, file, key)
     kwargs = {}
     for name, f in fields.items():
         if name not in data:
             continue
-        sub = f"{key}.{name}" if key else name
+        sub = join_key(key, name)
         v = _convert(hints[name], data[name], sub, file)
-        meta = f.metadata
         if isinstance(v, (int, float)) and not isinstance(v, bool):
-            lo, hi, gt = meta.get("lo"), meta.get("hi"), meta.get("gt")
-            if gt is not None and not v > gt:
-                raise ConfigError(file, sub, f"a value > {gt}", v)
-            if lo is not None and v < lo:
-                raise ConfigError(file, sub, f"a value >= {lo}", v)
-            if hi is not None and v > hi:
-                raise ConfigError(file, sub, f"a value <= {hi}", v)
+            _check_range(v, f.metadata, sub, file)
         kwargs[name] = v
     return cls(**kwargs)
 
@@ -315,23 +307,8 @@ def from_mapping(cls, data, key: str = "", file=None):
 
 
 def read_yaml(path: Path) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(path, "", "an existing file", "file not found") from None
-    except OSError as e:
-        raise ConfigError(path, "", "a readable file", str(e)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
-        raise ConfigError(path, "", f"valid YAML ({where})", getattr(e, "problem", str(e))) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(path, "", "a mapping at the top level", type(data).__name__)
-    return data
+    """A config or preset file's mapping (duplicate keys refused; see :mod:`hgs_runtime.yamlfile`)."""
+    return read_mapping(path, ConfigError)
 
 
 def deep_merge(base: dict, over: Mapping) -> dict:
@@ -413,10 +390,52 @@ def read_with_base(path: Path, seen: tuple = ()) -> dict:
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
+    """``key.path=value`` of ``--set``: the key path and the value, read as YAML by the project's
+    loader (so ``1e-3`` is a number, as in a file)."""
     if "=" not in text:
         raise ConfigError("--set", text, "key.path=value")
     k, v = text.split("=", 1)
-    return k.strip().split("."), yaml.safe_load(v)
+    keys = k.strip().split(".")
+    if not all(keys):
+        raise ConfigError("--set", k.strip(), "a dotted key path (e.g. limits.max_torque_nm=4)")
+    return keys, parse_value(v, "--set", k.strip())
+
+
+def _split_overrides(overrides, preset: str | None) -> tuple[str | None, list[tuple[list[str], Any]]]:
+    """The preset ``--set preset=NAME`` chooses (``--preset``, given, wins) and the other overrides,
+    a path among them made absolute against the current directory (a bare course name is kept)."""
+    parsed = [parse_override(ov) for ov in overrides]
+    for keys, value in parsed:
+        if keys == ["preset"] and preset is None:
+            preset = value
+    rest = [(k, str(Path(v).resolve()) if (tuple(k) in _PATH_KEYS and isinstance(v, str)
+                                         and not _is_builtin_name(tuple(k), v)) else v)
+            for k, v in parsed if k != ["preset"]]
+    return preset, rest
+
+
+def _merge_preset(raw: dict, preset: Any, folder: Path, path: Path) -> dict:
+    """``raw`` with the preset's file merged over it (its own keys and types checked first)."""
+    if not isinstance(preset, str):
+        raise ConfigError(path, "preset", "a preset name (string)", preset)
+    ppath = find_preset(preset, folder, path)
+    praw = read_yaml(ppath)
+    if "preset" in praw:
+        raise ConfigError(ppath, "preset", "no nested preset in a preset file", praw["preset"])
+    from_mapping(Config, praw, "", ppath)
+    raw = deep_merge(raw, _absolutise(praw, ppath.parent))
+    raw["preset"] = preset
+    return raw
+
+
+def _set_value(raw: dict, keys: list[str], value: Any) -> None:
+    """Put one override into the raw mapping, making the sections on its path."""
+    node = raw
+    for k in keys[:-1]:
+        nxt = node.get(k)
+        node[k] = dict(nxt) if isinstance(nxt, dict) else {}
+        node = node[k]
+    node[keys[-1]] = value
 
 
 def load_config(
@@ -425,38 +444,20 @@ def load_config(
     overrides: list[str] | tuple[str, ...] = (),
     data: dict | None = None,
 ) -> Config:
-    """Load, merge and validate a config. ``path=None`` uses ``config/default.yaml``."""
+    """Load, merge and validate a config. ``path=None`` uses ``config/default.yaml``.
+
+    ``--set preset=NAME`` chooses the preset like ``--preset NAME`` (which wins if both are
+    given); every other override applies after the preset, so a what-if can change a preset's
+    values."""
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
     raw = read_with_base(path) if data is None else _absolutise(data, folder)
-    parsed = [parse_override(ov) for ov in overrides]
-    # `--set preset=NAME` chooses the preset like `--preset NAME` (which wins if both are given);
-    # every other override applies after the preset, so a what-if can change a preset's values.
-    for keys, value in parsed:
-        if keys == ["preset"] and preset is None:
-            preset = value
-    # a path given with --set is relative to the current directory (a bare course name is kept)
-    parsed = [(k, str(Path(v).resolve()) if (tuple(k) in _PATH_KEYS and isinstance(v, str)
-                                           and not _is_builtin_name(tuple(k), v)) else v)
-              for k, v in parsed if k != ["preset"]]
+    preset, parsed = _split_overrides(overrides, preset)
     preset = preset or raw.get("preset")
     if preset:
-        if not isinstance(preset, str):
-            raise ConfigError(path, "preset", "a preset name (string)", preset)
-        ppath = find_preset(preset, folder, path)
-        praw = read_yaml(ppath)
-        if "preset" in praw:
-            raise ConfigError(ppath, "preset", "no nested preset in a preset file", praw["preset"])
-        from_mapping(Config, praw, "", ppath)  # the preset's own keys and types
-        raw = deep_merge(raw, _absolutise(praw, ppath.parent))
-        raw["preset"] = preset
+        raw = _merge_preset(raw, preset, folder, path)
     for keys, value in parsed:
-        node = raw
-        for k in keys[:-1]:
-            nxt = node.get(k)
-            node[k] = dict(nxt) if isinstance(nxt, dict) else {}
-            node = node[k]
-        node[keys[-1]] = value
+        _set_value(raw, keys, value)
     cfg = from_mapping(Config, raw, "", path if not overrides else f"{path} (with --set)")
     cfg = dataclasses.replace(cfg, source=str(path), base_dir=str(folder))
     if not Path(cfg.protocol.dbc).is_absolute():

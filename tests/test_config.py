@@ -509,6 +509,115 @@ def test_set_unknown_preset(base, tmp_path):
 
 
 # ---------------------------------------------------------------------------
+# numbers as people write them, duplicate keys, the wording (hgs_runtime.yamlfile)
+
+
+def test_set_1e9_is_a_number_refused_by_its_range(base, tmp_path):
+    """``--set guidance.gains.k1=1e9`` is read as the number 1e9 (YAML 1.1 made it the string
+    '1e9', refused as "expected a number") and refused by the range check, naming the range."""
+    base.pop("preset")
+    p = write_cfg(tmp_path, base)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p, overrides=["guidance.gains.k1=1e9"])
+    assert_config_error(ei, f"{p} (with --set)", "guidance.gains.k1", "a value <= 10.0")
+    assert ei.value.got == 1e9
+    assert str(ei.value).endswith("guidance.gains.k1: expected a value <= 10.0, got 1000000000.0")
+
+
+@pytest.mark.parametrize("text, value", [("1e-3", 1e-3), ("2e-3", 2e-3), ("+1.5e-3", 1.5e-3), (".5e-3", 5e-4)])
+def test_exponent_numbers_in_a_file_and_in_set(base, tmp_path, text, value):
+    """``1e-3``, ``+1.5e-3``, ``.5e-3`` are numbers in a config file and in ``--set`` (YAML 1.1
+    made them strings: "expected a number, got '1e-3'")."""
+    data = {k: v for k, v in base.items() if k != "live"}
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False) + f"live:\n  spin_s: {text}\n", encoding="utf-8")
+    assert load_config(p).live.spin_s == value
+    assert load_config(write_cfg(tmp_path, base, "b.yaml"), overrides=[f"live.spin_s={text}"]).live.spin_s == value
+
+
+@pytest.mark.parametrize("value, got", [("nan", "'nan'"), (".nan", "nan (not a number)"), (".inf", "inf"),
+                                        ("-.inf", "-inf"), ("inf", "'inf'")])
+def test_nan_and_inf_are_refused_as_not_finite(base, tmp_path, value, got):
+    """NaN and the infinities (``.nan``/``.inf`` or the bare words) where a finite number is
+    expected are refused with "a finite number" (before: "expected a number, got 'nan'", and
+    an infinite gain passed the range check ``>= 0``)."""
+    base.pop("preset")
+    p = write_cfg(tmp_path, base)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p, overrides=[f"guidance.gains.a1={value}"])
+    assert str(ei.value) == (f"{p} (with --set): guidance.gains.a1: expected a finite number (not NaN or "
+                             f"infinite), got {got}")
+
+
+def test_nan_in_an_optional_number_is_refused_as_not_finite(base, tmp_path):
+    p = write_cfg(tmp_path, base)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p, overrides=["watchdog.lane_change_rearm_s=.nan"])
+    assert ei.value.expected == "a finite number (not NaN or infinite) (or null)"
+
+
+def test_duplicate_key_in_a_config_file(base, tmp_path):
+    """A key given twice is an error naming the file, the line and the key path (it was
+    silently the last value)."""
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump(base, sort_keys=False) + "rate_hz: 100\n", encoding="utf-8")
+    line = len(p.read_text().splitlines())
+    first = 1 + next(i for i, t in enumerate(p.read_text().splitlines()) if t.startswith("rate_hz:"))
+    with pytest.raises(ConfigError) as ei:
+        load_config(p)
+    assert str(ei.value) == (f"{p}: line {line}: rate_hz: expected each key once, got duplicate key 'rate_hz' "
+                             f"(first on line {first})")
+
+
+def test_duplicate_nested_key_in_a_preset_file(base, tmp_path):
+    (tmp_path / "presets").mkdir()
+    pp = tmp_path / "presets" / "twice.yaml"
+    pp.write_text("guidance:\n  gains:\n    k1: 0.5\n    k1: 0.6\n", encoding="utf-8")
+    p = write_cfg(tmp_path, base)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p, preset="twice")
+    assert (ei.value.file, ei.value.key, ei.value.line) == (str(pp), "guidance.gains.k1", 4)
+
+
+def test_unknown_key_wording(base, tmp_path):
+    """An unknown key reads "expected a known key (one of: ...), got an unknown key" (it read
+    "got 'unknown key'", as if that were the value)."""
+    base["guidance"]["gains"]["k9"] = 1.0
+    p = write_cfg(tmp_path, base)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p)
+    assert str(ei.value) == (f"{p}: guidance.gains.k9: expected a known key (one of: k1, a1, a2, a3, a4), "
+                             "got an unknown key")
+
+
+def test_invalid_yaml_in_set_is_a_config_error(base, tmp_path):
+    """A ``--set`` value that is not valid YAML is a config error naming --set and the key (it
+    was a YAML exception, a traceback from the CLI)."""
+    with pytest.raises(ConfigError) as ei:
+        load_config(write_cfg(tmp_path, base), overrides=["live.cpu_affinity=[1, 2"])
+    assert (ei.value.file, ei.value.key) == ("--set", "live.cpu_affinity")
+    assert "expected valid YAML" in str(ei.value)
+
+
+def test_set_with_an_empty_key_part(base, tmp_path):
+    with pytest.raises(ConfigError, match=r"--set: limits\.\.max_torque_nm: expected a dotted key path"):
+        load_config(write_cfg(tmp_path, base), overrides=["limits..max_torque_nm=4"])
+
+
+def test_no_doubled_expected_in_config_errors(base, tmp_path):
+    """No config message says "expected" twice in a row or puts a sentence after it."""
+    cases = [["limits.max_torque_nm=abc"], ["limits.bogus=1"], ["guidance.gains.k1=1e9"], ["bus.fd=maybe"],
+             ["live.gc=never"], ["watchdog.lane_change_rearm_s=soon"], ["protocol.unit_state_ready=[1, x]"]]
+    p = write_cfg(tmp_path, base)
+    for overrides in cases:
+        with pytest.raises(ConfigError) as ei:
+            load_config(p, overrides=overrides)
+        msg = str(ei.value).removeprefix(ei.value.file)
+        assert msg.count("expected") == 1 and "expected expected" not in msg, msg
+        assert ": expected " in msg and "got 'unknown key'" not in msg, msg
+
+
+# ---------------------------------------------------------------------------
 # base files
 
 

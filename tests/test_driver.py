@@ -255,6 +255,37 @@ def test_bad_config_errors(tmp_path, mutate, key, expected):
     assert str(path) in str(err) and expected in str(err)
 
 
+def test_numbers_with_an_exponent_are_numbers(tmp_path):
+    """``1e-1`` is a number in the driver file (YAML 1.1 read it as the string '1e-1')."""
+    path = tmp_path / "driver.yaml"
+    path.write_text(CONFIG.read_text().replace("a1: 0.1 ", "a1: 1e-1", 1), encoding="utf-8")
+    assert load_driver_params(path).condition("normal").a1 == 0.1
+
+
+def test_a_condition_given_twice_is_refused(tmp_path):
+    """Two conditions of one name are an error naming the second one's line (the second
+    silently replaced the first)."""
+    text = CONFIG.read_text().replace("  hands_off:                    # driver torque identically 0\n",
+                                      "  normal:\n    hands_off: true\n  hands_off:\n", 1)
+    path = tmp_path / "driver.yaml"
+    path.write_text(text, encoding="utf-8")
+    line = 1 + text.splitlines().index("  normal:")
+    with pytest.raises(DriverConfigError) as info:
+        load_driver_params(path)
+    assert (info.value.key, info.value.line) == ("conditions.normal", line)
+    assert "duplicate key 'normal'" in str(info.value)
+
+
+def test_missing_key_wording(tmp_path):
+    data = yaml.safe_load(CONFIG.read_text())
+    del data["neuromuscular"]["k_hf"]
+    path = tmp_path / "driver.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(DriverConfigError) as info:
+        load_driver_params(path)
+    assert str(info.value) == f"{path}: neuromuscular.k_hf: missing required key (expected a number in [0, 1])"
+
+
 # -- closed loop with the plant -------------------------------------------------------------------
 
 

@@ -430,3 +430,50 @@ def test_bad_yaml_and_non_mapping_documents(tmp_path):
         load_plant_params(_write(tmp_path, "vehicle: [unclosed\n"))
     with pytest.raises(PlantConfigError, match="<document>"):
         load_plant_params(_write(tmp_path, "- just\n- a list\n"))
+
+
+def test_numbers_with_an_exponent_are_numbers(tmp_path):
+    """``1.1e3`` and ``5.33e4`` are numbers in the plant file (YAML 1.1 read them as strings:
+    "expected a number in (0, 100000], got '1.1e3'")."""
+    text = CONFIG.read_text().replace("mass_kg: 1100 ", "mass_kg: 1.1e3").replace(
+        "front_cornering_stiffness_n_per_rad: 53300", "front_cornering_stiffness_n_per_rad: 5.33e4")
+    loaded = load_plant_params(_write(tmp_path, text))
+    assert loaded.mass == 1100.0 and loaded.front_cornering_stiffness == 53300.0
+
+
+def test_duplicate_key_is_refused_with_its_line(tmp_path):
+    """A key twice is an error naming the line and the key path (it was the last value)."""
+    text = CONFIG.read_text().replace("  mass_kg: 1100", "  mass_kg: 1100\n  mass_kg: 1200", 1)
+    path = _write(tmp_path, text)
+    line = 1 + next(i for i, t in enumerate(text.splitlines()) if t.startswith("  mass_kg: 1200"))
+    with pytest.raises(PlantConfigError) as info:
+        load_plant_params(path)
+    assert str(info.value) == (f"{path}: line {line}: vehicle.mass_kg: expected each key once, got duplicate "
+                               f"key 'mass_kg' (first on line {line - 1})")
+
+
+def test_nan_is_refused_as_not_finite(tmp_path):
+    data = _base()
+    data["motor"]["torque_limit_nm"] = float("nan")
+    path = _write(tmp_path, data)
+    with pytest.raises(PlantConfigError) as info:
+        load_plant_params(path)
+    assert str(info.value) == (f"{path}: motor.torque_limit_nm: expected a finite number in (0, 100], "
+                               "got nan (not a number)")
+
+
+def test_unknown_key_lists_the_known_ones(tmp_path):
+    data = _base()
+    data["motor"]["lag_ms"] = 3
+    path = _write(tmp_path, data)
+    with pytest.raises(PlantConfigError) as info:
+        load_plant_params(path)
+    assert str(info.value) == (f"{path}: motor.lag_ms: expected a known key (one of: time_constant_ms, "
+                               "torque_limit_nm), got an unknown key")
+
+
+def test_missing_plant_file_is_a_config_error(tmp_path):
+    """A missing file is a PlantConfigError naming it (it was a bare FileNotFoundError)."""
+    with pytest.raises(PlantConfigError) as info:
+        load_plant_params(tmp_path / "nope.yaml")
+    assert str(info.value) == f"{tmp_path / 'nope.yaml'}: <document>: expected an existing file, got file not found"

@@ -51,7 +51,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from hgs_runtime.sim.plant import ConfigReader, SimConfigError
+from hgs_runtime.sim.plant import SimConfigError
+from hgs_runtime.yamlfile import Reader
 
 __all__ = [
     "DriverConfigError",
@@ -145,7 +146,7 @@ def load_driver_params(path: str | Path) -> DriverParams:
     Raises :class:`DriverConfigError` (a :class:`ValueError`) naming file, key and the
     expected value for unknown or missing keys, wrong types and out-of-range values.
     """
-    root = ConfigReader.from_file(path, DriverConfigError)
+    root = Reader.from_file(path, DriverConfigError)
 
     conds_r = root.section("conditions")
     names = conds_r.keys()

@@ -92,12 +92,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Callable, ClassVar, NamedTuple
 
-import yaml  # type: ignore[import-untyped]
-
-from hgs_runtime.config import ConfigError
 from hgs_runtime.conventions import DEG, KMH, is_finite
+from hgs_runtime.yamlfile import ConfigError, Reader
 
 __all__ = [
     "SimConfigError",
@@ -123,144 +121,20 @@ MIN_SPEED = 1.0
 
 
 # --------------------------------------------------------------------------------------
-# Configuration errors and a small validating reader (shared with the driver loader)
+# Configuration errors (the files are read by hgs_runtime.yamlfile's Reader)
 # --------------------------------------------------------------------------------------
+
+ConfigReader = Reader  # the name the simulation's loaders had for it
 
 
 class SimConfigError(ConfigError):
     """A simulation config file is malformed; names the file, the key and what was expected."""
 
-    def __init__(self, file: str | Path, key: str, expected: str, got: Any = None, *, message: str | None = None):
-        super().__init__(file, key, expected, got)
-        self.got = got
-        if message is not None:
-            self.args = (f"{self.file}: {self.key}: {message}",)
+    top_level: ClassVar[str] = "<document>"
 
 
 class PlantConfigError(SimConfigError):
     """Error in ``config/plant.yaml`` (or another plant parameter file)."""
-
-
-class ConfigReader:
-    """Reads a nested YAML mapping strictly: every key must be known, of the right type and range.
-
-    ``take_*`` methods remove keys as they are read; :meth:`finish` then rejects whatever is
-    left (unknown keys). Key paths in errors are dotted (``vehicle.mass_kg``).
-    """
-
-    def __init__(self, file: str | Path, data: Any, error: type[SimConfigError], prefix: str = ""):
-        self.file = str(file)
-        self.error = error
-        self.prefix = prefix
-        if not isinstance(data, Mapping):
-            raise error(file, prefix or "<document>", "a mapping of keys to values", data)
-        for k in data:
-            if not isinstance(k, str):
-                raise error(file, self._path(str(k)), "string keys", k)
-        self._data = dict(data)
-
-    @classmethod
-    def from_file(cls, path: str | Path, error: type[SimConfigError]) -> "ConfigReader":
-        path = Path(path)
-        text = path.read_text(encoding="utf-8")
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise error(path, "<document>", "valid YAML", message=f"invalid YAML: {exc}") from exc
-        return cls(path, data, error)
-
-    def _path(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def has(self, key: str) -> bool:
-        return key in self._data
-
-    def keys(self) -> list[str]:
-        return list(self._data)
-
-    def fail(self, key: str, expected: str, got: Any) -> ConfigError:
-        return self.error(self.file, self._path(key), expected, got)
-
-    def section(self, key: str) -> "ConfigReader":
-        if key not in self._data:
-            raise self.error(self.file, self._path(key), "a mapping (required section)", None,
-                             message="missing required section")
-        return ConfigReader(self.file, self._data.pop(key), self.error, self._path(key))
-
-    def take_number(
-        self,
-        key: str,
-        lo: float,
-        hi: float,
-        *,
-        lo_open: bool = False,
-        hi_open: bool = False,
-        allow_none: bool = False,
-        default: Any = ...,
-    ) -> float | None:
-        if key not in self._data:
-            if default is not ...:
-                return default
-            rng = _range_text(lo, hi, lo_open, hi_open)
-            raise self.error(self.file, self._path(key), f"a number in {rng}", None,
-                             message=f"missing required key (expected a number in {rng})")
-        value = self._data.pop(key)
-        rng = _range_text(lo, hi, lo_open, hi_open)
-        if value is None and allow_none:
-            return None
-        expected = f"a number in {rng}" + (" or null" if allow_none else "")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(self.file, self._path(key), expected, value)
-        v = float(value)
-        if not math.isfinite(v):
-            raise self.error(self.file, self._path(key), expected, value)
-        if (v < lo or (lo_open and v == lo)) or (v > hi or (hi_open and v == hi)):
-            raise self.error(self.file, self._path(key), expected, value)
-        return v
-
-    def take_float(self, key: str, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False) -> float:
-        """A required number (:meth:`take_number` without ``allow_none`` or ``default``)."""
-        v = self.take_number(key, lo, hi, lo_open=lo_open, hi_open=hi_open)
-        assert v is not None  # a missing required key raised
-        return v
-
-    def take_int(self, key: str, lo: int, hi: int) -> int:
-        if key not in self._data:
-            raise self.error(self.file, self._path(key), f"an integer in [{lo}, {hi}]", None,
-                             message=f"missing required key (expected an integer in [{lo}, {hi}])")
-        value = self._data.pop(key)
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise self.error(self.file, self._path(key), f"an integer in [{lo}, {hi}]", value)
-        return int(value)
-
-    def take_bool(self, key: str, default: Any = ...) -> bool:
-        if key not in self._data:
-            if default is not ...:
-                return default
-            raise self.error(self.file, self._path(key), "true or false", None,
-                             message="missing required key (expected true or false)")
-        value = self._data.pop(key)
-        if not isinstance(value, bool):
-            raise self.error(self.file, self._path(key), "true or false", value)
-        return value
-
-    def finish(self) -> None:
-        if self._data:
-            key = sorted(self._data)[0]
-            raise self.error(self.file, self._path(key), "no such key", key,
-                             message="unknown key")
-
-
-def _fmt(v: float) -> str:
-    if v == math.inf:
-        return "inf"
-    if v == -math.inf:
-        return "-inf"
-    return f"{v:g}"
-
-
-def _range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    return f"{'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}{')' if hi_open else ']'}"
 
 
 # --------------------------------------------------------------------------------------
@@ -314,7 +188,7 @@ def load_plant_params(path: str | Path) -> PlantParams:
     Raises :class:`PlantConfigError` (a :class:`ValueError`) naming file, key and the
     expected value for unknown or missing keys, wrong types and out-of-range values.
     """
-    root = ConfigReader.from_file(path, PlantConfigError)
+    root = Reader.from_file(path, PlantConfigError)
 
     veh = root.section("vehicle")
     mass = veh.take_float("mass_kg", 0.0, 1e5, lo_open=True)
