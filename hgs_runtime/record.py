@@ -39,6 +39,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -59,13 +60,23 @@ _STOP = object()
 # column types (for the Parquet file and for reading the CSV back)
 
 
+def _type_name(annotation) -> str:
+    """``"int"`` of ``int``, of ``"int"`` and of ``ForwardRef('int')`` alike.
+
+    The pure-Python step module postpones its annotations (strings, which NamedTuple makes
+    ForwardRefs); the compiled one keeps the classes. Both must give the same table types.
+    """
+    if isinstance(annotation, str):
+        return annotation
+    return getattr(annotation, "__forward_arg__", None) or getattr(annotation, "__name__", "float")
+
+
 def column_kinds(columns: Sequence[str]) -> dict[str, str]:
     """``"float"``, ``"int"`` or ``"bool"`` per column (from the CycleRecord annotations)."""
     ann = CycleRecord.__annotations__
     out = {}
     for c in columns:
-        a = ann.get(c, "float")
-        a = a if isinstance(a, str) else getattr(a, "__name__", "float")
+        a = _type_name(ann.get(c, "float"))
         out[c] = "bool" if a == "bool" else "int" if a == "int" else "float"
     return out
 
@@ -193,21 +204,25 @@ def _utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
 
 
-def _jsonable(v):
+def jsonable(v):
+    """``v`` for JSON: NaN and infinities as null, keys as strings, tuples as lists, other objects as text."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
+        return {str(k): jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     if isinstance(v, (str, int, float, bool)) or v is None:
         return v
     return str(v)
 
 
+_jsonable = jsonable  # the former name (hgs_runtime.replay and cli.replay import it)
+
+
 def write_json_atomic(path: Path, data: Mapping) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(dict(data)), indent=2) + "\n")
+    tmp.write_text(json.dumps(jsonable(dict(data)), indent=2) + "\n")
     os.replace(tmp, path)
 
 
@@ -216,7 +231,11 @@ def write_json_atomic(path: Path, data: Mapping) -> None:
 
 
 def read_csv_table(path: Path):
-    """The CSV as a pyarrow Table; a partly written last line (a killed recorder) is dropped."""
+    """The CSV as a pyarrow Table; a partly written last line (a killed recorder) is dropped.
+
+    Integer columns take a whole number written as a float too (``0.0``: a record field
+    the step fills with a float when its signal is not mapped, such as ``turn_signal``).
+    """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -227,12 +246,31 @@ def read_csv_table(path: Path):
     if not header or header == [""]:
         raise ValueError(f"{path}: no CSV header")
     kinds = column_kinds(header)
-    types = {c: (pa.bool_() if k == "bool" else pa.int64() if k == "int" else pa.float64())
+    types = {c: (pa.bool_() if k == "bool" else pa.string() if k == "int" else pa.float64())
              for c, k in kinds.items()}
-    return pacsv.read_csv(
+    table = pacsv.read_csv(
         pa.py_buffer(raw),
         convert_options=pacsv.ConvertOptions(column_types=types, strings_can_be_null=True),
     )
+    for i, name in enumerate(table.column_names):
+        if kinds[name] == "int":
+            table = table.set_column(i, name, _whole_numbers(table.column(i), f"{path}: column {name}"))
+    return table
+
+
+def _whole_numbers(column, where: str):
+    """A text column of whole numbers (``3`` or ``3.0``; empty: null) as int64."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    try:
+        return pc.cast(column, pa.int64())
+    except pa.ArrowInvalid:
+        pass
+    try:
+        return pc.cast(pc.cast(column, pa.float64()), pa.int64())  # safe: 1.5 is refused
+    except pa.ArrowInvalid as e:
+        raise ValueError(f"{where}: expected whole numbers ({e})") from None
 
 
 def csv_to_parquet(csv_path: Path, parquet_path: Path | None = None) -> Path:
@@ -351,6 +389,18 @@ def frames_file(folder: str | Path) -> Path | None:
 
 # ---------------------------------------------------------------------------
 # the recorder
+
+
+@dataclass(frozen=True)
+class Recording:
+    """What a run is asked to record: the trial folder, the CAN log format, the ids
+    (participant, condition, trial) and the command line for the manifest (None:
+    ``sys.argv``)."""
+
+    folder: Path
+    can_log: str = "blf"
+    ids: Mapping[str, str | None] = field(default_factory=dict)
+    argv: Sequence[str] | None = None
 
 
 class TrialRecorder:

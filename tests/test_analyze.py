@@ -96,3 +96,53 @@ def test_analyze_bad_folder(tmp_path, capsys):
     rc = _hgs(["analyze", str(tmp_path / "nope"), "--out", str(tmp_path / "c")])
     assert rc == 1
     assert "not a trial folder" in capsys.readouterr().err
+
+
+def test_analyze_a_folder_of_trial_folders(trials, tmp_path, capsys):
+    """``hgs analyze trials/``: a folder holding trial folders stands for the trials in it
+    (by name); other files and folders in it are left alone."""
+    base = trials[0].parent
+    (base / "notes").mkdir(exist_ok=True)  # not a trial: no cycle table, no manifest
+    capsys.readouterr()
+    rc = _hgs(["analyze", str(base), "--json", "--no-plots", "--out", str(tmp_path / "d")])
+    rows = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert [r["trial"] for r in rows] == sorted(t.name for t in trials)
+
+
+def test_trial_folders_expands_folders_of_trials(tmp_path):
+    from hgs_runtime.analysis.trial import trial_folders
+
+    for name in ("b", "a"):
+        (tmp_path / "all" / name).mkdir(parents=True)
+        (tmp_path / "all" / name / "cycles.csv").write_text("cycle\n")
+    (tmp_path / "all" / "plots").mkdir()
+    (tmp_path / "empty").mkdir()
+    one = tmp_path / "all" / "b"
+    got = trial_folders([tmp_path / "all", one, tmp_path / "empty", tmp_path / "missing"])
+    assert got == [tmp_path / "all" / "a", one, one, tmp_path / "empty", tmp_path / "missing"]
+
+
+@pytest.mark.parametrize("by", ["kind", "participant", "condition"])
+def test_box_plots_are_labelled_by_their_grouping(by, tmp_path, monkeypatch):
+    """The x axis of the box plots names the grouping they were made by (``--by``), not
+    always "condition"."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.axes import Axes
+
+    from hgs_runtime.analysis.trial import EXTRA_KEYS, plot_boxes
+
+    labels = []
+    set_xlabel = Axes.set_xlabel
+
+    def spy(ax, text, *args, **kwargs):
+        labels.append(text)
+        return set_xlabel(ax, text, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "set_xlabel", spy)
+    rows = [{"part": "all", "kind": kind, "participant": p, "condition": "normal",
+             **{k: 0.1 * i for k in METRIC_KEYS + EXTRA_KEYS}}
+            for i, (kind, p) in enumerate([("sim", "p1"), ("run", "p2"), ("sim", "p2")])]
+    files = plot_boxes(rows, by, tmp_path)
+    assert files and len(labels) == len(files)
+    assert set(labels) == {by}

@@ -183,3 +183,71 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     res = replay(build_params(load_config(out / "config.yaml")), log)
     assert res.report["compare"]["identical"]
     assert res.report["cycles"]["count"] >= n - 130
+
+
+# ---------------------------------------------------------------------------
+# column types
+
+
+def test_column_kinds_follow_the_record_annotations():
+    """The table types come from CycleRecord's annotations in the pure-Python build (whose
+    annotations are postponed, ForwardRefs) as in the compiled one (classes): int fields
+    are int columns, bool fields bool columns, the rest and the timing columns float."""
+    from hgs_runtime.record import column_kinds
+
+    kinds = column_kinds(LIVE_COLUMNS)
+    assert kinds["cycle"] == kinds["turn_signal"] == kinds["state"] == kinds["fault"] == "int"
+    assert kinds["late"] == kinds["enable"] == kinds["new_vehicle_sample"] == "bool"
+    assert kinds["t_s"] == kinds["guidance_torque_nm"] == kinds["lateness_s"] == "float"
+
+
+def test_int_columns_take_whole_numbers_written_as_floats(tmp_path):
+    """An int column reads a whole number written as a float (``0.0``: what the step puts
+    in ``turn_signal`` when no signal is mapped to it) as that integer, an empty cell as
+    null; a fraction in an int column is an error naming the column."""
+    path = tmp_path / "cycles.csv"
+    path.write_text("cycle,t_s,turn_signal,late\n0,0.0,0.0,0\n1,0.008333,2,1\n2,0.016667,,0\n")
+    table = read_csv_table(path)
+    assert str(table.schema.field("turn_signal").type) == "int64"
+    assert table.column("turn_signal").to_pylist() == [0, 2, None]
+    assert table.column("cycle").to_pylist() == [0, 1, 2]
+    assert table.column("late").to_pylist() == [False, True, False]
+    path.write_text("cycle,t_s,turn_signal\n0,0.0,1.5\n")
+    with pytest.raises(ValueError, match="turn_signal"):
+        read_csv_table(path)
+
+
+def _config_without_turn_signal(folder: Path) -> Path:
+    """config/default.yaml without the vehicle.turn_signal mapping, its paths absolute."""
+    import yaml
+
+    from hgs_runtime.config import config_dir
+
+    base = config_dir()
+    data = yaml.safe_load((base / "default.yaml").read_text())
+    del data["protocol"]["signals"]["vehicle"]["turn_signal"]
+    data["protocol"]["dbc"] = str((base / data["protocol"]["dbc"]).resolve())
+    for key in ("plant", "driver"):
+        data["sim"][key] = str((base / data["sim"][key]).resolve())
+    path = folder / "no-turn-signal.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_trial_without_turn_signal_mapping_is_written_and_analysed(tmp_path, capsys):
+    """A config that maps no vehicle.turn_signal records a trial whose cycles.parquet is
+    written (its turn_signal column an int column of zeros) and which ``hgs analyze``
+    reads (it used to stop at "CSV conversion error to int64: invalid value '0.0'")."""
+    config = _config_without_turn_signal(tmp_path)
+    out = tmp_path / "trial"
+    assert _hgs(["sim", "-c", str(config), "--duration", "2", "--no-progress", "--json", "--out", str(out)]) == 0
+    man = json.loads((out / "manifest.json").read_text())
+    assert "parquet_error" not in man and man["cycles_parquet"] == "cycles.parquet"
+    cycles, src = load_cycles(out)
+    assert src.endswith("cycles.parquet") and cycles["cycle"].size == 240
+    assert cycles["turn_signal"].dtype == np.int64 and not cycles["turn_signal"].any()
+    (out / "cycles.parquet").unlink()  # the trial reader's own path: from the CSV
+    capsys.readouterr()
+    assert _hgs(["analyze", str(out), "--no-plots", "--json", "--out", str(tmp_path / "analysis")]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 1 and rows[0]["cycles"] == 240

@@ -243,70 +243,93 @@ def split_sections(
     """
     station = np.asarray(station, dtype=float)
     secs = normalise_sections(sections)
-    n_sec = len(secs)
     m = float(margin_m)
     if m < 0.0:
         raise ValueError("margin_m must be >= 0")
+    straight_bounds = _straight_interiors(secs, m)
+    straight_masks = {k: _interval_mask(station, *b) if b else np.zeros(station.shape, bool)
+                      for k, b in straight_bounds.items()}
+    curves = [_curve_sections(i, secs, station, m, straight_bounds, curvature)
+              for i, sec in enumerate(secs) if sec.kind == "curve"]
+    all_masks = _combined_masks(station, curves, straight_masks)
+    segments = [msk for _, msk in sorted(straight_masks.items()) if msk.any()]
+    return SectionSplit(m, secs, curves, segments, all_masks)
 
-    def straight_interior(k: int) -> tuple[float, float] | None:
-        sec = secs[k]
+
+def _straight_interiors(secs: list, m: float) -> dict[int, tuple[float, float] | None]:
+    """Each straight (by index): its interval without M at every end that meets another
+    section; None when nothing is left."""
+    n_sec = len(secs)
+    out: dict[int, tuple[float, float] | None] = {}
+    for k, sec in enumerate(secs):
+        if sec.kind != "straight":
+            continue
         lo = sec.start_s + (m if k > 0 else 0.0)
         hi = sec.end_s - (m if k < n_sec - 1 else 0.0)
-        return (lo, hi) if hi > lo else None
+        out[k] = (lo, hi) if hi > lo else None
+    return out
 
-    straight_bounds = {k: straight_interior(k) for k in range(n_sec) if secs[k].kind == "straight"}
-    straight_masks: dict[int, np.ndarray] = {}
-    for k, b in straight_bounds.items():
-        straight_masks[k] = _interval_mask(station, *b) if b else np.zeros(station.shape, bool)
 
+def _curve_sections(i: int, secs: list, station: np.ndarray, m: float,
+                    straight_bounds: Mapping[int, tuple[float, float] | None],
+                    curvature: np.ndarray | None) -> CurveSections:
+    """S1…S5 of the curve ``secs[i]`` (with its transitions), as :func:`split_sections` defines them."""
+    sec = secs[i]
+    n_sec = len(secs)
+    j = i
+    while j - 1 >= 0 and secs[j - 1].kind == "transition":
+        j -= 1
+    k = i
+    while k + 1 < n_sec and secs[k + 1].kind == "transition":
+        k += 1
+    entry = secs[j].start_s
+    exit_ = secs[k].end_s
+    a0, a1 = sec.start_s, sec.end_s
+    prev_i = j - 1 if j - 1 >= 0 else None
+    next_i = k + 1 if k + 1 < n_sec else None
+
+    s2_lo = entry - m
+    if prev_i is not None:
+        s2_lo = max(s2_lo, secs[prev_i].mid_s if prev_i > 0 else secs[prev_i].start_s)
+    else:
+        s2_lo = max(s2_lo, entry)
+    s2_hi = min(a0 + m, sec.mid_s)
+    s4_lo = max(a1 - m, sec.mid_s)
+    s4_hi = exit_ + m
+    if next_i is not None:
+        s4_hi = min(s4_hi, secs[next_i].mid_s if next_i < n_sec - 1 else secs[next_i].end_s)
+    else:
+        s4_hi = min(s4_hi, exit_)
+    s3 = (a0 + m, a1 - m) if a1 - m > a0 + m else None
+
+    bounds: dict[str, tuple[float, float] | None] = {
+        "S1": straight_bounds.get(prev_i) if prev_i is not None else None,
+        "S2": (s2_lo, s2_hi) if s2_hi > s2_lo else None,
+        "S3": s3,
+        "S4": (s4_lo, s4_hi) if s4_hi > s4_lo else None,
+        "S5": straight_bounds.get(next_i) if next_i is not None else None,
+    }
     empty = np.zeros(station.shape, dtype=bool)
-    curves: list[CurveSections] = []
-    for i, sec in enumerate(secs):
-        if sec.kind != "curve":
-            continue
-        j = i
-        while j - 1 >= 0 and secs[j - 1].kind == "transition":
-            j -= 1
-        k = i
-        while k + 1 < n_sec and secs[k + 1].kind == "transition":
-            k += 1
-        entry = secs[j].start_s
-        exit_ = secs[k].end_s
-        a0, a1 = sec.start_s, sec.end_s
-        prev_i = j - 1 if j - 1 >= 0 else None
-        next_i = k + 1 if k + 1 < n_sec else None
+    masks = {lab: (_interval_mask(station, *b) if b else empty.copy()) for lab, b in bounds.items()}
+    direction = _curve_direction(station, curvature, a0, a1)
+    return CurveSections(i, direction, entry, a0, a1, exit_, bounds, masks)
 
-        s2_lo = entry - m
-        if prev_i is not None:
-            s2_lo = max(s2_lo, secs[prev_i].mid_s if prev_i > 0 else secs[prev_i].start_s)
-        else:
-            s2_lo = max(s2_lo, entry)
-        s2_hi = min(a0 + m, sec.mid_s)
-        s4_lo = max(a1 - m, sec.mid_s)
-        s4_hi = exit_ + m
-        if next_i is not None:
-            s4_hi = min(s4_hi, secs[next_i].mid_s if next_i < n_sec - 1 else secs[next_i].end_s)
-        else:
-            s4_hi = min(s4_hi, exit_)
-        s3 = (a0 + m, a1 - m) if a1 - m > a0 + m else None
 
-        bounds: dict[str, tuple[float, float] | None] = {
-            "S1": straight_bounds.get(prev_i) if prev_i is not None else None,
-            "S2": (s2_lo, s2_hi) if s2_hi > s2_lo else None,
-            "S3": s3,
-            "S4": (s4_lo, s4_hi) if s4_hi > s4_lo else None,
-            "S5": straight_bounds.get(next_i) if next_i is not None else None,
-        }
-        masks = {lab: (_interval_mask(station, *b) if b else empty.copy()) for lab, b in bounds.items()}
+def _curve_direction(station: np.ndarray, curvature: np.ndarray | None, a0: float, a1: float) -> int:
+    """The sign of the median curvature on the arc [a0, a1); 0 when unknown."""
+    if curvature is None:
+        return 0
+    arc = _interval_mask(station, a0, a1)
+    if not arc.any():
+        return 0
+    med = float(np.nanmedian(np.asarray(curvature, dtype=float)[arc]))
+    return int(np.sign(med)) if math.isfinite(med) else 0
 
-        direction = 0
-        if curvature is not None:
-            arc = _interval_mask(station, a0, a1)
-            if arc.any():
-                med = float(np.nanmedian(np.asarray(curvature, dtype=float)[arc]))
-                direction = int(np.sign(med)) if math.isfinite(med) else 0
-        curves.append(CurveSections(i, direction, entry, a0, a1, exit_, bounds, masks))
 
+def _combined_masks(station: np.ndarray, curves: list[CurveSections],
+                    straight_masks: Mapping[int, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per label the union over all curves, plus "straight" (all straights) and "curve" (S3)."""
+    empty = np.zeros(station.shape, dtype=bool)
     all_masks: dict[str, np.ndarray] = {}
     for lab in SECTION_LABELS:
         acc = empty.copy()
@@ -318,8 +341,7 @@ def split_sections(
         straight_all |= msk
     all_masks["straight"] = straight_all
     all_masks["curve"] = all_masks["S3"].copy()
-    segments = [msk for _, msk in sorted(straight_masks.items()) if msk.any()]
-    return SectionSplit(m, secs, curves, segments, all_masks)
+    return all_masks
 
 
 def contiguous_runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -968,28 +990,52 @@ def compute_metrics(
     need = (y, get["yaw"], get["path_heading"], get["speed"],
             t if get["yaw_rate"] is None else get["yaw_rate"])
     if curve_mask.any() and all(a is not None for a in need):
-        heading = get["yaw"] + (get["sideslip"] if get["sideslip"] is not None else 0.0)
-        kv = path_curvature_from_yaw(t, heading, get["speed"], get["yaw_rate"])
         w2 = 0.5 * float(lane_width)
-        lb = w2 if left_boundary is None else left_boundary
-        rb = -w2 if right_boundary is None else right_boundary
-        lb = np.broadcast_to(np.asarray(lb, dtype=float), (n,))[curve_mask]
-        rb = np.broadcast_to(np.asarray(rb, dtype=float), (n,))[curve_mask]
-        kr = kappa[curve_mask] if kappa is not None else 0.0
-        rel = get["path_heading"][curve_mask]
-        tlc = time_to_lane_crossing(
-            y[curve_mask], heading[curve_mask] - rel, get["speed"][curve_mask], kv[curve_mask],
-            kr, lb, rb, boundary_margin_m=tlc_boundary_margin_m, horizon_s=tlc_horizon_s, cap=True)
+        tlc = _curve_tlc(get, curve_mask, w2 if left_boundary is None else left_boundary,
+                         -w2 if right_boundary is None else right_boundary,
+                         boundary_margin_m=tlc_boundary_margin_m, horizon_s=tlc_horizon_s)
         res["tlc_curve_low10_mean_s"] = tlc_low_fraction_mean(tlc, tlc_low_fraction)
-
     if phi is not None:
-        if t is not None and curves_s3:
-            res["swrr_curve_per_min"] = steering_reversal_rate(t, phi, curves_s3, gap_rad=swrr_gap_rad)
-        if split.curves:
-            starts = turning_starts(station, phi, split, threshold_rad=turn_threshold_rad)
-            res["turn_start_approach_m"] = _nanmean([a for a, _ in starts])
-            res["turn_start_leave_m"] = _nanmean([b for _, b in starts])
+        res.update(_steering_metrics(station, t, phi, split, swrr_gap_rad, turn_threshold_rad))
+    res.update(_torque_metrics(t, td, th, split, torque_deadband_nm))
+    return res
 
+
+def _curve_tlc(get: Mapping[str, np.ndarray | None], curve_mask: np.ndarray, left_boundary, right_boundary,
+               *, boundary_margin_m: float, horizon_s: float) -> np.ndarray:
+    """TLC (capped) at the samples of ``curve_mask``, from the arrays of :func:`compute_metrics`."""
+    n = curve_mask.size
+    t, y, kappa = get["t"], get["lateral_offset"], get["curvature"]
+    heading = get["yaw"] + (get["sideslip"] if get["sideslip"] is not None else 0.0)
+    kv = path_curvature_from_yaw(t, heading, get["speed"], get["yaw_rate"])
+    lb = np.broadcast_to(np.asarray(left_boundary, dtype=float), (n,))[curve_mask]
+    rb = np.broadcast_to(np.asarray(right_boundary, dtype=float), (n,))[curve_mask]
+    kr = kappa[curve_mask] if kappa is not None else 0.0
+    rel = get["path_heading"][curve_mask]
+    return time_to_lane_crossing(
+        y[curve_mask], heading[curve_mask] - rel, get["speed"][curve_mask], kv[curve_mask],
+        kr, lb, rb, boundary_margin_m=boundary_margin_m, horizon_s=horizon_s, cap=True)
+
+
+def _steering_metrics(station: np.ndarray, t: np.ndarray | None, phi: np.ndarray, split: SectionSplit,
+                      swrr_gap_rad: float, turn_threshold_rad: float) -> dict[str, float]:
+    """SWRR along curves and the turning starts approaching and leaving them."""
+    res: dict[str, float] = {}
+    curves_s3 = split.curve_segments("S3")
+    if t is not None and curves_s3:
+        res["swrr_curve_per_min"] = steering_reversal_rate(t, phi, curves_s3, gap_rad=swrr_gap_rad)
+    if split.curves:
+        starts = turning_starts(station, phi, split, threshold_rad=turn_threshold_rad)
+        res["turn_start_approach_m"] = _nanmean([a for a, _ in starts])
+        res["turn_start_leave_m"] = _nanmean([b for _, b in starts])
+    return res
+
+
+def _torque_metrics(t: np.ndarray | None, td: np.ndarray | None, th: np.ndarray | None, split: SectionSplit,
+                    torque_deadband_nm: float) -> dict[str, float]:
+    """Driver torque along curves, RMS torques and the opposing-torque share."""
+    res: dict[str, float] = {}
+    curves_s3 = split.curve_segments("S3")
     if td is not None:
         if curves_s3:
             res["mean_driver_torque_curve_nm"] = mean_abs_driver_torque(td, curves_s3)
@@ -998,6 +1044,5 @@ def compute_metrics(
     if th is not None:
         res["rms_guidance_torque_nm"] = rms(th)
         if td is not None:
-            res["opposing_torque_share"] = opposing_torque_share(
-                td, th, deadband_nm=torque_deadband_nm, t=t)
+            res["opposing_torque_share"] = opposing_torque_share(td, th, deadband_nm=torque_deadband_nm, t=t)
     return res

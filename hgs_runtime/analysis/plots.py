@@ -184,14 +184,16 @@ def plot_metric_boxplot(
     *,
     metric_label: str,
     unit: str,
+    group_label: str | None = "condition",
     title: str | None = None,
 ) -> str:
-    """Box plot of one metric across trials, one box per condition (dict order).
+    """Box plot of one metric across trials, one box per group (dict order).
 
-    Whiskers at 1.5 × IQR with outliers as circles, as in the thesis figures; the
-    individual trials are overlaid as dots.  NaN values are dropped; a condition
-    without values shows an empty slot.  ``unit`` goes into the axis label (e.g. "m",
-    "s", "1/min", "°" — convert angles to degrees before calling)."""
+    The groups are conditions unless ``group_label`` names another grouping (the x
+    axis label; None: no label).  Whiskers at 1.5 × IQR with outliers as circles, as in
+    the thesis figures; the individual trials are overlaid as dots.  NaN values are
+    dropped; a group without values shows an empty slot.  ``unit`` goes into the axis
+    label (e.g. "m", "s", "1/min", "°" — convert angles to degrees before calling)."""
     labels = list(values_by_condition.keys())
     data = []
     for k in labels:
@@ -210,7 +212,8 @@ def plot_metric_boxplot(
     ax.set_xticks(positions)
     ax.set_xticklabels(labels, rotation=20 if len(labels) > 4 else 0)
     ax.set_xlim(0.4, len(labels) + 0.6)
-    ax.set_xlabel("condition")
+    if group_label:
+        ax.set_xlabel(group_label)
     ax.set_ylabel(f"{metric_label} ({unit})" if unit else metric_label)
     ax.set_title(title or metric_label)
     ax.grid(True, axis="y", alpha=0.3)

@@ -25,8 +25,6 @@ import csv
 import datetime as _dt
 import json
 import math
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,6 +62,31 @@ class Trial:
 
 class TrialError(Exception):
     pass
+
+
+TRIAL_FILES = ("cycles.parquet", "cycles.csv", "manifest.json")
+
+
+def is_trial_folder(folder: Path) -> bool:
+    """A folder holding a trial's cycle table or manifest."""
+    return folder.is_dir() and any((folder / name).exists() for name in TRIAL_FILES)
+
+
+def trial_folders(paths) -> list[Path]:
+    """The trial folders named by ``paths``: a trial folder as it is, a folder of trial
+    folders as the trials inside it (by name), anything else as it is (so that loading
+    it reports what is wrong)."""
+    out: list[Path] = []
+    for path in map(Path, paths):
+        out.extend(trials_inside(path) or [path])
+    return out
+
+
+def trials_inside(folder: Path) -> list[Path]:
+    """The trial folders directly inside ``folder`` (by name); none when it is a trial itself."""
+    if not folder.is_dir() or is_trial_folder(folder):
+        return []
+    return sorted(p for p in folder.iterdir() if is_trial_folder(p))
 
 
 def load_trial(folder: str | Path) -> Trial:
@@ -241,6 +264,7 @@ def plot_boxes(rows: list[dict], by: str, out: Path) -> list[str]:
         unit, scale = _unit(key)
         vals = {g: [float(r[key]) * scale for r in rs] for g, rs in groups.items()}
         files.append(plot_metric_boxplot(out / f"box_{key}.png", vals, metric_label=key, unit=unit,
+                                         group_label=None if by == "none" else by,
                                          title=f"{key} by {by}"))
     return files
 
@@ -255,12 +279,15 @@ COLUMNS = ("trial", "part", "participant", "condition", "trial_id", "preset", "c
 
 def analyze(folders, by: str = "condition", out: Path | None = None, plots: bool = True,
             parts: bool = False) -> tuple[list[dict], list[str], list[str]]:
-    """Rows of the metric table, written files, and errors (unreadable trials)."""
+    """Rows of the metric table, written files, and errors (unreadable trials).
+
+    ``folders`` are trial folders or folders of trial folders (:func:`trial_folders`).
+    """
     rows: list[dict] = []
     files: list[str] = []
     errors: list[str] = []
     trials = []
-    for f in folders:
+    for f in trial_folders(folders):
         try:
             tr = load_trial(f)
         except TrialError as e:
@@ -282,22 +309,28 @@ def analyze(folders, by: str = "condition", out: Path | None = None, plots: bool
             w.writeheader()
             for r in rows:
                 w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()})
-        (out / "metrics.json").write_text(json.dumps(_clean(rows), indent=2) + "\n")
+        (out / "metrics.json").write_text(json.dumps(json_ready(rows), indent=2) + "\n")
         files += [str(out / "metrics.csv"), str(out / "metrics.json")]
         if plots and rows:
             files += plot_boxes(rows, by, out)
     return rows, files, errors
 
 
-def _clean(v):
+def default_analysis_dir(now: _dt.datetime | None = None) -> Path:
+    """``analysis/<YYYYmmdd-HHMMSS>``."""
+    return Path("analysis") / (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
+
+
+def json_ready(v):
+    """Rows (or any value) for JSON: NaN and infinities as null, numpy scalars as Python's."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
+        return {k: json_ready(x) for k, x in v.items()}
     if isinstance(v, list):
-        return [_clean(x) for x in v]
+        return [json_ready(x) for x in v]
     if isinstance(v, np.generic):
-        return _clean(v.item())
+        return json_ready(v.item())
     return v
 
 
@@ -325,18 +358,3 @@ def format_table(rows: list[dict]) -> str:
         lines.append(k.ljust(w0) + "  " + "  ".join(col[i].rjust(w) for col, w in zip(cols, widths)))
     return "\n".join(lines)
 
-
-def run_cli(args) -> int:
-    t0 = time.perf_counter()
-    out = Path(args.out) if args.out else Path("analysis") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    rows, files, errors = analyze(args.trials, by=args.by, out=out, plots=not args.no_plots, parts=args.parts)
-    for e in errors:
-        print(f"hgs analyze: error: {e}", file=sys.stderr)
-    if not rows:
-        return 1
-    if args.json:
-        print(json.dumps(_clean(rows)))
-    else:
-        print(format_table(rows))
-        print(f"\n{len(rows)} row(s), {len(files)} file(s) in {out} ({time.perf_counter() - t0:.2f} s)")
-    return 1 if errors else 0

@@ -145,29 +145,3 @@ def start_embedded_emulator(cfg, params, injections=None, condition=None) -> Emb
     return EmbeddedEmulator(Emulator(node, bus, params.period, fifo_priority=max(1, prio - 1) if prio else None,
                                      phase=PHASE_EMBEDDED)).start()
 
-
-def run_cli(args) -> int:
-    from ..config import ConfigError, load_config
-    from ..runtime import build_params
-
-    cfg = load_config(args.config, args.preset, args.overrides)
-    params = build_params(cfg)
-    try:
-        injections = [Injection.parse(s) for s in args.inject]
-    except ValueError as e:
-        raise ConfigError("--inject", "inject", str(e)) from None
-    node = build_node(cfg, params, condition=args.condition, injections=injections)
-    from ..live import open_bus
-
-    bus = open_bus(cfg.bus)
-    emu = Emulator(node, bus, params.period)
-    signal.signal(signal.SIGTERM, lambda *_: emu.stop())
-    signal.signal(signal.SIGINT, lambda *_: emu.stop())
-    log.info("emulator_started", channel=cfg.bus.channel, interface=cfg.bus.interface,
-             injections=[i.kind for i in injections])
-    try:
-        emu.run(args.duration)
-    finally:
-        bus.shutdown()
-    print(json.dumps(emu.summary()), file=sys.stdout)
-    return 0

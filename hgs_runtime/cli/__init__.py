@@ -1,0 +1,253 @@
+"""The ``hgs`` command line: the parser, and each command's module.
+
+The parser is built here; each subcommand is one module of this package with a
+``run_cli(args) -> int`` that takes the parsed arguments, calls the library, prints
+and returns the exit status:
+
+=================  ==============================================================
+``run``            :mod:`.run` (the live loop, :func:`hgs_runtime.session.run_live`)
+``sim``            :mod:`.sim` (lock-step simulation)
+``emulate``        :mod:`.emulate` (the emulator node on a bus)
+``replay``         :mod:`.replay` (a recorded log through the step, or onto a bus)
+``analyze``        :mod:`.analyze` (metrics and plots of trials)
+``check-config``   :mod:`.config`
+``dbc``            :mod:`.config`
+=================  ==============================================================
+
+Exit status: 0 done, 1 the command failed (e.g. no readable trial), 2 a usage or
+config error, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from ..config import ConfigError
+from ..logs import configure
+
+EXIT_USAGE = 2
+EXIT_CONFIG = 2
+EXIT_INTERRUPTED = 130
+CONDITIONS = ("normal", "low-visibility", "declined-attention", "hands-off")
+GROUPINGS = ("condition", "participant", "trial", "preset", "course", "kind", "none")
+
+
+# ---------------------------------------------------------------------------
+# the commands: each imports its module when it runs (python-can, numpy, the
+# simulator... load only for the command that needs them)
+
+
+def run_command(args) -> int:
+    from .run import run_cli
+
+    return run_cli(args)
+
+
+def check_config_command(args) -> int:
+    from .config import check_config_cli
+
+    return check_config_cli(args)
+
+
+def dbc_command(args) -> int:
+    from .config import dbc_cli
+
+    return dbc_cli(args)
+
+
+def sim_command(args) -> int:
+    from .sim import run_cli
+
+    return run_cli(args)
+
+
+def emulate_command(args) -> int:
+    from .emulate import run_cli
+
+    return run_cli(args)
+
+
+def replay_command(args) -> int:
+    from .replay import run_cli
+
+    return run_cli(args)
+
+
+def analyze_command(args) -> int:
+    from .analyze import run_cli
+
+    return run_cli(args)
+
+
+COMMANDS = {
+    "run": run_command,
+    "check-config": check_config_command,
+    "dbc": dbc_command,
+    "sim": sim_command,
+    "emulate": emulate_command,
+    "replay": replay_command,
+    "analyze": analyze_command,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: the command line), run the command, return its exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help, --version, or a usage error argparse has printed
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    configure(getattr(args, "log_format", "console"), getattr(args, "log_level", "info"))
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as e:
+        print(f"hgs: config error: {e}", file=sys.stderr)
+        return EXIT_CONFIG
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+# ---------------------------------------------------------------------------
+# argument types
+
+
+def positive_float(text: str) -> float:
+    """A number > 0 (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return v
+
+
+def duration_seconds(text: str) -> float:
+    """A duration in seconds, finite and > 0 (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 0 < v < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a duration in seconds > 0, got {text!r}")
+    return v
+
+
+# ---------------------------------------------------------------------------
+# the parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hgs", description="Haptic guidance steering runtime")
+    ap.add_argument("--version", action="version", version=f"hgs_runtime {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+    add_run_parser(sub)
+    add_config_parsers(sub)
+    add_sim_parser(sub)
+    add_emulate_parser(sub)
+    add_replay_parser(sub)
+    add_analyze_parser(sub)
+    return ap
+
+
+def add_config_options(p: argparse.ArgumentParser) -> None:
+    """--config, --preset, --set and the log options of the commands that run the step."""
+    p.add_argument("--config", "-c", default=None, help="config file (default: config/default.yaml)")
+    p.add_argument("--preset", default=None, help="preset merged over the config (config/presets/NAME.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config value, e.g. --set guidance.gains.k1=0.5 (repeatable)")
+    p.add_argument("--log-format", choices=("console", "json"), default="console")
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+
+
+def add_recording_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("recording")
+    g.add_argument("--out", default=None,
+                   help="trial folder (default: trials/<YYYYmmdd-HHMMSS>[-<participant>-<condition>-<trial>])")
+    g.add_argument("--can-log", default="blf", choices=("blf", "asc", "log", "mf4"),
+                   help="CAN log format (default blf; mf4 is recorded as BLF and converted at the end)")
+    g.add_argument("--participant", default=None, help="participant id (manifest, folder name)")
+    g.add_argument("--condition-id", default=None, help="condition id (manifest, folder name)")
+    g.add_argument("--trial", default=None, help="trial id (manifest, folder name)")
+    g.add_argument("--no-record", action="store_true", help="write no trial folder")
+
+
+def add_run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run the 120 Hz guidance loop on a CAN bus")
+    add_config_options(p)
+    p.add_argument("--duration", type=duration_seconds, default=None, help="stop after this many seconds")
+    p.add_argument("--no-status", action="store_true", help="no live one-line status")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    add_recording_options(p)
+
+
+def add_config_parsers(sub) -> None:
+    p = sub.add_parser("check-config", help="validate a config file and print it resolved")
+    p.add_argument("file", nargs="?", default=None)
+    p.add_argument("--preset", default=None)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    p = sub.add_parser("dbc", help="print the protocol (mapped messages and signals) as a table")
+    p.add_argument("--config", "-c", default=None)
+
+
+def add_sim_parser(sub) -> None:
+    p = sub.add_parser("sim", help="lock-step simulation: control step + plant + driver, no bus")
+    add_config_options(p)
+    p.add_argument("--course", default=None, help="course name (config/courses) or file")
+    p.add_argument("--condition", default=None, choices=CONDITIONS)
+    p.add_argument("--pulse", action=argparse.BooleanOptionalAction, default=None,
+                   help="the 1 N·m, 2 s torque pulse on the straight at sim.pulse_start_s (default: sim.pulse)")
+    p.add_argument("--duration", type=duration_seconds, default=None,
+                   help="seconds (default: to the end of the course)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--no-progress", action="store_true")
+    add_recording_options(p)
+
+
+def add_emulate_parser(sub) -> None:
+    p = sub.add_parser("emulate", help="emulated steering unit + simulator as a CAN node")
+    add_config_options(p)
+    p.add_argument("--duration", type=duration_seconds, default=None, help="stop after this many seconds")
+    p.add_argument("--condition", default=None, choices=CONDITIONS)
+    p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
+                   help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
+                        "second-controller@4, wrong-dlc@5, counter@5, delay@5:1 (repeatable)")
+
+
+def add_replay_parser(sub) -> None:
+    p = sub.add_parser("replay", help="feed a recorded CAN log through the control step (or play it onto a bus)")
+    p.add_argument("log", help="a CAN log (.blf, .asc, .log, .mf4) or a trial folder")
+    p.add_argument("--config", "-c", default=None,
+                   help="config (default: the trial's recorded config.yaml, else config/default.yaml)")
+    p.add_argument("--preset", default=None, help="merge this preset over the config (a what-if)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="what-if override, e.g. --set guidance.gains.k1=0.5 (repeatable)")
+    p.add_argument("--compare", action="store_true",
+                   help="report max torque difference and the first diverging cycle")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--out", default=None,
+                   help="folder for the recomputed cycles.csv and replay.json (default: replays/<name>-<time>)")
+    p.add_argument("--no-out", action="store_true", help="write no files")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--realtime", action="store_true", help="play the log onto a bus with its timing instead")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="--realtime speed factor (default 1)")
+    p.add_argument("--channel", default=None, help="--realtime: bus channel (default: the config's)")
+    p.add_argument("--interface", default=None, help="--realtime: python-can interface (default: the config's)")
+    p.add_argument("--all-frames", action="store_true",
+                   help="--realtime: play the runtime's own frames too (default: only the received ones)")
+    p.add_argument("--log-format", choices=("console", "json"), default="console")
+    p.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
+
+
+def add_analyze_parser(sub) -> None:
+    p = sub.add_parser("analyze", help="driving-performance and shared-control metrics of trials")
+    p.add_argument("trials", nargs="+", help="trial folders, or folders of trial folders")
+    p.add_argument("--by", default="condition", choices=GROUPINGS,
+                   help="grouping of the box plots (default: condition)")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.add_argument("--out", default=None, help="folder for metrics.csv/.json and the plots "
+                                               "(default: analysis/<time>)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--parts", action="store_true", help="also one row per named course part (study III)")

@@ -1,0 +1,28 @@
+"""``hgs emulate``: the emulated steering unit and simulator as a CAN node, with fault injection."""
+
+from __future__ import annotations
+
+import json
+
+from ..config import ConfigError, load_config
+from ..runtime import build_params
+from ..sim.node import Injection
+from ..sim.session import run_emulator
+
+
+def parse_injections(texts) -> list[Injection]:
+    """The ``--inject`` values; a malformed one is a config error naming it."""
+    try:
+        return [Injection.parse(s) for s in texts]
+    except ValueError as e:
+        raise ConfigError("--inject", "inject", str(e)) from None
+
+
+def run_cli(args) -> int:
+    cfg = load_config(args.config, args.preset, args.overrides)
+    params = build_params(cfg)
+    injections = parse_injections(args.inject)
+    summary = run_emulator(cfg, params, injections=injections, condition=args.condition,
+                           duration_s=args.duration)
+    print(json.dumps(summary))
+    return 0

@@ -1,0 +1,176 @@
+"""A live run from start to end: the loop on its bus, the embedded emulator, the recorder.
+
+:func:`run_live` is what ``hgs run`` does once the config is loaded: it starts the
+emulated steering unit and simulator when ``sim.emulate`` asks for them, records the
+trial when asked to, runs :class:`~hgs_runtime.live.LiveLoop` until its duration, a
+signal or a fault stops it, and returns the run's summary (the loop's statistics, the
+lateral-offset and torque figures of :class:`RunMetrics`, the emulator's counters and
+the trial folder).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+from typing import Callable
+
+from .config import ConfigError
+from .live import LiveLoop, apply_realtime, open_bus, undo_realtime
+from .logs import get_logger
+from .record import Recording, TrialRecorder
+from .sim.emulator import start_embedded_emulator
+from .supervisor import State
+
+log = get_logger("hgs.run")
+
+
+class RunMetrics:
+    """Figures of a live run gathered cycle by cycle: lateral offset, guidance torque, states."""
+
+    def __init__(self):
+        self.max_abs_offset = 0.0
+        self.peak_torque = 0.0
+        self.sum_sq_offset = 0.0
+        self.n_offset = 0
+        self.states: dict[str, int] = {}
+
+    def update(self, rec, out, timing=None, received=(), sent=()) -> None:
+        name = State(rec.state).name
+        self.states[name] = self.states.get(name, 0) + 1
+        if not math.isnan(rec.lateral_offset_m) and rec.new_vehicle_sample:
+            self.max_abs_offset = max(self.max_abs_offset, abs(rec.lateral_offset_m))
+            self.sum_sq_offset += rec.lateral_offset_m ** 2
+            self.n_offset += 1
+        self.peak_torque = max(self.peak_torque, abs(out.torque))
+
+    def summary(self) -> dict:
+        return {
+            "max_abs_lateral_offset_m": self.max_abs_offset,
+            "rms_lateral_offset_m": math.sqrt(self.sum_sq_offset / self.n_offset) if self.n_offset else math.nan,
+            "peak_guidance_torque_nm": self.peak_torque,
+            "cycles_by_state": self.states,
+        }
+
+
+class ShutdownRelay:
+    """SIGINT/SIGTERM handling that makes the shutdown request replayable.
+
+    The signal only marks the request; the on_cycle hook of cycle k passes it on to the
+    loop, so the step sees ``shutdown`` from the next cycle on and the manifest can
+    record ``shutdown_after_cycle = k`` exactly (a signal landing between the loop's
+    check and its hook would otherwise make the cycle ambiguous).
+    """
+
+    def __init__(self, loop: LiveLoop):
+        self.loop = loop
+        self.pending = False
+        self.after: int | None = None
+
+    def request(self, *_args) -> None:
+        self.pending = True
+
+    def install(self) -> None:
+        signal.signal(signal.SIGINT, self.request)
+        signal.signal(signal.SIGTERM, self.request)
+
+    def hooks(self, *hooks: Callable) -> Callable:
+        """One on_cycle hook calling ``hooks`` in order, then passing a pending request on."""
+        loop = self.loop
+
+        def on_cycle(rec, out, timing, received=(), sent=()):
+            for h in hooks:
+                h(rec, out, timing, received, sent)
+            if self.pending and self.after is None:
+                self.after = rec.cycle
+                loop.request_shutdown()
+
+        return on_cycle
+
+    def shutdown_after_cycle(self) -> int | None:
+        """The last cycle before the step saw ``shutdown``: a signal's, else the end of the duration's."""
+        if self.after is not None:
+            return self.after
+        first = self.loop.first_shutdown_cycle
+        return first - 1 if first is not None else None  # the timed ramp-out at the end of the duration
+
+
+def all_of(*hooks: Callable) -> Callable:
+    """One on_cycle hook calling ``hooks`` in order."""
+
+    def on_cycle(rec, out, timing, received=(), sent=()):
+        for h in hooks:
+            h(rec, out, timing, received, sent)
+
+    return on_cycle
+
+
+def live_duration(cfg, requested_s: float | None) -> float | None:
+    """The run's duration: the requested one, else ``live.duration_s``, else (emulated) ``sim.duration_s``."""
+    if requested_s is not None:
+        return requested_s
+    if cfg.live.duration_s is not None:
+        return cfg.live.duration_s
+    return cfg.sim.duration_s if cfg.sim.emulate else None
+
+
+def check_emulation(cfg) -> None:
+    """An emulator in this process is only for python-can's virtual bus."""
+    if cfg.sim.emulate and cfg.bus.interface != "virtual":
+        raise ConfigError(cfg.source, "sim.emulate", "false unless bus.interface is 'virtual' "
+                          "(run `hgs emulate` as its own process on a real bus)", True)
+
+
+def start_recorder(cfg, recording: Recording) -> TrialRecorder:
+    """A started recorder of a live trial (``kind="run"``)."""
+    return TrialRecorder(
+        recording.folder, cfg, kind="run", can_log=recording.can_log,
+        argv=recording.argv, ids=dict(recording.ids),
+        extra={"emulated": bool(cfg.sim.emulate),
+               "sim": {"condition": cfg.sim.condition} if cfg.sim.emulate else None},
+    ).start()
+
+
+def run_live(cfg, params, duration_s: float | None = None, *, recording: Recording | None = None,
+             on_cycle: Callable | None = None) -> dict:
+    """Run the loop on the config's bus and return the summary (see the module docstring).
+
+    ``on_cycle(record, outputs, timing, received, sent)`` is called in the loop thread
+    after every cycle (a status line, say). Without a recording, SIGINT and SIGTERM ask
+    the loop to shut down directly; with one, through a :class:`ShutdownRelay`.
+    """
+    check_emulation(cfg)
+    duration = live_duration(cfg, duration_s)
+    emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
+    recorder = start_recorder(cfg, recording) if recording is not None else None
+    bus = open_bus(cfg.bus, params.protocol)
+    metrics = RunMetrics()
+    hooks = (metrics.update,) if on_cycle is None else (metrics.update, on_cycle)
+    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
+    relay = None
+    if recorder is not None:
+        relay = ShutdownRelay(loop)
+        loop.on_cycle = relay.hooks(*hooks, recorder.on_cycle)
+        loop.on_final = recorder.on_final
+        relay.install()
+    else:
+        loop.on_cycle = all_of(*hooks)
+        loop.install_signal_handlers()
+    rt = apply_realtime(cfg.live)
+    log.info("run_started", config=cfg.source, preset=cfg.preset, duration_s=duration, realtime=rt,
+             trial=str(recorder.folder) if recorder else None)
+    summary: dict = {}
+    try:
+        summary = loop.run(duration)
+    finally:
+        undo_realtime(rt)
+        if emulator is not None:
+            emulator.stop()
+        bus.shutdown()
+        summary.update(metrics.summary())
+        if emulator is not None:
+            summary.update(emulator.summary())
+        if recorder is not None:
+            recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle())
+    if recorder is not None:
+        summary["trial"] = str(recorder.folder)
+    return summary
