@@ -624,3 +624,122 @@ def test_bad_arguments_in_python_api():
         Course([Arc(10.0, 0.0)])
     with pytest.raises(CourseError, match="segments"):
         Course([])
+
+
+# ---------------------------------------------------------------------------
+# the one loader: numbers, duplicate and unknown keys, the wording
+# ---------------------------------------------------------------------------
+
+
+def test_course_error_is_a_config_error():
+    """A course error is a ConfigError (one error hierarchy), so ``except ConfigError`` (the
+    CLI's exit 2) catches it, and CourseError clauses keep working."""
+    from hgs_runtime.config import ConfigError
+
+    with pytest.raises(ConfigError) as ei:
+        load_course(COURSES / "nonexistent.yaml")
+    assert isinstance(ei.value, CourseError)
+
+
+def test_numbers_with_an_exponent_in_a_course_file(tmp_path):
+    """``1e3`` and ``1.5e2`` are numbers in a course file (YAML 1.1 read them as strings:
+    "expected a positive number, got '1e3'")."""
+    p = write(tmp_path, "e.yaml", "lane_width_m: 3.5\nspeed_kmh: 6e1\nsegments:\n"
+              "  - {type: straight, length_m: 1e3}\n  - {type: arc, length_m: 1.5e2, radius_m: 2e2, turn: left}\n")
+    c = load_course(p)
+    assert c.length == pytest.approx(1150.0) and c.speed == pytest.approx(60 * KMH)
+    assert c.sections()[1].curvature == pytest.approx(1 / 200)
+
+
+@pytest.mark.parametrize("body, message", [
+    ("segments:\n  - {type: straight, length_m: .inf}\n",
+     "segments[0].length_m: expected a finite positive number, got inf"),
+    ("segments:\n  - {type: straight, length_m: .nan}\n",
+     "segments[0].length_m: expected a finite positive number, got nan (not a number)"),
+    ("max_offset_m: .nan\nsegments:\n  - {type: straight, length_m: 10}\n",
+     "max_offset_m: expected a positive number or .inf, got nan (not a number)"),
+    ("start: {heading_deg: nan}\nsegments:\n  - {type: straight, length_m: 10}\n",
+     "start.heading_deg: expected a finite number (not NaN or infinite), got 'nan'"),
+])
+def test_nan_and_inf_in_a_course_file_are_refused_as_not_finite(tmp_path, body, message):
+    """Where a finite number is expected NaN and infinity are refused saying "a finite number"
+    (infinity stays allowed where it means something: ``max_offset_m``, a radius)."""
+    p = write(tmp_path, "bad.yaml", "lane_width_m: 3.6\n" + body)
+    with pytest.raises(CourseError) as ei:
+        load_course(p)
+    assert str(ei.value) == f"{p}: {message}"
+
+
+def test_infinity_where_it_means_something(tmp_path):
+    p = write(tmp_path, "inf.yaml", "lane_width_m: 3.6\nmax_offset_m: .inf\nsegments:\n"
+              "  - {type: straight, length_m: 10}\n  - {type: clothoid, length_m: 10, radius_end_m: .inf}\n")
+    c = load_course(p)
+    assert c.max_offset == math.inf and c.pose_at(20.0).curvature == 0.0
+
+
+def test_duplicate_key_wording_in_a_course_file(tmp_path):
+    """A duplicate key names the file, its line and the full key path, also inside a segment
+    (which was reported without the key path)."""
+    p = write(tmp_path, "dup.yaml", "lane_width_m: 3.6\nsegments:\n  - type: straight\n    length_m: 10\n"
+              "    length_m: 20\n")
+    with pytest.raises(CourseError) as ei:
+        load_course(p)
+    assert str(ei.value) == (f"{p}: line 5: segments[0].length_m: expected each key once, got duplicate key "
+                             "'length_m' (first on line 4)")
+
+
+def test_unknown_key_wording_in_a_course_file(tmp_path):
+    p = write(tmp_path, "unk.yaml", "lane_width_m: 3.6\nsegments:\n  - {type: straight, length_m: 10, width_m: 3}\n")
+    with pytest.raises(CourseError) as ei:
+        load_course(p)
+    assert str(ei.value) == (f"{p}: segments[0].width_m: expected a known key (one of: type, length_m, note), "
+                             "got an unknown key")
+
+
+def test_missing_key_wording_in_a_course_file(tmp_path):
+    p = write(tmp_path, "miss.yaml", "segments:\n  - {type: straight, length_m: 10}\n")
+    with pytest.raises(CourseError) as ei:
+        load_course(p)
+    assert str(ei.value) == f"{p}: lane_width_m: missing required key (expected a positive number)"
+
+
+def test_no_doubled_expected_in_course_errors(tmp_path):
+    """No course message says "expected" twice in a row (a CourseError's text is its own
+    wording, never put after another "expected")."""
+    for body, _, _ in BAD_YAML:
+        p = write(tmp_path, "bad.yaml", "lane_width_m: 3.6\n" + body)
+        with pytest.raises(CourseError) as ei:
+            load_course(p)
+        msg = str(ei.value).removeprefix(str(p))
+        assert "expected expected" not in msg and msg.count("expected") <= 1, msg
+
+
+def test_nan_in_the_python_api_says_finite():
+    with pytest.raises(CourseError, match=r"^segments\[0\]\.length: expected a finite positive number, got nan"):
+        Course([Straight(math.nan)])
+    with pytest.raises(CourseError, match=r"^lane_width: expected a finite positive number, got inf"):
+        Course([Straight(1.0)], lane_width=math.inf)
+
+
+def test_csv_numbers_follow_the_loader_rules(tmp_path):
+    """A CSV cell is a number by the same rules as a YAML value (``1e2``, ``1_000``, ``.5``)."""
+    p = write(tmp_path, "pts.csv", "x_m,y_m\n0,0\n1e2,.5\n1_000,0\n")
+    c = load_course(p)
+    assert c.length == pytest.approx(math.hypot(100.0, 0.5) + math.hypot(900.0, 0.5))
+
+
+def test_course_package_modules_have_one_job_and_short_functions():
+    """Every function of the course package is shorter than 80 lines; the hot modules are the
+    compiled ones, the loader is not compiled."""
+    import ast
+
+    from hgs_runtime import _accel
+
+    folder = Path(__file__).resolve().parents[1] / "hgs_runtime" / "course"
+    for path in folder.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                assert node.end_lineno - node.lineno + 1 < 80, f"{path.name}: {node.name}"
+    compiled = [m for m in _accel.COMPILED_MODULES if m.startswith("course")]
+    assert sorted(compiled) == ["course.geometry", "course.locator", "course.pieces"]
+    assert all(_accel.source_path(m).is_file() for m in compiled)
