@@ -327,7 +327,7 @@ _PATH_KEYS = (("course",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "drive
 def _absolutise(data: dict, folder: Path) -> dict:
     data = dict(data)
     for keys in _PATH_KEYS:
-        d = data
+        d: Any = data
         for k in keys[:-1]:
             d = d.get(k) if isinstance(d, dict) else None
             if d is None:

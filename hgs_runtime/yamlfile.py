@@ -40,7 +40,7 @@ import math
 import numbers
 import re
 from pathlib import Path
-from typing import Any, ClassVar, Iterable, Mapping
+from typing import Any, ClassVar, Iterable, Mapping, Self
 
 import yaml  # type: ignore[import-untyped]
 
@@ -108,7 +108,7 @@ class ConfigError(ValueError):
         where = (self.file, f"line {self.line}" if self.line else "", self.key)
         return ": ".join(p for p in (*where, text) if p)
 
-    def restated(self, **changes: Any) -> "ConfigError":
+    def restated(self, **changes: Any) -> Self:
         """The same error (same class) with some of its parts changed, e.g. ``key=`` or ``expected=``."""
         parts = {"file": self.file, "key": self.key, "expected": self.expected, "got": self._got,
                  "problem": self.problem, "line": self.line}
@@ -419,7 +419,8 @@ class Reader:
         return cls(path, read_mapping(path, error), error)
 
     def path(self, key: str) -> str:
-        return join_key(self.prefix, key)
+        """The key path of ``key`` of this mapping (``""``: of the mapping itself)."""
+        return join_key(self.prefix, key) if key else self.prefix
 
     def _name(self, key: str) -> None:
         if key not in self._known:
