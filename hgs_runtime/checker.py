@@ -1,4 +1,4 @@
-"""Independent output checker: the last gate before a command frame goes out.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Independent output checker: the last gate before a command frame goes out.
 
 It re-reads the command *from the encoded frame* and judges it against the shared
 :class:`~hgs_runtime.limits.Limits`, with its own code (it does not call the

@@ -1,4 +1,4 @@
-"""Units and sign conventions, written once.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Units and sign conventions, written once.
 
 Inside hgs_runtime every quantity is SI: metres, radians, seconds, newton-metres.
 Degrees, millimetres and km/h appear only at the edges (config files, DBC signals,
@@ -85,7 +85,7 @@ def heading_error(path_heading: float, movement_direction: float) -> float:
 
 # Unit strings a DBC may use for a signal, and the factor that turns them into SI.
 # Keys are compared case-insensitively with surrounding whitespace removed.
-UNIT_TO_SI: dict[str, float] = {
+UNIT_TO_SI: Final[dict[str, float]] = {
     "": 1.0,
     "-": 1.0,
     "m": 1.0,

@@ -1,4 +1,4 @@
-"""Guidance law (thesis eq. 2.3) and the filtered differentiator it needs.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Guidance law (thesis eq. 2.3) and the filtered differentiator it needs.
 
 ``T_h = K1 · (a1·e_y + a2·ė_y + a3·e_θ + a4·ė_θ)`` with ``e_y`` the near-point
 lateral error and ``e_θ`` the far-point heading error (see
@@ -17,35 +17,33 @@ from typing import Final, NamedTuple
 
 from .conventions import wrap_angle
 
-# Hot-path named tuples are made with tuple.__new__: calling the class runs its
-# generated __new__ as interpreted Python (about 1 us for a record), this stays in C.
-_tnew: Final = tuple.__new__
 
+class Differentiator:
+    """A filtered derivative's state: the last sample (value, time) and the derivative."""
 
-class Differentiator(NamedTuple):
-    value: float = 0.0
-    time: float = 0.0
-    derivative: float = 0.0
-    primed: bool = False
-
-
-DIFFERENTIATOR: Final = Differentiator  # (a Final name: read natively when compiled)
+    def __init__(self, *, value: float = 0.0, time: float = 0.0, derivative: float = 0.0,
+                 primed: bool = False) -> None:
+        self.value: Final = value
+        self.time: Final = time  # s
+        self.derivative: Final = derivative  # value per second
+        self.primed: Final = primed  # False: no sample yet
 
 
 def differentiate(
     d: Differentiator, value: float, t: float, tau: float, max_dt: float, angular: bool = False
 ) -> Differentiator:
+    """Take in a new sample (``angular``: the difference is wrapped to (-pi, pi])."""
     if not d.primed:
-        return _tnew(DIFFERENTIATOR, (value, t, 0.0, True))
+        return Differentiator(value=value, time=t, derivative=0.0, primed=True)
     dt = t - d.time
     if dt <= 0.0:
         return d
     if dt > max_dt:
-        return _tnew(DIFFERENTIATOR, (value, t, 0.0, True))
+        return Differentiator(value=value, time=t, derivative=0.0, primed=True)
     delta = wrap_angle(value - d.value) if angular else value - d.value
     raw = delta / dt
     alpha = dt / (tau + dt)
-    return _tnew(DIFFERENTIATOR, (value, t, d.derivative + alpha * (raw - d.derivative), True))
+    return Differentiator(value=value, time=t, derivative=d.derivative + alpha * (raw - d.derivative), primed=True)
 
 
 class Gains(NamedTuple):
@@ -60,11 +58,14 @@ class Gains(NamedTuple):
         return cls(g.k1, g.a1, g.a2, g.a3, g.a4)
 
 
-class GuidanceTerms(NamedTuple):
-    lateral: float  # K1·a1·e_y
-    lateral_rate: float  # K1·a2·ė_y
-    heading: float  # K1·a3·e_θ
-    heading_rate: float  # K1·a4·ė_θ
+class GuidanceTerms:
+    """The four terms of the guidance law, N·m; their sum is the raw guidance torque."""
+
+    def __init__(self, *, lateral: float, lateral_rate: float, heading: float, heading_rate: float) -> None:
+        self.lateral: Final = lateral  # K1·a1·e_y
+        self.lateral_rate: Final = lateral_rate  # K1·a2·ė_y
+        self.heading: Final = heading  # K1·a3·e_θ
+        self.heading_rate: Final = heading_rate  # K1·a4·ė_θ
 
     @property
     def total(self) -> float:
@@ -72,12 +73,7 @@ class GuidanceTerms(NamedTuple):
 
 
 def guidance_terms(g: Gains, e_y: float, de_y: float, e_theta: float, de_theta: float) -> GuidanceTerms:
-    return _tnew(GuidanceTerms, guidance_values(g, e_y, de_y, e_theta, de_theta))
-
-
-def guidance_values(g: Gains, e_y: float, de_y: float, e_theta: float,
-                    de_theta: float) -> tuple[float, float, float, float]:
-    """The four terms of :class:`GuidanceTerms`, as plain values (their sum, in this order, is
-    ``GuidanceTerms.total``)."""
+    """Thesis eq. 2.3, term by term."""
     k = g.k1
-    return k * g.a1 * e_y, k * g.a2 * de_y, k * g.a3 * e_theta, k * g.a4 * de_theta
+    return GuidanceTerms(lateral=k * g.a1 * e_y, lateral_rate=k * g.a2 * de_y, heading=k * g.a3 * e_theta,
+                         heading_rate=k * g.a4 * de_theta)

@@ -1,4 +1,4 @@
-"""The torque limits, shared by the limiter and the independent output checker.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). The torque limits, shared by the limiter and the independent output checker.
 
 Rate rule (both layers use it, implemented separately):
 a change from ``prev`` to ``cmd`` within ``dt`` is allowed when the time it needs
@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 from typing import Final, NamedTuple
-
-_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 class Limits(NamedTuple):
@@ -44,7 +42,7 @@ class Limits(NamedTuple):
 
 def clamp(value: float, bound: float) -> float:
     """Clamp to ±bound; a non-finite value becomes 0."""
-    if value != value or value in (math.inf, -math.inf):
+    if value != value or math.isinf(value):
         return 0.0
     if value > bound:
         return bound
@@ -110,20 +108,16 @@ def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
     return math.copysign(mag, target)
 
 
-class Limited(NamedTuple):
-    target: float  # clamped, ramped torque the limiter aims at
-    exact: float  # rate-limited value before rounding: the limiter's state for the next cycle
-    command: float  # ``exact`` rounded to the command resolution: what goes into the frame
+class Limited:
+    """The limiter's result."""
+
+    def __init__(self, *, target: float, exact: float, command: float) -> None:
+        self.target: Final = target  # clamped, ramped torque the limiter aims at
+        self.exact: Final = exact  # rate-limited value before rounding: the limiter's state for the next cycle
+        self.command: Final = command  # ``exact`` rounded to the command resolution: what goes into the frame
 
 
-def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits,
-          fading: bool = False) -> Limited:
-    """The limiter (see :func:`limit_values`), as a :class:`Limited`."""
-    return _tnew(Limited, limit_values(prev, raw, gain, dt, lim, fading))
-
-
-def limit_values(prev: float, raw: float, gain: float, dt: float, lim: Limits,
-                 fading: bool = False) -> tuple[float, float, float]:
+def limit(prev: float, raw: float, gain: float, dt: float, lim: Limits, fading: bool = False) -> Limited:
     """The limiter: clamp, ramp gain, rate limit, quantise.
 
     ``prev`` is the previous cycle's ``exact`` value: rate limiting continues from the
@@ -140,4 +134,4 @@ def limit_values(prev: float, raw: float, gain: float, dt: float, lim: Limits,
         elif abs(target) > abs(prev):
             target = prev
     exact = rate_limit(prev, target, dt, lim)
-    return target, exact, quantise(exact, lim.resolution, lim.max_torque)
+    return Limited(target=target, exact=exact, command=quantise(exact, lim.resolution, lim.max_torque))

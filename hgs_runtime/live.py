@@ -32,6 +32,7 @@ from typing import Callable
 import can
 
 from .logs import get_logger
+from .command import encode_command
 from .step import CycleInputs, StepParams, initial_state, step
 from .supervisor import State
 
@@ -309,7 +310,8 @@ class LiveLoop:
                     shutdown_left = shutdown_cycles
                     self.first_shutdown_cycle = k
                     events.put("shutdown_requested", {"cycle": k})
-                inputs = CycleInputs(k, frames, missed, late, tx_failed, bus_error, shutdown)
+                inputs = CycleInputs(k, frames, missed=missed, late=late, tx_failed=tx_failed, bus_error=bus_error,
+                                     shutdown=shutdown)
                 state, out, rec = step(p, state, inputs, k * period)
                 sent: list = []
                 tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
@@ -347,13 +349,11 @@ class LiveLoop:
         """A zero, disabled command, whatever happened: retried every millisecond for up to
         ``attempts`` ms while the bus refuses it (e.g. a full transmit queue), with the
         counter a receiver expects (the failed last command's, if it never went out)."""
-        from .step import _encode_command
-
-        codec = self.p.protocol.command
-        counter = self.state.cmd_counter
-        if tx_failed & 1 and codec.counter is not None:
-            counter = (counter - 1) % codec.counter_modulus()
-        payload = _encode_command(self.p, 0.0, False, counter)
+        layout = self.p.tables.command
+        counter = self.state.command.counter
+        if tx_failed & 1 and layout.modulus > 0:
+            counter = (counter - 1) % layout.modulus
+        payload = encode_command(layout, 0.0, False, counter)
         sent: list = []
         for _ in range(attempts):
             if self._send(self._cmd_id, self._cmd_ext, payload, sent):

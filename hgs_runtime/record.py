@@ -630,9 +630,9 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     t0 = int(t0 * 1000) / 1000  # BLF keeps the start to the millisecond
     Message = can.Message
     write = rec._writer.on_message_received
-    for t, fid, ext, payload, dlc, by_runtime in result.frames:
-        write(Message(timestamp=t0 + t, arbitration_id=fid, is_extended_id=ext, data=payload, dlc=dlc,
-                      is_rx=not by_runtime))
+    for f in result.frames:
+        write(Message(timestamp=t0 + f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                      data=f.data, dlc=f.dlc, is_rx=f.is_rx))
     rec.frames = len(result.frames)
     offs = result.true_offsets
     for i, r in enumerate(result.records):

@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from .feeds import FEED_CONTROL, FEED_STEERING, FEED_VEHICLE
+from .frames import frame_key
 from .step import RECORD_FIELDS, CycleInputs, Frame, initial_state, step
 
 JUMP_S = 0.25  # a gap between consecutive frames larger than this is reported as a jump
@@ -524,7 +526,7 @@ def _reconstruct(params, log: LogData) -> Cycles:
         n -= 1
     T = params.period
     k, missed, late, txf = c.k, c.missed, c.late, c.tx_failed
-    status_ok = st is not None and n > 0 and with_status >= 0.98 * n and params.status_every == 1
+    status_ok = st is not None and n > 0 and with_status >= 0.98 * n and params.config.status_every == 1
     mi = st.logical.index("missed_cycles") if st is not None and "missed_cycles" in st.logical else -1
     li = st.logical.index("late_cycles") if st is not None and "late_cycles" in st.logical else -1
     fast = (status_ok and mi >= 0 and st.length == 8 and with_status == n
@@ -658,7 +660,7 @@ def _replay(params, log, shutdown_after_cycle, progress, keep_records) -> Replay
     T = params.period
     codec = params.protocol.command
     st_codec = params.protocol.status
-    ti = params.cmd_torque_i
+    ti = params.tables.command.torque_i
     state = initial_state(params)
     records: list = []
     commands: list = []
@@ -680,7 +682,8 @@ def _replay(params, log, shutdown_after_cycle, progress, keep_records) -> Replay
             progress.update(j / n)
         k = ks[j]
         state, out, rec = step(params, state,
-                               CycleInputs(k, cyc_frames[j], ms[j], ls[j], txs[j], False, k > sd_after), k * T)
+                               CycleInputs(k, cyc_frames[j], missed=ms[j], late=ls[j], tx_failed=txs[j],
+                                           shutdown=k > sd_after), k * T)
         if keep_records:
             rec_a(rec)
             cmd_a(out.command)
@@ -738,11 +741,11 @@ def _replay(params, log, shutdown_after_cycle, progress, keep_records) -> Replay
                           for k, v in report["faults"].items())
         report["warnings"].append(f"the step faulted: {names}")
     inputs = report["config"]["mapped_input_frames"]
-    if inputs and state.rejected_count > 0.5 * inputs:
+    if inputs and state.counts.rejected > 0.5 * inputs:
         report["warnings"].append(
-            f"{state.rejected_count} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
+            f"{state.counts.rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
             "does the config (DBC, integrity signals) match the log?")
-    report["config"]["rejected_frames"] = state.rejected_count
+    report["config"]["rejected_frames"] = state.counts.rejected
     return ReplayResult(records, commands, rec_torque, report)
 
 
@@ -783,9 +786,8 @@ def _report(params, log: LogData, cyc: Cycles) -> dict:
     ida, exa, erra = _columns(log)
     keys, counts = np.unique((ida * 2 + exa)[~erra], return_counts=True)
     ids = {(int(k) >> 1, bool(k & 1)): int(c) for k, c in zip(keys.tolist(), counts.tolist())}
-    by_id = params.by_id
-    unknown = {f"0x{i:X}{'x' if e else ''}": n for (i, e), n in ids.items()
-               if i not in by_id or by_id[i][0].is_extended != e}
+    routes = params.tables.feeds.routes  # by frame key
+    unknown = {f"0x{i:X}{'x' if e else ''}": n for (i, e), n in ids.items() if frame_key(i, e) not in routes}
     proto = params.protocol
     absent = [m.name for m in (proto.steering, *proto.vehicle) if ids.get((m.frame_id, m.is_extended), 0) == 0]
     if not log.has_direction:
@@ -807,8 +809,8 @@ def _report(params, log: LogData, cyc: Cycles) -> dict:
             f"IDs in the log: {', '.join(sorted({f'0x{i:X}' for i, _ in ids})[:12])}")
     if cyc.index_source != "status MissedCycles":
         warnings.append(f"cycle index from the {cyc.index_source}")
-    mapped = sum(n for (i, e), n in ids.items()
-                 if i in by_id and by_id[i][1] in (0, 1, 4) and by_id[i][0].is_extended == e)
+    inputs = (FEED_STEERING, FEED_VEHICLE, FEED_CONTROL)
+    mapped = sum(n for (i, e), n in ids.items() if frame_key(i, e) in routes and routes[frame_key(i, e)].feed in inputs)
     return {
         "log": ls,
         "cycles": {

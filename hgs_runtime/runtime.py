@@ -11,10 +11,14 @@ from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_prese
                      read_yaml, resolve_course_path)
 from .guidance import Gains
 from .limits import Limits
+from .command import CommandConfig, zero_frame_reads_back
+from .feeds import FeedConfig
+from .host import HostConfig
+from .lane import LaneConfig
 from .protocol import ProtocolError, build_protocol, load_dbc
-from .step import GROUP_CODES, StepParams, step_lookups
-
-VEHICLE_FIELDS = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
+from .step import StepConfig, StepParams
+from .supervisor import Ramps
+from .watchdog import WatchdogConfig
 
 
 def load_protocol(cfg: Config):
@@ -83,11 +87,59 @@ def check_command_signal(cfg: Config, cmd, field, limits: Limits) -> None:
     if abs(field.factor) > limits.max_torque / 100.0:
         raise ConfigError(cfg.source, key, f"a resolution of at most 1 % of the bound "
                           f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
-    from .step import zero_frame_reads_back
-
     if not zero_frame_reads_back(cmd):
         raise ConfigError(cfg.source, key, "a layout in which a zero, disabled command encodes to exactly "
                           "0 N·m and enable 0 (check the signal's offset)")
+
+
+def _check_course_offset(cfg: Config, course) -> None:
+    wd, le = cfg.watchdog, cfg.lane_errors
+    lane_change_at = course.lane_width / 2.0 + wd.lane_change_margin_m
+    if le.max_course_offset_m <= lane_change_at:
+        raise ConfigError(cfg.source, "lane_errors.max_course_offset_m",
+                          f"more than half the lane width plus watchdog.lane_change_margin_m "
+                          f"({lane_change_at:g} m), or a lane change would look like leaving the course",
+                          le.max_course_offset_m)
+
+
+def _check_distinct_ids(cfg: Config, protocol) -> None:
+    seen: set[int] = set()
+    for fid, _ext in protocol.by_id():
+        if fid in seen:
+            raise ConfigError(cfg.source, "protocol.signals",
+                              "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
+        seen.add(fid)
+
+
+def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
+                preset_names: tuple[str, ...], initial_preset: int, limits: Limits) -> StepConfig:
+    """The step's tunables from a validated config (every phase's, by name)."""
+    wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
+    stale_after = wd.stale_periods * period + 1e-9
+    return StepConfig(
+        period=period,
+        feeds=FeedConfig(stale_after=stale_after, pair_window=2 * period + 1e-9,
+                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step),
+        lane=LaneConfig(t_near=le.near_time_s, t_far=le.far_time_s,
+                        use_sideslip=le.movement_direction == "yaw+sideslip",
+                        diff_tau=cfg.guidance.derivative_time_constant_s,
+                        diff_max_dt=cfg.guidance.max_derivative_dt_s),
+        host=HostConfig(enable_on_start=wd.enable_on_start,
+                        control_timeout=wd.control_timeout_s if wd.control_timeout_s is not None else math.inf,
+                        gains=gains, preset_gains=preset_gains, preset_names=preset_names),
+        watchdog=WatchdogConfig(
+            stale_after=stale_after, invalid_to_fault=wd.invalid_frames_to_fault,
+            foreign_command_faults=wd.foreign_command_faults,
+            unit_state_fault=frozenset(protocol.unit_state_fault), unit_state_ready=frozenset(protocol.unit_state_ready),
+            miss_window=wd.deadline_miss_window_cycles, misses_to_fault=wd.deadline_misses_to_fault,
+            min_speed=wd.min_speed_mps, max_course_offset=le.max_course_offset_m,
+            lane_change_margin=wd.lane_change_margin_m, turn_signal_inhibits=wd.turn_signal_inhibits,
+            turn_signal_active=frozenset(protocol.turn_signal_active)),
+        ramps=Ramps(ramp_in_s=limits.ramp_in_s, ramp_out_s=limits.ramp_out_s, rearm_s=wd.lane_change_rearm_s),
+        command=CommandConfig(limits=limits, period=period),
+        status_every=cfg.live.status_every,
+        initial_preset=initial_preset,
+    )
 
 
 def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
@@ -102,66 +154,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
     check_command_signal(cfg, cmd, torque_field, limits)
-    veh_layout = tuple(protocol.vehicle_index(n) for n in VEHICLE_FIELDS)
-    veh_msg = {m.name: i for i, m in enumerate(protocol.vehicle)}
-    by_id = {}
-    for (fid, _ext), codec in protocol.by_id().items():
-        if fid in by_id:
-            raise ConfigError(cfg.source, "protocol.signals",
-                              "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
-        by_id[fid] = (codec, GROUP_CODES[codec.group], veh_msg.get(codec.name, -1), codec.check,
-                      codec.is_extended, codec.modulus if codec.counter is not None else -1)
-    wd = cfg.watchdog
-    le = cfg.lane_errors
-    if le.max_course_offset_m <= course.lane_width / 2.0 + wd.lane_change_margin_m:
-        raise ConfigError(cfg.source, "lane_errors.max_course_offset_m",
-                          f"more than half the lane width plus watchdog.lane_change_margin_m "
-                          f"({course.lane_width / 2.0 + wd.lane_change_margin_m:g} m), or a lane change "
-                          "would look like leaving the course", le.max_course_offset_m)
-    status_values = ("state", "fault_code", "e_y", "e_theta", "late_cycles", "missed_cycles")
-    status_order = tuple(status_values.index(n) for n in protocol.status.logical) if protocol.status else ()
-    steer_index = {n: i for i, n in enumerate(protocol.steering.logical)}
-    steer_record = tuple(protocol.steering.logical.index(n) if n in protocol.steering.logical else -1
-                         for n in ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque"))
-    ctrl_index = {n: i for i, n in enumerate(protocol.control.logical)} if protocol.control else {}
-    return StepParams(
-        period=cfg.period_s,
-        protocol=protocol,
-        course=course,
-        limits=limits,
-        gains=Gains.from_config(cfg.guidance.gains),
-        preset_gains=gains,
-        preset_names=names,
-        initial_preset=initial,
-        t_near=le.near_time_s,
-        t_far=le.far_time_s,
-        use_sideslip=le.movement_direction == "yaw+sideslip" and veh_layout[5][0] >= 0,
-        max_course_offset=le.max_course_offset_m,
-        diff_tau=cfg.guidance.derivative_time_constant_s,
-        diff_max_dt=cfg.guidance.max_derivative_dt_s,
-        stale_after=wd.stale_periods * cfg.period_s + 1e-9,
-        pair_window=2 * cfg.period_s + 1e-9,
-        invalid_window=wd.invalid_window_frames,
-        invalid_to_fault=wd.invalid_frames_to_fault,
-        lane_half_width=course.lane_width / 2.0,
-        lane_change_margin=wd.lane_change_margin_m,
-        lane_change_rearm_s=wd.lane_change_rearm_s,
-        turn_signal_inhibits=wd.turn_signal_inhibits,
-        min_speed=wd.min_speed_mps,
-        miss_window=wd.deadline_miss_window_cycles,
-        misses_to_fault=wd.deadline_misses_to_fault,
-        enable_on_start=wd.enable_on_start,
-        control_timeout=wd.control_timeout_s if wd.control_timeout_s is not None else math.inf,
-        foreign_command_faults=wd.foreign_command_faults,
-        status_every=cfg.live.status_every,
-        by_id=by_id,
-        veh_layout=veh_layout,
-        cmd_torque_i=cmd.logical.index("torque_request"),
-        cmd_enable_i=cmd.logical.index("enable") if "enable" in cmd.logical else -1,
-        status_order=status_order,
-        steer_index=steer_index,
-        steer_record=steer_record,
-        ctrl_index=ctrl_index,
-        **step_lookups(protocol, wd.invalid_window_frames, veh_layout, status_order, steer_record,
-                       ctrl_index, steer_index),
-    )
+    _check_distinct_ids(cfg, protocol)
+    _check_course_offset(cfg, course)
+    config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits)
+    return StepParams(config, protocol, course)

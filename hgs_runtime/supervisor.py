@@ -1,4 +1,4 @@
-"""Supervisor (watchdog): explicit states, named faults and inhibit reasons.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Supervisor (watchdog): explicit states, named faults and inhibit reasons.
 
 The supervisor decides each cycle whether guidance may act and how strongly (the
 ramp gain ``g`` in [0, 1]); the limiter then shapes the torque with that gain.
@@ -23,9 +23,7 @@ FAULT          a fault: torque cut to 0 at once, latched until a fault reset
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import Final, NamedTuple
-
-_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
+from typing import Final
 
 
 class State(IntEnum):
@@ -70,27 +68,44 @@ class Mode(IntEnum):
     FAULT = 2
 
 
-class Supervision(NamedTuple):
-    mode: Mode = Mode.NORMAL
-    fault: Fault = Fault.NONE
-    gain: float = 0.0  # ramp gain in [0, 1]
-    requested_prev: bool = False
-    reset_prev: bool = False
-    in_lane_since: float | None = None  # for re-arming after a lane change
-    state: State = State.STANDBY
+class Supervision:
+    """The supervisor's state (latched mode, fault, ramp gain, edges) and the reported state."""
+
+    def __init__(self, *, mode: Mode = Mode.NORMAL, fault: Fault = Fault.NONE, gain: float = 0.0,
+                 requested_prev: bool = False, reset_prev: bool = False, in_lane_since: float | None = None,
+                 state: State = State.STANDBY) -> None:
+        self.mode: Final = mode
+        self.fault: Final = fault
+        self.gain: Final = gain  # ramp gain in [0, 1]
+        self.requested_prev: Final = requested_prev
+        self.reset_prev: Final = reset_prev
+        self.in_lane_since: Final = in_lane_since  # for re-arming after a lane change
+        self.state: Final = state
 
 
-class SupervisorInputs(NamedTuple):
-    fault: Fault  # the highest-priority fault condition this cycle (NONE if none)
-    requested: bool  # guidance requested by the host / config
-    reset: bool  # fault-reset request (edge-detected here)
-    lane_change: bool  # lane-change condition this cycle
-    inhibit: Inhibit
-    shutdown: bool
+class SupervisorInputs:
+    """What the supervisor is told each cycle."""
+
+    def __init__(self, *, fault: Fault, requested: bool, reset: bool, lane_change: bool, inhibit: Inhibit,
+                 shutdown: bool) -> None:
+        self.fault: Final = fault  # the highest-priority fault condition this cycle (NONE if none)
+        self.requested: Final = requested  # guidance requested by the host / config
+        self.reset: Final = reset  # fault-reset request (edge-detected here)
+        self.lane_change: Final = lane_change  # lane-change condition this cycle
+        self.inhibit: Final = inhibit
+        self.shutdown: Final = shutdown
 
 
-# Members as module constants: an IntEnum attribute lookup costs ~0.1 µs, and the
-# supervisor runs every cycle.
+class Ramps:
+    """The supervisor's timing: ramp-in and ramp-out times and the lane-change re-arm time."""
+
+    def __init__(self, *, ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> None:
+        self.ramp_in_s: Final = ramp_in_s
+        self.ramp_out_s: Final = ramp_out_s
+        self.rearm_s: Final = rearm_s  # None: a lane change latches until a reset or a new request
+
+
+# Members as Final module names: read natively when compiled.
 M_NORMAL: Final = Mode.NORMAL
 M_LANE_CHANGE: Final = Mode.LANE_CHANGE
 M_FAULT: Final = Mode.FAULT
@@ -104,69 +119,82 @@ S_FAULT: Final = State.FAULT
 F_NONE: Final = Fault.NONE
 I_NONE: Final = Inhibit.NONE
 I_SHUTDOWN: Final = Inhibit.SHUTDOWN
-SUPERVISION: Final = Supervision  # (a Final name: read natively when compiled)
+# gains within this of an end snap to it, so that ramp_s / dt steps of float dt/ramp_s
+# (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
+SNAP: Final = 1e-9
 
 
-def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float,
-              ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
-    """One supervisor cycle. Pure."""
-    return supervise_values(sv, inp.fault, inp.requested, inp.reset, inp.lane_change, inp.inhibit,
-                            inp.shutdown, t, dt, ramp_in_s, ramp_out_s, rearm_s)
+def faulted(sv: Supervision, fault: Fault) -> Supervision:
+    """The supervision after a fault found outside the supervisor (the output check)."""
+    return Supervision(mode=M_FAULT, fault=fault, gain=0.0, requested_prev=sv.requested_prev,
+                       reset_prev=sv.reset_prev, in_lane_since=None, state=S_FAULT)
 
 
-def supervise_values(sv: Supervision, in_fault: Fault, requested: bool, reset: bool, lane_change: bool,
-                     in_inhibit: Inhibit, shutdown: bool, t: float, dt: float,
-                     ramp_in_s: float, ramp_out_s: float, rearm_s: float | None) -> Supervision:
-    """:func:`supervise` with the :class:`SupervisorInputs` fields as arguments (the step's
-    call, without building the tuple)."""
-    mode, fault, gain = sv.mode, sv.fault, sv.gain
-    reset_edge = reset and not sv.reset_prev
-    request_edge = requested and not sv.requested_prev
+def _latched(sv: Supervision, inp: SupervisorInputs, reset_edge: bool) -> tuple[Mode, Fault]:
+    """Mode and fault after this cycle's fault condition: a fault latches (the first one is
+    kept); a reset edge clears it once no fault condition remains."""
+    if inp.fault is not F_NONE:
+        return M_FAULT, (sv.fault if sv.mode is M_FAULT else inp.fault)
+    if sv.mode is M_FAULT and reset_edge:
+        return M_NORMAL, F_NONE
+    return sv.mode, sv.fault
+
+
+def _lane_change_mode(mode: Mode, sv: Supervision, inp: SupervisorInputs, reset_edge: bool, t: float,
+                      rearm_s: float | None) -> tuple[Mode, float | None]:
+    """Mode and in-lane time after the lane-change rule: a lane change latches LANE_CHANGE
+    until a reset or a new enable request, or ``rearm_s`` back in the lane."""
     in_lane_since = sv.in_lane_since
-
-    if in_fault != F_NONE:
-        mode, fault = M_FAULT, (fault if mode == M_FAULT else in_fault)
-    elif mode == M_FAULT and reset_edge:
-        mode, fault = M_NORMAL, F_NONE
-
-    if mode == M_FAULT:
-        return _tnew(SUPERVISION, (mode, fault, 0.0, requested, reset, None, S_FAULT))
-
-    if lane_change:
-        mode = M_LANE_CHANGE
-        in_lane_since = None
-    elif mode == M_LANE_CHANGE:
+    request_edge = inp.requested and not sv.requested_prev
+    if inp.lane_change:
+        return M_LANE_CHANGE, None
+    if mode is M_LANE_CHANGE:
         if reset_edge or request_edge:
-            mode = M_NORMAL
-        elif rearm_s is not None:
+            return M_NORMAL, None
+        if rearm_s is not None:
             if in_lane_since is None:
-                in_lane_since = t
-            elif t - in_lane_since >= rearm_s - 1e-9:
-                mode = M_NORMAL
-    if mode == M_NORMAL:
-        in_lane_since = None
+                return mode, t
+            if t - in_lane_since >= rearm_s - 1e-9:
+                return M_NORMAL, None
+        return mode, in_lane_since
+    return mode, None
 
-    down = dt / ramp_out_s if ramp_out_s > 0 else 1.0
-    up = dt / ramp_in_s if ramp_in_s > 0 else 1.0
-    # gains within 1e-9 of an end snap to it, so that ramp_s / dt steps of float dt/ramp_s
-    # (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
-    up += 1e-9
-    down += 1e-9
-    inhibit = I_SHUTDOWN if shutdown else in_inhibit
-    if mode == M_LANE_CHANGE:
+
+def _ramped(mode: Mode, gain: float, inp: SupervisorInputs, dt: float, ramps: Ramps) -> tuple[float, State]:
+    """The ramp gain after ``dt`` and the reported state."""
+    down = (dt / ramps.ramp_out_s if ramps.ramp_out_s > 0 else 1.0) + SNAP
+    up = (dt / ramps.ramp_in_s if ramps.ramp_in_s > 0 else 1.0) + SNAP
+    inhibit = I_SHUTDOWN if inp.shutdown else inp.inhibit
+    if mode is M_LANE_CHANGE:
+        return max(0.0, gain - down), S_LANE_CHANGE
+    if inhibit is not I_NONE:
         gain = max(0.0, gain - down)
-        state = S_LANE_CHANGE
-    elif inhibit != I_NONE:
-        gain = max(0.0, gain - down)
-        state = S_INHIBITED if inhibit != I_SHUTDOWN else (
-            S_RAMP_OUT if gain > 0.0 else S_STANDBY)
-    elif requested:
+        if inhibit is not I_SHUTDOWN:
+            return gain, S_INHIBITED
+        return gain, S_RAMP_OUT if gain > 0.0 else S_STANDBY
+    if inp.requested:
         gain = min(1.0, gain + up)
-        state = S_ACTIVE if gain >= 1.0 else S_RAMP_IN
-    else:
-        gain = max(0.0, gain - down)
-        state = S_RAMP_OUT if gain > 0.0 else S_STANDBY
-    if (mode == sv.mode and sv.fault == F_NONE and gain == sv.gain and requested == sv.requested_prev
-            and reset == sv.reset_prev and in_lane_since == sv.in_lane_since and state == sv.state):
-        return sv  # unchanged (a steady ACTIVE or STANDBY): the same tuple, none made
-    return _tnew(SUPERVISION, (mode, F_NONE, gain, requested, reset, in_lane_since, state))
+        return gain, S_ACTIVE if gain >= 1.0 else S_RAMP_IN
+    gain = max(0.0, gain - down)
+    return gain, S_RAMP_OUT if gain > 0.0 else S_STANDBY
+
+
+def _unchanged(sv: Supervision, mode: Mode, gain: float, inp: SupervisorInputs, in_lane_since: float | None,
+               state: State) -> bool:
+    return (mode is sv.mode and sv.fault is F_NONE and gain == sv.gain and inp.requested == sv.requested_prev
+            and inp.reset == sv.reset_prev and in_lane_since == sv.in_lane_since and state is sv.state)
+
+
+def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float, ramps: Ramps) -> Supervision:
+    """One supervisor cycle. Pure."""
+    reset_edge = inp.reset and not sv.reset_prev
+    mode, fault = _latched(sv, inp, reset_edge)
+    if mode is M_FAULT:
+        return Supervision(mode=mode, fault=fault, gain=0.0, requested_prev=inp.requested, reset_prev=inp.reset,
+                           in_lane_since=None, state=S_FAULT)
+    mode, in_lane_since = _lane_change_mode(mode, sv, inp, reset_edge, t, ramps.rearm_s)
+    gain, state = _ramped(mode, sv.gain, inp, dt, ramps)
+    if _unchanged(sv, mode, gain, inp, in_lane_since, state):
+        return sv  # unchanged (a steady ACTIVE or STANDBY): the same object, none made
+    return Supervision(mode=mode, fault=F_NONE, gain=gain, requested_prev=inp.requested, reset_prev=inp.reset,
+                       in_lane_since=in_lane_since, state=state)

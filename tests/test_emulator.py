@@ -421,9 +421,11 @@ def bundles_on_bus(rig):
     out = [{"t": t, "wall": w, "steer": [], "pose": None, "motion": None, "cmd": [], "other": []}
            for t, w, _ in rig.generated]
     p = rig.proto
-    for (i, (fid, ext, payload, dlc)), m in zip(flat, seen):
+    for (i, f), m in zip(flat, seen):
+        fid = f.arbitration_id
         # the bus carries exactly what the node generated, in order
-        assert (m.arbitration_id, m.is_extended_id, bytes(m.data), m.dlc) == (fid, ext, payload[:dlc], dlc)
+        assert (m.arbitration_id, m.is_extended_id, bytes(m.data), m.dlc) == (fid, f.is_extended_id,
+                                                                              f.data[:f.dlc], f.dlc)
         b = out[i]
         if fid == p.steering.frame_id:
             b["steer"].append(m)
@@ -566,7 +568,7 @@ def test_fault_injection_delay_holds_frames_back(emu):
     assert wait_until(lambda: rig.obs.count() >= n, 2.0)  # all released before the end
     # the pose frame carries the position, so it identifies the cycle that made it
     pose_id = rig.proto.vehicle[0].frame_id
-    made = {bytes(f[2]): (t, w) for t, w, fs in rig.generated for f in fs if f[0] == pose_id}
+    made = {bytes(f.data): (t, w) for t, w, fs in rig.generated for f in fs if f.arbitration_id == pose_id}
     seen = [(made[bytes(m.data)], m.timestamp) for m in rig.obs.frames(pose_id)]
     assert len(seen) == len(made)
     held = [ts - w for (t, w), ts in seen if inj.active(t)]

@@ -132,7 +132,7 @@ def test_gap_equal_to_max_dt_does_not_restart():
 @pytest.mark.parametrize("dt", [0.0, -0.01])
 def test_repeated_or_older_sample_is_ignored(dt):
     d = Differentiator(value=1.0, time=2.0, derivative=0.7, primed=True)
-    assert differentiate(d, 5.0, 2.0 + dt, TAU, MAX_DT) == d
+    assert differentiate(d, 5.0, 2.0 + dt, TAU, MAX_DT) is d
 
 
 @pytest.mark.parametrize("rate, start", [(1.0, 3.0), (-1.0, -3.0), (2.5, 2.9)])
@@ -203,9 +203,12 @@ def test_positive_errors_give_positive_torque(e_y, de_y, e_t, de_t):
 def test_terms_are_linear(e_y, de_y, e_t, de_t):
     a = guidance_terms(HG_NORMAL, e_y, de_y, e_t, de_t)
     b = guidance_terms(HG_NORMAL, 2 * e_y, 2 * de_y, 2 * e_t, 2 * de_t)
-    for x, y in zip(a, b):
+    def terms(g):
+        return g.lateral, g.lateral_rate, g.heading, g.heading_rate
+
+    for x, y in zip(terms(a), terms(b)):
         assert y == pytest.approx(2 * x, abs=1e-12)
-    assert a.total == pytest.approx(sum(a), abs=1e-12)
+    assert a.total == pytest.approx(sum(terms(a)), abs=1e-12)
 
 
 def test_gains_from_config():

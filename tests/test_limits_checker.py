@@ -22,6 +22,12 @@ NAN, INF = math.nan, math.inf
 DEFAULT = Limits(max_torque=5.0, rate_up=5.0, rate_down=20.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
 
 
+def limited(*args, **kwargs) -> tuple[float, float, float]:
+    """The limiter's (target, exact, command)."""
+    r = limit(*args, **kwargs)
+    return r.target, r.exact, r.command
+
+
 # ---------------------------------------------------------------------------
 # strategies
 
@@ -57,7 +63,7 @@ def _run_limiter_property(lim: Limits, steps, fading=()) -> None:
     prev = 0.0
     for i, (raw, gain, dt) in enumerate(steps):
         fade = fading[i] if i < len(fading) else False
-        target, _, cmd = limit(prev, raw, gain, dt, lim, fading=fade)
+        target, _, cmd = limited(prev, raw, gain, dt, lim, fading=fade)
         if fade:
             # a fading command never grows and never reverses
             assert abs(cmd) <= abs(prev)
@@ -102,7 +108,7 @@ def test_limiter_default_limits_long_sequences(steps):
 def test_limiter_cut_to_zero_always_accepted(lim, steps, prev_any, dt):
     prev = 0.0
     for raw, gain, d in steps:
-        _, _, prev = limit(prev, raw, gain, d, lim)
+        _, _, prev = limited(prev, raw, gain, d, lim)
         # whatever came before, an immediate 0 passes the checker, enabled or not
         assert check_command(0.0, True, prev, d, lim) == Violation.OK
         assert check_command(0.0, False, prev, d, lim) == Violation.OK
@@ -116,7 +122,7 @@ def test_limiter_reaches_a_reachable_target_at_once(lim, raw, dt):
     # from 0, a target within rate_up*dt is reached in one step (up to the quantisation)
     small = max(-lim.max_torque, min(lim.max_torque, raw))
     small = math.copysign(min(abs(small), 0.9 * lim.rate_up * dt), small)
-    target, _, cmd = limit(0.0, small, 1.0, dt, lim)
+    target, _, cmd = limited(0.0, small, 1.0, dt, lim)
     assert target == small
     near_bound = abs(small) > lim.max_torque - lim.resolution
     assert abs(cmd - small) <= (lim.resolution if near_bound else lim.resolution / 2) + 1e-12
@@ -139,7 +145,7 @@ def test_limiter_through_the_command_frame():
         prev_sent = 0.0
         prev_cmd = 0.0
         for raw, gain, dt in steps:
-            _, _, cmd = limit(prev_cmd, raw, gain, dt, lim)
+            _, _, cmd = limited(prev_cmd, raw, gain, dt, lim)
             values = [0.0] * len(codec.fields)
             values[i_t] = cmd
             payload = codec.encode(values)
@@ -178,7 +184,7 @@ def test_rate_limiter_ramp_half_way():
 def test_limiter_ramp_with_resolution_takes_120_steps():
     prev, n = 0.0, 0
     while prev < 5.0 - 1e-9 and n < 1000:
-        _, _, prev = limit(prev, 5.0, 1.0, DT, DEFAULT)
+        _, _, prev = limited(prev, 5.0, 1.0, DT, DEFAULT)
         n += 1
     assert n == 120
     assert prev == 5.0
@@ -188,7 +194,7 @@ def test_limiter_ramp_respects_rate_up_over_many_cycles():
     # the limiter continues from its unrounded value, so rounding never accumulates
     exact = 0.0
     for k in range(1, 121):
-        _, exact, cmd = limit(exact, 5.0, 1.0, DT, DEFAULT)
+        _, exact, cmd = limited(exact, 5.0, 1.0, DT, DEFAULT)
         assert cmd <= k * DEFAULT.rate_up * DT + DEFAULT.resolution / 2 + 1e-12, k
         assert cmd >= k * DEFAULT.rate_up * DT - DEFAULT.resolution / 2 - 1e-12, k
 
@@ -208,25 +214,25 @@ def test_rate_limiter_down_and_reversal_known_values():
 
 
 def test_ramp_gain_shapes_target():
-    target, _, cmd = limit(0.0, 4.0, 0.25, DT, DEFAULT)
+    target, _, cmd = limited(0.0, 4.0, 0.25, DT, DEFAULT)
     assert target == pytest.approx(1.0)
     assert cmd == pytest.approx(0.042)  # 5/120 = 0.041667 to the nearest 0.001
-    target, _, cmd = limit(0.0, 100.0, 0.5, DT, DEFAULT)
+    target, _, cmd = limited(0.0, 100.0, 0.5, DT, DEFAULT)
     assert target == pytest.approx(2.5)
-    target, _, cmd = limit(0.0, 3.0, 0.0, DT, DEFAULT)
+    target, _, cmd = limited(0.0, 3.0, 0.0, DT, DEFAULT)
     assert target == 0.0 and cmd == 0.0
 
 
 def test_fading_never_pushes_harder_or_reverses():
     # opposite target while fading: decays toward 0 at rate_down
-    target, _, cmd = limit(2.0, -5.0, 1.0, DT, DEFAULT, fading=True)
+    target, _, cmd = limited(2.0, -5.0, 1.0, DT, DEFAULT, fading=True)
     assert target == 0.0
     assert cmd == pytest.approx(2.0 - 20 * DT, abs=0.0005)
     # larger target while fading: held, not grown
-    target, _, cmd = limit(2.0, 4.0, 0.9, DT, DEFAULT, fading=True)
+    target, _, cmd = limited(2.0, 4.0, 0.9, DT, DEFAULT, fading=True)
     assert target == 2.0 and cmd == 2.0
     # smaller target of the same sign: followed down
-    target, _, cmd = limit(-2.0, -1.95, 1.0, DT, DEFAULT, fading=True)
+    target, _, cmd = limited(-2.0, -1.95, 1.0, DT, DEFAULT, fading=True)
     assert target == pytest.approx(-1.95) and cmd == pytest.approx(-1.95)
     # the same inputs without fading do grow / reverse
     assert limit(2.0, 4.0, 0.9, DT, DEFAULT).command > 2.0
@@ -240,7 +246,7 @@ def test_fading_ramp_out_with_the_gain_reaches_zero_in_ramp_out_s():
     prev, gain, n = 5.0, 1.0, 0
     while prev != 0.0 and n < 1000:
         gain = max(0.0, gain - DT / DEFAULT.ramp_out_s)
-        _, _, new = limit(prev, 5.0, gain, DT, DEFAULT, fading=True)
+        _, _, new = limited(prev, 5.0, gain, DT, DEFAULT, fading=True)
         assert abs(new) <= abs(prev)
         assert check_command(new, True, prev, DT, DEFAULT) == Violation.OK
         prev = new
@@ -250,7 +256,7 @@ def test_fading_ramp_out_with_the_gain_reaches_zero_in_ramp_out_s():
 
 @pytest.mark.parametrize("raw", [NAN, INF, -INF])
 def test_non_finite_raw_ramps_down(raw):
-    target, _, cmd = limit(2.0, raw, 1.0, DT, DEFAULT)
+    target, _, cmd = limited(2.0, raw, 1.0, DT, DEFAULT)
     assert target == 0.0
     assert cmd == pytest.approx(2.0 - 20 * DT, abs=0.001)
 
@@ -307,7 +313,7 @@ def test_quantise_never_past_the_bound_by_an_ulp(bound, res):
 
 def test_limiter_never_exceeds_bound_exactly():
     lim = DEFAULT._replace(max_torque=5.975, resolution=0.005, rate_down=100.0)
-    _, _, cmd = limit(5.975, 100.0, 1.0, DT, lim)
+    _, _, cmd = limited(5.975, 100.0, 1.0, DT, lim)
     assert abs(cmd) <= lim.max_torque
     assert cmd == pytest.approx(5.975, abs=0.005)
 

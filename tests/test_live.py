@@ -250,7 +250,7 @@ def test_fault_cuts_the_command_on_the_next_frame(rigs, switches, fault, decisiv
         t_inject = rig.fake.inject(**switches)
         if decisive[0] == "stale":
             last_good = max(rig.fake.times(decisive[1], affected=False))
-            t_ref = last_good + rig.params.stale_after
+            t_ref = last_good + rig.params.config.watchdog.stale_after
             # staleness is judged on cycle times (age > stale_periods·T): the cycle
             # stale_periods after the one that took the last frame is not stale yet
             expected_late = 1
@@ -281,7 +281,7 @@ def test_fault_cuts_the_command_on_the_next_frame(rigs, switches, fault, decisiv
 
 def test_lane_change_ramps_out_within_half_a_second(rigs):
     def body(rig):
-        boundary = rig.params.lane_half_width + rig.params.lane_change_margin
+        boundary = rig.params.tables.lane_half_width + rig.params.config.watchdog.lane_change_margin
         rig.fake.inject(offset=boundary + 0.5)
         t_ref = rig.fake.wait_affected("motion", 1)  # the first complete vehicle sample beyond
         ramp_cycles = math.ceil(rig.cfg.limits.ramp_out_s / PERIOD)
@@ -408,7 +408,7 @@ def test_missed_cycles_are_skipped_with_a_controlled_clock(rigs):
         assert nxt.cycle == jump["cycle"] + nxt.missed + 1
         assert st.missed == sum(r.missed for r in recs)
         assert recs[-1].cycle + 1 == st.cycles + st.missed
-        assert rig.loop.state.missed_count == st.missed
+        assert rig.loop.state.counts.missed == st.missed
         # >= deadline_misses_to_fault misses in the window: the watchdog faults
         assert nxt.fault == Fault.DEADLINE_MISSED and not nxt.enable and nxt.guidance_torque_nm == 0.0
         # no catch-up burst: within one period after the jump, the skipped-to cycle

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from hgs_runtime import protocol as pr
 from hgs_runtime.protocol import ProtocolError, RejectReason, build_protocol
-from hgs_runtime.step import counter_step_ok
+from hgs_runtime.feeds import counter_step_ok
 
 REPO = Path(__file__).resolve().parents[1]
 DBC_PATH = REPO / "dbc" / "hgs_eps.dbc"

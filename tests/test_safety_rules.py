@@ -14,6 +14,8 @@ import yaml
 from hgs_runtime.config import ConfigError, config_dir, load_config
 from hgs_runtime.live import LiveLoop, open_bus
 from hgs_runtime.runtime import build_params
+from hgs_runtime.command import CommandState
+from hgs_runtime.step import StepState
 from hgs_runtime.supervisor import State
 
 from stepkit import ControlValues, Rig
@@ -120,7 +122,8 @@ def test_a_partial_preset_switched_by_the_control_frame_keeps_the_other_gains(tm
                                                                "a4": 1.0}},
                                         "preset": None, "control": {"presets": ["manual", "half"]}}))
     p = build_params(load_config(cfg_path))
-    half = p.preset_gains[p.preset_names.index("half")]
+    host = p.config.host
+    half = host.preset_gains[host.preset_names.index("half")]
     assert (half.k1, half.a1, half.a3, half.a4) == (0.5, 3.0, 20.0, 1.0)
     assert base["guidance"]["gains"]["a1"] != half.a1  # not the shipped default's
 
@@ -214,7 +217,9 @@ def test_the_final_zero_frame_is_retried_and_keeps_the_counter_sequence():
             return getattr(self.inner, name)
 
     loop.bus = FlakyBus(bus)
-    loop.state = loop.state._replace(cmd_counter=7)
+    s = loop.state
+    loop.state = StepState(feeds=s.feeds, preset=s.preset, lane=s.lane, sup=s.sup, command=CommandState(counter=7),
+                           misses=s.misses, counts=s.counts)
     loop._final_frame(tx_failed=1)  # the last cycle's command never went out
     bus.shutdown()
     assert len(sent) == 1 and failures["n"] == 0

@@ -15,7 +15,9 @@ import math
 
 import pytest
 
+import hgs_runtime.command as command_mod
 import hgs_runtime.step as step_mod
+from hgs_runtime.limits import Limited
 from hgs_runtime.checker import Violation
 from hgs_runtime.config import load_config
 from hgs_runtime.course import CourseStatus
@@ -35,7 +37,7 @@ T_NEAR = CFG.lane_errors.near_time_s
 V60 = 60.0 / 3.6
 # hg-normal (thesis study I + Table 4.5)
 K1, A1, A2, A3, A4 = 0.25, 1.9, 0.05, 38.0, 1.9
-RES = params_for().limits.resolution  # command signal resolution (0.001 N·m)
+RES = params_for().config.command.limits.resolution  # command signal resolution (0.001 N·m)
 N_OUT = int(round(RAMP_OUT / PERIOD))  # cycles of a ramp out
 
 
@@ -235,12 +237,12 @@ def test_bad_steering_frame_ignored_and_counted(kind):
     rig.steer.driver_torque, rig.steer.wheel_angle = 0.5, 0.1
     c = rig.run()
     assert c.record.driver_torque_nm == pytest.approx(0.5) and c.record.rejected == 0
-    before = rig.state.rejected_count
+    before = rig.state.counts.rejected
     # the bad frame carries other values and a unit FAULT state: none of it may be used
     bad = _bad_steering(rig, kind, driver_torque=3.0, wheel_angle=-0.4, unit_state=3)
     c = rig.run([bad, *rig.vehicle_frames()])
     assert c.record.rejected == 1
-    assert rig.state.rejected_count == before + 1
+    assert rig.state.counts.rejected == before + 1
     assert c.record.driver_torque_nm == pytest.approx(0.5)
     assert c.record.wheel_angle_rad == pytest.approx(0.1, abs=0.002)
     assert c.record.unit_state == 1
@@ -261,7 +263,7 @@ def test_bad_vehicle_frame_ignored_and_counted(kind):
     # pose frame damaged, carrying a position 1.5 m right of centre: must not be used
     frames = rig.vehicle_frames(corrupt={0: kind}, y=-1.5)
     c = rig.run([rig.steering_frame(), *frames])
-    assert c.record.rejected == 1 and rig.state.rejected_count == 1
+    assert c.record.rejected == 1 and rig.state.counts.rejected == 1
     assert not c.record.new_vehicle_sample
     assert c.record.x_m == x0 and c.record.y_m == pytest.approx(1.0, abs=1e-3)
     assert c.record.e_y_m == c0.record.e_y_m
@@ -326,7 +328,7 @@ def test_steering_invalid_only_when_persistent():
     c = rig.run([rig.steering_frame(corrupt="crc", advance=False), *rig.vehicle_frames()])
     assert c.fault == Fault.STEERING_INVALID and c.sup_state == State.FAULT  # 3rd of the last 9
     cut(c)
-    assert rig.state.rejected_count == 3
+    assert rig.state.counts.rejected == 3
 
 
 def test_isolated_bad_frames_never_fault():
@@ -338,7 +340,7 @@ def test_isolated_bad_frames_never_fault():
         else:
             c = rig.run()
         assert c.fault == Fault.NONE and c.sup_state == State.ACTIVE
-    assert rig.state.rejected_count == 60
+    assert rig.state.counts.rejected == 60
 
 
 def test_vehicle_invalid_only_when_persistent():
@@ -641,7 +643,7 @@ def test_misses_spread_beyond_window_do_not_fault():
         c = rig.run(missed=1)
         assert c.fault == Fault.NONE
         rig.run_n(CFG.watchdog.deadline_miss_window_cycles // 2 + 5)
-    assert rig.state.missed_count == 5
+    assert rig.state.counts.missed == 5
 
 
 def test_burst_of_three_misses_faults_at_once():
@@ -703,7 +705,7 @@ def test_every_fault_cuts_command_in_that_cycle(name):
 def test_unknown_frames_counted_not_rejected():
     rig, t0 = active_rig()
     c = rig.run(extra=[Frame(0x7F0, bytes(8)) for _ in range(40)])
-    assert c.record.rejected == 0 and rig.state.unknown_count == 40
+    assert c.record.rejected == 0 and rig.state.counts.unknown == 40
     assert c.fault == Fault.NONE and c.torque == t0
 
 
@@ -867,17 +869,17 @@ def test_output_checker_in_path_over_bound(monkeypatch):
 
     def bad_limit(prev, raw, gain, dt, lim, **_kw):
         calls.append(raw)
-        return 50.0, 50.0, 50.0
+        return Limited(target=50.0, exact=50.0, command=50.0)
 
-    monkeypatch.setattr(step_mod, "limit_values", bad_limit)
+    monkeypatch.setattr(command_mod, "limit", bad_limit)
     c = rig.run()
-    assert calls, "the step did not call hgs_runtime.step.limit_values"
+    assert calls, "the step did not call hgs_runtime.command.limit"
     cut(c)
     assert c.record.violation == Violation.OVER_BOUND
     assert c.fault == Fault.OUTPUT_CHECK and c.sup_state == State.FAULT
     ev = c.events_named("output_check_failed")
     assert len(ev) == 1 and ev[0]["violation"] == "OVER_BOUND" and ev[0]["torque_nm"] > MAX_T
-    assert rig.state.violation_count == 1
+    assert rig.state.command.violations == 1
     monkeypatch.undo()
     for c in rig.run_for(0.3):  # latched with the real limiter back
         assert c.fault == Fault.OUTPUT_CHECK
@@ -892,9 +894,9 @@ def test_output_checker_in_path_rate(monkeypatch):
 
     def jump_limit(prev, raw, gain, dt, lim, **_kw):
         v = prev - 1.0  # 1 N·m in one cycle: far above 5 N·m/s
-        return v, v, v
+        return Limited(target=v, exact=v, command=v)
 
-    monkeypatch.setattr(step_mod, "limit_values", jump_limit)
+    monkeypatch.setattr(command_mod, "limit", jump_limit)
     c = rig.run()
     cut(c)
     assert c.record.violation == Violation.RATE and c.fault == Fault.OUTPUT_CHECK
@@ -929,17 +931,20 @@ def test_status_frame_reports_cycle():
     assert all((b - a) % 16 == 1 for a, b in zip(counters, counters[1:]))
 
 
-def test_can_messages_and_plain_tuples_step_exactly_like_frame_tuples():
-    """The live loop hands the step python-can Messages (bytearray data), the replay Frame
-    tuples, the lock-step plain tuples in Frame's field order: the same frames give the same
-    commands and records."""
+def test_can_messages_step_exactly_like_frames():
+    """The live loop hands the step python-can Messages (bytearray data), the replay and the
+    lock-step Frames: the same frames give the same commands and records."""
     import can
 
     def as_message(f: Frame) -> can.Message:
         return can.Message(arbitration_id=f.arbitration_id, data=bytearray(f.data), dlc=f.dlc,
                            is_extended_id=f.is_extended_id, is_error_frame=f.is_error_frame)
 
-    a, b, c = Rig(), Rig(), Rig()
+    def outputs(c):
+        o = c.outputs
+        return o.command, o.status, o.torque, o.enable, o.events
+
+    a, b = Rig(), Rig()
     a.vehicle.offset = 0.8
     for k in range(200):
         frames = a.regular_frames()
@@ -947,8 +952,7 @@ def test_can_messages_and_plain_tuples_step_exactly_like_frame_tuples():
             frames.append(a.steering_frame(corrupt="crc"))  # a rejected one, too
         ca = a.run(frames)
         cb = b.run([as_message(f) for f in frames])
-        cc = c.run([tuple(f)[:5] for f in frames])
-        assert ca.outputs == cb.outputs == cc.outputs
-        assert ca.record == cb.record == cc.record
+        assert outputs(ca) == outputs(cb)
+        assert ca.record == cb.record
     assert a.cycles[-1].record.state == State.ACTIVE
-    assert a.state.rejected_count == b.state.rejected_count == c.state.rejected_count == 1
+    assert a.state.counts.rejected == b.state.counts.rejected == 1

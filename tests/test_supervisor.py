@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.supervisor import Fault, Inhibit, Mode, State, Supervision, SupervisorInputs, supervise
+from hgs_runtime.supervisor import Fault, Inhibit, Mode, Ramps, State, Supervision, SupervisorInputs, supervise
 
 DT = 1.0 / 120.0
 RAMP_IN = 1.0
@@ -16,7 +16,8 @@ RAMP_OUT = 0.5
 
 
 def inputs(fault=Fault.NONE, requested=True, reset=False, lane_change=False, inhibit=Inhibit.NONE, shutdown=False):
-    return SupervisorInputs(fault, requested, reset, lane_change, inhibit, shutdown)
+    return SupervisorInputs(fault=fault, requested=requested, reset=reset, lane_change=lane_change, inhibit=inhibit,
+                            shutdown=shutdown)
 
 
 class Run:
@@ -35,7 +36,8 @@ class Run:
     def step(self, n=1, **kw):
         for _ in range(n):
             self.k += 1
-            self.sv = supervise(self.sv, inputs(**kw), self.t, self.dt, self.ramp_in, self.ramp_out, self.rearm)
+            self.sv = supervise(self.sv, inputs(**kw), self.t, self.dt,
+                                Ramps(ramp_in_s=self.ramp_in, ramp_out_s=self.ramp_out, rearm_s=self.rearm))
             self.history.append(self.sv)
         return self.sv
 
@@ -380,9 +382,9 @@ def test_supervisor_invariants(cycles, ramp_in, ramp_out, rearm):
     up = DT / ramp_in if ramp_in > 0 else 1.0
     down = DT / ramp_out if ramp_out > 0 else 1.0
     for k, c in enumerate(cycles, start=1):
-        inp = SupervisorInputs(*c)
+        inp = inputs(*c)
         prev = sv
-        sv = supervise(sv, inp, k * DT, DT, ramp_in, ramp_out, rearm)
+        sv = supervise(sv, inp, k * DT, DT, Ramps(ramp_in_s=ramp_in, ramp_out_s=ramp_out, rearm_s=rearm))
         assert 0.0 <= sv.gain <= 1.0 and not math.isnan(sv.gain)
         assert (sv.state == State.FAULT) == (sv.mode == Mode.FAULT) == (sv.fault != Fault.NONE)
         if inp.fault != Fault.NONE:

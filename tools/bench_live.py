@@ -54,9 +54,9 @@ def bench_step(seconds: float = 60.0) -> dict:
     res = simulate(params, node, duration_s=seconds, keep_frames=True)
     T = params.period
     per_cycle: dict[int, list] = {}
-    for t, fid, ext, payload, dlc, by_runtime in res.frames:
-        if not by_runtime:
-            per_cycle.setdefault(round(t / T), []).append(Frame(fid, payload, dlc, ext))
+    for f in res.frames:
+        if f.is_rx:
+            per_cycle.setdefault(round(f.timestamp / T), []).append(f)
     n = len(res.records)
     inputs = [CycleInputs(k, per_cycle.get(k, [])) for k in range(n)]
     del res

@@ -105,8 +105,7 @@ def split_run(params, node, duration_s: float) -> dict[str, float]:
         a = pc()
         sent = node.frames(t)
         b = pc()
-        frames = [Frame(fid, payload, dlc, ext) for fid, ext, payload, dlc in sent]
-        inputs = CycleInputs(k, frames)
+        inputs = CycleInputs(k, sent)
         c = pc()
         state, out, rec = step(params, state, inputs, t)
         d = pc()

@@ -88,8 +88,9 @@ class Emulator:
                 if m.arbitration_id == cmd_id and not m.is_error_frame:
                     node.receive(m.arbitration_id, m.data, m.dlc, t, m.is_extended_id)
             delay = node._active("delay", t)
-            for fid, ext, payload, dlc in node.frames(t):
-                msg = can.Message(arbitration_id=fid, is_extended_id=ext, data=payload[:dlc], dlc=dlc)
+            for f in node.frames(t):
+                msg = can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                                  data=f.data[:f.dlc], dlc=f.dlc)
                 if delay:
                     self._seq += 1
                     heapq.heappush(self._held, (now + (delay.value or 0.1), self._seq, msg))

@@ -1,4 +1,4 @@
-"""Lock-step simulation: the runtime's own control step and the plant in one process.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Lock-step simulation: the runtime's own control step and the plant in one process.
 
 No bus and no clock: cycle ``k`` happens at ``t = k·T``. Each cycle the plant node
 encodes the frames a steering unit and a simulator would send (with the DBC of
@@ -21,17 +21,16 @@ from typing import Callable, Final
 
 from ..conventions import rad_to_deg
 from ..course import Locator
+from ..frames import Frame, make_frame
 from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, initial_state, step
 from .node import PlantNode, build_node
 
-_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 
 @dataclass
 class SimResult:
     records: list[CycleRecord]
-    frames: list[tuple[float, int, bool, bytes, int, bool]] = field(default_factory=list)
-    # (t, id, extended, payload, dlc, sent_by_runtime)
+    frames: list[Frame] = field(default_factory=list)  # every frame on the bus, time stamped; is_rx False: the runtime's
     true_offsets: list[float] = field(default_factory=list)
 
 
@@ -60,7 +59,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     st_codec = params.protocol.status
     cmd_id, cmd_ext, cmd_len = cmd.frame_id, cmd.is_extended, cmd.length
     records: list[CycleRecord] = []
-    frames_log: list[tuple[float, int, bool, bytes, int, bool]] = []
+    frames_log: list[Frame] = []
     true_off: list[float] = []
     hint: float | None = None
     every = max(1, n // 200)
@@ -73,16 +72,14 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
         for k in range(n):
             t = k * T
             sent = node.frames(t)
-            # plain tuples in Frame's field order (the step takes them; cheaper to make)
-            frames = [(fid, payload, dlc, ext, False) for fid, ext, payload, dlc in sent]
-            state, out, rec = step(params, state, _tnew(CycleInputs, (k, frames, 0, False, 0, False, False, False)), t)
+            state, out, rec = step(params, state, CycleInputs(k, sent), t)
             node.receive(cmd_id, out.command, cmd_len, t)
             if keep_frames:
-                for fid, ext, payload, dlc in sent:
-                    frames_log.append((t, fid, ext, payload, dlc, False))
-                frames_log.append((t, cmd_id, cmd_ext, out.command, cmd_len, True))
+                frames_log.extend(sent)
+                frames_log.append(make_frame(cmd_id, out.command, cmd_len, cmd_ext, t, False))
                 if out.status is not None and st_codec is not None:
-                    frames_log.append((t, st_codec.frame_id, st_codec.is_extended, out.status, st_codec.length, True))
+                    frames_log.append(make_frame(st_codec.frame_id, out.status, st_codec.length, st_codec.is_extended,
+                                                 t, False))
             node.advance(T)
             if observe is not None:
                 observe(k, node)

@@ -1,4 +1,4 @@
-"""The simulated far side of the bus: steering unit + vehicle + driver, as frames.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). The simulated far side of the bus: steering unit + vehicle + driver, as frames.
 
 :class:`PlantNode` is deterministic and clock-free, like the control step. It
 encodes what a steering unit and a driving simulator would send (with the DBC
@@ -27,13 +27,15 @@ from typing import Any, Callable, Final
 
 from ..conventions import is_finite, wrap_angle
 from ..course import Course
-from ..lane import lane_error_values
-from ..protocol import MessageCodec, Protocol, RejectReason
-from ..step import track_counter
+from ..host import gains_in_force
+from ..lane import LaneHints, lane_errors
+from ..protocol import LOGICAL_SIGNALS, MessageCodec, Protocol, RejectReason
+from ..feeds import CounterTrack, track_counter
+from ..frames import Frame, make_frame
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
 
-FAULT_KINDS = (
+FAULT_KINDS: Final = (
     "drop-steering",  # steering-unit frames not sent
     "drop-vehicle",  # vehicle-state frames not sent
     "delay",  # every outgoing frame held back by `value` seconds (default 0.1)
@@ -83,10 +85,11 @@ class NodeCounters:
     frames_sent: int = 0
 
 
-_NO_INJECTIONS: dict[str, Injection] = {}
+_NO_INJECTIONS: Final[dict[str, Injection]] = {}
 R_OK: Final = RejectReason.NONE
-_STEER_SOURCES = ("driver_torque", "wheel_angle", "wheel_rate", "motor_torque", "unit_state")
-_VEHICLE_SOURCES = ("x", "y", "yaw", "speed", "yaw_rate", "sideslip", "turn_signal")
+# the node's source values are laid out in the logical signals' order (one definition: protocol)
+_STEER_SOURCES: Final = tuple(LOGICAL_SIGNALS["steering"])  # driver_torque, wheel_angle, wheel_rate, motor_torque, unit_state
+_VEHICLE_SOURCES: Final = tuple(LOGICAL_SIGNALS["vehicle"])  # x, y, yaw, speed, yaw_rate, sideslip, turn_signal
 
 
 def _source_picker(codec: MessageCodec, sources: tuple[str, ...]) -> Callable[[tuple], Any]:
@@ -118,14 +121,12 @@ class PlantNode:
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
-        self.cmd_track: tuple = (-1, 0, None)  # see hgs_runtime.step.track_counter
+        self.cmd_track = CounterTrack()  # see hgs_runtime.feeds.track_counter
         self.timed_out = True
         self.steer_counter = 0
         self.seq = 0
         self.foreign_counter = 0
-        self._hint_vehicle = math.nan  # the driver's lane errors' station hints (NaN: none yet)
-        self._hint_near = math.nan
-        self._hint_far = math.nan
+        self._hints = LaneHints()  # the driver's lane errors' station hints
         self.lane_shift = 0.0
         self.guidance_felt = 0.0
         self.driver_torque = 0.0
@@ -199,13 +200,13 @@ class PlantNode:
     def _active(self, kind: str, t: float) -> Injection | None:
         return self._actives(t).get(kind)
 
-    def frames(self, t: float) -> list[tuple[int, bool, bytes, int]]:
-        """Frames this node sends at time ``t``: (id, extended, payload, dlc)."""
+    def frames(self, t: float) -> list[Frame]:
+        """Frames this node sends at time ``t`` (time stamped ``t``)."""
         self.t = t
         act = self._actives(t)
         if act and "stall" in act:
             return []
-        out: list[tuple[int, bool, bytes, int]] = []
+        out: list[Frame] = []
         plant = self.plant
         if not (act and "drop-steering" in act):
             s = plant.sensors()
@@ -223,7 +224,7 @@ class PlantNode:
                     payload = _flip_crc(sc, payload)
                 if "wrong-dlc" in act:
                     payload, dlc = payload[:-1], sc.length - 1
-            out.append((self._steer_id, self._steer_ext, payload, dlc))
+            out.append(make_frame(self._steer_id, payload, dlc, self._steer_ext, t))
         if not (act and "drop-vehicle" in act):
             st = plant.state
             turn = 2 if act and "turn-signal" in act else 0
@@ -236,7 +237,7 @@ class PlantNode:
                     vc = self._veh_picks[j][0]
                     if vc.crc is not None:
                         payload = _flip_crc(vc, payload)
-                out.append((fid, ext, payload, length))
+                out.append(make_frame(fid, payload, length, ext, t))
             self.seq = (seq + 1) % self._seq_modulus
         if act:
             if "second-controller" in act:
@@ -245,13 +246,13 @@ class PlantNode:
                 vals[self._ti] = 1.0
                 if self._ei >= 0:
                     vals[self._ei] = 1.0
-                out.append((c.frame_id, c.is_extended, c.encode(vals, self.foreign_counter), c.length))
+                out.append(make_frame(c.frame_id, c.encode(vals, self.foreign_counter), c.length, c.is_extended, t))
                 if self._cmd_modulus:
                     self.foreign_counter = (self.foreign_counter + 1) % self._cmd_modulus
             flood = act.get("flood")
             if flood is not None:
                 n = int(flood.value) if flood.value else 40
-                out.extend([(0x7F0, False, bytes(8), 8) for _ in range(n)])
+                out.extend([make_frame(0x7F0, bytes(8), 8, False, t) for _ in range(n)])
         self.counters.frames_sent += len(out)
         return out
 
@@ -268,13 +269,13 @@ class PlantNode:
             lc = act.get("lane-change")
             if lc is not None:
                 shift = lc.value if lc.value is not None else -self.course.lane_width
-        e_y, e_theta, station, _, _, _, _, near, far = lane_error_values(
-            self.course, st.x, st.y, st.yaw + st.beta, st.speed, self.driver_t_near, self.driver_t_far,
-            self._hint_vehicle, self._hint_near, self._hint_far)
-        self._hint_vehicle, self._hint_near, self._hint_far = station, near, far
+        errors = lane_errors(self.course, st.x, st.y, st.yaw + st.beta, st.speed, self.driver_t_near,
+                             self.driver_t_far, self._hints)
+        self._hints = errors.hints
         felt = st.motor_torque
         self.guidance_felt = felt
-        self.driver_torque = self.driver.step(dt, e_y + shift, e_theta, st.phi, felt, station=station)
+        self.driver_torque = self.driver.step(dt, errors.e_y + shift, errors.e_theta, st.phi, felt,
+                                              station=errors.station)
         plant.step(dt, self.driver_torque, torque, enabled)
 
 
@@ -300,7 +301,7 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
     off = cfg.sim.start_offset_m
     plant.reset(x0 - off * math.sin(h0), y0 + off * math.cos(h0), h0, speed)
     cond = (condition or cfg.sim.condition).replace("-", "_")
-    gains = params.preset_gains[params.initial_preset] if params.initial_preset >= 0 else params.gains
+    gains = gains_in_force(params.config.host, params.config.initial_preset)
     use_pulse = cfg.sim.pulse if pulse is None else pulse
     pulse_p = PulseParams(magnitude=1.0, duration=2.0, start_time=cfg.sim.pulse_start_s) if use_pulse else None
     driver = Driver(dp, cond, assisted=gains.k1 > 0.0, pulse=pulse_p)

@@ -312,7 +312,7 @@ class Proto:
         self.control = p.control
         self.pose = next(v for v in p.vehicle if "x" in v.logical)
         self.motion = next(v for v in p.vehicle if "yaw" in v.logical)
-        self.limits = self.params.limits
+        self.limits = self.params.config.command.limits
         self.course = self.params.course
         self.CMD = self.command.frame_id
         self.STATUS = self.status.frame_id
@@ -321,7 +321,7 @@ class Proto:
         self.MOTION = self.motion.frame_id
         self.CONTROL = self.control.frame_id
         self.ids = (self.CONTROL, self.CMD, self.EPS, self.POSE, self.MOTION, self.STATUS)
-        self.preset_index = self.params.preset_names.index(self.cfg.preset)
+        self.preset_index = self.params.config.host.preset_names.index(self.cfg.preset)
         self._ctrl_counter = 0
 
     @staticmethod

@@ -1,0 +1,403 @@
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). The drain: frames → feed samples.
+
+The first phase of the step. Each cycle's received frames are routed by id to the feed
+they belong to (steering unit, vehicle state, experiment-host control), judged (DLC,
+CRC, range by the message's codec; the rolling counter here) and the newest valid
+sample of each feed is kept. Rules, each written once below:
+
+* **Routing**: a frame whose id (with its id type) is not mapped is *unknown* and
+  counted; an error frame is a bus error; a frame with the runtime's own command id is
+  a *foreign* controller's; another runtime's status frame is ignored.
+* **Counter** (:func:`track_counter`): a readable frame is judged against the last
+  readable one of its stream, allowing one more step for every unreadable frame in
+  between; a repeated counter (a frozen sender) is rejected; after a gap longer than the
+  staleness limit the stream resynchronises. The control stream never goes stale.
+* **Bad-frame history**: per feed, a bit per judged frame (1 = rejected) over the last
+  ``invalid_window`` frames; the watchdog counts it. A rejection after a clean history
+  is reported as a ``frame_rejected`` event (steering and vehicle feeds).
+* **Vehicle instant**: the vehicle state may span several messages; it is taken when
+  every part carries the same, new sequence value and arrived within ``pair_window``
+  (a simulator repeating the same frames is not fresh: it goes stale). It is combined
+  as soon as an instant is complete, so a drain that ends between the parts of the next
+  instant still yields the complete one it holds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Final
+
+from .frames import frame_fields, frame_key
+from .protocol import MessageCodec, Protocol, RejectReason
+
+OK: Final = RejectReason.NONE
+R_REPEATED: Final = RejectReason.REPEATED
+R_COUNTER: Final = RejectReason.COUNTER
+INF: Final = math.inf
+NAN: Final = math.nan
+
+# the feed a mapped message belongs to (its protocol group)
+FEED_STEERING: Final = 0
+FEED_VEHICLE: Final = 1
+FEED_COMMAND: Final = 2  # the runtime's own command id, received: a foreign controller
+FEED_STATUS: Final = 3
+FEED_CONTROL: Final = 4
+FEED_OF_GROUP: Final = {"steering": FEED_STEERING, "vehicle": FEED_VEHICLE, "command": FEED_COMMAND,
+                        "status": FEED_STATUS, "control": FEED_CONTROL}
+
+
+# ---------------------------------------------------------------------------
+# configuration and tables
+
+
+class FeedConfig:
+    """The drain's tunables (from the config's watchdog section and the rate)."""
+
+    def __init__(self, *, stale_after: float, pair_window: float, invalid_window: int,
+                 max_counter_step: int) -> None:
+        self.stale_after: Final = stale_after  # s; also the counter's resynchronisation gap
+        self.pair_window: Final = pair_window  # s; the parts of one vehicle instant arrive within this
+        self.history_mask: Final = (1 << invalid_window) - 1
+        self.max_counter_step: Final = max_counter_step
+
+
+class Route:
+    """Where a mapped message's frames go, and how they are judged."""
+
+    def __init__(self, *, name: str, feed: int, part: int, check: Callable[..., tuple], modulus: int) -> None:
+        self.name: Final = name  # the message name, for events
+        self.feed: Final = feed  # FEED_*
+        self.part: Final = part  # index among the vehicle messages (-1: not a vehicle message)
+        self.check: Final = check  # the codec's check: (reason, values, counter, sequence)
+        self.modulus: Final = modulus  # counter modulus; -1: the message has no counter
+
+
+class SteeringLayout:
+    """Where each steering signal sits in the steering message's values (-1: not mapped)."""
+
+    def __init__(self, logical: tuple[str, ...]) -> None:
+        self.driver_torque: Final = _index(logical, "driver_torque")
+        self.wheel_angle: Final = _index(logical, "wheel_angle")
+        self.wheel_rate: Final = _index(logical, "wheel_rate")
+        self.motor_torque: Final = _index(logical, "motor_torque")
+        self.unit_state: Final = _index(logical, "unit_state")
+
+
+class ControlLayout:
+    """Where each control signal sits in the control message's values (-1: not mapped)."""
+
+    def __init__(self, logical: tuple[str, ...]) -> None:
+        self.enable_request: Final = _index(logical, "enable_request")
+        self.preset: Final = _index(logical, "preset")
+        self.fault_reset: Final = _index(logical, "fault_reset")
+
+
+def _index(logical: tuple[str, ...], name: str) -> int:
+    return logical.index(name) if name in logical else -1
+
+
+class FeedTables:
+    """What the drain derives from the protocol: routes by frame key and sample layouts."""
+
+    def __init__(self, protocol: Protocol) -> None:
+        vehicle_part = {m.name: i for i, m in enumerate(protocol.vehicle)}
+        routes: dict[int, Route] = {}
+        for codec in protocol.by_id().values():
+            routes[frame_key(codec.frame_id, codec.is_extended)] = Route(
+                name=codec.name, feed=FEED_OF_GROUP[codec.group], part=vehicle_part.get(codec.name, -1),
+                check=codec.check, modulus=codec.modulus if codec.counter is not None else -1)
+        self.routes: Final = routes
+        self.steering: Final = SteeringLayout(protocol.steering.logical)
+        self.control: Final = ControlLayout(protocol.control.logical if protocol.control is not None else ())
+        self.vehicle: Final = VehicleLayout(protocol.vehicle)
+        self.vehicle_parts: Final = len(protocol.vehicle)
+
+
+class VehicleLayout:
+    """Where each vehicle signal sits in the vehicle messages' values, concatenated in
+    message order (-1: not mapped; such a value reads 0.0)."""
+
+    def __init__(self, parts: tuple[MessageCodec, ...] | list[MessageCodec]) -> None:
+        names: tuple[str, ...] = ()
+        for m in parts:
+            names += m.logical
+        self.x: Final = _index(names, "x")
+        self.y: Final = _index(names, "y")
+        self.yaw: Final = _index(names, "yaw")
+        self.speed: Final = _index(names, "speed")
+        self.yaw_rate: Final = _index(names, "yaw_rate")
+        self.sideslip: Final = _index(names, "sideslip")
+        self.turn_signal: Final = _index(names, "turn_signal")
+
+
+# ---------------------------------------------------------------------------
+# samples and state
+
+
+class SteeringSample:
+    """The steering unit's newest valid values, SI (NaN / -1: not mapped)."""
+
+    def __init__(self, *, driver_torque: float, wheel_angle: float, wheel_rate: float, motor_torque: float,
+                 unit_state: int) -> None:
+        self.driver_torque: Final = driver_torque  # N·m, + steers left
+        self.wheel_angle: Final = wheel_angle  # rad, + left
+        self.wheel_rate: Final = wheel_rate  # rad/s
+        self.motor_torque: Final = motor_torque  # N·m
+        self.unit_state: Final = unit_state  # the unit's state value (-1: not mapped)
+
+
+class VehicleSample:
+    """One complete vehicle-state instant from the simulator, SI (0.0: not mapped)."""
+
+    def __init__(self, *, x: float, y: float, yaw: float, speed: float, yaw_rate: float, sideslip: float,
+                 turn_signal: int, sequence: int) -> None:
+        self.x: Final = x  # m
+        self.y: Final = y  # m, + left
+        self.yaw: Final = yaw  # rad, + left
+        self.speed: Final = speed  # m/s
+        self.yaw_rate: Final = yaw_rate  # rad/s
+        self.sideslip: Final = sideslip  # rad
+        self.turn_signal: Final = turn_signal  # the simulator's turn-signal state (0: off)
+        self.sequence: Final = sequence  # the parts' common sequence value (-1: none)
+
+
+class ControlSample:
+    """The experiment host's newest valid request (None: not mapped)."""
+
+    def __init__(self, *, enable_request: bool | None, fault_reset: bool | None, preset: int | None) -> None:
+        self.enable_request: Final = enable_request
+        self.fault_reset: Final = fault_reset
+        self.preset: Final = preset  # index into the config's control.presets
+
+
+class CounterTrack:
+    """A stream's counter tracking: the last readable counter (-1: none yet), the frames
+    unreadable since, and when a frame of the stream was last seen (None: never)."""
+
+    def __init__(self, *, last: int = -1, lost: int = 0, seen: float | None = None) -> None:
+        self.last: Final = last
+        self.lost: Final = lost
+        self.seen: Final = seen
+
+
+class Feed:
+    """One feed's state: its newest valid sample, when it came, its counter and history."""
+
+    def __init__(self, *, sample: Any = None, t: float | None = None, track: CounterTrack = CounterTrack(),
+                 history: int = 0) -> None:
+        self.sample: Final = sample  # SteeringSample / ControlSample, None before the first
+        self.t: Final = t  # s, when the sample was taken
+        self.track: Final = track
+        self.history: Final = history  # bad-frame bits, newest in bit 0
+
+
+class VehiclePart:
+    """One vehicle message's newest valid values (``t`` None once used in an instant)."""
+
+    def __init__(self, *, sequence: int = -1, values: tuple = (), t: float | None = None) -> None:
+        self.sequence: Final = sequence
+        self.values: Final = values
+        self.t: Final = t
+
+
+class VehicleFeed:
+    """The vehicle feed: its newest complete instant and the parts of the next one."""
+
+    def __init__(self, *, parts: tuple, tracks: tuple, sample: VehicleSample | None = None,
+                 t: float | None = None, history: int = 0) -> None:
+        self.parts: Final = parts  # one VehiclePart per vehicle message
+        self.tracks: Final = tracks  # one CounterTrack per vehicle message
+        self.sample: Final = sample
+        self.t: Final = t  # s, when the last instant was complete
+        self.history: Final = history
+
+
+class Feeds:
+    """The drain's state: the three input feeds."""
+
+    def __init__(self, *, steering: Feed, vehicle: VehicleFeed, control: Feed) -> None:
+        self.steering: Final = steering
+        self.vehicle: Final = vehicle
+        self.control: Final = control
+
+
+def initial_feeds(tables: FeedTables) -> Feeds:
+    n = tables.vehicle_parts
+    return Feeds(steering=Feed(), control=Feed(),
+                 vehicle=VehicleFeed(parts=tuple([VehiclePart() for _ in range(n)]),
+                                     tracks=tuple([CounterTrack() for _ in range(n)])))
+
+
+class Drained:
+    """What one drain saw besides the samples (counts of this cycle)."""
+
+    def __init__(self) -> None:
+        self.rejected = 0  # mapped input frames that failed a check
+        self.unknown = 0  # frames of ids that are not mapped
+        self.foreign = False  # a frame with the runtime's own command id
+        self.bus_error = False  # an error frame
+        self.new_vehicle_sample = False
+
+
+# ---------------------------------------------------------------------------
+# the rules
+
+
+def counter_step_ok(previous: int, current: int, modulus: int, max_step: int) -> RejectReason:
+    """Judge a rolling counter against the previous accepted value (-1: none yet)."""
+    if previous < 0 or modulus == 0:
+        return OK
+    step = (current - previous) % modulus
+    if step == 0:
+        return R_REPEATED
+    if step > max_step:
+        return R_COUNTER
+    return OK
+
+
+def track_counter(reason: RejectReason, counter: int, track: CounterTrack, t: float, resync_after: float,
+                  modulus: int, max_step: int) -> tuple[RejectReason, CounterTrack]:
+    """Judge a frame's rolling counter (``counter`` -1: the frame was unreadable) and
+    update its stream's tracking (see the module text)."""
+    if counter < 0:  # unreadable: its counter is unknown
+        return reason, CounterTrack(last=track.last, lost=track.lost + 1, seen=track.seen)
+    seen = track.seen
+    if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
+        reason = counter_step_ok(track.last, counter, modulus, max_step + track.lost)
+    return reason, CounterTrack(last=counter, lost=0, seen=t)
+
+
+def _history(history: int, ok: bool, mask: int) -> int:
+    return ((history << 1) | (0 if ok else 1)) & mask
+
+
+def _steering_sample(layout: SteeringLayout, values: tuple) -> SteeringSample:
+    i = layout
+    return SteeringSample(
+        driver_torque=float(values[i.driver_torque]) if i.driver_torque >= 0 else NAN,
+        wheel_angle=float(values[i.wheel_angle]) if i.wheel_angle >= 0 else NAN,
+        wheel_rate=float(values[i.wheel_rate]) if i.wheel_rate >= 0 else NAN,
+        motor_torque=float(values[i.motor_torque]) if i.motor_torque >= 0 else NAN,
+        unit_state=int(values[i.unit_state]) if i.unit_state >= 0 else -1)
+
+
+def _control_sample(layout: ControlLayout, values: tuple) -> ControlSample:
+    i = layout
+    return ControlSample(enable_request=bool(values[i.enable_request]) if i.enable_request >= 0 else None,
+                         fault_reset=bool(values[i.fault_reset]) if i.fault_reset >= 0 else None,
+                         preset=int(values[i.preset]) if i.preset >= 0 else None)
+
+
+def _judge(cfg: FeedConfig, feed: Feed, route: Route, judged: tuple, t: float,
+           resync_after: float) -> tuple[RejectReason, CounterTrack, int]:
+    """A steering or control frame judged: its reason, the stream's counter track and the
+    feed's bad-frame history after it."""
+    reason: RejectReason = judged[0]
+    track = feed.track
+    if route.modulus >= 0:
+        reason, track = track_counter(reason, judged[2], track, t, resync_after, route.modulus,
+                                      cfg.max_counter_step)
+    return reason, track, _history(feed.history, reason is OK, cfg.history_mask)
+
+
+def _complete_instant(parts: list, t: float, window: float) -> bool:
+    """Every part of one instant: the same sequence, each unused and received within ``window``."""
+    first: VehiclePart = parts[0]
+    for p in parts:
+        part: VehiclePart = p
+        part_t = part.t
+        if part.sequence != first.sequence or part_t is None or t - part_t > window:
+            return False
+    return True
+
+
+def _combine(layout: VehicleLayout, parts: list) -> VehicleSample:
+    values: tuple = ()
+    for p in parts:
+        part: VehiclePart = p
+        values += part.values
+    i = layout
+    first: VehiclePart = parts[0]
+    return VehicleSample(
+        x=float(values[i.x]) if i.x >= 0 else 0.0, y=float(values[i.y]) if i.y >= 0 else 0.0,
+        yaw=float(values[i.yaw]) if i.yaw >= 0 else 0.0, speed=float(values[i.speed]) if i.speed >= 0 else 0.0,
+        yaw_rate=float(values[i.yaw_rate]) if i.yaw_rate >= 0 else 0.0,
+        sideslip=float(values[i.sideslip]) if i.sideslip >= 0 else 0.0,
+        turn_signal=int(values[i.turn_signal]) if i.turn_signal >= 0 else 0, sequence=first.sequence)
+
+
+def _take_vehicle(cfg: FeedConfig, tables: FeedTables, feed: VehicleFeed, route: Route, judged: tuple,
+                  t: float, drained: Drained) -> tuple[RejectReason, VehicleFeed]:
+    """A vehicle-state frame judged: its reason, and the feed after it."""
+    reason: RejectReason = judged[0]
+    tracks = feed.tracks
+    i = route.part
+    if route.modulus >= 0:
+        track_list = list(tracks)
+        reason, track_list[i] = track_counter(reason, judged[2], tracks[i], t, cfg.stale_after, route.modulus,
+                                              cfg.max_counter_step)
+        tracks = tuple(track_list)
+    history = _history(feed.history, reason is OK, cfg.history_mask)
+    if reason is not OK:
+        return reason, VehicleFeed(parts=feed.parts, tracks=tracks, sample=feed.sample, t=feed.t, history=history)
+    parts = list(feed.parts)
+    parts[i] = VehiclePart(sequence=judged[3], values=judged[1], t=t)
+    sample, sample_t = feed.sample, feed.t
+    if _complete_instant(parts, t, cfg.pair_window):
+        first: VehiclePart = parts[0]
+        if first.sequence < 0 or sample is None or first.sequence != sample.sequence:
+            sample, sample_t = _combine(tables.vehicle, parts), t
+            drained.new_vehicle_sample = True
+            parts = [_used(p) for p in parts]
+    return reason, VehicleFeed(parts=tuple(parts), tracks=tracks, sample=sample, t=sample_t, history=history)
+
+
+def _used(part: VehiclePart) -> VehiclePart:
+    return VehiclePart(sequence=part.sequence, values=part.values, t=None)
+
+
+def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: float,
+          events: list) -> tuple[Feeds, Drained]:
+    """Take a cycle's received frames (oldest first) into the feeds."""
+    steering, vehicle, control = feeds.steering, feeds.vehicle, feeds.control
+    drained = Drained()
+    routes = tables.routes
+    for f in frames:
+        fid, data, dlc, ext, err = frame_fields(f)
+        if err:
+            drained.bus_error = True
+            continue
+        route = routes.get(frame_key(fid, ext))
+        if route is None:
+            drained.unknown += 1
+            continue
+        feed = route.feed
+        if feed == FEED_COMMAND:
+            drained.foreign = True
+            continue
+        if feed == FEED_STATUS:
+            continue  # another runtime's status frame: its command frames are what matter
+        judged = route.check(data, dlc)
+        if feed == FEED_STEERING:
+            clean = steering.history == 0
+            reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
+            if reason is OK:
+                steering = Feed(sample=_steering_sample(tables.steering, judged[1]), t=t, track=track,
+                                history=history)
+            else:
+                steering = Feed(sample=steering.sample, t=steering.t, track=track, history=history)
+        elif feed == FEED_VEHICLE:
+            clean = vehicle.history == 0
+            reason, vehicle = _take_vehicle(cfg, tables, vehicle, route, judged, t, drained)
+        else:
+            clean = False  # (control rejections are not reported one by one)
+            reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
+            if reason is OK:
+                control = Feed(sample=_control_sample(tables.control, judged[1]), t=t, track=track, history=history)
+            else:
+                control = Feed(sample=control.sample, t=control.t, track=track, history=history)
+        if reason is not OK:
+            drained.rejected += 1
+            if clean:
+                events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
+    return Feeds(steering=steering, vehicle=vehicle, control=control), drained
