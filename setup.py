@@ -1,10 +1,14 @@
-"""Build hook: the package is pure Python; the hot modules are also compiled with mypyc when possible.
+"""Build hook: the package is pure Python; the hot modules are also compiled with mypyc.
 
-Everything else is in pyproject.toml. The compiled build is optional:
+Everything else is in pyproject.toml. The compiled build is the default, and it cannot
+fail silently:
 
-* ``HGS_PURE_PYTHON=1`` (at build time) skips it;
-* without mypyc, or when mypyc or the C compiler fails, the install goes on pure Python
-  (a warning says why), so ``pip install`` never breaks on it;
+* ``HGS_PURE_PYTHON=1`` (at build time) skips it, and the build says so;
+* where mypyc cannot be imported at all (it is a build requirement, so only an install
+  that bypasses the build requirements), the install goes on pure Python and says so;
+* when mypyc is there and the compile fails (a type error, a C compiler error, a module
+  left unbuilt), the install **fails** with the compiler's message: a build that would run
+  several times slower is never installed in its place;
 * after a successful build, ``hgs_runtime/_compiled.json`` records the hash of every
   compiled source; at import :mod:`hgs_runtime._accel` uses the compiled modules only while
   the ``.py`` files still match it (an edited source falls back to pure Python, with a warning).
@@ -77,60 +81,58 @@ class BuildExt(build_ext):
         # mypyc runs here, not when setup.py is read: pip reads it for metadata several times
         if not getattr(self.distribution, "_hgs_mypyc_done", False):
             self.distribution._hgs_mypyc_done = True  # type: ignore[attr-defined]
-            self.distribution.ext_modules = ext_modules()
+            self.distribution.ext_modules = ext_modules(self.distribution)
         super().finalize_options()
 
     def run(self) -> None:
-        if not self.extensions:
-            return
         info_path = Path(self.get_ext_fullpath("hgs_runtime.step")).parent / "_compiled.json"
+        if not self.extensions:
+            pure = getattr(self.distribution, "_hgs_pure_reason", None)
+            if pure is not None:  # say why in the build record, so nothing mistakes it for a failed build
+                info_path.write_text(json.dumps({"variant": "pure", "reason": pure}, indent=1) + "\n")
+            return
         info_path.unlink(missing_ok=True)  # no record while the extension modules may be half-built
-        try:
-            super().run()
-        except Exception as e:  # noqa: BLE001 - any build failure means pure Python
-            _note(f"compiling failed ({e}); installing pure Python")
-            return
-        built = all(Path(self.get_ext_fullpath(ext.name)).exists() for ext in self.extensions)
-        if not built:
-            _note("some extension modules were not built; the package runs pure Python")
-            return
+        super().run()  # a C compiler error fails the install (HGS_PURE_PYTHON=1 installs pure Python)
+        unbuilt = [ext.name for ext in self.extensions if not Path(self.get_ext_fullpath(ext.name)).exists()]
+        if unbuilt:
+            raise SystemExit(f"hgs_runtime build: extension modules not built: {', '.join(unbuilt)} "
+                             "(HGS_PURE_PYTHON=1 installs pure Python)")
         import mypy.version
 
         # mypyc's shared library is a top-level module beside the package; an editable
         # install's import finder does not map it, so hgs_runtime/_accel.py loads it by path
         native = [ext.name for ext in self.extensions if ext.name.endswith("__mypyc")]
-        info_path.write_text(json.dumps({"sources": _hashes(), "python": sys.version,
+        info_path.write_text(json.dumps({"variant": "compiled", "sources": _hashes(), "python": sys.version,
                                          "mypy": mypy.version.__version__,
                                          "native": native[0] if native else None}, indent=1) + "\n")
         _note(f"compiled {len(MODULES)} modules with mypyc {mypy.version.__version__}")
 
 
-def ext_modules() -> list:
+def ext_modules(dist) -> list:
     if os.environ.get("HGS_PURE_PYTHON", "") not in ("", "0"):
         _note("HGS_PURE_PYTHON is set: pure Python, nothing compiled")
+        dist._hgs_pure_reason = "HGS_PURE_PYTHON=1 at build time"
         return []
     if _fresh_inplace_build():
         _note("the compiled modules in the tree match the sources: not rebuilt")
         return []
     try:
         from mypyc.build import mypycify
-    except Exception as e:  # noqa: BLE001
-        _note(f"mypyc is not available ({e}); installing pure Python")
+    except ImportError as e:
+        _note(f"mypyc is not available ({e}): installing PURE PYTHON, several times slower per step; "
+              "install mypy (a build requirement) and re-run tools/setup for the compiled build")
+        dist._hgs_pure_reason = f"mypyc not available at build time ({e})"
         return []
     try:
-        exts = mypycify(["--ignore-missing-imports", "--follow-imports=silent", *SOURCES],
+        return mypycify(["--ignore-missing-imports", "--follow-imports=silent", *SOURCES],
                         opt_level="3", debug_level="0")
-    except BaseException as e:  # mypy reports type errors with SystemExit  # noqa: BLE001
-        if isinstance(e, KeyboardInterrupt):
-            raise
-        _note(f"mypyc could not compile the sources ({type(e).__name__}: {e}); installing pure Python")
-        return []
-    for ext in exts:
-        ext.optional = True  # a C compiler error is a warning, not a failed install
-    return exts
+    except SystemExit as e:  # mypy reports type errors (printed above) with SystemExit
+        raise SystemExit(f"hgs_runtime build: mypyc could not compile the hot modules (exit {e.code}; its "
+                         "messages are above). Fix them, or set HGS_PURE_PYTHON=1 to install pure Python.") from None
 
 
 # A stand-in, so that setuptools runs build_ext (and tags the wheel for this platform);
-# BuildExt replaces it with mypyc's extensions, or builds nothing.
+# BuildExt replaces it with mypyc's extensions, or builds nothing (optional: the stand-in
+# itself has no sources).
 setup(ext_modules=[Extension("hgs_runtime._mypyc_standin", sources=[], optional=True)],
       cmdclass={"build_ext": BuildExt})

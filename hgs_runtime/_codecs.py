@@ -1,4 +1,6 @@
-"""The codecs of the shipped configs, compiled by the compiled build: do not edit.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Generated codecs: do not edit.
+
+The codecs of the shipped configs, compiled by the compiled build.
 
 Written by tools/gen_codecs.py from config/default.yaml, config/hil-vcan.yaml:
 the source of each message's check and encode (hgs_runtime.protocol.codec_source), one

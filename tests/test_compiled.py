@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -51,6 +52,15 @@ with tempfile.TemporaryDirectory() as tmp:
     out["replay_records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in rp.records])
     out["replay_commands"] = digest(rp.commands)
     out["replay_identical"] = rp.report["compare"]["identical"]
+    # the golden live trial (tests/data/golden), recorded before the core was restructured
+    golden = Path(sys.argv[1])
+    (Path(tmp) / "golden.yaml").write_text(
+        (golden / "config.yaml").read_text().replace("../../../../", f"{golden.parents[3]}/"))
+    gp = build_params(load_trial_config(Path(tmp) / "golden.yaml"))
+    manifest = json.loads((golden / "manifest.json").read_text())
+    gr = replay(gp, read_log(golden / "frames.blf"), shutdown_after_cycle=manifest.get("shutdown_after_cycle"))
+    out["golden_records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in gr.records])
+    out["golden_identical"] = gr.report["compare"]["identical"]
 print(json.dumps(out))
 """
 
@@ -60,9 +70,33 @@ def _run(pure: bool) -> dict:
     env.pop("HGS_PURE_PYTHON", None)
     if pure:
         env["HGS_PURE_PYTHON"] = "1"
-    r = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    golden = Path(__file__).parent / "data" / "golden" / "live"
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(golden)], env=env, capture_output=True, text=True,
+                       timeout=600)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _pure_build_reason() -> str | None:
+    """Why the build is pure Python, when it was made so on purpose (HGS_PURE_PYTHON=1 at build
+    time, or no mypyc there): the build record says so. None: it was meant to be compiled."""
+    try:
+        info = json.loads((_accel.PACKAGE_DIR / _accel.BUILD_INFO).read_text())
+    except (OSError, ValueError):
+        return None
+    return info.get("reason") if info.get("variant") == "pure" else None
+
+
+def _compiled_or_skip() -> None:
+    """Skip when the build is pure Python on purpose; fail when a compiled build is missing or
+    unusable although one was meant to be there (a compile that failed must not hide)."""
+    why = _compiled_reason()
+    if why is None:
+        return
+    pure = _pure_build_reason()
+    if pure is not None:
+        pytest.skip(f"pure-Python build on purpose: {pure}")
+    pytest.fail(f"no usable compiled build although none was asked to be pure: {why} (run tools/setup)")
 
 
 def _compiled_reason() -> str | None:
@@ -76,13 +110,12 @@ def _compiled_reason() -> str | None:
 
 @pytest.mark.slow
 def test_compiled_outputs_bit_identical_to_pure():
-    why = _compiled_reason()
-    if why is not None:
-        pytest.skip(f"no usable compiled build: {why}")
+    _compiled_or_skip()
     compiled, pure = _run(False), _run(True)
     assert compiled.pop("variant") == "compiled"
     assert pure.pop("variant") == "pure"
     assert compiled["replay_identical"] and pure["replay_identical"]
+    assert compiled["golden_identical"] and pure["golden_identical"]
     assert compiled == pure
 
 
@@ -112,9 +145,7 @@ def test_pure_python_switch_and_stale_guard(monkeypatch):
 def test_compiled_build_imports_from_any_folder(tmp_path):
     """``hgs`` started outside the repository: an editable install leaves mypyc's shared
     library beside the package, where ``sys.path`` does not reach from elsewhere."""
-    why = _compiled_reason()
-    if why is not None:
-        pytest.skip(f"no usable compiled build: {why}")
+    _compiled_or_skip()
     env = {k: v for k, v in os.environ.items() if k not in ("HGS_PURE_PYTHON", "PYTHONPATH")}
     r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel, step; print(_accel.describe())"],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)

@@ -28,7 +28,9 @@ SHIPPED_CONFIGS = ("default.yaml", "hil-vcan.yaml")  # in config/
 # The head of the module: the names a generated codec uses besides builtins, as
 # hgs_runtime.protocol.exec_codec gives them to a source run through exec.
 _HEADER = [
-    '"""The codecs of the shipped configs, compiled by the compiled build: do not edit.',
+    '"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Generated codecs: do not edit.',
+    "",
+    "The codecs of the shipped configs, compiled by the compiled build.",
     "",
     f"Written by tools/gen_codecs.py from {', '.join('config/' + n for n in SHIPPED_CONFIGS)}:",
     "the source of each message's check and encode (hgs_runtime.protocol.codec_source), one",

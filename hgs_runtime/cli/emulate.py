@@ -15,7 +15,7 @@ def parse_injections(texts) -> list[Injection]:
     try:
         return [Injection.parse(s) for s in texts]
     except ValueError as e:
-        raise ConfigError("--inject", "inject", str(e)) from None
+        raise ConfigError("--inject", "inject", problem=str(e)) from None
 
 
 def run_cli(args) -> int:

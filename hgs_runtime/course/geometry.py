@@ -1,4 +1,4 @@
-"""The reference line of a course: its pieces, lane layout, sections and parts.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). The reference line of a course: its pieces, lane layout, sections and parts.
 
 The *reference line* is the centreline of the ego lane: the target trajectory of the
 guidance law (thesis sec. 2.3.2, 4.3.1.3).  A :class:`Course` is built either from a
@@ -56,7 +56,6 @@ from .csvfile import read_polyline_csv
 from .locator import MAX_WALK, STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 from .pieces import EPS_T, EdgePiece, Piece, StraightPiece, arc_maker, clothoid_maker, split_into_pieces
 
-_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 _FAR_STATUS: Final = CourseStatus.FAR
 
 
@@ -335,14 +334,15 @@ class Course:
         i = bisect_right(self._starts, s) - 1
         p = self._pieces[i]
         x, y, h, k = p.frame(s - p.s0)
-        return _tnew(Pose, (x, y, wrap_angle(h), k))
+        return Pose(x=x, y=y, heading=wrap_angle(h), curvature=k)
 
     def project(self, x: float, y: float, hint: float | None = None) -> Projection:
         """Project a point onto the reference line.  Pass the previous ``station`` as
         ``hint`` for the O(1) local search; without it the whole course is searched.
         A NaN coordinate gives NaN fields with status FAR."""
         if x != x or y != y:
-            return _tnew(Projection, (math.nan, math.nan, math.nan, math.nan, _FAR_STATUS))
+            return Projection(station=math.nan, offset=math.nan, heading=math.nan, curvature=math.nan,
+                              status=_FAR_STATUS)
         if hint is not None:
             pr = self.locator.project(x, y, hint)
             if pr is not None:
@@ -351,7 +351,7 @@ class Course:
         mo = self.max_offset
         if not -mo <= off <= mo:
             status = _FAR_STATUS
-        return _tnew(Projection, (st, off, h, k, status))
+        return Projection(station=st, offset=off, heading=h, curvature=k, status=status)
 
     # internal search (the local one is the locator's) ----------------------------------
 

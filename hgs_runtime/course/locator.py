@@ -1,4 +1,4 @@
-"""Where a point is relative to the reference line: the hinted O(1) projection.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Where a point is relative to the reference line: the hinted O(1) projection.
 
 ``Course.project(x, y, hint)`` and the lane errors (every control step, 120 Hz) go through
 :class:`Locator`. With ``hint`` (the station of the previous call) it walks a few pieces from
@@ -28,7 +28,6 @@ from typing import Final, NamedTuple
 from ..conventions import wrap_angle
 from .pieces import EPS_T, Piece
 
-_tnew: Final = tuple.__new__  # hot-path named tuples without their interpreted __new__ (see guidance.py)
 
 MAX_WALK: Final = 48  # pieces visited by a hinted search before falling back to the global one
 
@@ -112,7 +111,7 @@ class Locator:
         found, st, off, h, k, code = self.search(x, y, hint)
         if not found:
             return None
-        return _tnew(Projection, (st, off, h, k, STATUS_BY_CODE[code]))
+        return Projection(station=st, offset=off, heading=h, curvature=k, status=STATUS_BY_CODE[code])
 
     def before(self, x: float, y: float) -> Found:
         dx = x - self.sx

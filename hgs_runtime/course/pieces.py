@@ -1,4 +1,4 @@
-"""The geometric pieces of a reference line: straights, arcs, clothoids and polyline edges.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). The geometric pieces of a reference line: straights, arcs, clothoids and polyline edges.
 
 A :class:`~hgs_runtime.course.geometry.Course` is a chain of pieces; the locator
 (:mod:`hgs_runtime.course.locator`) projects points onto them. Each piece answers two
@@ -37,13 +37,13 @@ MAX_PIECE_TURN: Final = math.pi / 4.0
 _CLOTHOID_STEP: Final = 0.5  # m, node spacing of the clothoid position table
 EPS_T: Final = 1e-9  # m, tolerance when deciding whether a foot point lies on a piece
 
-_G3 = math.sqrt(0.6)
-_GL3 = ((0.5 - 0.5 * _G3, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + 0.5 * _G3, 5.0 / 18.0))
+_G3: Final = math.sqrt(0.6)
+_GL3: Final = ((0.5 - 0.5 * _G3, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + 0.5 * _G3, 5.0 / 18.0))
 _G5a = math.sqrt(5.0 - 2.0 * math.sqrt(10.0 / 7.0)) / 3.0
 _G5b = math.sqrt(5.0 + 2.0 * math.sqrt(10.0 / 7.0)) / 3.0
 _W5a = (322.0 + 13.0 * math.sqrt(70.0)) / 900.0
 _W5b = (322.0 - 13.0 * math.sqrt(70.0)) / 900.0
-_GL5 = tuple(
+_GL5: Final = tuple(
     (0.5 + 0.5 * u, 0.5 * w)
     for u, w in ((-_G5b, _W5b), (-_G5a, _W5a), (0.0, 128.0 / 225.0), (_G5a, _W5a), (_G5b, _W5b))
 )

@@ -1,4 +1,4 @@
-"""Driver model: two-point visual part + neuromuscular part (thesis sec. 2.3, 2.4, 4.2).
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Driver model: two-point visual part + neuromuscular part (thesis sec. 2.3, 2.4, 4.2).
 
 Pure numerics, SI, ISO 8855 signs (a positive lane error asks for a leftward, positive
 wheel angle / torque). The caller computes the lane errors at the driver's own look-ahead
@@ -65,7 +65,7 @@ __all__ = [
     "CONDITION_NAMES",
 ]
 
-CONDITION_NAMES = ("normal", "low_visibility", "declined_attention", "hands_off")
+CONDITION_NAMES: Final = ("normal", "low_visibility", "declined_attention", "hands_off")
 """The conditions of Table 4.3 plus hands-off; a config may add others."""
 
 _EPS_T: Final = 1e-9  # tolerance on time comparisons (accumulated dt)
@@ -220,7 +220,7 @@ def _expm(m: np.ndarray) -> np.ndarray:
     return result
 
 
-_DEFAULT = object()
+_DEFAULT: Final = object()
 
 
 class Driver:

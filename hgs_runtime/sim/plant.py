@@ -1,4 +1,4 @@
-"""Simulated plant: steering column, linear bicycle model, steering motor, sensors.
+"""Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Simulated plant: steering column, linear bicycle model, steering motor, sensors.
 
 Pure numerics, no bus and no clock. Everything inside is SI and follows ISO 8855
 (see :mod:`hgs_runtime.conventions`): y left, yaw / steering angles positive to the left,
@@ -92,7 +92,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, NamedTuple
+from typing import Callable, ClassVar, Final, NamedTuple
 
 from hgs_runtime.conventions import DEG, KMH, is_finite
 from hgs_runtime.yamlfile import ConfigError, Reader
@@ -113,10 +113,10 @@ __all__ = [
     "MIN_SPEED",
 ]
 
-NOMINAL_DT = 1.0 / 120.0
+NOMINAL_DT: Final = 1.0 / 120.0
 """The loop period the sub-step count refers to (120 Hz)."""
 
-MIN_SPEED = 1.0
+MIN_SPEED: Final = 1.0
 """Lowest speed (m/s) the linear bicycle model is run at; the model is singular at 0."""
 
 
