@@ -475,6 +475,15 @@ def resolve_course_path(cfg: Config) -> Path:
     return cfg.path(c)
 
 
+def resolve_sim_path(cfg: Config, rel: str) -> Path:
+    """A plant or driver file of ``sim``: absolute as given, else beside the config, else shipped."""
+    p = Path(rel)
+    if p.is_absolute():
+        return p
+    cand = Path(cfg.base_dir) / p
+    return cand if cand.exists() else config_dir() / p
+
+
 def validate(cfg: Config, file) -> None:
     """Cross-field checks that a single key cannot express."""
     lim = cfg.limits

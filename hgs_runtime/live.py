@@ -240,14 +240,11 @@ class LiveLoop:
         return True
 
     def run(self, duration_s: float | None = None) -> dict:
+        """Run until ``duration_s`` (the last ``shutdown_ramp_s`` of it a ramp-out), a
+        shutdown request (ramp-out, then stop) or :meth:`stop_now`; returns the summary."""
         p = self.p
         period = p.period
-        spin = self.cfg.spin_s
-        clock = self.clock
-        sleep = time.sleep
-        recv = self.bus.recv
         stats = self.stats
-        lat_a, comp_a, age_a = stats.lateness.append, stats.compute.append, stats.input_age.append
         max_cycles = None if duration_s is None else int(round(duration_s / period))
         shutdown_cycles = int(math.ceil(self.cfg.shutdown_ramp_s / period))
         shutdown_left = None
@@ -256,53 +253,15 @@ class LiveLoop:
         k = 0
         # deadlines on a grid of whole periods of the clock, so that an emulator in this
         # process can run half a period out of phase (sim.emulator.PHASE_EMBEDDED)
-        t0 = (math.floor(clock() / period) + 1) * period
+        t0 = (math.floor(self.clock() / period) + 1) * period
         log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
         events = self._events = EventLog()
         try:
             while not self._stop.is_set():
-                deadline = t0 + k * period
-                now = clock()
-                if deadline - now > spin:
-                    sleep(deadline - now - spin)
-                while clock() < deadline:
-                    sleep(0)
-                wake = clock()
-                lateness = wake - deadline
-                missed = 0
-                if lateness >= period:
-                    missed = int(lateness // period)
-                    k += missed
-                    deadline = t0 + k * period
-                    lateness = wake - deadline
-                    stats.missed += missed
-                late = lateness > self.late_threshold
-                if late:
-                    stats.late += 1
-                frames = []
-                newest_steer_ts = None
-                while True:
-                    m = recv(timeout=0)
-                    if m is None:
-                        break
-                    frames.append(m)
-                    if m.arbitration_id == self._steer_id:
-                        newest_steer_ts = m.timestamp
-                    if len(frames) >= 4096:  # a flood: leave the rest for the next cycle
-                        break
-                stats.frames += len(frames)
-                # The cycle is the moment its inputs were sampled: the end of the drain. A
-                # cycle held up before that (preemption, the GIL, a backlog) would otherwise
-                # date frames that arrived during the hold-up to its nominal start, and the
-                # next cycle would judge them older than they are (a false stale fault).
-                held = clock() - deadline
-                if held >= period:
-                    extra = int(held // period)
-                    k += extra
-                    missed += extra
-                    stats.missed += extra
-                    deadline = t0 + k * period
-                bus_error = self._bus_in_error()
+                wake = self._wait_until(t0 + k * period)
+                k, lateness, missed = self._skip_missed(t0, k, wake)
+                frames, newest_steer_ts = self._drain()
+                k, missed = self._skip_held_up(t0, k, missed)
                 # a timed run ramps out over its last shutdown_ramp_s, like a signalled stop
                 shutdown = self._shutdown_requested.is_set() or (
                     max_cycles is not None and k >= max_cycles - shutdown_cycles)
@@ -310,24 +269,12 @@ class LiveLoop:
                     shutdown_left = shutdown_cycles
                     self.first_shutdown_cycle = k
                     events.put("shutdown_requested", {"cycle": k})
-                inputs = CycleInputs(k, frames, missed=missed, late=late, tx_failed=tx_failed, bus_error=bus_error,
-                                     shutdown=shutdown)
+                late = lateness > self.late_threshold
+                inputs = CycleInputs(k, frames, missed=missed, late=late, tx_failed=tx_failed,
+                                     bus_error=self._bus_in_error(), shutdown=shutdown)
                 state, out, rec = step(p, state, inputs, k * period)
-                sent: list = []
-                tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
-                if out.status is not None and self._status_id is not None:
-                    if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
-                        tx_failed |= 2
-                done = clock()
-                compute = done - wake
-                lat_a(lateness)
-                comp_a(compute)
-                if newest_steer_ts is not None:
-                    age_a(max(0.0, time.time() - newest_steer_ts))
-                for name, fields in out.events:
-                    events.put(name, {"cycle": k, "t_s": round(k * period, 4), **fields})
-                if self.on_cycle is not None:
-                    self.on_cycle(rec, out, (lateness, compute, missed), frames, sent)
+                tx_failed, sent = self._send_outputs(out)
+                self._account(k, wake, lateness, missed, late, frames, newest_steer_ts, out, rec, sent)
                 stats.cycles += 1
                 k += 1
                 if shutdown_left is not None:
@@ -344,6 +291,88 @@ class LiveLoop:
         summary = stats.summary()
         log.info("loop_stopped", **{k_: (round(v, 7) if isinstance(v, float) else v) for k_, v in summary.items()})
         return summary
+
+    def _wait_until(self, deadline: float) -> float:
+        """Sleep until ``spin_s`` before the deadline, then spin; the wake-up time."""
+        clock = self.clock
+        now = clock()
+        if deadline - now > self.cfg.spin_s:
+            time.sleep(deadline - now - self.cfg.spin_s)
+        while clock() < deadline:
+            time.sleep(0)
+        return clock()
+
+    def _skip_missed(self, t0: float, k: int, wake: float) -> tuple[int, float, int]:
+        """A wake-up a period or more after its deadline skips the deadlines it missed:
+        ``(cycle, lateness behind its own deadline, cycles skipped)``."""
+        period = self.p.period
+        lateness = wake - (t0 + k * period)
+        missed = 0
+        if lateness >= period:
+            missed = int(lateness // period)
+            k += missed
+            lateness = wake - (t0 + k * period)
+            self.stats.missed += missed
+        if lateness > self.late_threshold:
+            self.stats.late += 1
+        return k, lateness, missed
+
+    def _drain(self) -> tuple[list, float | None]:
+        """The frames received since the last cycle (at most 4096: a flood leaves the rest for
+        the next), and the newest steering frame's time stamp."""
+        recv = self.bus.recv
+        frames: list = []
+        newest_steer_ts = None
+        while True:
+            m = recv(timeout=0)
+            if m is None:
+                break
+            frames.append(m)
+            if m.arbitration_id == self._steer_id:
+                newest_steer_ts = m.timestamp
+            if len(frames) >= 4096:
+                break
+        self.stats.frames += len(frames)
+        return frames, newest_steer_ts
+
+    def _skip_held_up(self, t0: float, k: int, missed: int) -> tuple[int, int]:
+        """The cycle is the moment its inputs were sampled: the end of the drain. A cycle held
+        up before that (preemption, the GIL, a backlog) would otherwise date frames that
+        arrived during the hold-up to its nominal start, and the next cycle would judge them
+        older than they are (a false stale fault): a hold-up of a period or more skips."""
+        period = self.p.period
+        held = self.clock() - (t0 + k * period)
+        if held >= period:
+            extra = int(held // period)
+            k += extra
+            missed += extra
+            self.stats.missed += extra
+        return k, missed
+
+    def _send_outputs(self, out) -> tuple[int, list]:
+        """Send the command frame and, when due, the status frame: ``(tx_failed bits, sent)``."""
+        sent: list = []
+        tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
+        if out.status is not None and self._status_id is not None:
+            if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
+                tx_failed |= 2
+        return tx_failed, sent
+
+    def _account(self, k: int, wake: float, lateness: float, missed: int, late: bool, frames: list,
+                 newest_steer_ts: float | None, out, rec, sent: list) -> None:
+        """The cycle's timing figures, its events to the log thread, the on_cycle hook."""
+        stats = self.stats
+        compute = self.clock() - wake
+        stats.lateness.append(lateness)
+        stats.compute.append(compute)
+        if newest_steer_ts is not None:
+            stats.input_age.append(max(0.0, time.time() - newest_steer_ts))
+        events = self._events
+        if events is not None:
+            for name, fields in out.events:
+                events.put(name, {"cycle": k, "t_s": round(k * self.p.period, 4), **fields})
+        if self.on_cycle is not None:
+            self.on_cycle(rec, out, (lateness, compute, missed), frames, sent)
 
     def _final_frame(self, tx_failed: int = 0, attempts: int = 20) -> None:
         """A zero, disabled command, whatever happened: retried every millisecond for up to

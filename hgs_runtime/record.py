@@ -173,16 +173,15 @@ def file_hashes(cfg) -> dict[str, dict[str, str | None]]:
 
 def resolved_config_dict(cfg) -> dict:
     """``cfg.to_dict()`` made loadable: absolute file paths, no loader-internal keys."""
-    from .config import resolve_course_path
+    from .config import resolve_course_path, resolve_sim_path
 
     d = cfg.to_dict()
     d.pop("source", None)
     d["course"] = str(resolve_course_path(cfg).resolve())
     d["protocol"]["dbc"] = str(Path(cfg.protocol.dbc).resolve())
-    from .sim.node import _sim_path
 
-    d["sim"]["plant"] = str(_sim_path(cfg, cfg.sim.plant).resolve())
-    d["sim"]["driver"] = str(_sim_path(cfg, cfg.sim.driver).resolve())
+    d["sim"]["plant"] = str(resolve_sim_path(cfg, cfg.sim.plant).resolve())
+    d["sim"]["driver"] = str(resolve_sim_path(cfg, cfg.sim.driver).resolve())
     return d
 
 

@@ -39,7 +39,7 @@ from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import CycleInputs, Frame, initial_state, step
+from hgs_runtime.step import CycleInputs, initial_state, step
 
 
 def pct(values, q):

@@ -52,7 +52,7 @@ from hgs_runtime.config import load_config  # noqa: E402
 from hgs_runtime.runtime import build_params  # noqa: E402
 from hgs_runtime.sim import lockstep  # noqa: E402
 from hgs_runtime.sim.node import build_node  # noqa: E402
-from hgs_runtime.step import CycleInputs, Frame, initial_state, step  # noqa: E402
+from hgs_runtime.step import CycleInputs, initial_state, step  # noqa: E402
 
 TARGET_X = 500.0
 QUICK_S = {"chapter4": 30.0, "study3": 300.0}

@@ -13,18 +13,15 @@ virtual bus (the built-in default that needs no hardware).
 from __future__ import annotations
 
 import heapq
-import json
 import math
 import os
-import signal
-import sys
 import threading
 import time
 
 import can
 
 from ..logs import get_logger
-from .node import Injection, PlantNode, build_node
+from .node import PlantNode, build_node
 
 log = get_logger("hgs.emulate")
 

@@ -12,18 +12,16 @@ from __future__ import annotations
 
 import csv
 import gc
-import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Final
+from typing import Callable
 
 from ..conventions import rad_to_deg
 from ..course import Locator
 from ..frames import Frame, make_frame
 from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, initial_state, step
-from .node import PlantNode, build_node
+from .node import PlantNode
 
 
 

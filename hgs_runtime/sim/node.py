@@ -22,9 +22,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from operator import itemgetter
-from pathlib import Path
 from typing import Any, Callable, Final
 
+from ..config import resolve_sim_path
 from ..conventions import is_finite, wrap_angle
 from ..course import Course
 from ..host import gains_in_force
@@ -291,8 +291,8 @@ def _flip_crc(codec, payload: bytes) -> bytes:
 def build_node(cfg, params, condition: str | None = None, pulse: bool | None = None,
                injections: list[Injection] | None = None) -> PlantNode:
     """A node for ``cfg`` (plant/driver files from ``cfg.sim``), on the course start."""
-    pp = load_plant_params(_sim_path(cfg, cfg.sim.plant))
-    dp = load_driver_params(_sim_path(cfg, cfg.sim.driver))
+    pp = load_plant_params(resolve_sim_path(cfg, cfg.sim.plant))
+    dp = load_driver_params(resolve_sim_path(cfg, cfg.sim.driver))
     plant = Plant(pp)
     course = params.course
     x0, y0, h0, _ = course.pose_at(0.0)
@@ -310,13 +310,3 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
                      command_timeout_s=cfg.sim.unit_command_timeout_s,
                      injections=list(injections or []))
-
-
-def _sim_path(cfg, rel: str) -> Path:
-    p = Path(rel)
-    if p.is_absolute():
-        return p
-    from ..config import config_dir
-
-    cand = Path(cfg.base_dir) / p
-    return cand if cand.exists() else config_dir() / p

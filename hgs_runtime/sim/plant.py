@@ -519,6 +519,11 @@ class Plant:
         else:
             c = 0.0
             tm = 0.0
+        self._integrate(td, c, tm)
+
+    def _integrate(self, td: float, c: float, tm: float) -> None:
+        """``self._n`` RK4 steps of the column, the bicycle model and the motor lag from the
+        motor torque ``tm`` towards the command ``c``, with the driver torque ``td``."""
         e_half = self._e_half
         e_full = self._e_full
 
