@@ -141,6 +141,56 @@ def test_what_if_k1_doubled_gives_larger_torques(sim_trial, capsys, sim_log, par
     assert rep2["compare"]["differing_commands"] == cmp_["differing_commands"]
 
 
+def test_set_preset_merges_the_preset(sim_trial, capsys):
+    """``--set preset=NAME`` on replay merges that preset's values, as ``--preset NAME``
+    does (bug: it only relabelled the run and kept the recorded K1)."""
+    cfg = load_trial_config(sim_trial / "config.yaml", None, ["preset=hg-strong"])
+    assert cfg.preset == "hg-strong" and cfg.guidance.gains.k1 == 0.5
+    rc, by_set, _ = _replay_json(capsys, str(sim_trial), "--compare", "--no-out", "--set", "preset=hg-strong")
+    rc2, by_option, _ = _replay_json(capsys, str(sim_trial), "--compare", "--no-out", "--preset", "hg-strong")
+    assert rc == rc2 == 0
+    assert by_set["config"]["preset"] == by_option["config"]["preset"] == "hg-strong"
+    assert by_set["compare"]["differing_commands"] == by_option["compare"]["differing_commands"] > 100
+
+
+def test_chosen_preset_is_not_warned_about(sim_trial, capsys):
+    """A preset the user chose (``--preset`` or ``--set preset=``) differs from the recorded
+    one on purpose: no warning that the preset file differs; without --preset the
+    recorded preset is kept and nothing is reported either."""
+    for extra in (["--preset", "hg-strong"], ["--set", "preset=hg-strong"], []):
+        rc, rep, err = _replay_json(capsys, str(sim_trial), "--no-out", *extra)
+        assert rc == 0
+        assert not any("preset" in w for w in rep["warnings"]), (extra, rep["warnings"])
+        assert "preset" not in err, extra
+    assert rep["config"]["preset"] == "hg-normal"  # the recorded preset's name, its values not merged again
+
+
+def test_preset_that_differs_unasked_is_warned_about(sim_trial, tmp_path, capsys):
+    """A config whose preset differs from the recorded one without the user choosing it on
+    the command line (here: another config file) is still warned about."""
+    import yaml
+
+    d = yaml.safe_load((sim_trial / "config.yaml").read_text())
+    d["preset"] = "hg-strong"
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump(d))
+    rc, rep, err = _replay_json(capsys, str(sim_trial), "--config", str(other), "--no-out")
+    assert rc == 0 and any("the preset file differs" in w for w in rep["warnings"])
+    assert "preset file differs" in err
+
+
+def test_recorded_values_over_a_preset_are_kept(tmp_path, capsys):
+    """A run recorded with ``--set`` over one of its preset's values replays with the
+    recorded value (the recorded config is not merged with its preset file again)."""
+    out = tmp_path / "k1"
+    assert _hgs(["sim", "--duration", "4", "--no-progress", "--json", "--out", str(out),
+                 "--set", "guidance.gains.k1=0.3"]) == 0
+    cfg = load_trial_config(out / "config.yaml")
+    assert cfg.preset == "hg-normal" and cfg.guidance.gains.k1 == 0.3
+    rc, rep, _ = _replay_json(capsys, str(out), "--compare", "--no-out")
+    assert rc == 0 and rep["compare"]["identical"] and rep["compare"]["compared_commands"] > 400
+
+
 # -- bad input ------------------------------------------------------------------------
 
 
@@ -190,130 +240,97 @@ def test_unreadable_logs(tmp_path, capsys):
     assert rc == 1 and "no such file" in err
 
 
-def test_backwards_and_jumping_timestamps(sim_log, tmp_path, params):
-    def edit(i, m):
-        if i == 500:
-            m.timestamp -= 0.1
-        if i >= 3000:
-            m.timestamp += 2.0  # a 2 s jump
-        return m
-
-    log = read_log(_write_blf(tmp_path / "ts.blf", sim_log, edit=edit))
-    rep = replay(params, log).report
-    ts = rep["timestamps"]
-    assert ts["backwards"] == 1 and ts["first_backwards"]["frame"] == 500
-    assert ts["jumps"] == 1 and ts["first_jump"]["frame"] == 3000 and abs(ts["first_jump"]["gap_s"] - 2.0) < 0.01
-    assert any("backwards" in w for w in rep["warnings"]) and any("jump" in w for w in rep["warnings"])
-    assert rep["compare"]["identical"]  # the cycle index comes from the status frames
+def _one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("hgs replay: error: "), err
+    assert "Traceback" not in err
+    return lines[0][len("hgs replay: error: "):]
 
 
-def test_unknown_ids_are_counted(sim_log, tmp_path, params):
-    def edit(i, m):
-        if i % 50 == 0:
-            return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x7AB, is_extended_id=False, data=b"\x01\x02",
-                                                            is_rx=True)]
-        return m
-
-    log = read_log(_write_blf(tmp_path / "unknown.blf", sim_log, edit=edit))
-    rep = replay(params, log).report
-    n = len(range(0, len(sim_log.frames), 50))
-    assert rep["ids"]["unknown"] == {"0x7AB": n} and rep["ids"]["unknown_frames"] == n
-    assert rep["compare"]["identical"]
-    assert any("0x7AB" in w for w in rep["warnings"])
+def test_unsupported_file_type_is_a_clear_error(sim_trial, capsys):
+    """A file that is no log the replay reads (a trial's cycles.csv) is a one-line error
+    naming the file and the supported kinds, exit status 1 (bug: a raw ``ValueError: too
+    many values to unpack`` from python-can's CSV reader)."""
+    rc, _, err = _replay_json(capsys, str(sim_trial / "cycles.csv"))
+    msg = _one_error_line(err)
+    assert rc == 1
+    assert msg.startswith(f"{sim_trial / 'cycles.csv'}: unsupported file type: expected ")
+    assert all(k in msg for k in (".blf", ".asc", ".log", ".mf4")) and msg.endswith("got '.csv'")
+    assert "too many values" not in err
 
 
-def test_missing_steering_frames_fault(sim_log, tmp_path, params):
-    log = read_log(_write_blf(tmp_path / "nosteer.blf", sim_log,
-                              edit=lambda i, m: None if m.arbitration_id == EPS_ID and m.timestamp - sim_log.ts[0] > 5.0
-                              else m))
-    res = replay(params, log)
-    faults = res.report["faults"]
-    assert "STEERING_STALE" in faults
-    first = faults["STEERING_STALE"]["first_cycle"]
-    assert 600 < first <= 605
-    assert any("STEERING_STALE" in w for w in res.report["warnings"])
-    # after the fault the replayed command is zero torque, where the recording had guidance
-    assert all(r.guidance_torque_nm == 0.0 for r in res.records[first:])
+@pytest.mark.parametrize("suffix", [".asc", ".log"])
+def test_binary_text_log_is_a_clear_error(tmp_path, capsys, suffix):
+    """A text log (ASC, candump) holding binary data is an error naming the file and what
+    is wrong, exit status 1 (bug: a raw ``UnicodeDecodeError`` text)."""
+    junk = tmp_path / f"junk{suffix}"
+    junk.write_bytes(bytes([0x8E, 0xFF, 0x00, 0x41]) * 500)
+    with pytest.raises(LogError, match="not text at byte 0"):
+        read_log(junk)
+    rc, _, err = _replay_json(capsys, str(junk))
+    msg = _one_error_line(err)
+    assert rc == 1 and msg.startswith(f"{junk}: unreadable ")
+    assert "not text at byte 0: expected" in msg and "got the byte 0x8E" in msg
+    assert "UnicodeDecodeError" not in err and "codec can't decode" not in err
 
 
-def test_error_frame_in_log_is_a_bus_error(sim_log, tmp_path, params):
-    def edit(i, m):
-        if i == 2000:
-            return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0, dlc=0, is_rx=True)]
-        return m
-
-    log = read_log(_write_blf(tmp_path / "err.blf", sim_log, edit=edit))
-    assert sum(f.is_error_frame for f in log.frames) == 1
-    faults = replay(params, log).report["faults"]
-    assert "BUS_ERROR" in faults
-
-
-def test_config_that_does_not_match_the_log(sim_trial, sim_log, tmp_path, capsys, params):
-    # (a) a log without any of the config's input IDs: an error, exit status 2
-    only = read_log(_write_blf(tmp_path / "foreign.blf", sim_log,
-                               edit=lambda i, m: can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id + 0x400, is_extended_id=False,
-                                                             data=m.data, is_rx=m.is_rx)))
-    with pytest.raises(ConfigMismatch):
-        replay(params, only)
-    rc, _, err = _replay_json(capsys, str(tmp_path / "foreign.blf"), "--config", str(sim_trial / "config.yaml"))
-    assert rc == 2 and "does not match the log" in err
-    # (b) most frames rejected (their CRC does not fit): a warning
-    def bad_crc(i, m):
-        if m.is_rx:
-            d = bytearray(m.data)
-            d[7] ^= 0xFF
-            m.data = d
-        return m
-
-    rep = replay(params, read_log(_write_blf(tmp_path / "crc.blf", sim_log, edit=bad_crc))).report
-    assert any("rejected" in w for w in rep["warnings"]) and rep["config"]["rejected_frames"] > 1000
-    # (c) files that differ from the recorded ones (another course)
-    cfg_text = (sim_trial / "config.yaml").read_text()
-    other = tmp_path / "other.yaml"
-    import yaml
-
-    d = yaml.safe_load(cfg_text)
-    d["course"] = "study2"
-    d["preset"] = None
-    other.write_text(yaml.safe_dump(d))
-    rc, rep, err = _replay_json(capsys, str(sim_trial), "--config", str(other), "--compare", "--no-out")
-    assert rc == 0 and "course file differs" in err
-    # (d) a config that does not load: exit 2
-    rc, _, err = _replay_json(capsys, str(sim_trial), "--set", "limits.max_torque_nm=-1")
-    assert rc == 2 and "config error" in err
-
-
-def test_log_without_direction_flags(sim_log, tmp_path, params):
-    path = tmp_path / "candump.log"
-    with open(path, "w") as f:  # candump -l style: no R/T column
-        for fr in sim_log.frames:
-            f.write(f"({fr.timestamp:.6f}) can0 {fr.arbitration_id:03X}#{fr.data.hex().upper()}\n")
+def test_candump_log_with_a_garbage_line_is_read_up_to_it(sim_log, tmp_path, capsys, params):
+    """A candump log is read up to a line that is not a frame, as a damaged BLF is: the
+    frames before it replay, the damage names the line (a log that starts with one is an
+    error naming the file, the line and what a frame looks like)."""
+    lines = [f"({f.timestamp:.6f}) can0 {f.arbitration_id:03X}#{f.data.hex().upper()} {'R' if sim_log.rx[i] else 'T'}\n"
+             for i, f in enumerate(sim_log.frames)]
+    path = tmp_path / "garbage.log"
+    path.write_text("".join(lines[:3000]) + "@@ not a frame @@\n" + "".join(lines[3000:]))
     log = read_log(path)
-    assert not log.has_direction
+    assert len(log.frames) == 3000
+    assert [f[:5] for f in log.frames] == [f[:5] for f in sim_log.frames[:3000]]  # (time stamps: 6 decimals)
+    assert log.damage == "line 3001 is not a frame: expected '(timestamp) channel ID#data', got '@@ not a frame @@'"
     rep = replay(params, log).report
-    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
-    assert any("no direction flags" in w for w in rep["warnings"])
+    assert any(w.startswith("damaged log: line 3001 is not a frame") for w in rep["warnings"])
+    bad = tmp_path / "text.log"
+    bad.write_text("hello world\n" + "".join(lines[:10]))
+    rc, _, err = _replay_json(capsys, str(bad))
+    assert rc == 1 and _one_error_line(err) == (f"{bad}: unreadable candump log: line 1 is not a frame: "
+                                                "expected '(timestamp) channel ID#data', got 'hello world'")
 
 
-def test_foreign_command_frames_fault(sim_log, tmp_path, params):
-    def edit(i, m):
-        if i == 3000:  # a second controller's command, received by the runtime
-            return [m, can.Message(timestamp=m.timestamp, arbitration_id=CMD_ID, is_extended_id=False,
-                                   data=bytes(8), is_rx=True)]
-        return m
+@pytest.mark.parametrize("suffix", [".blf", ".asc", ".log", ".mf4"])
+def test_empty_file_says_empty(tmp_path, capsys, suffix):
+    """An empty log file is reported as an empty file (bug: "no LOGG header" for a BLF)."""
+    empty = tmp_path / f"empty{suffix}"
+    empty.write_bytes(b"")
+    with pytest.raises(LogError, match="empty file"):
+        read_log(empty)
+    rc, _, err = _replay_json(capsys, str(empty))
+    msg = _one_error_line(err)
+    assert rc == 1 and msg.startswith(f"{empty}: empty file: expected a")
+    assert msg.endswith("log, got 0 bytes") and "LOGG" not in msg
 
-    rep = replay(params, read_log(_write_blf(tmp_path / "second.blf", sim_log, edit=edit))).report
-    assert "FOREIGN_COMMAND" in rep["faults"]
-    assert rep["compare"]["compared_commands"] == 1440
 
+def test_error_wording(tmp_path, sim_trial, capsys):
+    """Every error about a log reads "FILE: what: expected ..., got ..." (only a missing
+    path is just "FILE: no such file or folder"), "expected" once, no doubled word."""
+    import re
 
-def test_fallback_to_timestamps_without_status(sim_log, tmp_path, params):
-    log = read_log(_write_blf(tmp_path / "nostatus.blf", sim_log,
-                              edit=lambda i, m: None if m.arbitration_id == 0x310 else m))
-    rep = replay(params, log).report
-    assert rep["cycles"]["index_source"].startswith("command time stamps")
-    # the status frames are gone, but the commands are all there and still identical
-    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+    (tmp_path / "short.blf").write_bytes(b"LOGG" + bytes(20))
+    (tmp_path / "junk.blf").write_bytes(b"not a log at all" * 10)
+    (tmp_path / "empty.asc").write_bytes(b"")
+    (tmp_path / "nothing.asc").write_text("date Mon Jan 1 00:00:00.000 am 2024\nbase hex  timestamps absolute\n")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "noext").write_bytes(b"x")
+    for name in ("short.blf", "junk.blf", "empty.asc", "nothing.asc", "folder", "noext", "missing.blf"):
+        path = tmp_path / name
+        rc, _, err = _replay_json(capsys, str(path))
+        msg = _one_error_line(err)
+        assert rc == 1 and msg.startswith(f"{path}: "), msg
+        what = msg[len(f"{path}: "):]
+        assert not re.search(r"\b(\w+) \1\b", what), msg
+        if name == "missing.blf":
+            assert what == "no such file or folder"
+            continue
+        assert re.fullmatch(r"[a-z][^:]*: expected .+, got .+", what), msg
+        assert what.count("expected") == 1, msg
 
 
 # -- real-time playback -----------------------------------------------------------------

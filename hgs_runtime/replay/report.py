@@ -1,0 +1,206 @@
+"""The replay report: what is wrong with the log (damage, time stamps, IDs), how its
+cycles were rebuilt, what the step did with them (faults, rejected frames, the comparison
+with the recorded commands) and the config it ran with. Every problem is also a line in
+``report["warnings"]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+
+from .cycles import INDEX_FROM_STATUS, Cycles, frame_columns
+from .layout import ReplayLayout
+from .logdata import LogData
+
+JUMP_S = 0.25  # a gap between consecutive frames larger than this is reported as a jump
+BACKWARDS_TOL_S = 1e-6
+
+
+class ConfigMismatch(Exception):
+    """A config that does not fit the log at all (exit status 2)."""
+
+
+def fault_name(code: int) -> str:
+    from ..supervisor import Fault
+
+    try:
+        return Fault(code).name
+    except ValueError:
+        return str(code)
+
+
+def state_name(code: int) -> str:
+    from ..supervisor import State
+
+    try:
+        return State(code).name
+    except ValueError:
+        return str(code)
+
+
+def _id_name(frame_id: int, extended: bool) -> str:
+    return f"0x{frame_id:X}{'x' if extended else ''}"
+
+
+# ---------------------------------------------------------------------------
+# the log and its cycles (before any stepping)
+
+
+def log_report(lay: ReplayLayout, log: LogData, cyc: Cycles) -> dict:
+    """The report on the log and its cycles; ConfigMismatch when none of the config's
+    steering and vehicle IDs occurs in the log."""
+    warnings = damage_warnings(log)
+    timestamps = timestamp_report(log, warnings)
+    ids = id_counts(log)
+    check_inputs_present(lay, log, ids)
+    unknown = {_id_name(i, e): n for (i, e), n in ids.items() if not lay.is_mapped(i, e)}
+    absent = [name for name, fid, ext in lay.inputs if ids.get((fid, ext), 0) == 0]
+    warnings.extend(_frame_warnings(log, cyc, unknown, absent))
+    mapped = sum(n for (i, e), n in ids.items() if lay.is_input(i, e))
+    return {
+        "log": log.summary(),
+        "cycles": cycles_summary(cyc),
+        "timestamps": timestamps,
+        "ids": {"unknown_frames": sum(unknown.values()), "unknown": unknown, "absent_inputs": absent,
+                "counts": {_id_name(i, e): n for (i, e), n in sorted(ids.items())}},
+        "config": {"mapped_input_frames": mapped, "warnings": []},
+        "warnings": warnings,
+    }
+
+
+def damage_warnings(log: LogData) -> list[str]:
+    out = []
+    if log.damage:
+        last = f"{log.ts[-1]:.6f} s" if len(log.ts) else "-"
+        out.append(f"damaged log: {log.damage}; read {len(log.frames)} frames "
+                   f"({log.bytes_read} of {log.file_size} bytes, last time stamp {last})")
+    elif log.format == "blf":
+        out.extend(log.notes)
+    return out
+
+
+def timestamp_report(log: LogData, warnings: list[str]) -> dict:
+    """Time stamps going backwards or jumping by more than ``JUMP_S`` (warnings appended)."""
+    import numpy as np
+
+    ts = np.frombuffer(log.ts, dtype=float) if len(log.ts) else np.zeros(0)
+    d = np.diff(ts)
+    back = np.flatnonzero(d < -BACKWARDS_TOL_S)
+    jump = np.flatnonzero(d > JUMP_S)
+    fb = ({"frame": int(back[0]) + 1, "t_s": float(ts[back[0] + 1]), "previous_t_s": float(ts[back[0]])}
+          if back.size else None)
+    fj = {"frame": int(jump[0]) + 1, "t_s": float(ts[jump[0] + 1]), "gap_s": float(d[jump[0]])} if jump.size else None
+    if fb:
+        warnings.append(f"time stamps go backwards {back.size} times (first at frame {fb['frame']}: "
+                        f"{fb['previous_t_s']:.6f} -> {fb['t_s']:.6f} s)")
+    if fj:
+        warnings.append(f"time stamps jump by more than {JUMP_S} s {jump.size} times (first at frame "
+                        f"{fj['frame']}: a gap of {fj['gap_s']:.3f} s)")
+    return {"backwards": int(back.size), "first_backwards": fb, "jumps": int(jump.size),
+            "jump_threshold_s": JUMP_S, "first_jump": fj, "max_gap_s": float(d.max()) if d.size else 0.0}
+
+
+def id_counts(log: LogData) -> dict[tuple[int, bool], int]:
+    """Frames per (id, extended), error frames aside."""
+    import numpy as np
+
+    ida, exa, erra = frame_columns(log)
+    keys, counts = np.unique((ida * 2 + exa)[~erra], return_counts=True)
+    return {(int(k) >> 1, bool(k & 1)): int(c) for k, c in zip(keys.tolist(), counts.tolist())}
+
+
+def check_inputs_present(lay: ReplayLayout, log: LogData, ids: dict) -> None:
+    if any(ids.get((fid, ext), 0) for _name, fid, ext in lay.inputs):
+        return
+    wanted = ", ".join(f"0x{fid:X}" for _name, fid, _ext in lay.inputs)
+    seen = ", ".join(sorted({f"0x{i:X}" for i, _ in ids})[:12])
+    raise ConfigMismatch(f"{log.path}: the config does not match the log: expected frames with its steering "
+                         f"and vehicle IDs ({wanted}), got only {seen or 'no IDs'}")
+
+
+def _frame_warnings(log: LogData, cyc: Cycles, unknown: dict, absent: list) -> list[str]:
+    out = []
+    if not log.has_direction:
+        out.append("the log has no direction flags (every frame marked received): frames with the command "
+                   "or status ID are taken as the runtime's own; a foreign controller's command frames "
+                   "cannot be told apart")
+    if cyc.foreign_commands:
+        out.append(f"{cyc.foreign_commands} received frames carry the command ID (another controller): "
+                   "the step treats them as foreign commands, as live")
+    if unknown:
+        top = ", ".join(f"{k}: {v}" for k, v in sorted(unknown.items(), key=lambda kv: -kv[1])[:8])
+        out.append(f"{sum(unknown.values())} frames with IDs the config does not map ({top})")
+    if absent:
+        out.append(f"no frames of {', '.join(absent)} in the log (the step faults or waits, as live)")
+    if cyc.index_source != INDEX_FROM_STATUS:
+        out.append(f"cycle index from the {cyc.index_source}")
+    return out
+
+
+def cycles_summary(cyc: Cycles) -> dict:
+    return {
+        "count": len(cyc.k),
+        "index_source": cyc.index_source,
+        "first_cycle": cyc.k[0] if cyc.k else None,
+        "last_cycle": cyc.k[-1] if cyc.k else None,
+        "missed_cycles": int(sum(cyc.missed)),
+        "late_cycles": int(sum(cyc.late)),
+        "tx_failed_cycles": int(sum(cyc.tx_failed)),
+        "final_zero_frame": cyc.final_frame.hex() if cyc.final_frame is not None else None,
+        "frames_after_last_cycle": cyc.trailing_frames,
+        "other_runtime_frames": cyc.own_other,
+    }
+
+
+# ---------------------------------------------------------------------------
+# what the step did
+
+
+def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault_first: dict,
+                    rejected: int) -> None:
+    """The comparison, the faults the step raised and its rejected frames (with warnings)."""
+    report["compare"] = comparison
+    report["faults"] = {fault_name(f): {"cycles": int(c), "first_cycle": fault_first.get(f, (None,))[0],
+                                        "first_t_s": fault_first.get(f, (None, None))[1]}
+                        for f, c in sorted(fault_cycles.items())}
+    if report["faults"]:
+        names = ", ".join(f"{k} (from cycle {v['first_cycle']}, t={v['first_t_s']:.3f} s, {v['cycles']} cycles)"
+                          for k, v in report["faults"].items())
+        report["warnings"].append(f"the step faulted: {names}")
+    inputs = report["config"]["mapped_input_frames"]
+    if inputs and rejected > 0.5 * inputs:
+        report["warnings"].append(
+            f"{rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
+            "does the config (DBC, integrity signals) match the log?")
+    report["config"]["rejected_frames"] = rejected
+
+
+def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) -> dict:
+    """The config the replay ran with, and the warnings about it (first in the list)."""
+    report["config"].update(source=cfg.source, warnings=list(config_warnings), overrides=list(overrides),
+                            preset=cfg.preset)
+    report["warnings"] = list(config_warnings) + report["warnings"]
+    return report
+
+
+# ---------------------------------------------------------------------------
+# as JSON
+
+
+def _plain(v):
+    """A report value as JSON holds it: a non-finite number as null, tuples as lists."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    return str(v)
+
+
+def report_json(report: dict, indent: int | None = None) -> str:
+    return json.dumps(_plain(report), indent=indent)

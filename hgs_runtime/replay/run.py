@@ -1,0 +1,152 @@
+"""The replay proper: the log's cycles through the control step, and the recomputed
+command frames compared with the recorded ones.
+
+The step gets what it got live: the received frames of each cycle, the cycle index and
+time ``k · period``, the missed and late cycles and failed sends as the status frames
+tell them, and the shutdown request of a run stopped with Ctrl-C/SIGTERM (not on the
+bus: the trial manifest's ``shutdown_after_cycle`` supplies it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+from ..step import CycleInputs, initial_state, step
+from .cycles import Cycles, cut_cycles
+from .layout import ReplayLayout, layout_of
+from .logdata import LogData
+from .nogc import gc_paused
+from .report import add_step_report, log_report, state_name, fault_name
+
+
+@dataclass
+class ReplayResult:
+    records: list
+    commands: list  # recomputed command payloads
+    recorded_torque: list  # torque of the recorded command (NaN where none)
+    report: dict
+
+
+class _Comparison:
+    """The recorded commands against the recomputed ones: counts, the largest torque
+    difference and the first cycle where they differ."""
+
+    def __init__(self, lay: ReplayLayout, cyc: Cycles) -> None:
+        self.lay = lay
+        self.cyc = cyc
+        self.compared = 0
+        self.differ = 0
+        self.max_diff = 0.0
+        self.first: dict | None = None
+
+    def differs(self, j: int, k: int, recorded: bytes, out, rec) -> float:
+        """Note cycle ``j``'s differing command; returns the recorded torque (NaN if unreadable)."""
+        self.differ += 1
+        reason, vals, _c, _s = self.lay.command_check(recorded, len(recorded))
+        tr = vals[self.lay.command_torque] if reason == 0 else math.nan
+        d = abs(tr - out.torque) if tr == tr else math.inf
+        if d > self.max_diff:
+            self.max_diff = d
+        if self.first is None:
+            T = self.lay.period
+            self.first = {"cycle": k, "t_s": k * T, "recorded_torque_nm": tr, "replayed_torque_nm": out.torque,
+                          "recorded_state": self._recorded_state(j), "replayed_state": state_name(rec.state),
+                          "replayed_fault": fault_name(rec.fault),
+                          "recorded_payload": recorded.hex(), "replayed_payload": out.command.hex()}
+        return tr
+
+    def _recorded_state(self, j: int) -> str | None:
+        s = self.cyc.status[j]
+        if s is None or self.lay.status_check is None or self.lay.state_index < 0:
+            return None
+        reason, vals, _c, _s = self.lay.status_check(s, len(s))
+        return state_name(int(vals[self.lay.state_index])) if reason == 0 else None
+
+    def summary(self) -> dict:
+        return {
+            "compared_commands": self.compared,
+            "differing_commands": self.differ,
+            "identical": self.compared > 0 and self.differ == 0,
+            "max_abs_torque_diff_nm": self.max_diff if self.compared else None,
+            "first_divergence": self.first,
+            "final_zero_frame_recorded": self.cyc.final_frame is not None,
+        }
+
+
+def replay(params, log: LogData, *, shutdown_after_cycle: int | None = None, progress=None,
+           keep_records: bool = True) -> ReplayResult:
+    """Feed the log's cycles through the step; compare with the recorded commands.
+
+    Raises ConfigMismatch (before any stepping) when the config does not fit the log at
+    all. The report's ``replay_s`` is the time this took, ``realtime_factor`` the log's
+    cycles' time over it."""
+    t0 = time.perf_counter()
+    try:
+        with gc_paused():
+            lay = layout_of(params)
+            cyc = cut_cycles(lay, log)
+            report = log_report(lay, log, cyc)
+            res = _step_cycles(params, lay, cyc, shutdown_after_cycle, progress, keep_records, report)
+    finally:
+        if progress is not None:
+            progress.close()
+    elapsed = time.perf_counter() - t0
+    report["replay_s"] = elapsed
+    report["realtime_factor"] = len(cyc.k) * lay.period / elapsed if elapsed > 0 else None
+    return res
+
+
+def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, progress, keep_records,
+                 report: dict) -> ReplayResult:
+    """Every cycle through the step (the hot loop: one step call and a payload comparison
+    per cycle, anything else only on a differing command or a fault)."""
+    n = len(cyc.k)
+    T = lay.period
+    state = initial_state(params)
+    records: list = []
+    commands: list = []
+    rec_torque: list = []
+    rec_a, cmd_a, tq_a = records.append, commands.append, rec_torque.append
+    cmp_ = _Comparison(lay, cyc)
+    compared = 0
+    fault_first: dict[int, tuple] = {}
+    fault_cycles: Counter = Counter()
+    prev_fault = 0
+    sd_after = shutdown_after_cycle if shutdown_after_cycle is not None else math.inf
+    cyc_frames, cyc_cmd, ks, ms, ls, txs = cyc.frames, cyc.cmd, cyc.k, cyc.missed, cyc.late, cyc.tx_failed
+    every = max(1, n // 200)
+    nan = math.nan
+    for j in range(n):
+        if progress is not None and j % every == 0:
+            progress.update(j / n)
+        k = ks[j]
+        state, out, rec = step(params, state, CycleInputs(k, cyc_frames[j], missed=ms[j], late=ls[j], tx_failed=txs[j],
+                                                          shutdown=k > sd_after), k * T)
+        if keep_records:
+            rec_a(rec)
+            cmd_a(out.command)
+        f = rec.fault
+        if f:
+            fault_cycles[f] += 1
+            if f != prev_fault and f not in fault_first:
+                fault_first[f] = (k, k * T)
+        prev_fault = f
+        rc = cyc_cmd[j]
+        if rc is None:
+            if keep_records:
+                tq_a(nan)
+            continue
+        compared += 1
+        if rc == out.command:
+            if keep_records:
+                tq_a(out.torque)
+            continue
+        tr = cmp_.differs(j, k, rc, out, rec)
+        if keep_records:
+            tq_a(tr)
+    cmp_.compared = compared
+    add_step_report(report, cmp_.summary(), fault_cycles, fault_first, state.counts.rejected)
+    return ReplayResult(records, commands, rec_torque, report)
