@@ -1,6 +1,8 @@
 """The package's structure, read from its sources: no import cycle (not even through an
-import inside a function), no import of another module's private names, and no function
-longer than 80 lines (generated code aside)."""
+import inside a function), no import of another module's private names, no function
+longer than 80 lines (generated code aside), and no function of the core (the step and its
+phases, limits, checker, supervisor, lane, guidance, protocol, course) with a cyclomatic
+complexity above 20 (radon's measure)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,9 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "hgs_runtime"
 GENERATED = {"hgs_runtime._codecs"}
 MAX_FUNCTION_LINES = 80
+MAX_CORE_COMPLEXITY = 20
+CORE = ("step", "frames", "feeds", "lane", "host", "guidance", "watchdog", "supervisor", "command", "limits",
+        "checker", "protocol", "course")
 
 
 def _module_name(path: Path) -> str:
@@ -100,3 +105,12 @@ def test_no_function_over_80_lines(name):
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
             and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
     assert not long, f"{name}: functions over {MAX_FUNCTION_LINES} lines: {', '.join(long)}"
+
+
+@pytest.mark.parametrize("name", sorted(n for n in MODULES if n.split(".")[1:2] and n.split(".")[1] in CORE))
+def test_core_functions_are_simple(name):
+    from radon.complexity import cc_visit
+
+    high = [f"{b.fullname} ({b.complexity})" for b in cc_visit(MODULES[name].read_text())
+            if b.complexity > MAX_CORE_COMPLEXITY]
+    assert not high, f"{name}: cyclomatic complexity above {MAX_CORE_COMPLEXITY}: {', '.join(high)}"
