@@ -333,6 +333,132 @@ def test_error_wording(tmp_path, sim_trial, capsys):
         assert what.count("expected") == 1, msg
 
 
+def test_backwards_and_jumping_timestamps(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 500:
+            m.timestamp -= 0.1
+        if i >= 3000:
+            m.timestamp += 2.0  # a 2 s jump
+        return m
+
+    log = read_log(_write_blf(tmp_path / "ts.blf", sim_log, edit=edit))
+    rep = replay(params, log).report
+    ts = rep["timestamps"]
+    assert ts["backwards"] == 1 and ts["first_backwards"]["frame"] == 500
+    assert ts["jumps"] == 1 and ts["first_jump"]["frame"] == 3000 and abs(ts["first_jump"]["gap_s"] - 2.0) < 0.01
+    assert any("backwards" in w for w in rep["warnings"]) and any("jump" in w for w in rep["warnings"])
+    assert rep["compare"]["identical"]  # the cycle index comes from the status frames
+
+
+def test_unknown_ids_are_counted(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i % 50 == 0:
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x7AB, is_extended_id=False, data=b"\x01\x02",
+                                                            is_rx=True)]
+        return m
+
+    log = read_log(_write_blf(tmp_path / "unknown.blf", sim_log, edit=edit))
+    rep = replay(params, log).report
+    n = len(range(0, len(sim_log.frames), 50))
+    assert rep["ids"]["unknown"] == {"0x7AB": n} and rep["ids"]["unknown_frames"] == n
+    assert rep["compare"]["identical"]
+    assert any("0x7AB" in w for w in rep["warnings"])
+
+
+def test_missing_steering_frames_fault(sim_log, tmp_path, params):
+    log = read_log(_write_blf(tmp_path / "nosteer.blf", sim_log,
+                              edit=lambda i, m: None if m.arbitration_id == EPS_ID and m.timestamp - sim_log.ts[0] > 5.0
+                              else m))
+    res = replay(params, log)
+    faults = res.report["faults"]
+    assert "STEERING_STALE" in faults
+    first = faults["STEERING_STALE"]["first_cycle"]
+    assert 600 < first <= 605
+    assert any("STEERING_STALE" in w for w in res.report["warnings"])
+    # after the fault the replayed command is zero torque, where the recording had guidance
+    assert all(r.guidance_torque_nm == 0.0 for r in res.records[first:])
+
+
+def test_error_frame_in_log_is_a_bus_error(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 2000:
+            return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0, dlc=0, is_rx=True)]
+        return m
+
+    log = read_log(_write_blf(tmp_path / "err.blf", sim_log, edit=edit))
+    assert sum(f.is_error_frame for f in log.frames) == 1
+    faults = replay(params, log).report["faults"]
+    assert "BUS_ERROR" in faults
+
+
+def test_config_that_does_not_match_the_log(sim_trial, sim_log, tmp_path, capsys, params):
+    # (a) a log without any of the config's input IDs: an error, exit status 2
+    only = read_log(_write_blf(tmp_path / "foreign.blf", sim_log,
+                               edit=lambda i, m: can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id + 0x400, is_extended_id=False,
+                                                             data=m.data, is_rx=m.is_rx)))
+    with pytest.raises(ConfigMismatch):
+        replay(params, only)
+    rc, _, err = _replay_json(capsys, str(tmp_path / "foreign.blf"), "--config", str(sim_trial / "config.yaml"))
+    assert rc == 2 and "does not match the log" in err
+    # (b) most frames rejected (their CRC does not fit): a warning
+    def bad_crc(i, m):
+        if m.is_rx:
+            d = bytearray(m.data)
+            d[7] ^= 0xFF
+            m.data = d
+        return m
+
+    rep = replay(params, read_log(_write_blf(tmp_path / "crc.blf", sim_log, edit=bad_crc))).report
+    assert any("rejected" in w for w in rep["warnings"]) and rep["config"]["rejected_frames"] > 1000
+    # (c) files that differ from the recorded ones (another course)
+    cfg_text = (sim_trial / "config.yaml").read_text()
+    other = tmp_path / "other.yaml"
+    import yaml
+
+    d = yaml.safe_load(cfg_text)
+    d["course"] = "study2"
+    d["preset"] = None
+    other.write_text(yaml.safe_dump(d))
+    rc, rep, err = _replay_json(capsys, str(sim_trial), "--config", str(other), "--compare", "--no-out")
+    assert rc == 0 and "course file differs" in err
+    # (d) a config that does not load: exit 2
+    rc, _, err = _replay_json(capsys, str(sim_trial), "--set", "limits.max_torque_nm=-1")
+    assert rc == 2 and "config error" in err
+
+
+def test_log_without_direction_flags(sim_log, tmp_path, params):
+    path = tmp_path / "candump.log"
+    with open(path, "w") as f:  # candump -l style: no R/T column
+        for fr in sim_log.frames:
+            f.write(f"({fr.timestamp:.6f}) can0 {fr.arbitration_id:03X}#{fr.data.hex().upper()}\n")
+    log = read_log(path)
+    assert not log.has_direction
+    rep = replay(params, log).report
+    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+    assert any("no direction flags" in w for w in rep["warnings"])
+
+
+def test_foreign_command_frames_fault(sim_log, tmp_path, params):
+    def edit(i, m):
+        if i == 3000:  # a second controller's command, received by the runtime
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=CMD_ID, is_extended_id=False,
+                                   data=bytes(8), is_rx=True)]
+        return m
+
+    rep = replay(params, read_log(_write_blf(tmp_path / "second.blf", sim_log, edit=edit))).report
+    assert "FOREIGN_COMMAND" in rep["faults"]
+    assert rep["compare"]["compared_commands"] == 1440
+
+
+def test_fallback_to_timestamps_without_status(sim_log, tmp_path, params):
+    log = read_log(_write_blf(tmp_path / "nostatus.blf", sim_log,
+                              edit=lambda i, m: None if m.arbitration_id == 0x310 else m))
+    rep = replay(params, log).report
+    assert rep["cycles"]["index_source"].startswith("command time stamps")
+    # the status frames are gone, but the commands are all there and still identical
+    assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 1440
+
+
 # -- real-time playback -----------------------------------------------------------------
 
 
