@@ -114,3 +114,13 @@ def test_core_functions_are_simple(name):
     high = [f"{b.fullname} ({b.complexity})" for b in cc_visit(MODULES[name].read_text())
             if b.complexity > MAX_CORE_COMPLEXITY]
     assert not high, f"{name}: cyclomatic complexity above {MAX_CORE_COMPLEXITY}: {', '.join(high)}"
+
+
+def test_every_package_is_installed():
+    """pyproject.toml lists the packages explicitly: a new package folder must be in the list,
+    or an install (not an editable one) leaves it out."""
+    import tomllib
+
+    listed = set(tomllib.loads((PKG.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = {n for n in MODULES if _is_package(n)}
+    assert folders <= listed, f"packages missing from pyproject.toml: {sorted(folders - listed)}"

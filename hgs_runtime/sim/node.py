@@ -207,54 +207,65 @@ class PlantNode:
         if act and "stall" in act:
             return []
         out: list[Frame] = []
-        plant = self.plant
         if not (act and "drop-steering" in act):
-            s = plant.sensors()
-            unit_state = 2 if self.cmd_enable and not self.timed_out else 1
-            if act and "unit-fault" in act:
-                unit_state = self._unit_fault_state
-            payload = self._steer_encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
-                                                           s.motor_torque, unit_state)), self.steer_counter)
-            if self._steer_modulus and not (act and "counter" in act):
-                self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
-            dlc = self._steer_len
-            if act:
-                sc = self.protocol.steering
-                if "crc" in act and sc.crc is not None:
-                    payload = _flip_crc(sc, payload)
-                if "wrong-dlc" in act:
-                    payload, dlc = payload[:-1], sc.length - 1
-            out.append(make_frame(self._steer_id, payload, dlc, self._steer_ext, t))
+            out.append(self._steering_frame(t, act))
         if not (act and "drop-vehicle" in act):
-            st = plant.state
-            turn = 2 if act and "turn-signal" in act else 0
-            source = (st.x, st.y, wrap_angle(st.yaw), st.speed, st.yaw_rate, st.beta, turn)
-            seq = self.seq
-            for j in range(len(self._veh)):
-                encode, fid, ext, length = self._veh[j]
-                payload = encode(self._veh_picks[j][1](source), 0, seq)
-                if act and "vehicle-crc" in act:
-                    vc = self._veh_picks[j][0]
-                    if vc.crc is not None:
-                        payload = _flip_crc(vc, payload)
-                out.append(make_frame(fid, payload, length, ext, t))
-            self.seq = (seq + 1) % self._seq_modulus
+            self._vehicle_frames(t, act, out)
         if act:
-            if "second-controller" in act:
-                c = self._cmd
-                vals = [0.0] * len(c.logical)
-                vals[self._ti] = 1.0
-                if self._ei >= 0:
-                    vals[self._ei] = 1.0
-                out.append(make_frame(c.frame_id, c.encode(vals, self.foreign_counter), c.length, c.is_extended, t))
-                if self._cmd_modulus:
-                    self.foreign_counter = (self.foreign_counter + 1) % self._cmd_modulus
-            flood = act.get("flood")
-            if flood is not None:
-                n = int(flood.value) if flood.value else 40
-                out.extend([make_frame(0x7F0, bytes(8), 8, False, t) for _ in range(n)])
+            self._injected_frames(t, act, out)
         self.counters.frames_sent += len(out)
         return out
+
+    def _steering_frame(self, t: float, act: dict[str, Injection]) -> Frame:
+        """The steering unit's frame: its sensors, its state, its counter (and the injected faults)."""
+        s = self.plant.sensors()
+        unit_state = 2 if self.cmd_enable and not self.timed_out else 1
+        if act and "unit-fault" in act:
+            unit_state = self._unit_fault_state
+        payload = self._steer_encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
+                                                       s.motor_torque, unit_state)), self.steer_counter)
+        if self._steer_modulus and not (act and "counter" in act):
+            self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
+        dlc = self._steer_len
+        if act:
+            sc = self.protocol.steering
+            if "crc" in act and sc.crc is not None:
+                payload = _flip_crc(sc, payload)
+            if "wrong-dlc" in act:
+                payload, dlc = payload[:-1], sc.length - 1
+        return make_frame(self._steer_id, payload, dlc, self._steer_ext, t)
+
+    def _vehicle_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
+        """The simulator's vehicle-state frames of one instant, all with its sequence value."""
+        st = self.plant.state
+        turn = 2 if act and "turn-signal" in act else 0
+        source = (st.x, st.y, wrap_angle(st.yaw), st.speed, st.yaw_rate, st.beta, turn)
+        seq = self.seq
+        for j in range(len(self._veh)):
+            encode, fid, ext, length = self._veh[j]
+            payload = encode(self._veh_picks[j][1](source), 0, seq)
+            if act and "vehicle-crc" in act:
+                vc = self._veh_picks[j][0]
+                if vc.crc is not None:
+                    payload = _flip_crc(vc, payload)
+            out.append(make_frame(fid, payload, length, ext, t))
+        self.seq = (seq + 1) % self._seq_modulus
+
+    def _injected_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
+        """Frames of a second controller and a flood, when injected."""
+        if "second-controller" in act:
+            c = self._cmd
+            vals = [0.0] * len(c.logical)
+            vals[self._ti] = 1.0
+            if self._ei >= 0:
+                vals[self._ei] = 1.0
+            out.append(make_frame(c.frame_id, c.encode(vals, self.foreign_counter), c.length, c.is_extended, t))
+            if self._cmd_modulus:
+                self.foreign_counter = (self.foreign_counter + 1) % self._cmd_modulus
+        flood = act.get("flood")
+        if flood is not None:
+            n = int(flood.value) if flood.value else 40
+            out.extend([make_frame(0x7F0, bytes(8), 8, False, t) for _ in range(n)])
 
     # -- physics ---------------------------------------------------------------
     def advance(self, dt: float) -> None:
