@@ -5,6 +5,7 @@
     tools/bench_replay.py --quick      # a 5-minute log, 5 s live runs
     tools/bench_replay.py --keep DIR   # keep the generated trial folder in DIR
     tools/bench_replay.py --profile    # also profile the replay (top functions)
+    tools/bench_replay.py --trial DIR --replay-only   # only read and replay a kept trial
 
 In one run:
 
@@ -98,6 +99,7 @@ def bench_replay(folder: Path, profile: bool = False) -> dict:
     t_rec = time.perf_counter() - t0
     out = {"read_s": t_read, "reconstruct_s": t_rec, "step_and_compare_s": t_rest - t_rec,
            "total_s": t_read + t_rest, "cycles": len(res.records), "frames": len(log.frames),
+           "log_s": len(res.records) * params.period,
            "identical": res.report["compare"]["identical"]}
     if profile:
         prof = cProfile.Profile()
@@ -160,47 +162,43 @@ def bench_analysis(folder: Path, out: Path) -> dict:
     return {"metrics_s": t_metrics, "with_plots_and_parts_s": t_all, "rows": len(rows), "errors": errors}
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="5-minute log, 5 s live runs")
     ap.add_argument("--keep", default=None, help="keep the generated trial in this folder")
+    ap.add_argument("--trial", default=None,
+                    help="replay this trial folder (e.g. one kept with --keep) instead of simulating a new log")
+    ap.add_argument("--replay-only", action="store_true",
+                    help="only the python-can read and the replay (no live runs, no analysis)")
     ap.add_argument("--profile", action="store_true", help="profile the replay")
     ap.add_argument("--json", action="store_true", help="print all figures as one JSON object too")
     ap.add_argument("--repeat", type=int, default=2, help="read/replay measurements, best taken (default 2)")
     ap.add_argument("--live-s", type=float, default=None, help="seconds per live run (default 20, quick 5)")
-    args = ap.parse_args(argv)
-    log_s = 300.0 if args.quick else 36 * 60.0
-    live_s = args.live_s or (5.0 if args.quick else 20.0)
-    from hgs_runtime import _accel
+    return ap.parse_args(argv)
 
-    print(f"hot modules: {_accel.describe()}  (HGS_PURE_PYTHON=1 runs the pure-Python build)")
-    tmp = Path(tempfile.mkdtemp(prefix="hgs-bench-"))
-    folder = Path(args.keep) if args.keep else tmp / "study3"
-    try:
-        folder, real_s, nframes = make_log(folder, log_s)
-        size = (folder / "frames.blf").stat().st_size
-        # alternately, best of `repeat` each: the machine's load varies between runs
-        t_read, rp = math.inf, None
-        for i in range(args.repeat):
-            t, n_read = bench_read(folder / "frames.blf")
-            t_read = min(t_read, t)
-            r = bench_replay(folder, profile=args.profile and i == 0)
-            if rp is None or r["total_s"] < rp["total_s"]:
-                rp = {**r, "profile": r.get("profile") or (rp or {}).get("profile")}
-        print(f"live loop {live_s:.0f} s without the recorder ...", file=sys.stderr)
-        live0 = bench_live(live_s, False, tmp / "live0")
-        print(f"live loop {live_s:.0f} s with the recorder ...", file=sys.stderr)
-        live1 = bench_live(live_s, True, tmp / "live1")
-        an = bench_analysis(folder, tmp / "analysis")
-    finally:
-        if not args.keep:
-            shutil.rmtree(tmp, ignore_errors=True)
+
+def measure_replay(folder: Path, repeat: int, profile: bool) -> tuple[float, int, dict]:
+    """(python-can read time, frames it read, the best replay), measured alternately, best of
+    ``repeat`` each: the machine's load varies between runs."""
+    t_read, rp = math.inf, None
+    for i in range(repeat):
+        t, n_read = bench_read(folder / "frames.blf")
+        t_read = min(t_read, t)
+        r = bench_replay(folder, profile=profile and i == 0)
+        if rp is None or r["total_s"] < rp["total_s"]:
+            rp = {**r, "profile": r.get("profile") or (rp or {}).get("profile")}
+    return t_read, n_read, rp
+
+
+def print_replay_figures(folder: Path, t_read: float, n_read: int, rp: dict) -> dict:
+    real_s = rp["log_s"]
+    size = (folder / "frames.blf").stat().st_size
     x_read = real_s / t_read
     x_replay = real_s / rp["total_s"]
     ratio = rp["total_s"] / t_read
-    ok = lambda c: "ok" if c else "MISSED"  # noqa: E731
     print()
-    print(f"log: {real_s / 60:.1f} min at 120 Hz, {rp['cycles']} cycles, {nframes} frames, {size / 1e6:.1f} MB BLF")
+    print(f"log: {real_s / 60:.1f} min at 120 Hz, {rp['cycles']} cycles, {rp['frames']} frames, "
+          f"{size / 1e6:.1f} MB BLF")
     print(f"{'measure':<44} {'value':>12}  target")
     print(f"{'-' * 44} {'-' * 12}  ------")
     print(f"{'python-can read (iterate LogReader)':<44} {t_read:10.2f} s  ({x_read:.0f}x real time, {n_read} frames)")
@@ -209,13 +207,21 @@ def main(argv=None) -> int:
     print(f"{'replay: step + compare':<44} {rp['step_and_compare_s']:10.2f} s  "
           f"({rp['step_and_compare_s'] / max(rp['cycles'], 1) * 1e6:.1f} µs/cycle)")
     print(f"{'replay total':<44} {rp['total_s']:10.2f} s")
-    print(f"{'replay speed':<44} {x_replay:10.0f} x  >= {TARGET_X:.0f}x  {ok(x_replay >= TARGET_X)}")
-    print(f"{'replay / python-can read':<44} {ratio:10.2f}    <= {TARGET_RATIO:.0f}   {ok(ratio <= TARGET_RATIO)}")
+    print(f"{'replay speed':<44} {x_replay:10.0f} x  >= {TARGET_X:.0f}x  {_ok(x_replay >= TARGET_X)}")
+    print(f"{'replay / python-can read':<44} {ratio:10.2f}    <= {TARGET_RATIO:.0f}   {_ok(ratio <= TARGET_RATIO)}")
     print(f"{'replayed commands identical':<44} {str(rp['identical']):>12}")
+    return {"log_s": real_s, "frames": rp["frames"], "python_can_read_s": t_read,
+            "replay": {k: v for k, v in rp.items() if k != "profile"}, "replay_x": x_replay, "ratio": ratio}
+
+
+def print_analysis_figures(an: dict) -> None:
     print(f"{'analysis (metrics, no plots)':<44} {an['metrics_s']:10.2f} s  < {TARGET_ANALYSIS_S:.0f} s  "
-          f"{ok(an['metrics_s'] < TARGET_ANALYSIS_S)}")
+          f"{_ok(an['metrics_s'] < TARGET_ANALYSIS_S)}")
     print(f"{'analysis (metrics + plots + parts)':<44} {an['with_plots_and_parts_s']:10.2f} s  < {TARGET_ANALYSIS_S:.0f} s  "
-          f"{ok(an['with_plots_and_parts_s'] < TARGET_ANALYSIS_S)}")
+          f"{_ok(an['with_plots_and_parts_s'] < TARGET_ANALYSIS_S)}")
+
+
+def print_live_figures(live_s: float, live0: dict, live1: dict) -> None:
     print()
     print(f"live loop, {live_s:.0f} s each (virtual bus + embedded emulator)   without     with recorder")
     for key in ("lateness_median_s", "lateness_p99_s", "lateness_max_s", "compute_median_s", "compute_p99_s",
@@ -225,13 +231,43 @@ def main(argv=None) -> int:
         print(f"  {key:<40} {live0[key]:12} {live1[key]:12}")
     print(f"  {'hook cost (SimpleQueue.put)':<40} {live0['put_us']:9.2f} µs")
     print(f"  {'recorder finish (close, Parquet)':<40} {'':12} {live1['finish_s'] * 1e3:9.1f} ms")
+
+
+def _ok(c: bool) -> str:
+    return "ok" if c else "MISSED"
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    log_s = 300.0 if args.quick else 36 * 60.0
+    live_s = args.live_s or (5.0 if args.quick else 20.0)
+    from hgs_runtime import _accel
+
+    print(f"hot modules: {_accel.describe()}  (HGS_PURE_PYTHON=1 runs the pure-Python build)")
+    tmp = Path(tempfile.mkdtemp(prefix="hgs-bench-"))
+    folder = Path(args.trial or args.keep or tmp / "study3")
+    live0 = live1 = an = None
+    try:
+        if args.trial is None:
+            make_log(folder, log_s)
+        t_read, n_read, rp = measure_replay(folder, args.repeat, args.profile)
+        if not args.replay_only:
+            print(f"live loop {live_s:.0f} s without the recorder ...", file=sys.stderr)
+            live0 = bench_live(live_s, False, tmp / "live0")
+            print(f"live loop {live_s:.0f} s with the recorder ...", file=sys.stderr)
+            live1 = bench_live(live_s, True, tmp / "live1")
+            an = bench_analysis(folder, tmp / "analysis")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    figures = print_replay_figures(folder, t_read, n_read, rp)
+    if an is not None:
+        print_analysis_figures(an)
+        print_live_figures(live_s, live0, live1)
     if args.profile:
         print("\nreplay profile (tottime):")
         print(rp["profile"])
     if args.json:
-        print(json.dumps({"log_s": real_s, "frames": nframes, "python_can_read_s": t_read, "replay": {
-            k: v for k, v in rp.items() if k != "profile"}, "replay_x": x_replay, "ratio": ratio,
-            "live_without": live0, "live_with": live1, "analysis": an}, default=str))
+        print(json.dumps({**figures, "live_without": live0, "live_with": live1, "analysis": an}, default=str))
     return 0
 
 
