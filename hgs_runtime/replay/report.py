@@ -7,7 +7,6 @@ with the recorded commands) and the config it ran with. Every problem is also a 
 from __future__ import annotations
 
 import json
-import math
 from collections import Counter
 
 from .cycles import INDEX_FROM_STATUS, Cycles, frame_columns
@@ -189,18 +188,8 @@ def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) 
 # as JSON
 
 
-def _plain(v):
-    """A report value as JSON holds it: a non-finite number as null, tuples as lists."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        return v
-    return str(v)
-
-
 def report_json(report: dict, indent: int | None = None) -> str:
-    return json.dumps(_plain(report), indent=indent)
+    """The report as JSON (NaN and infinities as null)."""
+    from ..record import jsonable
+
+    return json.dumps(jsonable(report), indent=indent)

@@ -19,7 +19,7 @@ from .cycles import Cycles, cut_cycles
 from .layout import ReplayLayout, layout_of
 from .logdata import LogData
 from .nogc import gc_paused
-from .report import add_step_report, log_report, state_name, fault_name
+from .report import add_step_report, fault_name, log_report, state_name
 
 
 @dataclass
@@ -37,7 +37,6 @@ class _Comparison:
     def __init__(self, lay: ReplayLayout, cyc: Cycles) -> None:
         self.lay = lay
         self.cyc = cyc
-        self.compared = 0
         self.differ = 0
         self.max_diff = 0.0
         self.first: dict | None = None
@@ -65,12 +64,13 @@ class _Comparison:
         reason, vals, _c, _s = self.lay.status_check(s, len(s))
         return state_name(int(vals[self.lay.state_index])) if reason == 0 else None
 
-    def summary(self) -> dict:
+    def summary(self, compared: int) -> dict:
+        """The comparison of ``compared`` recorded commands (those the hot loop counted)."""
         return {
-            "compared_commands": self.compared,
+            "compared_commands": compared,
             "differing_commands": self.differ,
-            "identical": self.compared > 0 and self.differ == 0,
-            "max_abs_torque_diff_nm": self.max_diff if self.compared else None,
+            "identical": compared > 0 and self.differ == 0,
+            "max_abs_torque_diff_nm": self.max_diff if compared else None,
             "first_divergence": self.first,
             "final_zero_frame_recorded": self.cyc.final_frame is not None,
         }
@@ -147,6 +147,5 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         tr = cmp_.differs(j, k, rc, out, rec)
         if keep_records:
             tq_a(tr)
-    cmp_.compared = compared
-    add_step_report(report, cmp_.summary(), fault_cycles, fault_first, state.counts.rejected)
+    add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, state.counts.rejected)
     return ReplayResult(records, commands, rec_torque, report)
