@@ -52,5 +52,5 @@ control:
 live: {spin_s: 0.001, gc: freeze, gil_switch_interval_s: 0.0005, sched_fifo_priority: null,
   cpu_affinity: null, duration_s: null, shutdown_ramp_s: 0.5, status_every: 1}
 sim: {plant: ../../../../config/plant.yaml, driver: ../../../../config/driver.yaml,
-  condition: normal, pulse: true, pulse_start_s: 20.0, emulate: true, duration_s: 60.0,
-  start_offset_m: 0.0, unit_command_timeout_s: 0.05}
+  condition: declined-attention, pulse: true, pulse_start_s: 0.5, emulate: true, duration_s: 60.0,
+  start_offset_m: 0.6, unit_command_timeout_s: 0.05}
