@@ -326,30 +326,43 @@ def _combine(layout: VehicleLayout, parts: list) -> VehicleSample:
         turn_signal=int(values[i.turn_signal]) if i.turn_signal >= 0 else 0, sequence=first.sequence)
 
 
-def _take_vehicle(cfg: FeedConfig, tables: FeedTables, feed: VehicleFeed, route: Route, judged: tuple,
-                  t: float, drained: Drained) -> tuple[RejectReason, VehicleFeed]:
-    """A vehicle-state frame judged: its reason, and the feed after it."""
+class _VehicleWork:
+    """The vehicle feed while one drain takes its frames in: a working copy (the drain's input
+    state is never changed), made into a :class:`VehicleFeed` once at the drain's end."""
+
+    def __init__(self, feed: VehicleFeed) -> None:
+        self.parts: list = list(feed.parts)
+        self.tracks: list = list(feed.tracks)
+        self.sample = feed.sample
+        self.t = feed.t
+        self.history = feed.history
+
+    def feed(self) -> VehicleFeed:
+        return VehicleFeed(parts=tuple(self.parts), tracks=tuple(self.tracks), sample=self.sample, t=self.t,
+                           history=self.history)
+
+
+def _take_vehicle(cfg: FeedConfig, tables: FeedTables, work: _VehicleWork, route: Route, judged: tuple,
+                  t: float, drained: Drained) -> RejectReason:
+    """A vehicle-state frame judged and taken into the working copy: its reason."""
     reason: RejectReason = judged[0]
-    tracks = feed.tracks
     i = route.part
     if route.modulus >= 0:
-        track_list = list(tracks)
-        reason, track_list[i] = track_counter(reason, judged[2], tracks[i], t, cfg.stale_after, route.modulus,
-                                              cfg.max_counter_step)
-        tracks = tuple(track_list)
-    history = _history(feed.history, reason is OK, cfg.history_mask)
+        reason, work.tracks[i] = track_counter(reason, judged[2], work.tracks[i], t, cfg.stale_after,
+                                               route.modulus, cfg.max_counter_step)
+    work.history = _history(work.history, reason is OK, cfg.history_mask)
     if reason is not OK:
-        return reason, VehicleFeed(parts=feed.parts, tracks=tracks, sample=feed.sample, t=feed.t, history=history)
-    parts = list(feed.parts)
+        return reason
+    parts = work.parts
     parts[i] = VehiclePart(sequence=judged[3], values=judged[1], t=t)
-    sample, sample_t = feed.sample, feed.t
     if _complete_instant(parts, t, cfg.pair_window):
         first: VehiclePart = parts[0]
+        sample = work.sample
         if first.sequence < 0 or sample is None or first.sequence != sample.sequence:
-            sample, sample_t = _combine(tables.vehicle, parts), t
+            work.sample, work.t = _combine(tables.vehicle, parts), t
             drained.new_vehicle_sample = True
-            parts = [_used(p) for p in parts]
-    return reason, VehicleFeed(parts=tuple(parts), tracks=tracks, sample=sample, t=sample_t, history=history)
+            work.parts = [_used(p) for p in parts]
+    return reason
 
 
 def _used(part: VehiclePart) -> VehiclePart:
@@ -359,7 +372,8 @@ def _used(part: VehiclePart) -> VehiclePart:
 def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: float,
           events: list) -> tuple[Feeds, Drained]:
     """Take a cycle's received frames (oldest first) into the feeds."""
-    steering, vehicle, control = feeds.steering, feeds.vehicle, feeds.control
+    steering, control = feeds.steering, feeds.control
+    vehicle: _VehicleWork | None = None  # made on the first vehicle frame
     drained = Drained()
     routes = tables.routes
     for f in frames:
@@ -387,8 +401,10 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             else:
                 steering = Feed(sample=steering.sample, t=steering.t, track=track, history=history)
         elif feed == FEED_VEHICLE:
+            if vehicle is None:
+                vehicle = _VehicleWork(feeds.vehicle)
             clean = vehicle.history == 0
-            reason, vehicle = _take_vehicle(cfg, tables, vehicle, route, judged, t, drained)
+            reason = _take_vehicle(cfg, tables, vehicle, route, judged, t, drained)
         else:
             clean = False  # (control rejections are not reported one by one)
             reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
@@ -400,4 +416,5 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             drained.rejected += 1
             if clean:
                 events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
-    return Feeds(steering=steering, vehicle=vehicle, control=control), drained
+    return Feeds(steering=steering, vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
+                 control=control), drained

@@ -293,12 +293,11 @@ def _state_changed(before: Supervision, after: Supervision, inhibit: Inhibit, ev
 
 
 def _status_frame(layout: StatusLayout | None, every: int, cycle: int, sup: Supervision, errors: LaneErrors,
-                  counts: Counts) -> tuple[bytes | None, int]:
+                  late: int, missed: int, counter: int) -> tuple[bytes | None, int]:
     """The status payload when one is due (None otherwise), and the next status counter."""
-    counter = counts.status_counter
     if layout is None or cycle % every != 0:
         return None, counter
-    values = (sup.state, sup.fault, errors.e_y, errors.e_theta, counts.late % 256, counts.missed % 256)
+    values = (sup.state, sup.fault, errors.e_y, errors.e_theta, late % 256, missed % 256)
     payload = layout.encode(layout.pick(values), counter)  # (values in STATUS_VALUES order)
     return payload, (counter + 1) % layout.modulus if layout.modulus > 0 else counter
 
@@ -310,13 +309,11 @@ def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, 
     sup = cmd.supervision
     _state_changed(state.sup, sup, conditions.inhibit, events)
     before = state.counts
-    counts = Counts(late=before.late + (1 if inputs.late else 0), missed=before.missed + inputs.missed,
-                    rejected=before.rejected + drained.rejected, unknown=before.unknown + drained.unknown,
-                    status_counter=before.status_counter)
+    late, missed = before.late + (1 if inputs.late else 0), before.missed + inputs.missed
     status, status_counter = _status_frame(params.tables.status, params.config.status_every, inputs.cycle, sup,
-                                           lane.errors, counts)
-    counts = Counts(late=counts.late, missed=counts.missed, rejected=counts.rejected, unknown=counts.unknown,
-                    status_counter=status_counter)
+                                           lane.errors, late, missed, before.status_counter)
+    counts = Counts(late=late, missed=missed, rejected=before.rejected + drained.rejected,
+                    unknown=before.unknown + drained.unknown, status_counter=status_counter)
     new_state = StepState(feeds=feeds, preset=host.preset, lane=lane, sup=sup, command=command_state,
                           misses=misses, counts=counts)
     outputs = CycleOutputs(command=cmd.payload, status=status, torque=cmd.torque, enable=cmd.enable,
