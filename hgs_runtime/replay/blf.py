@@ -21,7 +21,7 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .logdata import FrameColumns, LogData, LogError, frame_tuples
+from .logdata import FrameColumns, LogData, LogError, frame_tuples, numpy_columns
 
 _FILE_HDR = struct.Struct("<4sLBBBBBBBBQQLL8H8H")
 _BASE = struct.Struct("<4sHHLL")
@@ -68,6 +68,7 @@ def read_blf(path: str | Path, progress=None) -> LogData:
         out.notes.append("the BLF header was never finalised (the recorder did not stop cleanly, "
                          "e.g. the process was killed); read up to the last complete container")
     out.frames = frame_tuples(cols)
+    out.columns = (out.frames, *numpy_columns(cols))
     out.first_timestamp = head.start
     return out
 
@@ -245,7 +246,7 @@ def _can_run(data: bytes, p: int, start: float, cols: FrameColumns) -> int:
     else:
         cols.data.extend([data[o:o + (d if d < 8 else 8)]
                           for o, d in zip(range(p + 40, p + 40 + 48 * r, 48), dlc.tolist())])
-    cols.ids.extend((cid & _MASK29).tolist())
+    cols.ids.frombytes((cid & _MASK29).astype(np.int64).tobytes())
     cols.dlc.extend(dlc.tolist())
     cols.extended.extend((cid >= _EXT).tolist())
     cols.error.extend([False] * r)

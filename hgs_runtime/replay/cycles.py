@@ -53,18 +53,20 @@ class Cycles:
 
 
 def frame_columns(log: LogData):
-    """(ids, extended, error) of every frame as numpy arrays (cached on the log)."""
+    """(ids, extended, error) of every frame as numpy arrays: the reader's (``log.columns``),
+    or made from the frames (and kept) when the log's frames are another list since."""
     import numpy as np
 
-    cached = getattr(log, "_cols", None)
-    if cached is not None and cached[0].size == len(log.frames):
-        return cached
-    n = len(log.frames)
-    ids = np.fromiter(map(itemgetter(0), log.frames), dtype=np.int64, count=n)
-    ext = np.fromiter(map(itemgetter(3), log.frames), dtype=bool, count=n)
-    err = np.fromiter(map(itemgetter(4), log.frames), dtype=bool, count=n)
-    log._cols = (ids, ext, err)
-    return log._cols
+    frames = log.frames
+    cached = log.columns
+    if cached is not None and cached[0] is frames and cached[1].size == len(frames):
+        return cached[1:]
+    n = len(frames)
+    ids = np.fromiter(map(itemgetter(0), frames), dtype=np.int64, count=n)
+    ext = np.fromiter(map(itemgetter(3), frames), dtype=bool, count=n)
+    err = np.fromiter(map(itemgetter(4), frames), dtype=bool, count=n)
+    log.columns = (frames, ids, ext, err)
+    return ids, ext, err
 
 
 def reconstruct(params, log: LogData) -> Cycles:

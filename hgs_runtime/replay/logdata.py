@@ -31,6 +31,9 @@ class LogData:
     objects_read: int = 0
     has_direction: bool = True
     first_timestamp: float | None = None
+    # (frames, ids, extended, error): the ids, id types and error flags of ``frames`` (this
+    # very list) as numpy arrays, made by the reader (see cycles.frame_columns)
+    columns: tuple | None = field(default=None, repr=False, compare=False)
 
     def summary(self) -> dict:
         return {
@@ -51,13 +54,13 @@ class LogData:
 
 
 class FrameColumns:
-    """The frames of a log, one list per field, while the log is read; the readers append
-    to these lists, and :func:`frame_tuples` makes the frame tuples at the end."""
+    """The frames of a log, one list (or typed array) per field, while the log is read; the
+    readers append to them, and :func:`frame_tuples` makes the frame tuples at the end."""
 
     __slots__ = ("ids", "data", "dlc", "extended", "error", "ts", "rx")
 
     def __init__(self) -> None:
-        self.ids: list = []
+        self.ids = array("q")
         self.data: list = []
         self.dlc: list = []
         self.extended: list = []
@@ -85,7 +88,22 @@ def frame_tuples(cols: FrameColumns) -> list:
         if name in _FIELD_COLUMNS:
             columns.append(getattr(cols, _FIELD_COLUMNS[name]))
         elif name == "is_rx":
-            columns.append(map(bool, cols.rx))
+            columns.append(_as_bools(cols.rx))
         else:
             columns.append(repeat(Frame._field_defaults[name], n))
     return list(map(tuple.__new__, repeat(Frame, n), zip(*columns)))
+
+
+def _as_bools(flags: bytearray) -> list:
+    import numpy as np
+
+    return np.frombuffer(bytes(flags), dtype=np.uint8).astype(bool).tolist()
+
+
+def numpy_columns(cols: FrameColumns) -> tuple:
+    """(ids, extended, error) of the frames as numpy arrays (``LogData.columns``), the ids
+    without a copy."""
+    import numpy as np
+
+    ids = np.frombuffer(cols.ids, dtype=np.int64) if len(cols.ids) else np.zeros(0, dtype=np.int64)
+    return ids, np.array(cols.extended, dtype=bool), np.array(cols.error, dtype=bool)

@@ -15,7 +15,7 @@ import locale
 from pathlib import Path
 
 from .blf import read_blf
-from .logdata import FrameColumns, LogData, LogError, frame_tuples
+from .logdata import FrameColumns, LogData, LogError, frame_tuples, numpy_columns
 from .nogc import gc_paused
 
 # suffix -> the kind of log, as messages name it
@@ -77,9 +77,10 @@ def read_with_python_can(path: Path, kind: str) -> LogData:
             reader.stop()
         except Exception:  # noqa: BLE001
             pass
-    out = LogData(str(path), path.suffix.lower().lstrip("."), frame_tuples(cols), cols.rx, cols.ts,
+    frames = frame_tuples(cols)
+    out = LogData(str(path), path.suffix.lower().lstrip("."), frames, cols.rx, cols.ts,
                   file_size=size, bytes_read=size if damage is None else 0, damage=damage,
-                  objects_read=len(cols))
+                  objects_read=len(cols), columns=(frames, *numpy_columns(cols)))
     if kind == "ASC":
         out.notes.append("ASC time stamps are relative to the start of the measurement")
     return out
