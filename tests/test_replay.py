@@ -600,3 +600,26 @@ def test_blf_reader_gives_what_python_can_reads(sim_trial, tmp_path):
     assert [(f.arbitration_id, bytes(f.data), f.dlc, f.is_extended_id, f.timestamp) for f in plain.frames] == [
         (m.arbitration_id, bytes(m.data), m.dlc, m.is_extended_id, m.timestamp) for m in original]
     assert all(type(f.data) is bytes for f in plain.frames[:50])
+
+
+def test_frames_carry_every_field_of_frame(sim_log, tmp_path):
+    """Every frame a reader makes is a whole ``Frame`` (every field, in its order), its
+    direction in ``is_rx``: BLF runs read with numpy, BLF objects read one by one (error
+    frames, extended ids, short frames) and python-can's text readers alike."""
+    from hgs_runtime.frames import Frame
+
+    def edit(i, m):
+        if i % 97 == 5:
+            return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x1ABCDE01, is_extended_id=True,
+                                   data=bytes([1, 2, 3]), is_rx=False)]
+        if i % 1013 == 7:
+            return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0x4, data=bytes(8))]
+        return m
+
+    candump = tmp_path / "frames.log"
+    candump.write_text("".join(f"({f.timestamp:.6f}) can0 {f.arbitration_id:03X}#{f.data.hex().upper()} "
+                               f"{'R' if sim_log.rx[i] else 'T'}\n" for i, f in enumerate(sim_log.frames[:500])))
+    for log in (sim_log, read_log(_write_blf(tmp_path / "mixed.blf", sim_log, edit=edit)), read_log(candump)):
+        assert all(type(f) is Frame and len(f) == len(Frame._fields) for f in log.frames), log.path
+        assert [f.is_rx for f in log.frames] == [bool(r) for r in log.rx], log.path
+        assert any(not f.is_rx for f in log.frames), log.path
