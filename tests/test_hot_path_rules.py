@@ -62,6 +62,11 @@ ALLOWED = {
     ("sim.lockstep", "simulate", "round"): "the number of cycles, once per run",
 }
 POSITIONAL_BUILDERS = {("frames", "make_frame"), ("step", "cycle_record")}
+# (module, name): why a module constant is not Final
+NOT_FINAL = {
+    ("course.pieces", "_GL3"): "mypyc (2.4) leaves a Final tuple of tuples unset at import (NameError)",
+    ("course.pieces", "_GL5"): "the same",
+}
 
 
 def _tree(module: str) -> ast.Module:
@@ -134,7 +139,8 @@ def test_module_constants_are_final(module):
     for node in _tree(module).body:
         if isinstance(node, ast.Assign):
             names = [t.id for t in node.targets if isinstance(t, ast.Name)]
-            bad += [f"{n} (line {node.lineno})" for n in names if n.isupper() and n != "__all__"]
+            bad += [f"{n} (line {node.lineno})" for n in names
+                    if n.isupper() and n != "__all__" and (module, n) not in NOT_FINAL]
         elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
             if node.target.id.isupper() and not _is_final(node.annotation):
                 bad.append(f"{node.target.id} (line {node.lineno})")

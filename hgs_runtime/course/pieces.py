@@ -38,12 +38,13 @@ _CLOTHOID_STEP: Final = 0.5  # m, node spacing of the clothoid position table
 EPS_T: Final = 1e-9  # m, tolerance when deciding whether a foot point lies on a piece
 
 _G3: Final = math.sqrt(0.6)
-_GL3: Final = ((0.5 - 0.5 * _G3, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + 0.5 * _G3, 5.0 / 18.0))
+# (the Gauss-Legendre tables are not Final: mypyc leaves a Final tuple of tuples unset)
+_GL3 = ((0.5 - 0.5 * _G3, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + 0.5 * _G3, 5.0 / 18.0))
 _G5a = math.sqrt(5.0 - 2.0 * math.sqrt(10.0 / 7.0)) / 3.0
 _G5b = math.sqrt(5.0 + 2.0 * math.sqrt(10.0 / 7.0)) / 3.0
 _W5a = (322.0 + 13.0 * math.sqrt(70.0)) / 900.0
 _W5b = (322.0 - 13.0 * math.sqrt(70.0)) / 900.0
-_GL5: Final = tuple(
+_GL5 = tuple(
     (0.5 + 0.5 * u, 0.5 * w)
     for u, w in ((-_G5b, _W5b), (-_G5a, _W5a), (0.0, 128.0 / 225.0), (_G5a, _W5a), (_G5b, _W5b))
 )
