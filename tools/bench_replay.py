@@ -99,7 +99,7 @@ def bench_replay(folder: Path, profile: bool = False) -> dict:
     t_rec = time.perf_counter() - t0
     out = {"read_s": t_read, "reconstruct_s": t_rec, "step_and_compare_s": t_rest - t_rec,
            "total_s": t_read + t_rest, "cycles": len(res.records), "frames": len(log.frames),
-           "log_s": len(res.records) * params.period,
+           "log_s": len(res.records) * params.period, "blf_bytes": path.stat().st_size,
            "identical": res.report["compare"]["identical"]}
     if profile:
         prof = cProfile.Profile()
@@ -190,9 +190,9 @@ def measure_replay(folder: Path, repeat: int, profile: bool) -> tuple[float, int
     return t_read, n_read, rp
 
 
-def print_replay_figures(folder: Path, t_read: float, n_read: int, rp: dict) -> dict:
+def print_replay_figures(t_read: float, n_read: int, rp: dict) -> dict:
     real_s = rp["log_s"]
-    size = (folder / "frames.blf").stat().st_size
+    size = rp["blf_bytes"]
     x_read = real_s / t_read
     x_replay = real_s / rp["total_s"]
     ratio = rp["total_s"] / t_read
@@ -259,7 +259,7 @@ def main(argv=None) -> int:
             an = bench_analysis(folder, tmp / "analysis")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    figures = print_replay_figures(folder, t_read, n_read, rp)
+    figures = print_replay_figures(t_read, n_read, rp)
     if an is not None:
         print_analysis_figures(an)
         print_live_figures(live_s, live0, live1)
