@@ -78,8 +78,6 @@ class Command:
 def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: int) -> bytes:
     """The command payload of ``torque`` (N·m) and ``enable``."""
     e = 1.0 if enable else 0.0
-    if layout.fields == 2 and layout.enable_i >= 0:  # the usual layout: torque and enable
-        return layout.encode((torque, e) if layout.torque_i == 0 else (e, torque), counter)
     values = [0.0] * layout.fields
     values[layout.torque_i] = torque
     if layout.enable_i >= 0:

@@ -179,12 +179,6 @@ def _ramped(mode: Mode, gain: float, inp: SupervisorInputs, dt: float, ramps: Ra
     return gain, S_RAMP_OUT if gain > 0.0 else S_STANDBY
 
 
-def _unchanged(sv: Supervision, mode: Mode, gain: float, inp: SupervisorInputs, in_lane_since: float | None,
-               state: State) -> bool:
-    return (mode is sv.mode and sv.fault is F_NONE and gain == sv.gain and inp.requested == sv.requested_prev
-            and inp.reset == sv.reset_prev and in_lane_since == sv.in_lane_since and state is sv.state)
-
-
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float, ramps: Ramps) -> Supervision:
     """One supervisor cycle. Pure."""
     reset_edge = inp.reset and not sv.reset_prev
@@ -194,7 +188,5 @@ def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float, ramps
                            in_lane_since=None, state=S_FAULT)
     mode, in_lane_since = _lane_change_mode(mode, sv, inp, reset_edge, t, ramps.rearm_s)
     gain, state = _ramped(mode, sv.gain, inp, dt, ramps)
-    if _unchanged(sv, mode, gain, inp, in_lane_since, state):
-        return sv  # unchanged (a steady ACTIVE or STANDBY): the same object, none made
     return Supervision(mode=mode, fault=F_NONE, gain=gain, requested_prev=inp.requested, reset_prev=inp.reset,
                        in_lane_since=in_lane_since, state=state)

@@ -92,7 +92,7 @@ def _age(t: float, since: float | None) -> float:
 
 
 def _too_many_bad(history: int, limit: int) -> bool:
-    return history != 0 and history.bit_count() >= limit  # (0: nothing to count)
+    return history.bit_count() >= limit
 
 
 def find_fault(cfg: WatchdogConfig, feeds: Feeds, drained: Drained, bus_error: bool, tx_failed: int,
