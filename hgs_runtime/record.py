@@ -216,9 +216,6 @@ def jsonable(v):
     return str(v)
 
 
-_jsonable = jsonable  # the former name (hgs_runtime.replay and cli.replay import it)
-
-
 def write_json_atomic(path: Path, data: Mapping) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(jsonable(dict(data)), indent=2) + "\n")
