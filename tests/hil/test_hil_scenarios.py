@@ -381,7 +381,7 @@ class HilRun:
             return (f"n={len(fr)} median {q(0.5):.1f} p99 {q(0.99):.1f} max {g[-1] * 1e3:.1f} ms; gaps > 25/50/100/200"
                     f" ms: {[sum(1 for x in g if x > lim) for lim in (0.025, 0.05, 0.1, 0.2)]}; largest "
                     + ", ".join(f"{d * 1e3:.0f}@{t:.1f}" for d, t in big)
-                    + f"; delivery gaps > stale limit: {sum(1 for x in dg if x > self.p.stale_after)}, "
+                    + f"; delivery gaps > stale limit: {sum(1 for x in dg if x > self.p.config.watchdog.stale_after)}, "
                     f"delivery up to {late * 1e3:.0f} ms after the timestamp")
 
         self.note(f"EPS_Status {gaps(self.proto.EPS)}")
@@ -499,7 +499,7 @@ def test_nominal_trial_engages_and_stays_in_lane(hil: HilRun, hil_observe) -> No
     # Every engagement of runtime 1 (the start, the new enable request, each fault reset):
     # from the last frame at gain 0 to the first ACTIVE one, in the runtime's own cycles
     # (a ramp the loop skipped cycles in spans the same nominal time, in fewer frames).
-    n_ramp = round(hil.p.limits.ramp_in_s / PERIOD)
+    n_ramp = round(hil.p.config.command.limits.ramp_in_s / PERIOD)
     run1 = hil.cycles(*hil.run1_span())
     ramps = []
     for i in range(1, len(run1)):
@@ -523,7 +523,7 @@ def test_nominal_trial_engages_and_stays_in_lane(hil: HilRun, hil_observe) -> No
     assert not too_slow, f"ramp-ins (no cycle skipped) slower than {n_ramp} cycles: {too_slow}"
     timed = [r for r in ramps if r[1] <= n_ramp // 10] or ramps  # the loop (nearly) kept time
     ramp_s = statistics.median(r[2] for r in timed)
-    assert ramp_s <= hil.p.limits.ramp_in_s + TOL_S, f"ramp-in took {ramp_s:.3f} s"
+    assert ramp_s <= hil.p.config.command.limits.ramp_in_s + TOL_S, f"ramp-in took {ramp_s:.3f} s"
 
     cyc = hil.cycles(lo, hi)
     assert len(cyc) >= 0.5 * (hi - lo) / PERIOD, f"only {len(cyc)} command frames in {hi - lo:.1f} s"
@@ -584,7 +584,7 @@ def guest_faults(cyc: list[Cycle]) -> list[str]:
 
 def test_no_command_frame_exceeds_bound_or_rate_limit(hil: HilRun, hil_observe) -> None:
     hil.require("run1-exit")
-    lim = hil.p.limits
+    lim = hil.p.config.command.limits
     segments = [hil.cycles(*hil.run1_span())]
     for name in ("run2", "run3"):
         if f"{name}-exit" in hil.marks:
@@ -622,7 +622,7 @@ def test_lane_change_ramps_out_and_stays_latched(hil: HilRun, hil_observe) -> No
     lo = hil.wall(hk.LANE_CHANGE_AT)
     t_enable = hil.marks["enable-on"]
     half = hil.proto.course.lane_width / 2.0
-    limit = half + hil.p.lane_change_margin
+    limit = half + hil.p.config.watchdog.lane_change_margin
     offs = hk.lateral_offsets(hil.proto, hil.frames(hil.proto.POSE, lo - 1.0, t_enable + 3.0))
     t_cross = next((ts for ts, off in offs if ts >= lo and abs(off) > limit), None)
     assert t_cross is not None, f"the vehicle never left the lane (max |offset| {max(abs(o) for _, o in offs):.2f} m)"
@@ -642,7 +642,7 @@ def test_lane_change_ramps_out_and_stays_latched(hil: HilRun, hil_observe) -> No
     # runtime process in the busy guest stretches the bus time, not the ramp
     ramp, rows = hk.ramp_span(cyc[i_lc - 1:])
     wall = cyc[i_zero].cmd.ts - t_lc
-    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, (
+    assert ramp <= hil.p.config.command.limits.ramp_out_s + TOL_S, (
         f"ramp-out took {ramp:.3f} s ({wall:.3f} s on the bus): {fmt_rows(rows)}")
     fade = [abs(c.cmd.torque) for c in cyc[i_lc - 1:i_zero + 1]]
     assert all(b <= a + 1e-9 for a, b in zip(fade, fade[1:])), f"|torque| grew during the ramp-out: {fade}"
@@ -697,7 +697,7 @@ def analyse_window(hil: HilRun, name: str) -> dict:
     start = hil.marks["error-frame"] if name == "error-frame" else hil.wall(w.start)
     lo = start - 0.5
     hi = start + w.duration + RESET_DELAYS[-1] + 0.6
-    stale_after = hil.p.stale_after
+    stale_after = hil.p.config.watchdog.stale_after
     res: dict = {"window": w}
     if name in ("drop-steering", "drop-vehicle"):
         fid = hil.proto.EPS if name == "drop-steering" else hil.proto.POSE
@@ -706,7 +706,7 @@ def analyse_window(hil: HilRun, name: str) -> dict:
         res.update(t_bad=t_last + PERIOD, t_trig=t_last + stale_after, gap=gap)
     elif name in ("crc", "counter", "wrong-dlc"):
         bad = _bad_steering(hil, name, lo, hi)
-        n_fault = hil.p.invalid_to_fault
+        n_fault = hil.p.config.watchdog.invalid_to_fault
         assert len(bad) >= n_fault, f"only {len(bad)} bad EPS_Status frames on the bus"
         res.update(t_bad=bad[0], t_trig=bad[n_fault - 1], bad=len(bad))
     elif name == "second-controller":
@@ -945,7 +945,7 @@ def test_sigterm_ramps_out_and_sends_a_final_zero_frame(hil: HilRun, hil_observe
     assert i_ro is not None and i_ro <= 2, f"no RAMP_OUT within 2 frames of the signal: {after[:4]}"
     ramp, rows = hk.ramp_span([before[-1], *after][i_ro:])
     wall = after[i_zero].cmd.ts - t_sig
-    assert ramp <= hil.p.limits.ramp_out_s + TOL_S, (
+    assert ramp <= hil.p.config.command.limits.ramp_out_s + TOL_S, (
         f"ramp-out after SIGTERM took {ramp:.3f} s ({wall:.3f} s on the bus): {fmt_rows(rows)}")
     fade = [abs(c.cmd.torque) for c in after[max(0, i_ro - 1):i_zero + 1]]
     assert all(b <= a + 1e-9 for a, b in zip(fade, fade[1:])), f"|torque| grew during the ramp-out: {fade}"
@@ -1014,7 +1014,7 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     cfg = load_config(str(hk.CONFIG), None, [f"course={course}", f"bus.channel={vcan_channel}",
                                              f"rate_hz={HELD_UP_RATE_HZ:g}", *GUEST_SETS])
     params = build_params(cfg)
-    period, stale = params.period, params.stale_after
+    period, stale = params.period, params.config.watchdog.stale_after
     plant_bus = hk.MutableBus(make_bus(can_filters=[{"can_id": params.protocol.command.frame_id,
                                                      "can_mask": 0x7FF, "extended": False}]))
     plant = Emulator(build_node(cfg, params), plant_bus, period)
