@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-import structlog
 
-from hgs_runtime import cli
 from hgs_runtime.analysis.metrics import METRIC_KEYS
+
+from clikit import hgs as _hgs
 
 COURSE = """\
 name: short
@@ -25,16 +25,6 @@ segments:
   - {type: arc, length_m: 220, radius_m: 200, turn: left}
   - {type: straight, length_m: 200}
 """
-
-
-def _hgs(argv) -> int:
-    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
-    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
-    try:
-        return cli.main(list(argv))
-    finally:
-        structlog.reset_defaults()
-
 
 
 @pytest.fixture(scope="module")

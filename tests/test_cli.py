@@ -10,25 +10,14 @@ from __future__ import annotations
 import importlib
 import json
 import subprocess
-import sys
 import uuid
 
 import pytest
-import structlog
 
 from hgs_runtime import __version__, cli
 from hgs_runtime.cli.status import StatusLine, print_summary
 
-HGS = [sys.executable, "-m", "hgs_runtime.cli"]
-
-
-def _hgs(argv) -> int:
-    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
-    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
-    try:
-        return cli.main(list(argv))
-    finally:
-        structlog.reset_defaults()
+from clikit import HGS, hgs as _hgs
 
 
 def _channel() -> str:

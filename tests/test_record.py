@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -15,9 +14,7 @@ import can
 import numpy as np
 import pytest
 
-import structlog
 
-from hgs_runtime import cli
 from hgs_runtime.config import load_config
 from hgs_runtime.record import (LIVE_COLUMNS, SIM_COLUMNS, default_trial_dir, load_cycles, read_csv_table,
                                 sha256_file)
@@ -25,17 +22,7 @@ from hgs_runtime.replay import read_log, replay
 from hgs_runtime.runtime import build_params
 from hgs_runtime.step import RECORD_FIELDS
 
-HGS = [sys.executable, "-m", "hgs_runtime.cli"]
-
-
-def _hgs(argv) -> int:
-    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
-    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
-    try:
-        return cli.main(list(argv))
-    finally:
-        structlog.reset_defaults()
-
+from clikit import HGS, hgs as _hgs
 
 
 def _channel(tag: str) -> str:

@@ -12,24 +12,14 @@ import can
 import numpy as np
 import pytest
 
-import structlog
 
-from hgs_runtime import cli
 from hgs_runtime.replay import ConfigMismatch, LogError, load_trial_config, play, read_log, replay
 from hgs_runtime.runtime import build_params
 
+from clikit import hgs as _hgs
+
 EPS_ID = 0x110
 CMD_ID = 0x100
-
-
-def _hgs(argv) -> int:
-    """``hgs ...`` in this process; structlog is reset afterwards, since ``cli.main``
-    binds it to the sys.stderr of the moment (a pytest capture that is closed later)."""
-    try:
-        return cli.main(list(argv))
-    finally:
-        structlog.reset_defaults()
-
 
 
 def _channel(tag: str) -> str:
