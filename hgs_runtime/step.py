@@ -38,7 +38,7 @@ from .frames import Frame
 from .guidance import GuidanceTerms, guidance_terms
 from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
-from .protocol import Protocol
+from .protocol import LOGICAL_SIGNALS, Protocol
 from .supervisor import Inhibit, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
 
@@ -67,8 +67,8 @@ class StepConfig:
         self.initial_preset: Final = initial_preset  # -1: the config's own gains
 
 
-# the step's status values, in this order (the status message carries any of them)
-STATUS_VALUES: Final = ("state", "fault_code", "e_y", "e_theta", "late_cycles", "missed_cycles")
+# the status signals in their one order (the protocol's); the report phase builds its values so
+STATUS_VALUES: Final = tuple(LOGICAL_SIGNALS["status"])  # state, fault_code, e_y, e_theta, late_cycles, missed_cycles
 
 
 class StatusLayout:
