@@ -8,6 +8,7 @@ and returns the exit status:
 ``run``            :mod:`.run` (the live loop, :func:`hgs_runtime.session.run_live`)
 ``sim``            :mod:`.sim` (lock-step simulation)
 ``emulate``        :mod:`.emulate` (the emulator node on a bus)
+``commission``     :mod:`.commission` (the commissioning routine of a newly wired unit)
 ``replay``         :mod:`.replay` (a recorded log through the step, or onto a bus)
 ``analyze``        :mod:`.analyze` (metrics and plots of trials)
 ``check-config``   :mod:`.config`
@@ -69,6 +70,12 @@ def emulate_command(args) -> int:
     return run_cli(args)
 
 
+def commission_command(args) -> int:
+    from .commission import run_cli
+
+    return run_cli(args)
+
+
 def replay_command(args) -> int:
     from .replay import run_cli
 
@@ -87,6 +94,7 @@ COMMANDS = {
     "dbc": dbc_command,
     "sim": sim_command,
     "emulate": emulate_command,
+    "commission": commission_command,
     "replay": replay_command,
     "analyze": analyze_command,
 }
@@ -146,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_parsers(sub)
     add_sim_parser(sub)
     add_emulate_parser(sub)
+    add_commission_parser(sub)
     add_replay_parser(sub)
     add_analyze_parser(sub)
     return ap
@@ -214,6 +223,18 @@ def add_emulate_parser(sub) -> None:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
                    help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
                         "second-controller@4, wrong-dlc@5, counter@5, delay@5:1 (repeatable)")
+
+
+def add_commission_parser(sub) -> None:
+    p = sub.add_parser("commission", help="check a newly wired steering unit: feeds, latency, torque sign and scale")
+    add_config_options(p)
+    p.add_argument("--yes", action="store_true",
+                   help="confirm every prompt (hands off) without asking, for scripts and tests")
+    p.add_argument("--dir", default="commissioning", help="folder of the reports (default: commissioning)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION[:VALUE]]]",
+                   help="emulated unit only: a fault injection, e.g. motor-reversed, torque-scale::0.5, "
+                        "command-latency::0.04 (repeatable)")
 
 
 def add_replay_parser(sub) -> None:

@@ -14,6 +14,7 @@ The emulated steering unit enforces its own safety, independent of the runtime:
 * the command is clamped to the motor's own limit (``config/plant.yaml``);
 * a disabled command → 0 at once.
 
+The echoed ``motor_torque`` is what the motor applied (after the injected faults).
 Fault injection (:class:`Injection`) makes it misbehave on purpose for tests.
 """
 
@@ -50,6 +51,10 @@ FAULT_KINDS: Final = (
     "turn-signal",  # turn signal on
     "lane-change",  # the driver changes into the lane on the right
     "ignore-timeout",  # the unit's own 50 ms command timeout disabled (a broken unit)
+    "motor-reversed",  # the motor applies every command with the opposite sign (a wiring fault)
+    "torque-scale",  # the motor applies `value` (default 0.5) times the command (a scale fault)
+    "command-latency",  # a command takes effect `value` seconds (default 0.04) after it arrived
+    "driver-turn",  # the emulated driver holds `value` N·m (default +1, to the left) on the wheel
 )
 
 
@@ -121,6 +126,7 @@ class PlantNode:
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
+        self._pending: list[tuple[float, float, bool]] = []  # (due, torque, enable): command-latency
         self.cmd_track = CounterTrack()  # see hgs_runtime.feeds.track_counter
         self.timed_out = True
         self.steer_counter = 0
@@ -153,6 +159,11 @@ class PlantNode:
         self._max_step = p.max_counter_step
         self._unit_fault_state = next(iter(p.unit_state_fault), 3)
 
+    def inject(self, injection: Injection) -> None:
+        """Add a fault injection while the node runs (an emulated operator turning the wheel, say)."""
+        self.injections.append(injection)
+        self._active_t = math.nan  # the active set is looked up afresh
+
     # -- inputs from the runtime --------------------------------------------
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
                 is_extended: bool = False) -> None:
@@ -169,12 +180,30 @@ class PlantNode:
             self.counters.commands_rejected += 1
             return
         self.counters.commands_ok += 1
-        self.cmd_torque = values[self._ti]
-        self.cmd_enable = bool(values[self._ei]) if self._ei >= 0 else True
+        torque: float = values[self._ti]
+        enable = bool(values[self._ei]) if self._ei >= 0 else True
+        lag = self._active("command-latency", t)
+        if lag is not None or self._pending:
+            delay = 0.0 if lag is None else (lag.value if lag.value is not None else 0.04)
+            self._pending.append((t + delay, torque, enable))  # in order, also once the injection ends
+            return
+        self.cmd_torque = torque
+        self.cmd_enable = enable
         self.cmd_t = t
+
+    def _release(self, t: float) -> None:
+        """Commands held back by the command-latency injection take effect when due."""
+        pending = self._pending
+        while pending and pending[0][0] <= t + 1e-9:
+            due, torque, enable = pending.pop(0)
+            self.cmd_torque = torque
+            self.cmd_enable = enable
+            self.cmd_t = due
 
     def applied_command(self, t: float) -> tuple[float, bool]:
         """The torque the unit's motor is asked for, after the unit's own checks."""
+        if self._pending:
+            self._release(t)
         cmd_t = self.cmd_t
         if cmd_t is None or (t - cmd_t > self.command_timeout_s + 1e-9
                              and "ignore-timeout" not in self._actives(t)):
@@ -280,6 +309,7 @@ class PlantNode:
             lc = act.get("lane-change")
             if lc is not None:
                 shift = lc.value if lc.value is not None else -self.course.lane_width
+            torque = _motor_fault(act, torque)
         errors = lane_errors(self.course, st.x, st.y, st.yaw + st.beta, st.speed, self.driver_t_near,
                              self.driver_t_far, self._hints)
         self._hints = errors.hints
@@ -287,7 +317,20 @@ class PlantNode:
         self.guidance_felt = felt
         self.driver_torque = self.driver.step(dt, errors.e_y + shift, errors.e_theta, st.phi, felt,
                                               station=errors.station)
+        turn = act.get("driver-turn") if act else None
+        if turn is not None:
+            self.driver_torque = turn.value if turn.value is not None else 1.0
         plant.step(dt, self.driver_torque, torque, enabled)
+
+
+def _motor_fault(act: dict[str, Injection], torque: float) -> float:
+    """The torque a faulty motor applies for the command ``torque`` (motor-reversed, torque-scale)."""
+    if "motor-reversed" in act:
+        torque = -torque
+    scale = act.get("torque-scale")
+    if scale is not None:
+        torque *= scale.value if scale.value is not None else 0.5
+    return torque
 
 
 def _flip_crc(codec, payload: bytes) -> bytes:

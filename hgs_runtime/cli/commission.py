@@ -1,0 +1,45 @@
+"""``hgs commission``: the guided commissioning routine (:mod:`hgs_runtime.commission`)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from ..config import ConfigError, load_config
+from ..runtime import build_params
+from ..sim.node import Injection
+
+EXIT_FAILED = 1
+
+
+def parse_injections(texts, emulated: bool) -> list[Injection]:
+    """The ``--inject`` values (only for the emulated unit); a malformed one is a usage error."""
+    if texts and not emulated:
+        raise ConfigError("--inject", "inject", problem="fault injections need the emulated unit (sim.emulate: true)")
+    try:
+        return [Injection.parse(s) for s in texts]
+    except ValueError as e:
+        raise ConfigError("--inject", "inject", problem=str(e)) from None
+
+
+def run_cli(args) -> int:
+    from ..commission.operator import ConsoleOperator
+    from ..commission.routine import run_commission
+
+    cfg = load_config(args.config, args.preset, args.overrides)
+    params = build_params(cfg)
+    injections = parse_injections(args.inject, cfg.sim.emulate)
+    console = ConsoleOperator(yes=args.yes)
+    outcome = run_commission(cfg, params, console, injections=injections, root=args.dir)
+    report = outcome.report
+    if args.json:
+        print(json.dumps({**report, "folder": str(outcome.folder)}))
+    else:
+        for c in report["checks"]:
+            print(f"{'PASS' if c['passed'] else 'FAIL'}  {c['name']:<12} {c['message']}")
+        if report["stopped"]:
+            print(f"STOP  {report['stopped']}")
+    verdict = "PASSED" if outcome.passed else f"FAILED: {report['first_problem']}"
+    print(f"commissioning {verdict} (unit {report['unit']}, config {report['config_hash']}; "
+          f"report in {outcome.folder})", file=sys.stderr if args.json else sys.stdout)
+    return 0 if outcome.passed else EXIT_FAILED

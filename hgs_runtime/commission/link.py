@@ -1,0 +1,367 @@
+"""The commissioning link: a 120 Hz loop on the bus that judges every input frame and sends safe torque.
+
+:class:`Link` runs in a thread of its own for the whole routine. Every cycle it
+
+1. drains the bus and judges each frame of a mapped input message (steering unit,
+   vehicle state, experiment-host control) with the message's codec (DLC, CRC, range)
+   and the runtime's counter rule (:func:`hgs_runtime.feeds.track_counter`; a repeated
+   vehicle sequence value is a frozen simulator), counting frames, rejections by reason
+   and the longest gap per message (:class:`MessageStats`);
+2. keeps every valid steering frame as a :class:`SteeringRow` (its time, echoed motor
+   torque, wheel angle, driver torque) and the newest vehicle speed;
+3. sends one command frame: the torque the playing :class:`Program` asks for, shaped by
+   the runtime's limiter (:func:`hgs_runtime.limits.limit`, with the commissioning
+   limits: at most 0.5 N·m, the config's rates) and held to the same limits by the
+   independent output checker (:func:`hgs_runtime.checker.check_command`) on the frame
+   as decoded back from its bytes. A refused frame is never sent: a zero, disabled one
+   goes out instead and the program is aborted.
+
+A program is aborted, and the torque cut to 0 at once, on a refused frame, a steering
+unit that reports its fault state or is not ready, steering frames older than the
+staleness limit, an echoed motor torque or a wheel angle outside the routine's bounds,
+or :meth:`Link.abort` (the operator's key press). Between programs the link sends
+zero, disabled commands, so the unit always sees a live controller.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Callable
+
+import can
+
+from ..checker import Violation, check_command
+from ..command import CommandLayout, encode_command, read_back
+from ..feeds import CounterTrack, counter_step_ok, track_counter
+from ..limits import Limits, limit
+from ..protocol import Protocol, RejectReason
+
+INPUT_GROUPS = ("steering", "vehicle", "control")
+
+
+class MessageStats:
+    """Frames of one input message over a measuring window."""
+
+    def __init__(self, *, name: str, group: str) -> None:
+        self.name = name
+        self.group = group
+        self.frames = 0  # all frames with the message's id
+        self.rejected: dict[str, int] = {}  # reason name -> count
+        self.first_t: float | None = None
+        self.last_t: float | None = None
+        self.max_gap_s = 0.0  # longest pause between two frames
+
+    def count(self, t: float, reason: RejectReason) -> None:
+        self.frames += 1
+        if reason is not RejectReason.NONE:
+            self.rejected[reason.name] = self.rejected.get(reason.name, 0) + 1
+        if self.last_t is not None:
+            self.max_gap_s = max(self.max_gap_s, t - self.last_t)
+        if self.first_t is None:
+            self.first_t = t
+        self.last_t = t
+
+    def rate_hz(self) -> float:
+        if self.first_t is None or self.last_t is None or self.frames < 2 or self.last_t <= self.first_t:
+            return 0.0
+        return (self.frames - 1) / (self.last_t - self.first_t)
+
+    def figures(self) -> dict:
+        return {"frames": self.frames, "rate_hz": self.rate_hz(), "rejected": dict(self.rejected),
+                "rejected_total": sum(self.rejected.values()), "max_gap_s": self.max_gap_s}
+
+
+class SteeringRow:
+    """One valid steering-unit frame (SI, ISO 8855 signs)."""
+
+    __slots__ = ("t", "motor_torque", "wheel_angle", "driver_torque", "unit_state")
+
+    def __init__(self, *, t: float, motor_torque: float, wheel_angle: float, driver_torque: float,
+                 unit_state: int) -> None:
+        self.t = t  # s, the frame's time stamp (wall clock, as the command rows)
+        self.motor_torque = motor_torque  # N·m, the unit's echo of what its motor applies
+        self.wheel_angle = wheel_angle  # rad, + left
+        self.driver_torque = driver_torque  # N·m, + left
+        self.unit_state = unit_state
+
+
+class CommandRow:
+    """One sent command frame."""
+
+    __slots__ = ("t", "torque", "enable")
+
+    def __init__(self, *, t: float, torque: float, enable: bool) -> None:
+        self.t = t  # s, when it was sent (wall clock)
+        self.torque = torque  # N·m, as the unit decodes it
+        self.enable = enable
+
+
+class Program:
+    """A torque profile to play: ``target(t)`` N·m for ``t`` in [0, duration_s) after its start."""
+
+    def __init__(self, *, name: str, duration_s: float, target: Callable[[float], float],
+                 until: Callable[["Link"], bool] | None = None) -> None:
+        self.name = name
+        self.duration_s = duration_s
+        self.target = target
+        self.until = until  # ends the program early when true (checked every cycle)
+
+
+def pulse_train(amplitude: float, pulses: int, hold_s: float, pause_s: float) -> Callable[[float], float]:
+    """Pulses of alternating sign (+ first): each ``amplitude`` for ``hold_s``, then 0 for ``pause_s``.
+
+    The steps are the limiter's to ramp (the config's rate limits)."""
+    period = hold_s + pause_s
+
+    def target(t: float) -> float:
+        i = int(t // period)
+        if i >= pulses or t - i * period >= hold_s:
+            return 0.0
+        return amplitude if i % 2 == 0 else -amplitude
+
+    return target
+
+
+class Bounds:
+    """What aborts a program beside the link's own rules."""
+
+    def __init__(self, *, max_echo_nm: float, max_wheel_rad: float) -> None:
+        self.max_echo_nm = max_echo_nm  # |echoed motor torque| above this: the unit applies too much
+        self.max_wheel_rad = max_wheel_rad  # |wheel angle - its value at the start| above this
+
+
+class Played:
+    """How a program ended."""
+
+    def __init__(self, *, name: str, aborted: str | None, start_t: float, end_t: float) -> None:
+        self.name = name
+        self.aborted = aborted  # why it was aborted (None: it ran to its end)
+        self.start_t = start_t
+        self.end_t = end_t
+
+
+def _plausible(ts: float, now: float) -> float:
+    """A frame's time stamp when it is on the wall clock (within 1 s of now), else now."""
+    return ts if ts and abs(ts - now) < 1.0 else now
+
+
+class _Judge:
+    """Judges the frames of every mapped input message and keeps their figures."""
+
+    def __init__(self, protocol: Protocol, resync_after: float) -> None:
+        self.protocol = protocol
+        self.resync_after = resync_after
+        self.routes = {key: codec for key, codec in protocol.by_id().items() if codec.group in INPUT_GROUPS}
+        self.stats: dict[str, MessageStats] = {}
+        self.tracks: dict[str, CounterTrack] = {}
+        self.sequences: dict[str, int] = {}
+        self.unknown = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.stats = {c.name: MessageStats(name=c.name, group=c.group) for c in self.routes.values()}
+        self.unknown = 0
+
+    def judge(self, msg: can.Message, t: float) -> tuple[str, tuple] | None:
+        """``(group, values)`` of a valid input frame, else None (the frame is counted either way)."""
+        codec = self.routes.get((msg.arbitration_id, bool(msg.is_extended_id)))
+        if codec is None:
+            self.unknown += 1
+            return None
+        reason, values, counter, sequence = codec.check(bytes(msg.data), msg.dlc)
+        if codec.counter is not None:
+            reason, self.tracks[codec.name] = track_counter(
+                reason, counter, self.tracks.get(codec.name, CounterTrack()), t, self.resync_after,
+                codec.modulus, self.protocol.max_counter_step)
+        if codec.sequence is not None and reason is RejectReason.NONE:
+            modulus = codec.sequence.mask + 1
+            reason = counter_step_ok(self.sequences.get(codec.name, -1), sequence, modulus, modulus - 1)
+            self.sequences[codec.name] = sequence
+        self.stats[codec.name].count(t, reason)
+        return (codec.group, values) if reason is RejectReason.NONE else None
+
+
+class Link:
+    """The commissioning loop on ``bus`` (see the module text)."""
+
+    def __init__(self, *, bus: can.BusABC, protocol: Protocol, period: float, limits: Limits, stale_after: float,
+                 bounds: Bounds, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.bus = bus
+        self.protocol = protocol
+        self.period = period
+        self.limits = limits
+        self.stale_after = stale_after
+        self.bounds = bounds
+        self.clock = clock
+        self.layout = CommandLayout(protocol.command)
+        self.judge = _Judge(protocol, stale_after)
+        steer = protocol.steering.logical
+        self._si = {name: steer.index(name) if name in steer else -1
+                    for name in ("motor_torque", "wheel_angle", "driver_torque", "unit_state")}
+        self._speed_at = protocol.vehicle_index("speed")
+        self.steering: list[SteeringRow] = []
+        self.commands: list[CommandRow] = []
+        self.speed = math.nan  # m/s, the newest vehicle speed
+        self.violations = 0
+        self._lock = threading.Lock()
+        self._program: Program | None = None
+        self._program_t0 = 0.0
+        self._wheel0 = math.nan
+        self._aborted: str | None = None
+        self._done = threading.Event()
+        self._stop = threading.Event()
+        self._sent = 0.0
+        self._exact = 0.0
+        self._sent_t: float | None = None
+        self._counter = 0
+        self._thread = threading.Thread(target=self._run, name="hgs-commission", daemon=True)
+
+    # -- control from the routine ----------------------------------------------
+    def start(self) -> "Link":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def play(self, program: Program, on_wait: Callable[[], str | None] | None = None) -> Played:
+        """Play ``program`` and wait for its end; ``on_wait()`` is polled meanwhile and
+        aborts the program with the reason it returns (a key press, say)."""
+        with self._lock:
+            self._aborted = None
+            self._done.clear()
+            self._wheel0 = self.steering[-1].wheel_angle if self.steering else math.nan
+            self._program_t0 = time.time()
+            self._program = program
+        start = self._program_t0
+        while not self._done.wait(0.02):
+            reason = on_wait() if on_wait is not None else None
+            if reason:
+                self.abort(reason)
+            if not self._thread.is_alive():
+                self.abort("the commissioning loop stopped")
+                break
+        return Played(name=program.name, aborted=self._aborted, start_t=start, end_t=time.time())
+
+    def abort(self, reason: str) -> None:
+        with self._lock:
+            if self._program is not None:
+                self._aborted = reason
+                self._program = None
+                self._done.set()
+
+    def newest(self) -> SteeringRow | None:
+        return self.steering[-1] if self.steering else None
+
+    # -- the loop ----------------------------------------------------------------
+    def _run(self) -> None:
+        period = self.period
+        t0 = (math.floor(self.clock() / period) + 1) * period  # the grid the embedded emulator keeps
+        k = 0
+        try:
+            while not self._stop.is_set():
+                deadline = t0 + k * period
+                now = self.clock()
+                if deadline > now:
+                    time.sleep(deadline - now)
+                else:
+                    k += int((now - deadline) // period)  # overran: skip, never burst
+                self._cycle()
+                k += 1
+        finally:
+            self._final_frame()  # a zero, disabled command, whatever happened
+
+    def _cycle(self) -> None:
+        now = time.time()
+        while True:
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                break
+            if not msg.is_error_frame:
+                self._take(msg, _plausible(msg.timestamp, now))
+        with self._lock:
+            program = self._program
+            reason = self._fault(now) if program is not None else None
+            if reason is not None:
+                self._aborted, self._program, program = reason, None, None
+                self._done.set()
+            t_rel = now - self._program_t0
+            if program is not None and (t_rel >= program.duration_s or (program.until and program.until(self))):
+                self._program, program = None, None
+                self._done.set()
+            target = program.target(t_rel) if program is not None else 0.0
+        self._command(target, program is not None, now)
+
+    def _take(self, msg: can.Message, t: float) -> None:
+        judged = self.judge.judge(msg, t)
+        if judged is None:
+            return
+        group, values = judged
+        if group == "steering":
+            si = self._si
+
+            def v(name: str) -> float:
+                return float(values[si[name]]) if si[name] >= 0 else math.nan
+
+            us = si["unit_state"]
+            self.steering.append(SteeringRow(t=t, motor_torque=v("motor_torque"), wheel_angle=v("wheel_angle"),
+                                             driver_torque=v("driver_torque"),
+                                             unit_state=int(values[us]) if us >= 0 else -1))
+        elif group == "vehicle":
+            part, field = self._speed_at
+            if part >= 0 and self.protocol.vehicle[part].frame_id == msg.arbitration_id:
+                self.speed = float(values[field])
+
+    def _fault(self, now: float) -> str | None:
+        """Why a playing program must stop now (None: it may go on)."""
+        row = self.newest()
+        if row is None or now - row.t > self.stale_after:
+            return f"no valid {self.protocol.steering.name} frame for more than {self.stale_after * 1e3:.0f} ms"
+        if row.unit_state in self.protocol.unit_state_fault:
+            return f"the steering unit reports its fault state ({row.unit_state})"
+        if self.violations:
+            return "the output checker refused a command frame"
+        b = self.bounds
+        if abs(row.motor_torque) > b.max_echo_nm:
+            return (f"the unit applied {row.motor_torque:+.2f} N·m (echoed motor torque), more than "
+                    f"{b.max_echo_nm:.2f} N·m")
+        if not math.isnan(self._wheel0) and abs(row.wheel_angle - self._wheel0) > b.max_wheel_rad:
+            return (f"the wheel turned {math.degrees(row.wheel_angle - self._wheel0):+.1f}°, beyond "
+                    f"±{math.degrees(b.max_wheel_rad):.0f}°")
+        return None
+
+    def _command(self, target: float, playing: bool, now: float) -> None:
+        """The limiter, the encoding, the independent check of the frame's bytes, the send."""
+        lim = self.limits
+        dt = now - self._sent_t if self._sent_t is not None else self.period
+        exact, torque = 0.0, 0.0
+        if playing:
+            shaped = limit(self._exact, target, 1.0, dt, lim)
+            exact, torque = shaped.exact, shaped.command
+        payload = encode_command(self.layout, torque, playing, self._counter)
+        torque, enable = read_back(self.layout, payload)
+        if check_command(torque, enable, self._sent, dt, lim) is not Violation.OK:
+            self.violations += 1  # never sent: a zero, disabled frame instead; the program aborts
+            payload = encode_command(self.layout, 0.0, False, self._counter)
+            torque, enable, exact = 0.0, False, 0.0
+        self._exact = exact
+        self._send(payload, torque, enable, now)
+
+    def _final_frame(self) -> None:
+        self._send(encode_command(self.layout, 0.0, False, self._counter), 0.0, False, time.time())
+
+    def _send(self, payload: bytes, torque: float, enable: bool, t: float) -> None:
+        """Send a checked frame; a frame that never reached the bus gives its counter to the next."""
+        cmd = self.protocol.command
+        try:
+            self.bus.send(can.Message(arbitration_id=cmd.frame_id, is_extended_id=cmd.is_extended,
+                                      data=payload, timestamp=t), timeout=0)
+        except (can.CanError, OSError):
+            return  # the unit's own command timeout cuts the torque; the feeds' figures show the gap
+        if self.layout.modulus > 0:
+            self._counter = (self._counter + 1) % self.layout.modulus
+        self._sent, self._sent_t = torque, t
+        self.commands.append(CommandRow(t=t, torque=torque, enable=enable))

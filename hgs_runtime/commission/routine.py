@@ -1,0 +1,216 @@
+"""The commissioning routine: the steps, in order, against the connected (or emulated) unit.
+
+1. **Hands off**: the operator confirms that the wheel is free.
+2. **Feeds and zero offset** (:data:`FEED_WINDOW_S`, no torque): every input message's
+   rate and integrity, and the driver-torque sensor's mean.
+3. **Torque pulses** (only when the steering unit is heard and ready): :data:`PULSES`
+   pulses of alternating sign, :data:`AMPLITUDE_NM`, ramped by the limiter at the
+   config's rates and held to at most 0.5 N·m by the output checker (see
+   :mod:`.link`); any fault or key press aborts them. From them: the command latency
+   (the unit's echoed motor torque) and the wheel's response against the plant model's.
+4. **Wheel-angle sign**: the operator turns the wheel to the left.
+
+The checks are :mod:`.checks`; the report is :mod:`.report`. On the built-in
+emulated unit (``sim.emulate``) the emulator runs in this process with the hands-off
+driver, and the operator's turn to the left is the emulated driver's.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from datetime import datetime, timezone
+
+from ..config import resolve_sim_path
+from ..live import open_bus
+from ..session import check_emulation
+from ..sim.emulator import start_embedded_emulator
+from ..sim.node import Injection
+from ..sim.plant import load_plant_params
+from .checks import (
+    Check,
+    Thresholds,
+    check_feeds,
+    check_latency,
+    check_response,
+    check_wheel_sign,
+    check_zero_offset,
+    echo_gain,
+    expected_response,
+    step_latencies,
+)
+from .link import Bounds, Link, Program, pulse_train
+from .operator import ConsoleOperator, EmulatedOperator
+from .report import DEFAULT_ROOT, config_hash, unit_name, write_report
+
+MAX_PULSE_NM = 0.5  # no commissioning command is larger, whatever the config's limits
+AMPLITUDE_NM = 0.5
+PULSES = 4
+HOLD_S = 0.6
+PAUSE_S = 0.6
+SETTLE_S = 0.5  # before the feeds are measured: the wheel at rest, the link's first frames in
+FEED_WINDOW_S = 2.0
+TURN_WAIT_S = 10.0  # for the operator to turn the wheel
+MAX_WHEEL_DEG = 30.0  # a pulse that turns the wheel further is aborted
+ECHO_MARGIN_NM = 0.25  # an echoed torque above the pulse by more than this aborts
+
+
+class Outcome:
+    """What the routine found, and where its report is."""
+
+    def __init__(self, *, report: dict, folder) -> None:
+        self.report = report
+        self.folder = folder
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.report["passed"])
+
+
+def commission_limits(params):
+    """The runtime's limits with the bound lowered to :data:`MAX_PULSE_NM`."""
+    lim = params.config.command.limits
+    return lim._replace(max_torque=min(MAX_PULSE_NM, lim.max_torque))
+
+
+def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[Injection] | None = None,
+                   root=DEFAULT_ROOT, thresholds: Thresholds | None = None) -> Outcome:
+    """Run the routine on the config's bus (starting the emulated unit when the config asks)."""
+    check_emulation(cfg)
+    th = thresholds or Thresholds()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    emulator = (start_embedded_emulator(cfg, params, injections=list(injections or []), condition="hands-off")
+                if cfg.sim.emulate else None)
+    operator = EmulatedOperator(node=emulator.emulator.node, console=console) if emulator else console
+    link = None
+    checks: list[Check] = []
+    stopped: str | None = "the routine did not start"
+    expected: tuple = ()
+    try:
+        bus = open_bus(cfg.bus, params.protocol)
+        try:
+            link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
+                        stale_after=params.config.feeds.stale_after,
+                        bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM,
+                                      max_wheel_rad=math.radians(MAX_WHEEL_DEG))).start()
+            checks, stopped, expected = _steps(link, operator, cfg, params, th)
+        finally:
+            if link is not None:
+                link.stop()
+            bus.shutdown()
+    finally:
+        if emulator is not None:
+            emulator.stop()
+    report = _report(cfg, link, checks, stopped, th, started, injections or [])
+    return Outcome(report=report, folder=write_report(cfg, report, _traces(link, expected), root))
+
+
+def _steps(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
+    """The routine's steps (module text): the checks, why it stopped early (None: it did not),
+    and the expected wheel response for the plot."""
+    if not operator.confirm("Hands off: is the steering wheel free to turn (nobody touching it)?"):
+        return [], "the operator did not confirm that the wheel is free", ()
+    time.sleep(SETTLE_S)
+    link.judge.reset()
+    t_a = time.time()
+    time.sleep(FEED_WINDOW_S)
+    stats, t_b = link.judge.stats, time.time()
+    link.judge.reset()
+    checks = [check_feeds(stats, cfg.rate_hz, params.config.feeds.stale_after, th),
+              check_zero_offset([r for r in list(link.steering) if t_a <= r.t <= t_b], th)]
+    newest = link.newest()
+    if newest is None or time.time() - newest.t > params.config.feeds.stale_after:
+        return checks, f"no torque applied: no valid {params.protocol.steering.name} frames", ()
+    if newest.unit_state not in params.protocol.unit_state_ready:
+        return checks, f"no torque applied: the steering unit is not ready (unit state {newest.unit_state})", ()
+    pulses, stopped, expected = _pulses(link, operator, cfg, params, th)
+    checks += pulses
+    if stopped:
+        return checks, stopped, expected
+    checks.append(_turn_left(link, operator, th))
+    return checks, None, expected
+
+
+def _pulses(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
+    """The torque pulses, and the latency and response checks made of them."""
+    operator.say(f"Torque pulses of ±{AMPLITUDE_NM:.1f} N·m for {PULSES * (HOLD_S + PAUSE_S):.1f} s "
+                 "(any key aborts).")
+    program = Program(name="pulses", duration_s=PULSES * (HOLD_S + PAUSE_S),
+                      target=pulse_train(AMPLITUDE_NM, PULSES, HOLD_S, PAUSE_S))
+    with operator.watching_keys() as poll:
+        played = link.play(program, on_wait=poll)
+    if played.aborted:
+        return ([Check(name="pulses", passed=False, message=f"torque pulses aborted: {played.aborted}",
+                       figures={"after_s": played.end_t - played.start_t})],
+                f"torque pulses aborted: {played.aborted}", ())
+    time.sleep(0.1)  # the last echoes
+    commands = [c for c in list(link.commands) if played.start_t <= c.t <= played.end_t]
+    steering = [r for r in list(link.steering) if played.start_t <= r.t <= played.end_t + 0.1]
+    latency = check_latency(commands, steering, th)
+    lat = sorted(step_latencies(commands, steering))
+    plant_params = load_plant_params(resolve_sim_path(cfg, cfg.sim.plant))
+    dead_time = max(0.0, lat[len(lat) // 2] - plant_params.motor_time_constant) if lat else 0.0
+    resp = expected_response(plant_params, commands, steering, played.start_t, played.end_t, params.period,
+                             link.speed, dead_time)
+    response = check_response(resp, AMPLITUDE_NM, echo_gain(commands, steering, 0.1), th)
+    phi0 = steering[0].wheel_angle if steering else 0.0  # the expected curve starts from the wheel's angle
+    expected = ([played.start_t + t for t in resp.t], [phi0 + e for e in resp.expected])
+    return [latency, response], None, expected
+
+
+def _turn_left(link: Link, operator, th: Thresholds) -> Check:
+    """Ask for a turn to the left and watch the wheel until it was turned and let go (or a time-out)."""
+    phi0 = link.newest().wheel_angle
+    t_a = time.time()
+    operator.turn_left()
+    peak, reached = 0.0, None
+    while time.time() - t_a < TURN_WAIT_S:
+        time.sleep(0.02)
+        now = link.newest()
+        dev = now.wheel_angle - phi0
+        peak = max(peak, abs(dev))
+        if reached is None and peak >= 2.0 * th.min_turn_rad:
+            reached = time.time()
+        if reached is not None and (abs(dev) < 0.5 * peak or time.time() - reached > 3.0):
+            break
+    return check_wheel_sign([r for r in list(link.steering) if r.t >= t_a], th)
+
+
+def _report(cfg, link: Link | None, checks: list[Check], stopped: str | None, th: Thresholds, started: str,
+            injections: list[Injection]) -> dict:
+    failed = [c for c in checks if not c.passed]
+    commands = link.commands if link is not None else []
+    return {
+        "passed": not failed and stopped is None and bool(checks),
+        "unit": unit_name(cfg),
+        "config_hash": config_hash(cfg),
+        "config": cfg.source,
+        "bus": {"interface": cfg.bus.interface, "channel": cfg.bus.channel},
+        "emulated": bool(cfg.sim.emulate),
+        "injections": [f"{i.kind}@{i.start_s:g}" + ("" if i.value is None else f"::{i.value:g}") for i in injections],
+        "started_utc": started,
+        "finished_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "first_problem": failed[0].message if failed else stopped,
+        "stopped": stopped,
+        "checks": [c.to_dict() for c in checks],
+        "thresholds": th.figures(),
+        "commands": {"sent": len(commands), "max_abs_nm": max((abs(c.torque) for c in commands), default=0.0),
+                     "checker_refusals": link.violations if link is not None else 0,
+                     "bound_nm": MAX_PULSE_NM},
+    }
+
+
+def _traces(link: Link | None, expected: tuple) -> dict:
+    """The series of the plot, in seconds from the first command."""
+    if link is None:
+        return {"command_t": [], "command_nm": [], "steering_t": [], "motor_torque_nm": [], "wheel_angle_rad": [],
+                "driver_torque_nm": []}
+    commands, steering = list(link.commands), list(link.steering)
+    t0 = commands[0].t if commands else (steering[0].t if steering else 0.0)
+    out = {"command_t": [c.t - t0 for c in commands], "command_nm": [c.torque for c in commands],
+           "steering_t": [r.t - t0 for r in steering], "motor_torque_nm": [r.motor_torque for r in steering],
+           "wheel_angle_rad": [r.wheel_angle for r in steering], "driver_torque_nm": [r.driver_torque for r in steering]}
+    if expected:
+        out["expected_t"] = [t - t0 for t in expected[0]]
+        out["expected_rad"] = list(expected[1])
+    return out
