@@ -14,6 +14,7 @@ import math
 import signal
 from typing import Callable
 
+from .commission import commissioning_warning
 from .config import ConfigError
 from .live import LiveLoop, apply_realtime, open_bus, undo_realtime
 from .logs import get_logger
@@ -139,6 +140,9 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     the loop to shut down directly; with one, through a :class:`ShutdownRelay`.
     """
     check_emulation(cfg)
+    uncommissioned = commissioning_warning(cfg)
+    if uncommissioned is not None:
+        log.warning("unit_not_commissioned", **uncommissioned)
     duration = live_duration(cfg, duration_s)
     emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
     recorder = start_recorder(cfg, recording) if recording is not None else None

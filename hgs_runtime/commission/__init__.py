@@ -16,6 +16,6 @@ report keyed by the unit profile and the config's hash. Modules:
 =============  ==============================================================
 """
 
-from .report import DEFAULT_ROOT, config_hash, key_folder, passed_report, unit_name
+from .report import DEFAULT_ROOT, commissioning_warning, config_hash, key_folder, passed_report, unit_name
 
-__all__ = ["DEFAULT_ROOT", "config_hash", "key_folder", "passed_report", "unit_name"]
+__all__ = ["DEFAULT_ROOT", "commissioning_warning", "config_hash", "key_folder", "passed_report", "unit_name"]

@@ -69,6 +69,15 @@ def passed_report(cfg, root: str | Path = DEFAULT_ROOT) -> Path | None:
     return None
 
 
+def commissioning_warning(cfg, root: str | Path = DEFAULT_ROOT) -> dict | None:
+    """The fields of the start-up warning of a run on a real bus (not python-can's ``virtual``)
+    whose unit and config have no passed report; None when there is one, or the bus is virtual."""
+    if cfg.bus.interface == "virtual" or passed_report(cfg, root) is not None:
+        return None
+    return {"unit": unit_name(cfg), "config_hash": config_hash(cfg), "looked_in": str(key_folder(cfg, root)),
+            "hint": "run `hgs commission` with this config on this rig before the first trial"}
+
+
 def write_report(cfg, report: dict, traces: dict, root: str | Path = DEFAULT_ROOT) -> Path:
     """Write ``report.json`` and ``report.png`` into a new folder under the config's key; the folder."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")

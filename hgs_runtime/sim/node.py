@@ -70,15 +70,18 @@ class Injection:
 
     @classmethod
     def parse(cls, text: str) -> "Injection":
-        """``KIND[@START[:DURATION[:VALUE]]]``, e.g. ``crc@5:1``, ``flood@2:3:80``."""
+        """``KIND[@START[:DURATION[:VALUE]]]``, e.g. ``crc@5:1``, ``flood@2:3:80``; an empty
+        field keeps its default (``torque-scale@0::0.5``: from 0 s on, for ever, 0.5×)."""
         kind, _, when = text.partition("@")
         kind = kind.strip()
         if kind not in FAULT_KINDS:
             raise ValueError(f"unknown fault injection {kind!r}; expected one of {', '.join(FAULT_KINDS)}")
-        parts = [p for p in when.split(":") if p] if when else []
-        start = float(parts[0]) if parts else 0.0
-        dur = float(parts[1]) if len(parts) > 1 else math.inf
-        val = float(parts[2]) if len(parts) > 2 else None
+        parts = [p.strip() for p in when.split(":")] if when else []
+        if len(parts) > 3:
+            raise ValueError(f"fault injection {text!r}: expected KIND[@START[:DURATION[:VALUE]]]")
+        start = float(parts[0]) if parts and parts[0] else 0.0
+        dur = float(parts[1]) if len(parts) > 1 and parts[1] else math.inf
+        val = float(parts[2]) if len(parts) > 2 and parts[2] else None
         return cls(kind, start, dur, val)
 
 
