@@ -222,7 +222,8 @@ def add_emulate_parser(sub) -> None:
     p.add_argument("--condition", default=None, choices=CONDITIONS)
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
                    help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
-                        "second-controller@4, wrong-dlc@5, counter@5, delay@5:1 (repeatable)")
+                        "second-controller@4, wrong-dlc@5, counter@5, delay@5:1, motor-reversed, "
+                        "torque-scale@0::0.5, command-latency@0::0.04 (repeatable)")
 
 
 def add_commission_parser(sub) -> None:
@@ -233,8 +234,8 @@ def add_commission_parser(sub) -> None:
     p.add_argument("--dir", default="commissioning", help="folder of the reports (default: commissioning)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION[:VALUE]]]",
-                   help="emulated unit only: a fault injection, e.g. motor-reversed, torque-scale::0.5, "
-                        "command-latency::0.04 (repeatable)")
+                   help="emulated unit only: a fault injection, e.g. motor-reversed, torque-scale@0::0.5, "
+                        "command-latency@0::0.04 (repeatable)")
 
 
 def add_replay_parser(sub) -> None:

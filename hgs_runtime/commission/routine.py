@@ -187,7 +187,7 @@ def _report(cfg, link: Link | None, checks: list[Check], stopped: str | None, th
         "config": cfg.source,
         "bus": {"interface": cfg.bus.interface, "channel": cfg.bus.channel},
         "emulated": bool(cfg.sim.emulate),
-        "injections": [f"{i.kind}@{i.start_s:g}" + ("" if i.value is None else f"::{i.value:g}") for i in injections],
+        "injections": [injection_text(i) for i in injections],
         "started_utc": started,
         "finished_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "first_problem": failed[0].message if failed else stopped,
@@ -198,6 +198,13 @@ def _report(cfg, link: Link | None, checks: list[Check], stopped: str | None, th
                      "checker_refusals": link.violations if link is not None else 0,
                      "bound_nm": MAX_PULSE_NM},
     }
+
+
+def injection_text(inj: Injection) -> str:
+    """An injection as ``--inject`` takes it."""
+    dur = "" if math.isinf(inj.duration_s) else f"{inj.duration_s:g}"
+    val = "" if inj.value is None else f"{inj.value:g}"
+    return f"{inj.kind}@{inj.start_s:g}:{dur}:{val}".rstrip(":")
 
 
 def _traces(link: Link | None, expected: tuple) -> dict:
