@@ -153,7 +153,7 @@ def test_feeds_pass_at_their_rate_and_name_each_problem():
     assert not check.passed
     assert "EPS_Status: 60.0 Hz, expected 120 Hz ±10%" in check.message
     assert "SIM_VehiclePose: 10 of 240 frames rejected (CRC 10)" in check.message
-    assert "SIM_VehicleMotion: a gap of 58 ms" in check.message
+    assert "SIM_VehicleMotion: a gap of 58 ms (the runtime faults a feed older than 25 ms)" in check.message
     assert check.figures["SIM_VehiclePose"]["rejected"] == {"CRC": 10}
 
 
@@ -231,7 +231,7 @@ def emulated():
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
                 stale_after=params.config.feeds.stale_after,
-                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG)).start()
+                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
     try:
         assert_wait(lambda: len(link.steering) > 5)
         yield link, params
@@ -284,7 +284,7 @@ def test_an_echo_beyond_the_pulse_aborts():
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
                 stale_after=params.config.feeds.stale_after,
-                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG)).start()
+                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
     try:
         assert_wait(lambda: len(link.steering) > 5)
         played = link.play(Program(name="pulses", duration_s=2.0, target=pulse_train(0.5, 1, 1.0, 1.0)))

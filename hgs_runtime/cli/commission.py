@@ -37,7 +37,7 @@ def run_cli(args) -> int:
     else:
         for c in report["checks"]:
             print(f"{'PASS' if c['passed'] else 'FAIL'}  {c['name']:<12} {c['message']}")
-        if report["stopped"]:
+        if report["stopped"] and all(c["message"] != report["stopped"] for c in report["checks"]):
             print(f"STOP  {report['stopped']}")
     verdict = "PASSED" if outcome.passed else f"FAILED: {report['first_problem']}"
     print(f"commissioning {verdict} (unit {report['unit']}, config {report['config_hash']}; "

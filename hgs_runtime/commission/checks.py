@@ -65,7 +65,11 @@ class Check:
 
 def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: float,
                 th: Thresholds) -> Check:
-    """Rate, integrity and gaps of every input message (a control message is optional)."""
+    """Rate, integrity and gaps of every input message (a control message is optional).
+
+    A gap fails when it is longer than the staleness limit plus a period: the runtime, which
+    judges a feed's age once a period, then sees it stale in at least one cycle whatever
+    its phase."""
     problems: list[str] = []
     notes: list[str] = []
     figures = {}
@@ -82,8 +86,9 @@ def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: flo
         if bad > th.max_rejected_share * st.frames:
             reasons = ", ".join(f"{r} {n}" for r, n in sorted(st.rejected.items()))
             problems.append(f"{name}: {bad} of {st.frames} frames rejected ({reasons})")
-        if st.max_gap_s > stale_after:
-            problems.append(f"{name}: a gap of {st.max_gap_s * 1e3:.0f} ms (stale after {stale_after * 1e3:.0f} ms)")
+        if st.max_gap_s > stale_after + 1.0 / rate_hz:  # a gap this long is a stale feed in some cycle
+            problems.append(f"{name}: a gap of {st.max_gap_s * 1e3:.0f} ms (the runtime faults a feed older "
+                            f"than {stale_after * 1e3:.0f} ms)")
     if problems:
         message = "input feeds: " + "; ".join(problems)
     else:

@@ -17,8 +17,8 @@
    goes out instead and the program is aborted.
 
 A program is aborted, and the torque cut to 0 at once, on a refused frame, a steering
-unit that reports its fault state or is not ready, steering frames older than the
-staleness limit, an echoed motor torque or a wheel angle outside the routine's bounds,
+unit that reports its fault state, no valid steering frame for longer than the routine
+allows, an echoed motor torque or a wheel angle outside the routine's bounds,
 or :meth:`Link.abort` (the operator's key press). Between programs the link sends
 zero, disabled commands, so the unit always sees a live controller.
 """
@@ -101,12 +101,10 @@ class CommandRow:
 class Program:
     """A torque profile to play: ``target(t)`` N·m for ``t`` in [0, duration_s) after its start."""
 
-    def __init__(self, *, name: str, duration_s: float, target: Callable[[float], float],
-                 until: Callable[["Link"], bool] | None = None) -> None:
+    def __init__(self, *, name: str, duration_s: float, target: Callable[[float], float]) -> None:
         self.name = name
         self.duration_s = duration_s
         self.target = target
-        self.until = until  # ends the program early when true (checked every cycle)
 
 
 def pulse_train(amplitude: float, pulses: int, hold_s: float, pause_s: float) -> Callable[[float], float]:
@@ -127,9 +125,10 @@ def pulse_train(amplitude: float, pulses: int, hold_s: float, pause_s: float) ->
 class Bounds:
     """What aborts a program beside the link's own rules."""
 
-    def __init__(self, *, max_echo_nm: float, max_wheel_rad: float) -> None:
+    def __init__(self, *, max_echo_nm: float, max_wheel_rad: float, max_silence_s: float) -> None:
         self.max_echo_nm = max_echo_nm  # |echoed motor torque| above this: the unit applies too much
         self.max_wheel_rad = max_wheel_rad  # |wheel angle - its value at the start| above this
+        self.max_silence_s = max_silence_s  # no valid steering frame for longer: the unit cannot be watched
 
 
 class Played:
@@ -289,7 +288,7 @@ class Link:
                 self._aborted, self._program, program = reason, None, None
                 self._done.set()
             t_rel = now - self._program_t0
-            if program is not None and (t_rel >= program.duration_s or (program.until and program.until(self))):
+            if program is not None and t_rel >= program.duration_s:
                 self._program, program = None, None
                 self._done.set()
             target = program.target(t_rel) if program is not None else 0.0
@@ -318,13 +317,13 @@ class Link:
     def _fault(self, now: float) -> str | None:
         """Why a playing program must stop now (None: it may go on)."""
         row = self.newest()
-        if row is None or now - row.t > self.stale_after:
-            return f"no valid {self.protocol.steering.name} frame for more than {self.stale_after * 1e3:.0f} ms"
+        b = self.bounds
+        if row is None or now - row.t > b.max_silence_s:
+            return f"no valid {self.protocol.steering.name} frame for more than {b.max_silence_s * 1e3:.0f} ms"
         if row.unit_state in self.protocol.unit_state_fault:
             return f"the steering unit reports its fault state ({row.unit_state})"
         if self.violations:
             return "the output checker refused a command frame"
-        b = self.bounds
         if abs(row.motor_torque) > b.max_echo_nm:
             return (f"the unit applied {row.motor_torque:+.2f} N·m (echoed motor torque), more than "
                     f"{b.max_echo_nm:.2f} N·m")

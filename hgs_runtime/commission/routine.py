@@ -53,6 +53,8 @@ FEED_WINDOW_S = 2.0
 TURN_WAIT_S = 10.0  # for the operator to turn the wheel
 MAX_WHEEL_DEG = 30.0  # a pulse that turns the wheel further is aborted
 ECHO_MARGIN_NM = 0.25  # an echoed torque above the pulse by more than this aborts
+SILENCE_FACTOR = 2  # times the staleness limit without a valid steering frame aborts (the emulated
+# unit's own command timeout, 50 ms, is two staleness limits: it cuts the torque by itself then)
 
 
 class Outcome:
@@ -92,7 +94,8 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
             link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
                         stale_after=params.config.feeds.stale_after,
                         bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM,
-                                      max_wheel_rad=math.radians(MAX_WHEEL_DEG))).start()
+                                      max_wheel_rad=math.radians(MAX_WHEEL_DEG),
+                                      max_silence_s=SILENCE_FACTOR * params.config.feeds.stale_after)).start()
             checks, stopped, expected = _steps(link, operator, cfg, params, th)
         finally:
             if link is not None:
@@ -160,13 +163,16 @@ def _pulses(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Che
 
 def _turn_left(link: Link, operator, th: Thresholds) -> Check:
     """Ask for a turn to the left and watch the wheel until it was turned and let go (or a time-out)."""
-    phi0 = link.newest().wheel_angle
+    first = link.newest()
+    phi0 = first.wheel_angle if first is not None else 0.0
     t_a = time.time()
     operator.turn_left()
     peak, reached = 0.0, None
     while time.time() - t_a < TURN_WAIT_S:
         time.sleep(0.02)
         now = link.newest()
+        if now is None:
+            continue
         dev = now.wheel_angle - phi0
         peak = max(peak, abs(dev))
         if reached is None and peak >= 2.0 * th.min_turn_rad:
