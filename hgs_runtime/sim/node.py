@@ -185,7 +185,7 @@ class PlantNode:
         self.counters.commands_ok += 1
         torque: float = values[self._ti]
         enable = bool(values[self._ei]) if self._ei >= 0 else True
-        lag = self._active("command-latency", t)
+        lag = self._active("command-latency", t) if self.injections else None
         if lag is not None or self._pending:
             delay = 0.0 if lag is None else (lag.value if lag.value is not None else 0.04)
             self._pending.append((t + delay, torque, enable))  # in order, also once the injection ends
