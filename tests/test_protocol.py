@@ -700,10 +700,12 @@ BUILD_ERRORS = [
     ("crc not 8 bits", _set(["messages", "EPS_Status", "crc"], "Counter"), "protocol.messages.EPS_Status.crc"),
     ("integrity signal missing", _set(["messages", "EPS_Status", "counter"], "Cnt"),
      "protocol.messages.EPS_Status.counter"),
-    ("unknown integrity role", _set(["messages", "EPS_Status", "checksum"], "CRC"),
+    ("unknown integrity role", _set(["messages", "EPS_Status", "crc16"], "CRC"),
+     "protocol.messages.EPS_Status.crc16"),
+    ("checksum not a scheme", _set(["messages", "EPS_Status", "checksum"], "CRC"),
      "protocol.messages.EPS_Status.checksum"),
-    ("command over two messages", _set(["signals", "command", "enable"], "HGS_Control.EnableRequest"),
-     "protocol.signals.command"),
+    ("command shares the control message", _set(["signals", "command", "enable"], "HGS_Control.EnableRequest"),
+     "protocol.signals.control"),
     ("status shares the steering message", _set(["signals", "status"], {"state": "EPS_Status.UnitState"}),
      "protocol.signals.status"),
     ("control shares the command message", _set(["signals", "control"], {"enable_request": "HGS_TorqueCommand.Enable"}),
@@ -760,8 +762,11 @@ BUILD_ERROR_MESSAGES = {
                                       "spans 2 messages), got nothing",
     "crc not 8 bits": "an 8-bit CRC signal, got Counter, a 4-bit signal",
     "integrity signal missing": f"a signal of message EPS_Status in {{dbc}} (one of {_EPS_SIGNALS}), got 'Cnt'",
-    "unknown integrity role": "an integrity role (one of 'counter', 'crc', 'sequence'), got 'checksum'",
-    "command over two messages": "all command signals in one message, got 2 messages (HGS_TorqueCommand, HGS_Control)",
+    "unknown integrity role": "a message key (one of 'counter', 'crc', 'sequence', 'checksum', 'constants', "
+                              "'period_s'), got 'crc16'",
+    "checksum not a scheme": "'none' or a mapping with 'signal' and 'scheme', got 'CRC'",
+    "command shares the control message": "the control signals in a message of their own, got HGS_Control, "
+                                          "which the command signals use too",
     "status shares the steering message": "the status signals in a message of their own, got EPS_Status, which the "
                                           "steering signals use too",
     "control shares the command message": "the control signals in a message of their own, got HGS_TorqueCommand, "

@@ -16,9 +16,14 @@ from typing import Any, Iterable, Mapping
 from .codegen import Check, Encode, generate_codec
 from .fields import Field, any_big_endian, compile_field
 from .integrity import id_bytes
+from .profiled import Slot, wrap_codec
 from .schema import DIM_NAMES, DIM_UNITS, LOGICAL_SIGNALS, OPTIONAL_GROUPS, unit_factor
 
 INTEGRITY_ROLES = ("counter", "crc", "sequence")
+# what a message's entry under ``messages`` may hold besides the integrity roles
+MESSAGE_KEYS = (*INTEGRITY_ROLES, "checksum", "constants", "period_s")
+# what a signal's mapping may hold besides the plain "Message.Signal"
+SIGNAL_KEYS = ("signal", "factor", "offset", "unit", "sign", "values")
 
 
 class ProtocolError(ValueError):
@@ -71,6 +76,21 @@ class MessageCodec:
     encode: Encode
     modulus: int  # of the rolling counter, 0 without one (see counter_modulus)
     source: str = ""  # the generated source of check and encode (see codec_source)
+    scheme: Any = None  # the checksum's IntegrityScheme (.schemes); None: J1850 in ``crc``, or no checksum
+    checksum_none: bool = False  # the profile says ``checksum: none`` (reported by check-config)
+    period: float = 0.0  # s, the expected period (0: the runtime's)
+    constants: tuple = ()  # ((signal name, value), ...) written into every frame
+    signs: tuple = ()  # per logical signal: the sign signal of a sign-magnitude pair, or ""
+    value_maps: tuple = ()  # per logical signal: (off raw, on raw) or None
+
+    @property
+    def integrity_text(self) -> str:
+        """The message's integrity in words (check-config, hgs dbc)."""
+        if self.scheme is not None:
+            return self.scheme.describe()
+        if self.crc is not None:
+            return "CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xor 0xFF) over ID (LE) + payload"
+        return "none"
 
     def counter_modulus(self) -> int:
         return self.modulus
@@ -81,22 +101,28 @@ class Protocol:
     """Every mapped message, by group and by frame id."""
 
     dbc_path: str
-    steering: MessageCodec
+    steering: MessageCodec  # the first steering message (``steering_parts[0]``)
     vehicle: tuple[MessageCodec, ...]
-    command: MessageCodec
+    command: MessageCodec  # the message carrying the torque request
     status: MessageCodec | None
     control: MessageCodec | None
     unit_state_ready: frozenset[int]
     unit_state_fault: frozenset[int]
     turn_signal_active: frozenset[int]
     max_counter_step: int
+    steering_parts: tuple[MessageCodec, ...] = ()  # every steering message, each judged on its own
+    command_extra: tuple[MessageCodec, ...] = ()  # further command messages, sent after ``command`` each cycle
+    unit_state_idle: int = 1  # the state the emulated unit reports when ready but not applying torque
+    unit_state_active: int = 2  # ... while applying torque
+
+    def messages(self) -> tuple[MessageCodec, ...]:
+        """Every mapped message: steering, vehicle, command, status, control."""
+        parts = self.steering_parts or (self.steering,)
+        return tuple(m for m in (*parts, *self.vehicle, self.command, *self.command_extra, self.status,
+                                 self.control) if m is not None)
 
     def by_id(self) -> dict[tuple[int, bool], MessageCodec]:
-        out = {}
-        for m in (self.steering, *self.vehicle, self.command, self.status, self.control):
-            if m is not None:
-                out[(m.frame_id, m.is_extended)] = m
-        return out
+        return {(m.frame_id, m.is_extended): m for m in self.messages()}
 
     def vehicle_index(self, logical: str) -> tuple[int, int]:
         """(message index in ``vehicle``, field index) of a vehicle logical signal."""
@@ -122,11 +148,18 @@ class _Context:
 
     dbc_path: str
     db_messages: dict[str, Any]  # name -> cantools message
-    integrity: Mapping[str, Mapping[str, str]]  # message name -> role -> signal name
+    integrity: Mapping[str, Mapping[str, Any]]  # message name -> role -> signal name (or spec)
     unit_overrides: Mapping[str, str]  # "group.logical" -> unit
     prefix: str  # config key of the protocol section
+    profile_groups: frozenset = frozenset()  # groups mapped by a unit profile: their keys are the profile's
+    profile_messages: frozenset = frozenset()  # messages described by a unit profile
 
     def key(self, *parts: str) -> str:
+        """The key path of ``parts``: in the config's protocol section, or (for what a unit
+        profile maps) at the top of the profile, without the prefix."""
+        if len(parts) > 1 and ((parts[0] == "signals" and parts[1] in self.profile_groups)
+                               or (parts[0] == "messages" and parts[1] in self.profile_messages)):
+            return ".".join(parts)
         return ".".join((self.prefix, *parts))
 
     def message_choices(self) -> str:
@@ -138,10 +171,12 @@ def _check_integrity_sections(ctx: _Context) -> None:
     for mname, integ in ctx.integrity.items():
         if mname not in ctx.db_messages:
             raise ProtocolError(ctx.key("messages", mname), ctx.message_choices(), repr(mname))
+        if not isinstance(integ, Mapping):
+            raise ProtocolError(ctx.key("messages", mname), "a mapping (counter, crc, checksum, ...)", repr(integ))
         for role in integ:
-            if role not in INTEGRITY_ROLES:
+            if role not in MESSAGE_KEYS:
                 raise ProtocolError(ctx.key("messages", mname, role),
-                                    f"an integrity role (one of {', '.join(map(repr, INTEGRITY_ROLES))})", repr(role))
+                                    f"a message key (one of {', '.join(map(repr, MESSAGE_KEYS))})", repr(role))
 
 
 def _check_group_names(ctx: _Context, signals: Mapping[str, Any]) -> None:
@@ -180,17 +215,77 @@ def _signal_of(ctx: _Context, msg, sname: str, key: str):
     return sig
 
 
-def _unit_of(ctx: _Context, group: str, lname: str, msg, sig, key: str) -> float:
+class SignalSpec:
+    """A logical signal's mapping: the DBC signal and what the profile adds to it."""
+
+    def __init__(self, *, ref: str, factor: float | None = None, offset: float = 0.0, unit: str | None = None,
+                 sign: str | None = None, values: tuple[int, int] | None = None) -> None:
+        self.ref = ref  # "Message.Signal"
+        self.factor = factor  # SI per raw count, replacing the DBC's scale and unit (None: the DBC's)
+        self.offset = offset  # SI, with ``factor``
+        self.unit = unit  # replaces the DBC's unit (None: the DBC's)
+        self.sign = sign  # the sign signal of a sign-magnitude pair (same message; 1: negative)
+        self.values = values  # (off raw, on raw) of a 0/1 value
+
+
+def _number(value: object, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ProtocolError(key, "a number", repr(value))
+    return float(value)
+
+
+def _raw_value(value: object, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ProtocolError(key, "an integer raw value", repr(value))
+    return value
+
+
+def _value_map(spec: object, key: str) -> tuple[int, int]:
+    if not isinstance(spec, Mapping) or set(spec) != {"off", "on"}:
+        raise ProtocolError(key, "a mapping {off: RAW, on: RAW}", repr(spec))
+    return _raw_value(spec["off"], f"{key}.off"), _raw_value(spec["on"], f"{key}.on")
+
+
+def signal_spec(ref: object, key: str) -> SignalSpec:
+    """A signal mapping: "Message.Signal", or a mapping with ``signal`` and the keys of :data:`SIGNAL_KEYS`."""
+    if not isinstance(ref, Mapping):
+        _split_ref(ref, key)
+        return SignalSpec(ref=str(ref))
+    for k in ref:
+        if k not in SIGNAL_KEYS:
+            raise ProtocolError(f"{key}.{k}", f"a signal key (one of {', '.join(map(repr, SIGNAL_KEYS))})", repr(k))
+    if "signal" not in ref:
+        raise ProtocolError(f"{key}.signal", "'Message.Signal'", "nothing")
+    _split_ref(ref["signal"], f"{key}.signal")
+    factor = _number(ref["factor"], f"{key}.factor") if "factor" in ref else None
+    if factor == 0.0:
+        raise ProtocolError(f"{key}.factor", "a non-zero number (SI per raw count)", "0")
+    if "offset" in ref and factor is None:
+        raise ProtocolError(f"{key}.offset", "an offset together with a factor", "an offset alone")
+    unit = ref.get("unit")
+    if unit is not None and not isinstance(unit, str):
+        raise ProtocolError(f"{key}.unit", "a unit name (string)", repr(unit))
+    sign = ref.get("sign")
+    if sign is not None and not isinstance(sign, str):
+        raise ProtocolError(f"{key}.sign", "the name of the sign signal (string)", repr(sign))
+    values = _value_map(ref["values"], f"{key}.values") if "values" in ref else None
+    return SignalSpec(ref=str(ref["signal"]), factor=factor,
+                      offset=_number(ref.get("offset", 0.0), f"{key}.offset"), unit=unit, sign=sign, values=values)
+
+
+def _unit_of(ctx: _Context, group: str, lname: str, msg, sig, key: str, spec_unit: str | None = None) -> float:
     """The SI factor of the signal's unit (the DBC's, or the config's override), which must
     be one of the logical signal's dimension."""
     dim = LOGICAL_SIGNALS[group][lname][0]
     override = f"{group}.{lname}"
-    unit = ctx.unit_overrides.get(override, sig.unit)
+    unit = spec_unit if spec_unit is not None else ctx.unit_overrides.get(override, sig.unit)
     factor = unit_factor(dim, unit)
     if factor is not None:
         return factor
     set_key = ctx.key("unit_overrides", group, lname)
-    if override in ctx.unit_overrides:
+    if spec_unit is not None:
+        got = f"{unit!r} for {msg.name}.{sig.name} (from {key}.unit)"
+    elif override in ctx.unit_overrides:
         got = f"{unit!r} for {msg.name}.{sig.name} (from {set_key})"
     elif unit:
         got = f"{msg.name}.{sig.name} in {unit!r}"
@@ -200,18 +295,48 @@ def _unit_of(ctx: _Context, group: str, lname: str, msg, sig, key: str) -> float
     raise ProtocolError(key, f"a {DIM_NAMES[dim]} unit (one of {units}; or set {set_key})", got)
 
 
-def _mapped_signal(ctx: _Context, group: str, lname: str, ref: object) -> tuple[Any, Any, float]:
-    """(message, signal, SI factor) of the DBC signal that logical signal ``lname`` maps to."""
+class Mapped:
+    """A logical signal resolved against the DBC: its message, signal, field and extras."""
+
+    def __init__(self, *, lname: str, msg: Any, field: Field, sign: Any = None,
+                 values: tuple[int, int] | None = None) -> None:
+        self.lname = lname
+        self.msg = msg
+        self.field = field
+        self.sign = sign  # the cantools sign signal, or None
+        self.values = values
+
+
+def _rescaled(field: Field, sig, factor: float, offset: float) -> Field:
+    """``field`` with the profile's SI factor and offset instead of the DBC's scale and unit;
+    the DBC's [min|max] (in its own scale) taken over into SI."""
+    dbc_scale, dbc_offset = float(sig.scale), float(sig.offset)
+    lo, hi = field.minimum, field.maximum
+    if sig.minimum is not None and sig.maximum is not None and not (sig.minimum == 0 and sig.maximum == 0):
+        ends = sorted(((float(v) - dbc_offset) / dbc_scale * factor + offset) for v in (sig.minimum, sig.maximum))
+        tol = abs(factor) * 0.5
+        lo, hi = ends[0] - tol, ends[1] + tol
+    return field._replace(factor=factor, offset=offset, minimum=lo, maximum=hi)
+
+
+def _mapped_signal(ctx: _Context, group: str, lname: str, ref: object) -> Mapped:
+    """The DBC signal that logical signal ``lname`` maps to, compiled with its SI scale."""
     key = ctx.key("signals", group, lname)
-    mname, sname = _split_ref(ref, key)
+    spec = signal_spec(ref, key)
+    mname, sname = _split_ref(spec.ref, key)
     if mname not in ctx.db_messages:
-        raise ProtocolError(key, f"'Message.Signal' naming {ctx.message_choices()}", repr(ref))
+        raise ProtocolError(key, f"'Message.Signal' naming {ctx.message_choices()}", repr(spec.ref))
     msg = ctx.db_messages[mname]
     sig = _signal_of(ctx, msg, sname, key)
     if getattr(sig, "is_float", False) or sig.multiplexer_ids:
         kind = "a float" if getattr(sig, "is_float", False) else "a multiplexed"
         raise ProtocolError(key, "an integer signal that is not multiplexed", f"{kind} signal ({mname}.{sname})")
-    return msg, sig, _unit_of(ctx, group, lname, msg, sig, key)
+    if spec.factor is not None:
+        field = _rescaled(compile_field(sig, msg.length, 1.0), sig, spec.factor, spec.offset)
+    else:
+        field = compile_field(sig, msg.length, _unit_of(ctx, group, lname, msg, sig, key, spec.unit))
+    sign = _signal_of(ctx, msg, spec.sign, f"{key}.sign") if spec.sign is not None else None
+    return Mapped(lname=lname, msg=msg, field=field, sign=sign, values=spec.values)
 
 
 def _integrity_field(ctx: _Context, msg, role: str) -> Field | None:
@@ -219,6 +344,8 @@ def _integrity_field(ctx: _Context, msg, role: str) -> Field | None:
     sname = ctx.integrity.get(msg.name, {}).get(role)
     if sname is None:
         return None
+    if not isinstance(sname, str):
+        raise ProtocolError(ctx.key("messages", msg.name, role), "a signal name (string)", repr(sname))
     sig = _signal_of(ctx, msg, sname, ctx.key("messages", msg.name, role))
     return compile_field(sig, msg.length, 1.0)
 
@@ -234,59 +361,132 @@ def _crc_clear_mask(crc: Field | None, length: int) -> int:
     return full & ~placed
 
 
-def _message_codec(ctx: _Context, group: str, msg, items: list[tuple[str, Any, float]]) -> MessageCodec:
-    """The codec of one message carrying the (logical name, signal, SI factor) ``items``."""
+def _checksum(ctx: _Context, msg) -> tuple[Field | None, Any, bool]:
+    """A message's ``checksum`` entry: (its signal's field, its scheme, whether it says ``none``)."""
+    key = ctx.key("messages", msg.name, "checksum")
+    spec = ctx.integrity.get(msg.name, {}).get("checksum")
+    if spec is None:
+        return None, None, False
+    if spec == "none" or (isinstance(spec, Mapping) and spec.get("scheme") == "none" and "signal" not in spec):
+        return None, None, True
+    if not isinstance(spec, Mapping) or "signal" not in spec:
+        raise ProtocolError(key, "'none' or a mapping with 'signal' and 'scheme'", repr(spec))
+    if "crc" in ctx.integrity.get(msg.name, {}):
+        raise ProtocolError(key, "either 'crc' (CRC-8 J1850) or 'checksum'", "both")
+    from .schemes import parse_scheme
+
+    sig = _signal_of(ctx, msg, spec["signal"], f"{key}.signal")
+    scheme = parse_scheme({k: v for k, v in spec.items() if k != "signal"}, key)
+    field = compile_field(sig, msg.length, 1.0)
+    width = int(getattr(scheme, "width_bits", field.length_bits) or field.length_bits)
+    if width != field.length_bits:
+        raise ProtocolError(f"{key}.signal", f"a {width}-bit signal for the {scheme.kind} scheme",
+                            f"{sig.name}, a {field.length_bits}-bit signal")
+    return field, scheme, False
+
+
+def _constants(ctx: _Context, msg) -> list[tuple[Field, float]]:
+    key = ctx.key("messages", msg.name, "constants")
+    spec = ctx.integrity.get(msg.name, {}).get("constants") or {}
+    if not isinstance(spec, Mapping):
+        raise ProtocolError(key, "a mapping of signal name to raw value", repr(spec))
+    return [(compile_field(_signal_of(ctx, msg, name, f"{key}.{name}"), msg.length, 1.0),
+             float(_raw_value(v, f"{key}.{name}"))) for name, v in spec.items()]
+
+
+def _period(ctx: _Context, msg) -> float:
+    v = ctx.integrity.get(msg.name, {}).get("period_s", 0.0)
+    key = ctx.key("messages", msg.name, "period_s")
+    if _number(v, key) < 0.0:
+        raise ProtocolError(key, "a period in seconds >= 0 (0: the runtime's)", repr(v))
+    return float(v)
+
+
+def _message_codec(ctx: _Context, group: str, msg, items: list[Mapped]) -> MessageCodec:
+    """The codec of one message carrying the mapped signals ``items``."""
     crc = _integrity_field(ctx, msg, "crc")
     if crc is not None and crc.length_bits != 8:
         raise ProtocolError(ctx.key("messages", msg.name, "crc"), "an 8-bit CRC signal",
                             f"{crc.name}, a {crc.length_bits}-bit signal")
-    clear = _crc_clear_mask(crc, msg.length)
-    fields = tuple(compile_field(s, msg.length, f) for _, s, f in items)
+    checksum, scheme, said_none = _checksum(ctx, msg)
+    constants = _constants(ctx, msg)
+    fields = tuple(m.field for m in items)
     counter, sequence = _integrity_field(ctx, msg, "counter"), _integrity_field(ctx, msg, "sequence")
     is_extended = bool(msg.is_extended_frame)
     prefix = id_bytes(msg.frame_id, is_extended)
-    check, encode, source = generate_codec(msg.name, msg.length, fields, counter, crc, sequence, clear, prefix)
+    plain = scheme is None and not constants and all(m.sign is None and m.values is None for m in items)
+    if plain:
+        clear = _crc_clear_mask(crc, msg.length)
+        check, encode, source = generate_codec(msg.name, msg.length, fields, counter, crc, sequence, clear, prefix)
+    else:
+        check, encode, source, clear = _wrapped(msg, items, constants, counter, sequence, checksum, scheme)
+        crc = checksum
     return MessageCodec(
-        group=group,
-        name=msg.name,
-        frame_id=msg.frame_id,
-        is_extended=is_extended,
-        length=msg.length,
-        logical=tuple(lname for lname, _, _ in items),
-        fields=fields,
-        counter=counter,
-        crc=crc,
-        sequence=sequence,
-        crc_clear_mask=clear,
-        id_prefix=prefix,
-        needs_be=any_big_endian(*fields, counter, crc, sequence),
-        check=check,
-        encode=encode,
-        modulus=(counter.mask + 1) if counter is not None else 0,
-        source=source,
-    )
+        group=group, name=msg.name, frame_id=msg.frame_id, is_extended=is_extended, length=msg.length,
+        logical=tuple(m.lname for m in items), fields=fields, counter=counter, crc=crc, sequence=sequence,
+        crc_clear_mask=clear, id_prefix=prefix, needs_be=any_big_endian(*fields, counter, crc, sequence),
+        check=check, encode=encode, modulus=(counter.mask + 1) if counter is not None else 0, source=source,
+        scheme=scheme, checksum_none=said_none, period=_period(ctx, msg),
+        constants=tuple((f.name, v) for f, v in constants),
+        signs=tuple(m.sign.name if m.sign is not None else "" for m in items),
+        value_maps=tuple(m.values for m in items))
+
+
+def _wrapped(msg, items: list[Mapped], constants: list[tuple[Field, float]], counter: Field | None,
+             sequence: Field | None, checksum: Field | None, scheme: Any):
+    """(check, encode, source, clear mask) of a message with a scheme, sign pairs, value maps or constants."""
+    base: list[Field] = [m.field for m in items]
+    slots = []
+    for i, m in enumerate(items):
+        sign_index = -1
+        if m.sign is not None:
+            sign_index = len(base)
+            base.append(compile_field(m.sign, msg.length, 1.0))
+        if m.values is not None:  # a value-mapped signal is read raw
+            base[i] = compile_field(next(s for s in msg.signals if s.name == m.field.name), msg.length, 1.0)
+        off, on = m.values if m.values is not None else (None, None)
+        slots.append(Slot(index=i, sign_index=sign_index, on_raw=on, off_raw=off))
+    consts = []
+    for f, v in constants:
+        consts.append((len(base), v))
+        base.append(f)
+    fields = tuple(base)
+    clear = _crc_clear_mask(checksum, msg.length)
+    prefix = id_bytes(msg.frame_id, bool(msg.is_extended_frame))
+    check, encode, source = generate_codec(msg.name, msg.length, fields, counter, None, sequence,
+                                           (1 << (8 * msg.length)) - 1, prefix)
+    check, encode = wrap_codec(check=check, encode=encode, length=msg.length, frame_id=msg.frame_id,
+                               is_extended=bool(msg.is_extended_frame), n_fields=len(fields), slots=slots,
+                               constants=consts, checksum=checksum, scheme=scheme)
+    return check, encode, source, clear
 
 
 def _group_codecs(ctx: _Context, group: str, mapping: Mapping[str, Any]) -> list[MessageCodec]:
     """The codecs of the messages that carry the mapped signals of ``group``."""
     _check_logical_names(ctx, group, mapping)
-    per_msg: dict[str, list[tuple[str, Any, float]]] = {}
+    per_msg: dict[str, list[Mapped]] = {}
     for lname, ref in mapping.items():
-        msg, sig, factor = _mapped_signal(ctx, group, lname, ref)
-        per_msg.setdefault(msg.name, []).append((lname, sig, factor))
-    return [_message_codec(ctx, group, ctx.db_messages[mname], items) for mname, items in per_msg.items()]
+        m = _mapped_signal(ctx, group, lname, ref)
+        per_msg.setdefault(m.msg.name, []).append(m)
+    codecs = [_message_codec(ctx, group, ctx.db_messages[mname], items) for mname, items in per_msg.items()]
+    if group == "command":  # the message with the torque request first
+        codecs.sort(key=lambda c: "torque_request" not in c.logical)
+    return codecs
+
+
+MULTI_MESSAGE_GROUPS = ("steering", "vehicle", "command")
 
 
 def _build_groups(ctx: _Context, signals: Mapping[str, Mapping[str, str]]) -> dict[str, list[MessageCodec]]:
     """The codecs of every group (none for an absent optional one); one message per group
-    but the vehicle state."""
+    but the steering, vehicle and command ones."""
     built: dict[str, list[MessageCodec]] = {}
     for group in LOGICAL_SIGNALS:
         if group in OPTIONAL_GROUPS and not signals.get(group):
             built[group] = []
             continue
         codecs = _group_codecs(ctx, group, signals.get(group) or {})
-        if group != "vehicle" and len(codecs) > 1:
+        if group not in MULTI_MESSAGE_GROUPS and len(codecs) > 1:
             raise ProtocolError(ctx.key("signals", group), f"all {group} signals in one message",
                                 f"{len(codecs)} messages ({', '.join(c.name for c in codecs)})")
         built[group] = codecs
@@ -318,27 +518,35 @@ def _check_own_messages(ctx: _Context, built: dict[str, list[MessageCodec]]) -> 
 def build_protocol(
     db,
     dbc_path: str,
-    signals: Mapping[str, Mapping[str, str]],
-    messages: Mapping[str, Mapping[str, str]],
+    signals: Mapping[str, Mapping[str, Any]],
+    messages: Mapping[str, Mapping[str, Any]],
     unit_overrides: Mapping[str, str] | None = None,
     unit_state_ready: Iterable[int] = (1, 2),
     unit_state_fault: Iterable[int] = (3,),
     turn_signal_active: Iterable[int] = (1, 2, 3),
     max_counter_step: int = 1,
     key_prefix: str = "protocol",
+    profile_groups: Iterable[str] = (),
+    profile_messages: Iterable[str] = (),
+    unit_state_idle: int | None = None,
+    unit_state_active: int | None = None,
 ) -> Protocol:
-    """Compile the mapping against a loaded cantools database.
+    """Compile the mapping against a loaded cantools database (or anything with ``messages``).
 
-    ``signals``: group -> logical name -> "Message.Signal".
-    ``messages``: message name -> {"counter": sig, "crc": sig, "sequence": sig} (each optional).
+    ``signals``: group -> logical name -> "Message.Signal" (or a mapping, see :func:`signal_spec`).
+    ``messages``: message name -> {"counter": sig, "crc": sig, "sequence": sig, "checksum": spec,
+    "constants": {sig: raw}, "period_s": s} (each optional).
+    ``profile_groups``/``profile_messages``: what a unit profile maps (its error keys have no prefix).
     Raises :class:`ProtocolError` naming the config key on any mismatch.
     """
-    ctx = _Context(dbc_path, {m.name: m for m in db.messages}, messages, dict(unit_overrides or {}), key_prefix)
+    ctx = _Context(dbc_path, {m.name: m for m in db.messages}, messages, dict(unit_overrides or {}), key_prefix,
+                   frozenset(profile_groups), frozenset(profile_messages))
     _check_integrity_sections(ctx)
     _check_group_names(ctx, signals)
     built = _build_groups(ctx, signals)
     _check_vehicle_sequences(ctx, built["vehicle"])
     _check_own_messages(ctx, built)
+    ready = sorted(int(v) for v in unit_state_ready)
     return Protocol(
         dbc_path=dbc_path,
         steering=built["steering"][0],
@@ -346,8 +554,12 @@ def build_protocol(
         command=built["command"][0],
         status=built["status"][0] if built["status"] else None,
         control=built["control"][0] if built["control"] else None,
-        unit_state_ready=frozenset(int(v) for v in unit_state_ready),
+        unit_state_ready=frozenset(ready),
         unit_state_fault=frozenset(int(v) for v in unit_state_fault),
         turn_signal_active=frozenset(int(v) for v in turn_signal_active),
         max_counter_step=int(max_counter_step),
+        steering_parts=tuple(built["steering"]),
+        command_extra=tuple(built["command"][1:]),
+        unit_state_idle=unit_state_idle if unit_state_idle is not None else (ready[0] if ready else 1),
+        unit_state_active=unit_state_active if unit_state_active is not None else (ready[-1] if ready else 2),
     )
