@@ -6,6 +6,7 @@
 rate_hz: 120
 course: chapter4                 # a name from config/courses/, or a path to a YAML/CSV course
 preset: hg-normal                # merged from config/presets/<name>.yaml
+unit: reference                  # the steering-unit profile: config/units/<name>.yaml, or a path to one
 
 bus:
   interface: virtual             # python-can interface; socketcan for vcan0/can0, pcan, kvaser, ...
@@ -14,20 +15,14 @@ bus:
 
 protocol:
   dbc: ../dbc/hgs_eps.dbc
+  # the runtime's own messages (vehicle state, control, status); the steering unit's
+  # messages and signals are in its profile (`unit`)
   messages:                      # integrity signals per message (each optional)
-    EPS_Status: {counter: Counter, crc: CRC}
     SIM_VehiclePose: {sequence: Seq, crc: CRC}
     SIM_VehicleMotion: {sequence: Seq, crc: CRC}
-    HGS_TorqueCommand: {counter: Counter, crc: CRC}
     HGS_Status: {counter: Counter}
     HGS_Control: {counter: Counter, crc: CRC}
   signals:                       # logical signal -> Message.Signal of the DBC
-    steering:
-      driver_torque: EPS_Status.DriverTorque
-      wheel_angle: EPS_Status.WheelAngle
-      wheel_rate: EPS_Status.WheelRate
-      motor_torque: EPS_Status.MotorTorque
-      unit_state: EPS_Status.UnitState
     vehicle:
       x: SIM_VehiclePose.PosX
       y: SIM_VehiclePose.PosY
@@ -35,9 +30,6 @@ protocol:
       speed: SIM_VehicleMotion.Speed
       yaw_rate: SIM_VehicleMotion.YawRate
       turn_signal: SIM_VehicleMotion.TurnSignal
-    command:
-      torque_request: HGS_TorqueCommand.TorqueRequest
-      enable: HGS_TorqueCommand.Enable
     status:
       state: HGS_Status.State
       fault_code: HGS_Status.FaultCode
@@ -49,8 +41,6 @@ protocol:
       enable_request: HGS_Control.EnableRequest
       preset: HGS_Control.Preset
       fault_reset: HGS_Control.FaultReset
-  unit_state_ready: [1, 2]       # UnitState values in which the unit accepts torque
-  unit_state_fault: [3]
   turn_signal_active: [1, 2, 3]
   max_counter_step: 1
 

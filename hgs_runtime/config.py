@@ -23,7 +23,8 @@ from typing import Any, Literal, Mapping
 
 import yaml  # type: ignore[import-untyped]
 
-from .yamlfile import (ConfigError, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
+from .units import DEFAULT_UNIT, is_profile_name, profile_path
+from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
                        string)
 
 
@@ -51,9 +52,12 @@ class BusConfig:
     options: dict[str, Any] = fld({}, doc="further keyword arguments passed to can.Bus")
 
 
+DEFAULT_DBC = "../dbc/hgs_eps.dbc"  # the runtime's own messages, relative to config/
+
+
 @dataclass(frozen=True)
 class ProtocolConfig:
-    dbc: str = fld("../dbc/hgs_eps.dbc")
+    dbc: str = fld(DEFAULT_DBC)
     messages: dict[str, dict[str, str]] = fld({})
     signals: dict[str, dict[str, str]] = fld({})
     unit_overrides: dict[str, str] = fld({})
@@ -154,6 +158,8 @@ class Config:
     rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
     course: str = fld("chapter4", doc="a name from config/courses/ or a path to a YAML/CSV course")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
+    unit: str | None = fld(None, doc="the steering-unit profile: a name from config/units/ or a path to one "
+                                     "(none: 'reference', unless protocol.signals maps the steering unit itself)")
     bus: BusConfig = field(default_factory=BusConfig)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     lane_errors: LaneErrorConfig = field(default_factory=LaneErrorConfig)
@@ -321,7 +327,7 @@ def deep_merge(base: dict, over: Mapping) -> dict:
     return out
 
 
-_PATH_KEYS = (("course",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "driver"))
+_PATH_KEYS = (("course",), ("unit",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "driver"))
 
 
 def _absolutise(data: dict, folder: Path) -> dict:
@@ -345,7 +351,10 @@ def _absolutise(data: dict, folder: Path) -> dict:
 
 
 def _is_builtin_name(keys, value: str) -> bool:
-    # a bare course name ("chapter4") refers to config/courses/NAME.yaml
+    # a bare course name ("chapter4") refers to config/courses/NAME.yaml, a bare unit name
+    # ("sensodrive") to config/units/NAME.yaml
+    if keys == ("unit",):
+        return is_profile_name(value)
     return keys == ("course",) and "/" not in value and "." not in value
 
 
@@ -465,6 +474,9 @@ def load_config(
         shipped = (config_dir() / cfg.protocol.dbc).resolve()
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, dbc=str(shipped)))
     validate(cfg, path)
+    unit = unit_profile_path(cfg)
+    if unit is not None:  # resolved, as the course and DBC are: a recorded config names the very file
+        cfg = dataclasses.replace(cfg, unit=str(unit.resolve()))
     return cfg
 
 
@@ -530,6 +542,24 @@ def validate(cfg: Config, file) -> None:
     course = resolve_course_path(cfg)
     if not course.exists():
         raise ConfigError(file, "course", "an existing course file (YAML or CSV)", str(course))
+    unit_profile_path(cfg)
+
+
+def inline_unit(cfg: Config) -> bool:
+    """Does the config's protocol section map the steering unit itself (the form before unit
+    profiles, e.g. a trial recorded then)? Then no profile is used."""
+    return cfg.unit is None and bool(cfg.protocol.signals.get("steering") or cfg.protocol.signals.get("command"))
+
+
+def unit_profile_path(cfg: Config) -> Path | None:
+    """The profile file of the config's ``unit`` (``reference`` when unset), None for an inline mapping."""
+    if inline_unit(cfg):
+        return None
+    if cfg.unit is not None and (cfg.protocol.signals.get("steering") or cfg.protocol.signals.get("command")):
+        raise ConfigError(cfg.source, "protocol.signals.steering",
+                          "the steering and command signals in the unit profile only (unit is set)",
+                          Description("a mapping here as well"))
+    return profile_path(cfg.unit or DEFAULT_UNIT, cfg.source, cfg.base_dir, config_dir() / "units")
 
 
 def to_yaml(cfg: Config) -> str:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from dataclasses import asdict
 
-from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
-                     read_yaml, resolve_course_path)
+from .config import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
+                     read_yaml, resolve_course_path, unit_profile_path)
 from .guidance import Gains
 from .limits import Limits
 from .command import CommandConfig, zero_frame_reads_back
@@ -18,22 +18,89 @@ from .lane import LaneConfig
 from .protocol import ProtocolError, build_protocol, load_dbc
 from .step import StepConfig, StepParams
 from .supervisor import Ramps
+from .units import UnitProfile, load_profile, merged_messages
 from .watchdog import WatchdogConfig
 
 
-def load_protocol(cfg: Config):
-    pc = cfg.protocol
+class _Messages:
+    """The messages of several DBC files, as :func:`build_protocol` reads a database."""
+
+    def __init__(self, messages: list) -> None:
+        self.messages = messages
+
+
+def _read_dbc(cfg: Config, path: str, key: str, file: str):
     try:
-        db = load_dbc(pc.dbc)
+        return load_dbc(path)
     except Exception as e:  # cantools raises several types for a bad DBC
-        raise ConfigError(cfg.source, "protocol.dbc", "a readable DBC file", f"{pc.dbc}: {e}") from None
+        raise ConfigError(file, key, "a readable DBC file", f"{path}: {e}") from None
+
+
+def _profile_dbcs(profile: UnitProfile, files: list[str]) -> list:
+    """The profile's DBC files, as the vendor publishes them (:mod:`.protocol.dbcload`)."""
+    mapped = {str(ref if isinstance(ref, str) else ref.get("signal", "")).split(".")[0]
+              for g in profile.signals.values() for ref in g.values()}
+    try:
+        from .protocol.dbcload import load_dbcs
+    except ImportError:  # (the lenient loader not there yet: each file strictly)
+        return [m for p in files for m in load_dbc(p).messages]
+    try:
+        loaded = load_dbcs(files, sorted(mapped), "dbc")
+    except ProtocolError as e:
+        raise ConfigError(profile.path, e.key, e.message) from None
+    db = loaded[0] if isinstance(loaded, tuple) else loaded
+    return list(db.messages)
+
+
+def _unit_database(cfg: Config, profile: UnitProfile):
+    """The runtime's own DBC and the profile's, one set of messages. A profile on the shipped
+    reference DBC (the reference profile) reads the runtime's DBC instead, so a config that
+    replaces ``protocol.dbc`` replaces it for the steering unit too."""
+    own = _read_dbc(cfg, cfg.protocol.dbc, "protocol.dbc", cfg.source)
+    messages = list(own.messages)
+    names = {m.name: cfg.protocol.dbc for m in messages}
+    reference = str((config_dir() / DEFAULT_DBC).resolve())
+    vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(cfg.protocol.dbc).resolve()))]
+    vendor = _profile_dbcs(profile, vendor_files) if vendor_files else []
+    for m in vendor:
+        if m.name in names:
+            raise ConfigError(profile.path, "dbc", f"message names of their own (the runtime's DBC "
+                              f"{cfg.protocol.dbc} has {m.name} too)", m.name)
+        names[m.name] = "profile"
+        messages.append(m)
+    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, cfg.protocol.dbc)))
+
+
+def load_unit_profile(cfg: Config) -> UnitProfile | None:
+    """The config's steering-unit profile (None: the config maps the unit inline)."""
+    path = unit_profile_path(cfg)
+    return load_profile(path) if path is not None else None
+
+
+def load_protocol(cfg: Config, profile: UnitProfile | None = None):
+    """The protocol of the config and its unit profile (``profile`` given: that one)."""
+    pc = cfg.protocol
+    profile = profile or load_unit_profile(cfg)
+    if profile is None:
+        db, dbc_path, signals, messages = _read_dbc(cfg, pc.dbc, "protocol.dbc", cfg.source), pc.dbc, pc.signals, \
+            pc.messages
+        ready, fault, idle, active, step = pc.unit_state_ready, pc.unit_state_fault, None, None, pc.max_counter_step
+    else:
+        db, dbc_path = _unit_database(cfg, profile)
+        signals = {**{g: v for g, v in pc.signals.items() if g not in profile.signals}, **profile.signals}
+        messages = merged_messages(profile, pc.messages)
+        ready, fault = (*profile.ready, *profile.active), profile.fault
+        idle = profile.ready[0] if profile.ready else None
+        active = profile.active[0] if profile.active else None
+        step = profile.max_counter_step
     try:
         return build_protocol(
-            db, pc.dbc, pc.signals, pc.messages, pc.unit_overrides,
-            pc.unit_state_ready, pc.unit_state_fault, pc.turn_signal_active, pc.max_counter_step,
-        )
+            db, dbc_path, signals, messages, pc.unit_overrides, ready, fault, pc.turn_signal_active, step,
+            profile_groups=profile.signals if profile else (), profile_messages=profile.messages if profile else (),
+            unit_state_idle=idle, unit_state_active=active)
     except ProtocolError as e:
-        raise ConfigError(cfg.source, e.key, e.message) from None
+        file = profile.path if profile is not None and not e.key.startswith("protocol.") else cfg.source
+        raise ConfigError(file, e.key, e.message) from None
 
 
 def load_course_for(cfg: Config):

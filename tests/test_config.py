@@ -99,7 +99,8 @@ def test_load_default_config():
     assert cfg.course == "chapter4"
     assert resolve_course_path(cfg) == CONFIG_DIR / "courses" / "chapter4.yaml"
     assert resolve_course_path(cfg).exists()
-    assert cfg.protocol.signals["steering"]["driver_torque"] == "EPS_Status.DriverTorque"
+    assert "steering" not in cfg.protocol.signals  # the steering unit is mapped by its profile
+    assert Path(cfg.unit) == (CONFIG_DIR / "units" / "reference.yaml").resolve()
     assert cfg.watchdog.lane_change_rearm_s is None
     assert cfg.live.cpu_affinity is None
     # the sim paths are resolved against config/

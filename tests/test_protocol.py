@@ -105,8 +105,14 @@ def db():
 
 @pytest.fixture(scope="module")
 def mapping():
+    """default.yaml's protocol section with the reference profile's steering unit mapped inline
+    (the form a config without a profile has)."""
     cfg = yaml.safe_load(DEFAULT_YAML.read_text(encoding="utf-8"))
-    return cfg["protocol"]
+    unit = yaml.safe_load((REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8"))
+    protocol = dict(cfg["protocol"])
+    protocol["signals"] = {**protocol["signals"], **unit["signals"]}
+    protocol["messages"] = {**unit["messages"], **protocol["messages"]}
+    return protocol
 
 
 @pytest.fixture(scope="module")
@@ -866,15 +872,19 @@ def test_float_and_multiplexed_signals_are_refused(tmp_path, torque, got):
     assert ei.value.message == f"an integer signal that is not multiplexed, got {got}"
 
 
-def test_config_error_of_a_mapping_says_expected_once():
+def test_config_error_of_a_mapping_says_expected_once(tmp_path):
     """Through the config loader a mapping error reads "<file>: <key>: expected <what>, got <what>"."""
     from hgs_runtime.config import ConfigError, load_config
     from hgs_runtime.runtime import load_protocol
 
-    cfg = load_config(overrides=["protocol.signals.steering.driver_torque=EPS_Status.WheelAngle"])
+    profile = tmp_path / "unit.yaml"
+    text = (REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8")
+    profile.write_text(text.replace("EPS_Status.DriverTorque", "EPS_Status.WheelAngle")
+                       .replace("../../dbc/hgs_eps.dbc", str(DBC_PATH)), encoding="utf-8")
+    cfg = load_config(overrides=[f"unit={profile}"])
     with pytest.raises(ConfigError) as ei:
         load_protocol(cfg)
-    assert str(ei.value) == (f"{cfg.source}: protocol.signals.steering.driver_torque: expected a torque unit "
+    assert str(ei.value) == (f"{profile}: signals.steering.driver_torque: expected a torque unit "
                              f"(one of {_TORQUE_UNITS}; or set protocol.unit_overrides.steering.driver_torque), "
                              "got EPS_Status.WheelAngle in 'deg'")
     assert str(ei.value).count("expected") == 1
