@@ -14,26 +14,12 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from .codegen import Check, Encode, generate_codec
+from .errors import ProtocolError
 from .fields import Field, any_big_endian, compile_field
 from .integrity import id_bytes
 from .schema import DIM_NAMES, DIM_UNITS, LOGICAL_SIGNALS, OPTIONAL_GROUPS, unit_factor
 
 INTEGRITY_ROLES = ("counter", "crc", "sequence")
-
-
-class ProtocolError(ValueError):
-    """A mapping that does not fit the DBC, at the config key ``key``.
-
-    ``message`` (also the exception's text) reads "<what was expected>, got <what was
-    found>": the config loader reports it as "<file>: <key>: expected <message>".
-    ``expected`` and ``got`` are its two parts."""
-
-    def __init__(self, key: str, expected: str, got: str):
-        self.key = key
-        self.expected = expected
-        self.got = got
-        self.message = f"{expected}, got {got}"
-        super().__init__(self.message)
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,423 @@
+"""Integrity schemes as data: a named, parameterised checksum read from a profile's YAML.
+
+A message's ``checksum`` (or ``crc``) entry names a scheme and its parameters;
+:func:`parse_scheme` checks it and returns an immutable :class:`IntegrityScheme` whose
+:meth:`~IntegrityScheme.compute` gives the value of the checksum signal for one frame.
+The caller clears the checksum signal's own bits in the payload first, so a scheme never
+needs to know where its signal sits; the rolling counter is judged elsewhere
+(:mod:`hgs_runtime.feeds`) and only passed in, for the schemes whose data ID depends on it.
+
+Spec keys (a bare string ``j1850`` or ``none`` is short for ``{scheme: …}``):
+
+``scheme``
+    ``crc8``, ``crc16``, ``sum8``, ``nibble4``, ``none``, or ``j1850`` — the runtime's
+    reference CRC (CRC-8 SAE J1850: poly 0x1D, init 0xFF, final XOR 0xFF, over the
+    identifier before the payload), which takes no other key.
+
+``crc8`` / ``crc16`` (the Rocksoft model: a CRC is its width, polynomial, initial value,
+reflection and final XOR)
+    ``poly`` (required; the polynomial without its top bit, e.g. 0x2F), ``init`` (default 0),
+    ``xor_out`` (default 0), ``reflect`` (input and output reflected, default false),
+    ``bytes`` (``[first, last]`` inclusive, negative counting from the end; default all),
+    ``include_id`` (``none``, ``before`` or ``after`` the covered bytes; the identifier as
+    2 bytes little-endian for an 11-bit id, 4 for a 29-bit id; default ``none``),
+    ``data_id`` (one byte value) or ``data_ids`` (a list indexed by the counter value: the
+    AUTOSAR E2E profile 1/2 family), fed through the register as one more byte,
+    ``data_id_at`` ``end`` (after the covered bytes and the id, default) or ``start``.
+
+``sum8`` (the low byte of a sum)
+    ``bytes`` (as above), ``include_id`` (true: add the identifier's bytes, little-endian,
+    2 or 4 as above), ``include_length`` (true: add the payload length in bytes).
+
+``nibble4`` (a 4-bit sum of nibbles: ``(base - sum) mod 16``)
+    ``bytes`` (as above), ``include_id`` (add the identifier's nibbles, default true),
+    ``base`` (default 8), ``base_extended`` (the base for a 29-bit id; default ``base``).
+
+Examples — VW's HCA_01 (AUTOSAR CRC-8H2F with a data ID after the payload), Toyota's
+additive checksum and Honda's nibble checksum::
+
+    checksum: {scheme: crc8, poly: 0x2F, init: 0xFF, xor_out: 0xFF, bytes: [1, -1], data_id: 0xDA}
+    checksum: {scheme: sum8, include_id: true, include_length: true}
+    checksum: {scheme: nibble4, base: 8, base_extended: 11}
+
+Every computation is table-driven (one table look-up per byte), as the generated codecs
+call :meth:`IntegrityScheme.compute` once per frame.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from ..yamlfile import describe
+from .errors import ProtocolError
+from .integrity import id_bytes
+
+KINDS = ("crc8", "crc16", "sum8", "nibble4", "none")
+SCHEME_NAMES = ("crc8", "crc16", "sum8", "nibble4", "none", "j1850")
+ID_PLACES = ("none", "before", "after")
+DATA_ID_PLACES = ("end", "start")
+WIDTHS = {"crc8": 8, "crc16": 16, "sum8": 8, "nibble4": 4, "none": 0}
+
+_CRC_KEYS = ("scheme", "poly", "init", "xor_out", "reflect", "bytes", "include_id", "data_id", "data_ids",
+             "data_id_at")
+_KEYS = {
+    "crc8": _CRC_KEYS,
+    "crc16": _CRC_KEYS,
+    "sum8": ("scheme", "bytes", "include_id", "include_length"),
+    "nibble4": ("scheme", "bytes", "include_id", "base", "base_extended"),
+    "none": ("scheme",),
+    "j1850": ("scheme",),
+}
+
+# the sum of the two nibbles of every byte value
+NIBBLE_SUMS = bytes((b >> 4) + (b & 0x0F) for b in range(256))
+
+
+def _reflect(value: int, width: int) -> int:
+    """``value``'s lowest ``width`` bits in reverse order."""
+    out = 0
+    for _ in range(width):
+        out = (out << 1) | (value & 1)
+        value >>= 1
+    return out
+
+
+def crc_table(width: int, poly: int, reflect: bool) -> tuple[int, ...]:
+    """The 256 register updates of one input byte for a CRC of ``width`` bits (8 or 16).
+
+    Not reflected: ``reg = (reg << 8) & mask ^ table[(reg >> (width - 8)) ^ byte]``;
+    reflected (the register holds the reflected CRC and shifts right):
+    ``reg = (reg >> 8) ^ table[(reg ^ byte) & 0xFF]``."""
+    mask = (1 << width) - 1
+    top = 1 << (width - 1)
+    rpoly = _reflect(poly, width)
+    table = []
+    for byte in range(256):
+        if reflect:
+            reg = byte
+            for _ in range(8):
+                reg = (reg >> 1) ^ rpoly if reg & 1 else reg >> 1
+        else:
+            reg = byte << (width - 8)
+            for _ in range(8):
+                reg = ((reg << 1) ^ poly) & mask if reg & top else (reg << 1) & mask
+        table.append(reg)
+    return tuple(table)
+
+
+def _byte_slice(first: int, last: int) -> slice:
+    """``[first, last]`` inclusive (negative counting from the end) as a slice."""
+    return slice(first, None if last == -1 else last + 1)
+
+
+@dataclass(frozen=True)
+class IntegrityScheme:
+    """One message's integrity scheme (see the module text for the parameters).
+
+    ``kind`` is one of :data:`KINDS`; ``name`` is the scheme as the spec names it (``j1850``
+    is a ``crc8``); ``width_bits`` is the width of the checksum signal it fills (0 for
+    ``none``). ``data_ids`` holds one value for a constant data ID, or the table indexed by
+    the counter."""
+
+    kind: str
+    name: str = ""
+    poly: int = 0
+    init: int = 0
+    xor_out: int = 0
+    reflect: bool = False
+    first: int = 0
+    last: int = -1
+    include_id: str = "none"  # crc: none/before/after; sums: none/before (i.e. included)
+    include_length: bool = False
+    data_ids: tuple[int, ...] = ()
+    data_id_at: str = "end"
+    base: int = 8
+    base_extended: int = 8
+    _compute: Callable[[int, bool, bytes, int], int] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown integrity scheme kind {self.kind!r}")
+        if not self.name:
+            object.__setattr__(self, "name", self.kind)
+        maker = {"crc8": self._crc_fn, "crc16": self._crc_fn, "sum8": self._sum8_fn,
+                 "nibble4": self._nibble4_fn, "none": self._none_fn}[self.kind]
+        object.__setattr__(self, "_compute", maker())
+
+    @property
+    def width_bits(self) -> int:
+        return WIDTHS[self.kind]
+
+    @property
+    def uses_counter(self) -> bool:
+        """The data ID depends on the counter (a table of more than one value)."""
+        return len(self.data_ids) > 1
+
+    def compute(self, frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
+        """The checksum value of a frame whose ``payload`` has the checksum's own bits cleared."""
+        return self._compute(frame_id, is_extended, payload, counter)
+
+    def check_counter(self, counter_bits: int, key: str) -> None:
+        """A per-counter data-ID table must have one entry per counter value (2**bits)."""
+        if not self.uses_counter:
+            return
+        if counter_bits <= 0:
+            raise ProtocolError(join(key, "data_ids"), "a data ID per counter value only with a counter signal",
+                                "a message without a counter")
+        if len(self.data_ids) != 1 << counter_bits:
+            raise ProtocolError(join(key, "data_ids"),
+                                f"{1 << counter_bits} data IDs (one per value of the {counter_bits}-bit counter)",
+                                f"{len(self.data_ids)}")
+
+    # -- the computations, one closure per kind, its constants bound once
+
+    def _none_fn(self) -> Callable[[int, bool, bytes, int], int]:
+        def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
+            return 0
+        return compute
+
+    def _crc_fn(self) -> Callable[[int, bool, bytes, int], int]:
+        width = self.width_bits
+        mask = (1 << width) - 1
+        table = crc_table(width, self.poly, self.reflect)
+        init = _reflect(self.init, width) if self.reflect else self.init
+        xor_out, covered, place = self.xor_out, _byte_slice(self.first, self.last), self.include_id
+        ids, ids_n, ids_first = self.data_ids, len(self.data_ids), self.data_id_at == "start"
+        shift = width - 8
+
+        if self.reflect:
+            def feed(reg: int, data: bytes) -> int:
+                for b in data:
+                    reg = (reg >> 8) ^ table[(reg ^ b) & 0xFF]
+                return reg
+        else:
+            def feed(reg: int, data: bytes) -> int:
+                for b in data:
+                    reg = ((reg << 8) & mask) ^ table[(reg >> shift) ^ b]
+                return reg
+
+        def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
+            reg = init
+            extra = bytes((ids[counter % ids_n],)) if ids_n else b""
+            if ids_first:
+                reg = feed(reg, extra)
+            if place == "before":
+                reg = feed(reg, id_bytes(frame_id, is_extended))
+            reg = feed(reg, payload[covered])
+            if place == "after":
+                reg = feed(reg, id_bytes(frame_id, is_extended))
+            if not ids_first:
+                reg = feed(reg, extra)
+            return reg ^ xor_out
+        return compute
+
+    def _sum8_fn(self) -> Callable[[int, bool, bytes, int], int]:
+        covered, with_id, with_length = _byte_slice(self.first, self.last), self.include_id != "none", \
+            self.include_length
+
+        def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
+            total = sum(payload[covered])
+            if with_id:
+                total += sum(id_bytes(frame_id, is_extended))
+            if with_length:
+                total += len(payload)
+            return total & 0xFF
+        return compute
+
+    def _nibble4_fn(self) -> Callable[[int, bool, bytes, int], int]:
+        covered, with_id, nibbles = _byte_slice(self.first, self.last), self.include_id != "none", NIBBLE_SUMS
+        base, base_extended = self.base, self.base_extended
+
+        def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
+            total = 0
+            for b in payload[covered]:
+                total += nibbles[b]
+            if with_id:
+                for b in id_bytes(frame_id, is_extended):
+                    total += nibbles[b]
+            return ((base_extended if is_extended else base) - total) & 0x0F
+        return compute
+
+    # -- reading it back
+
+    def params(self) -> dict[str, Any]:
+        """The scheme as plain data (JSON-ready), with the spec's own key names."""
+        out: dict[str, Any] = {"scheme": self.name, "kind": self.kind, "width_bits": self.width_bits}
+        if self.kind in ("crc8", "crc16"):
+            out.update(poly=self.poly, init=self.init, xor_out=self.xor_out, reflect=self.reflect,
+                       bytes=[self.first, self.last], include_id=self.include_id)
+            if len(self.data_ids) == 1:
+                out.update(data_id=self.data_ids[0], data_id_at=self.data_id_at)
+            elif self.data_ids:
+                out.update(data_ids=list(self.data_ids), data_id_at=self.data_id_at)
+        elif self.kind == "sum8":
+            out.update(bytes=[self.first, self.last], include_id=self.include_id != "none",
+                       include_length=self.include_length)
+        elif self.kind == "nibble4":
+            out.update(bytes=[self.first, self.last], include_id=self.include_id != "none", base=self.base,
+                       base_extended=self.base_extended)
+        return out
+
+    def describe(self) -> str:
+        """One line: the scheme and its parameters (``hgs check-config``, ``hgs dbc``)."""
+        if self.kind == "none":
+            return "none (no checksum: staleness is the only integrity check)"
+        over = _range_text(self.first, self.last)
+        if self.kind == "sum8":
+            parts = [p for p, on in (("the id bytes", self.include_id != "none"),
+                                     ("the length", self.include_length)) if on]
+            return f"sum8: low byte of the sum of {', '.join(parts + [over])}"
+        if self.kind == "nibble4":
+            base = str(self.base) if self.base == self.base_extended else \
+                f"{self.base} (29-bit ids: {self.base_extended})"
+            what = f"the id's nibbles and {over}'s nibbles" if self.include_id != "none" else f"{over}'s nibbles"
+            return f"nibble4: ({base} - sum of {what}) mod 16"
+        w = self.width_bits // 4
+        text = (f"{self.kind} poly=0x{self.poly:0{w}X} init=0x{self.init:0{w}X} xor_out=0x{self.xor_out:0{w}X} "
+                f"reflect={'yes' if self.reflect else 'no'} over {over}")
+        if self.include_id != "none":
+            text += f", the id {self.include_id} them"
+        if len(self.data_ids) == 1:
+            text += f", data ID 0x{self.data_ids[0]:02X} at the {self.data_id_at}"
+        elif self.data_ids:
+            text += f", data IDs per counter [{' '.join(f'{d:02X}' for d in self.data_ids)}] at the {self.data_id_at}"
+        return text if self.name == self.kind else f"{self.name} ({text})"
+
+
+def _range_text(first: int, last: int) -> str:
+    if (first, last) == (0, -1):
+        return "all payload bytes"
+    return f"payload bytes [{first}, {last}]"
+
+
+def join(key: str, sub: str) -> str:
+    return f"{key}.{sub}" if key else sub
+
+
+NONE = IntegrityScheme(kind="none")
+J1850 = IntegrityScheme(kind="crc8", name="j1850", poly=0x1D, init=0xFF, xor_out=0xFF, include_id="before")
+
+
+# ---------------------------------------------------------------------------
+# Parsing a spec
+
+
+def _integer(spec: Mapping[str, Any], name: str, key: str, lo: int, hi: int, default: int | None = None) -> int:
+    if name not in spec:
+        if default is None:
+            raise ProtocolError(join(key, name), f"an integer in [0x{lo:X}, 0x{hi:X}] (required)", "nothing")
+        return default
+    value = spec[name]
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or not lo <= int(value) <= hi:
+        raise ProtocolError(join(key, name), f"an integer in [0x{lo:X}, 0x{hi:X}]", describe(value))
+    return int(value)
+
+
+def _boolean(spec: Mapping[str, Any], name: str, key: str, default: bool) -> bool:
+    value = spec.get(name, default)
+    if not isinstance(value, bool):
+        raise ProtocolError(join(key, name), "true or false", describe(value))
+    return value
+
+
+def _choice(spec: Mapping[str, Any], name: str, key: str, options: tuple[str, ...]) -> str:
+    value = spec.get(name, options[0])
+    if not isinstance(value, str) or value not in options:
+        raise ProtocolError(join(key, name), f"one of {', '.join(options)}", describe(value))
+    return value
+
+
+def _byte_range(spec: Mapping[str, Any], key: str) -> tuple[int, int]:
+    value = spec.get("bytes", [0, -1])
+    ok = (isinstance(value, list) and len(value) == 2
+          and all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and -64 <= v <= 63 for v in value))
+    if not ok:
+        raise ProtocolError(join(key, "bytes"), "[first, last]: two byte indices in [-64, 63] (negative: from the end)",
+                            describe(value))
+    first, last = int(value[0]), int(value[1])
+    if (first >= 0) == (last >= 0) and first > last:
+        raise ProtocolError(join(key, "bytes"), "[first, last] with first <= last", describe(value))
+    return first, last
+
+
+def _data_ids(spec: Mapping[str, Any], key: str) -> tuple[int, ...]:
+    if "data_id" in spec and "data_ids" in spec:
+        raise ProtocolError(join(key, "data_ids"), "either data_id (one value) or data_ids (one per counter value)",
+                            "both")
+    if "data_id" in spec:
+        return (_integer(spec, "data_id", key, 0, 0xFF),)
+    if "data_ids" not in spec:
+        if "data_id_at" in spec:
+            raise ProtocolError(join(key, "data_id_at"), "data_id_at only with data_id or data_ids",
+                                "no data ID")
+        return ()
+    value = spec["data_ids"]
+    if not isinstance(value, list) or not value:
+        raise ProtocolError(join(key, "data_ids"), "a list of byte values (one per counter value)", describe(value))
+    for i, v in enumerate(value):
+        if not isinstance(v, numbers.Integral) or isinstance(v, bool) or not 0 <= v <= 0xFF:
+            raise ProtocolError(f"{join(key, 'data_ids')}[{i}]", "an integer in [0x0, 0xFF]", describe(v))
+    return tuple(int(v) for v in value)
+
+
+def _parse_crc(spec: Mapping[str, Any], key: str, kind: str) -> IntegrityScheme:
+    top = (1 << WIDTHS[kind]) - 1
+    first, last = _byte_range(spec, key)
+    return IntegrityScheme(
+        kind=kind,
+        poly=_integer(spec, "poly", key, 1, top),
+        init=_integer(spec, "init", key, 0, top, 0),
+        xor_out=_integer(spec, "xor_out", key, 0, top, 0),
+        reflect=_boolean(spec, "reflect", key, False),
+        first=first, last=last,
+        include_id=_choice(spec, "include_id", key, ID_PLACES),
+        data_ids=_data_ids(spec, key),
+        data_id_at=_choice(spec, "data_id_at", key, DATA_ID_PLACES),
+    )
+
+
+def _parse_sum8(spec: Mapping[str, Any], key: str) -> IntegrityScheme:
+    first, last = _byte_range(spec, key)
+    return IntegrityScheme(
+        kind="sum8", first=first, last=last,
+        include_id="before" if _boolean(spec, "include_id", key, False) else "none",
+        include_length=_boolean(spec, "include_length", key, False),
+    )
+
+
+def _parse_nibble4(spec: Mapping[str, Any], key: str) -> IntegrityScheme:
+    first, last = _byte_range(spec, key)
+    base = _integer(spec, "base", key, 0, 0xF, 8)
+    return IntegrityScheme(
+        kind="nibble4", first=first, last=last,
+        include_id="before" if _boolean(spec, "include_id", key, True) else "none",
+        base=base, base_extended=_integer(spec, "base_extended", key, 0, 0xF, base),
+    )
+
+
+def parse_scheme(spec: object, key: str) -> IntegrityScheme:
+    """The scheme a profile's spec names (a mapping, or a bare scheme name).
+
+    Raises :class:`ProtocolError` naming the sub-key (``<key>.poly``) on any bad value."""
+    if isinstance(spec, str):
+        spec = {"scheme": spec}
+    if not isinstance(spec, Mapping):
+        raise ProtocolError(key, f"a scheme name ({', '.join(SCHEME_NAMES)}) or a mapping with 'scheme'",
+                            describe(spec))
+    name = spec.get("scheme")
+    if not isinstance(name, str) or name not in SCHEME_NAMES:
+        raise ProtocolError(join(key, "scheme"), f"one of {', '.join(SCHEME_NAMES)}",
+                            "nothing" if name is None else describe(name))
+    for k in spec:
+        if k not in _KEYS[name]:
+            allowed = ", ".join(_KEYS[name][1:]) or "no other key"
+            raise ProtocolError(join(key, str(k)), f"a key of scheme {name} ({allowed})", "an unknown key")
+    if name == "j1850":
+        return J1850
+    if name == "none":
+        return NONE
+    if name in ("crc8", "crc16"):
+        return _parse_crc(spec, key, name)
+    return _parse_sum8(spec, key) if name == "sum8" else _parse_nibble4(spec, key)

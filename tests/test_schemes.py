@@ -1,0 +1,320 @@
+"""Integrity schemes: published check values, hand-worked frames of the production layouts,
+recorded vendor frames, an independent CRC library, and the errors of bad specs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cantools
+import pytest
+import yaml
+from crccheck.crc import Crc
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hgs_runtime.protocol import ProtocolError, build_protocol, crc8_j1850, id_bytes
+from hgs_runtime.protocol.schemes import IntegrityScheme, parse_scheme
+
+REPO = Path(__file__).resolve().parents[1]
+CHECK = b"123456789"
+HSET = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def crc(**params) -> IntegrityScheme:
+    return parse_scheme(params, "units.test.messages.M.checksum")
+
+
+def accepts(scheme: IntegrityScheme, frame_id: int, frame: bytes, checksum_byte: int, *, mask: int = 0xFF,
+            counter: int = 0, extended: bool = False) -> bool:
+    """What a receiver does: clear the checksum's bits, compute, compare with what the frame carries."""
+    cleared = bytearray(frame)
+    cleared[checksum_byte] &= ~mask & 0xFF
+    return scheme.compute(frame_id, extended, bytes(cleared), counter) == frame[checksum_byte] & mask
+
+
+# ---------------------------------------------------------------------------
+# published check values ("123456789"), from the catalogue of parametrised CRC algorithms
+
+CATALOGUE = [
+    # name,                kind,   poly,   init,   xor_out, reflect, check
+    ("CRC-8/SAE-J1850",    "crc8", 0x1D,   0xFF,   0xFF,    False,   0x4B),
+    ("CRC-8/AUTOSAR",      "crc8", 0x2F,   0xFF,   0xFF,    False,   0xDF),
+    ("CRC-8/SMBUS",        "crc8", 0x07,   0x00,   0x00,    False,   0xF4),
+    ("CRC-8/OPENSAFETY",   "crc8", 0x2F,   0x00,   0x00,    False,   0x3E),
+    ("CRC-8/MAXIM-DOW",    "crc8", 0x31,   0x00,   0x00,    True,    0xA1),
+    ("CRC-8/ROHC",         "crc8", 0x07,   0xFF,   0x00,    True,    0xD0),
+    ("CRC-16/IBM-3740",    "crc16", 0x1021, 0xFFFF, 0x0000, False,   0x29B1),  # a.k.a. CCITT-FALSE
+    ("CRC-16/XMODEM",      "crc16", 0x1021, 0x0000, 0x0000, False,   0x31C3),
+    ("CRC-16/KERMIT",      "crc16", 0x1021, 0x0000, 0x0000, True,    0x2189),
+    ("CRC-16/ARC",         "crc16", 0x8005, 0x0000, 0x0000, True,    0xBB3D),
+    ("CRC-16/MODBUS",      "crc16", 0x8005, 0xFFFF, 0x0000, True,    0x4B37),
+    ("CRC-16/RIELLO",      "crc16", 0x1021, 0xB2AA, 0x0000, True,    0x63D0),  # reflected, asymmetric init
+]
+
+
+@pytest.mark.parametrize("name,kind,poly,init,xor_out,reflect,check", CATALOGUE, ids=[c[0] for c in CATALOGUE])
+def test_published_check_values(name, kind, poly, init, xor_out, reflect, check):
+    s = crc(scheme=kind, poly=poly, init=init, xor_out=xor_out, reflect=reflect)
+    assert s.compute(0, False, CHECK, 0) == check
+    assert s.width_bits == (8 if kind == "crc8" else 16)
+
+
+def test_j1850_alias_is_the_reference_crc():
+    s = parse_scheme("j1850", "k")
+    assert (s.kind, s.width_bits) == ("crc8", 8)
+    # over the id (2 bytes LE for 11-bit, 4 for 29-bit), then the payload
+    for frame_id, ext in ((0x110, False), (0x7FF, False), (0x18DAF110, True)):
+        for payload in (bytes(8), bytes(range(8)), b"\xff" * 8, b"\x12\x34"):
+            assert s.compute(frame_id, ext, payload, 0) == crc8_j1850(id_bytes(frame_id, ext) + payload)
+    # with the id and nothing else: only "123456789" after id 0 (two zero bytes) — still J1850
+    assert s.compute(0, False, CHECK, 3) == crc8_j1850(b"\0\0" + CHECK)
+
+
+def test_j1850_alias_on_the_reference_protocol_frames():
+    """Every reference message with a CRC: the scheme gives the byte the generated codec wrote."""
+    cfg = yaml.safe_load((REPO / "config" / "default.yaml").read_text(encoding="utf-8"))["protocol"]
+    dbc = REPO / "dbc" / "hgs_eps.dbc"
+    proto = build_protocol(cantools.database.load_file(str(dbc)), str(dbc), cfg["signals"], cfg["messages"])
+    s = parse_scheme({"scheme": "j1850"}, "k")
+    frames = [(proto.steering, proto.steering.encode([1.25, 0.17, 0.5, 0.3, 1], counter=c)) for c in range(16)]
+    frames.append((proto.command, proto.command.encode([-2.5, 1], counter=7)))
+    for codec, payload in frames:
+        assert codec.crc is not None
+        raw = int.from_bytes(payload, "little")
+        mask = codec.crc_clear_mask
+        shift = ((~mask) & ((1 << 64) - 1)).bit_length() - 8
+        cleared = (raw & mask).to_bytes(len(payload), "little")
+        assert s.compute(codec.frame_id, codec.is_extended, cleared, 0) == (raw >> shift) & 0xFF
+
+
+@HSET
+@given(kind=st.sampled_from(["crc8", "crc16"]), poly=st.integers(1, 0xFFFF), init=st.integers(0, 0xFFFF),
+       xor_out=st.integers(0, 0xFFFF), reflect=st.booleans(), data=st.binary(max_size=64))
+def test_crc_agrees_with_crccheck(kind, poly, init, xor_out, reflect, data):
+    """Any parameters: the table-driven register gives what an independent library gives."""
+    width = 8 if kind == "crc8" else 16
+    top = (1 << width) - 1
+    poly, init, xor_out = poly & top or 1, init & top, xor_out & top
+    ours = crc(scheme=kind, poly=poly, init=init, xor_out=xor_out, reflect=reflect)
+    theirs = Crc(width, poly, initvalue=init, reflect_input=reflect, reflect_output=reflect, xor_output=xor_out)
+    assert ours.compute(0, False, data, 0) == theirs.calc(data)
+
+
+def test_byte_range_and_id_placement():
+    payload = bytes([0xAA]) + CHECK
+    autosar = dict(scheme="crc8", poly=0x2F, init=0xFF, xor_out=0xFF)
+    # bytes [1, -1] skips byte 0: the same as the check string alone
+    assert crc(**autosar, bytes=[1, -1]).compute(0, False, payload, 0) == 0xDF
+    assert crc(**autosar, bytes=[1, 9]).compute(0, False, payload, 0) == 0xDF
+    assert crc(**autosar, bytes=[0, -2]).compute(0, False, payload, 0) == \
+        Crc(8, 0x2F, 0xFF, False, False, 0xFF).calc(payload[:-1])
+    # the id before or after the covered bytes, 2 bytes LE for 11-bit, 4 for 29-bit
+    c16 = dict(scheme="crc16", poly=0x1021, init=0xFFFF)
+    lib = Crc(16, 0x1021, 0xFFFF, False, False, 0)
+    assert crc(**c16, include_id="before").compute(0x2E4, False, CHECK, 0) == lib.calc(b"\xe4\x02" + CHECK)
+    assert crc(**c16, include_id="after").compute(0x2E4, False, CHECK, 0) == lib.calc(CHECK + b"\xe4\x02")
+    assert crc(**c16, include_id="after").compute(0x12345678, True, CHECK, 0) == \
+        lib.calc(CHECK + b"\x78\x56\x34\x12")
+
+
+def test_data_id_is_one_more_byte_through_the_register():
+    """The data ID enters after the covered bytes (XOR into the register, one more table step):
+    the same as a CRC over the bytes followed by the data ID byte (or before them at "start")."""
+    lib = Crc(8, 0x2F, 0xFF, False, False, 0xFF)
+    end = crc(scheme="crc8", poly=0x2F, init=0xFF, xor_out=0xFF, data_id=0xDA)
+    start = crc(scheme="crc8", poly=0x2F, init=0xFF, xor_out=0xFF, data_id=0xDA, data_id_at="start")
+    assert end.compute(0, False, CHECK, 5) == lib.calc(CHECK + b"\xda")
+    assert start.compute(0, False, CHECK, 5) == lib.calc(b"\xda" + CHECK)
+    table = crc(scheme="crc8", poly=0x2F, init=0xFF, xor_out=0xFF, data_ids=list(range(0x40, 0x50)))
+    for counter in range(16):
+        assert table.compute(0, False, CHECK, counter) == lib.calc(CHECK + bytes([0x40 + counter]))
+
+
+# ---------------------------------------------------------------------------
+# sum8 and nibble4 with the arithmetic written out
+
+
+def test_sum8_hand_worked():
+    s = crc(scheme="sum8", include_id=True, include_length=True)
+    # id 0x2E4 -> bytes E4 02; length 3; data 10 20 30:
+    # 0xE4 + 0x02 + 3 + 0x10 + 0x20 + 0x30 = 228 + 2 + 3 + 16 + 32 + 48 = 329 = 0x149 -> 0x49
+    assert s.compute(0x2E4, False, b"\x10\x20\x30", 0) == 0x49
+    assert crc(scheme="sum8").compute(0x2E4, False, b"\x10\x20\x30", 0) == 0x60
+    assert crc(scheme="sum8", bytes=[1, 1]).compute(0x2E4, False, b"\x10\x20\x30", 0) == 0x20
+    # 29-bit id 0x18DAF110 -> 10 F1 DA 18: 16 + 241 + 218 + 24 = 499 = 0x1F3 -> 0xF3
+    assert crc(scheme="sum8", include_id=True).compute(0x18DAF110, True, b"", 0) == 0xF3
+
+
+def test_nibble4_hand_worked():
+    s = crc(scheme="nibble4")
+    # id 0x123 -> nibbles 3 + 2 + 1 = 6; data 0x45 0x60: 4 + 5 + 6 + 0 = 15; total 21
+    # (8 - 21) mod 16 = -13 mod 16 = 3
+    assert s.compute(0x123, False, b"\x45\x60", 0) == 3
+    assert crc(scheme="nibble4", base=3).compute(0x123, False, b"\x45\x60", 0) == (3 - 21) % 16
+    assert crc(scheme="nibble4", include_id=False).compute(0x123, False, b"\x45\x60", 0) == (8 - 15) % 16
+    # a 29-bit id uses base_extended: 0x18DAF110 nibbles 1+8+13+10+15+1+1+0 = 49; (11 - 49) mod 16 = 10
+    ext = crc(scheme="nibble4", base=8, base_extended=11)
+    assert ext.compute(0x18DAF110, True, b"", 0) == 10
+    assert ext.compute(0x123, False, b"\x45\x60", 0) == 3
+
+
+def test_none_computes_nothing():
+    s = parse_scheme("none", "k")
+    assert (s.kind, s.width_bits) == ("none", 0)
+    assert s.compute(0x201, False, b"\x01\x02", 3) == 0
+    assert "staleness" in s.describe()
+    assert s.params() == {"scheme": "none", "kind": "none", "width_bits": 0}
+
+
+# ---------------------------------------------------------------------------
+# the four production layouts: a frame with a correct checksum, one with a wrong one
+
+TOYOTA = {"scheme": "sum8", "include_id": True, "include_length": True}
+HONDA = {"scheme": "nibble4", "base": 8, "base_extended": 11}
+VW = {"scheme": "crc8", "poly": 0x2F, "init": 0xFF, "xor_out": 0xFF, "bytes": [1, -1]}
+
+
+def test_sensodrive_has_no_checksum():
+    """0x201 torque frame: no counter, no checksum — the scheme is none and says why."""
+    s = parse_scheme({"scheme": "none"}, "units.sensodrive.messages.Torque.checksum")
+    assert s.width_bits == 0 and s.compute(0x201, False, bytes(8), 0) == 0
+
+
+def test_toyota_steering_lka():
+    """STEERING_LKA 0x2E4, 5 bytes: byte 0 = SET_ME_1 (bit 7) | COUNTER (bits 6..1) | STEER_REQUEST
+    (bit 0); bytes 1-2 STEER_TORQUE_CMD int16 big-endian; byte 3 LKA_STATE; byte 4 CHECKSUM.
+    SET_ME_1 = 1, counter 5, request 1 -> byte 0 = 0x80 | 5 << 1 | 1 = 0x8B; torque 100 -> 00 64.
+    checksum = 0xE4 + 0x02 + 5 (length) + 0x8B + 0x00 + 0x64 + 0x00
+             = 228 + 2 + 5 + 139 + 100 = 474 = 0x1DA -> 0xDA."""
+    s = parse_scheme(TOYOTA, "units.toyota-lka.messages.STEERING_LKA.checksum")
+    good = bytes.fromhex("8B006400DA")
+    assert accepts(s, 0x2E4, good, 4)
+    assert not accepts(s, 0x2E4, bytes.fromhex("8B006400DB"), 4)
+    assert not accepts(s, 0x2E4, bytes.fromhex("8B006500DA"), 4)  # a torque bit flipped
+    # STEER_TORQUE_SENSOR 0x260, 8 bytes, checksum in byte 7:
+    # 0x60 + 0x02 + 8 + (0x00+0x01+0x2C+0xFF+0xF0+0x00+0x00) = 96 + 2 + 8 + 1 + 44 + 255 + 240 = 646 = 0x286
+    assert accepts(s, 0x260, bytes.fromhex("00012CFFF0000086"), 7)
+    assert not accepts(s, 0x260, bytes.fromhex("00012CFFF0000087"), 7)
+
+
+def test_honda_steering_control():
+    """STEERING_CONTROL 0xE4, 5 bytes: STEER_TORQUE int16 big-endian in bytes 0-1, STEER_TORQUE_REQUEST
+    bit 7 of byte 2, byte 4 = COUNTER (bits 5..4) | CHECKSUM (bits 3..0).
+    torque 0x0100, request 1, counter 2 -> 01 00 80 00 2?
+    id 0xE4 nibbles: 0xE + 0x4 + 0x0 = 18; data nibbles 0+1 + 0+0 + 8+0 + 0+0 + 2+(cleared 0) = 11;
+    (8 - 29) mod 16 = -21 mod 16 = 11 = 0xB -> byte 4 = 0x2B."""
+    s = parse_scheme(HONDA, "units.honda-lkas.messages.STEERING_CONTROL.checksum")
+    assert accepts(s, 0xE4, bytes.fromhex("010080002B"), 4, mask=0x0F, counter=2)
+    assert not accepts(s, 0xE4, bytes.fromhex("010080002C"), 4, mask=0x0F, counter=2)
+    assert not accepts(s, 0xE4, bytes.fromhex("010080003B"), 4, mask=0x0F, counter=3)  # counter changed
+    # STEER_STATUS 0x18F: nibbles 1 + 8 + 0xF = 24; data 0x00 0x5A -> 5 + 10 = 15;
+    # four zero bytes; last byte 0x1? -> 1; 24 + 15 + 1 = 40; (8 - 40) mod 16 = 0
+    assert accepts(s, 0x18F, bytes.fromhex("005A0000000010"), 6, mask=0x0F)
+    assert not accepts(s, 0x18F, bytes.fromhex("005A0000000011"), 6, mask=0x0F)
+
+
+# frames recorded from a VW MQB car, as published with opendbc's checksum tests (data, not code)
+HCA_01_RECORDED = ["00300dc005fe0700", "3e3154c005fe0700", "a732bb4005fe0700", "5f34000003fe0700",
+                   "9b3f204005fe0700"]
+LH_EPS_03_RECORDED = ["11302e00051c8030", "5b318e0305530030", "a13e490103048030", "e23f0500050a0030"]
+
+
+@pytest.mark.parametrize("frame_id,data_id,frames", [(0x126, 0xDA, HCA_01_RECORDED),
+                                                     (0x9F, 0xF5, LH_EPS_03_RECORDED)], ids=["HCA_01", "LH_EPS_03"])
+def test_vw_recorded_frames(frame_id, data_id, frames):
+    """CRC-8H2F over bytes 1..n-1, the data ID for the counter (low nibble of byte 1) XORed in with
+    one more table step, final XOR 0xFF — in byte 0."""
+    s = parse_scheme({**VW, "data_id": data_id}, "units.vw-hca.messages.M.checksum")
+    for hexed in frames:
+        frame = bytes.fromhex(hexed)
+        assert accepts(s, frame_id, frame, 0, counter=frame[1] & 0x0F), hexed
+        bad = bytes([frame[0] ^ 0x01]) + frame[1:]
+        assert not accepts(s, frame_id, bad, 0, counter=frame[1] & 0x0F)
+    # the same data ID for every counter, written as a table, gives the same result
+    table = parse_scheme({**VW, "data_ids": [data_id] * 16}, "k")
+    frame = bytes.fromhex(frames[0])
+    assert accepts(table, frame_id, frame, 0, counter=frame[1] & 0x0F)
+    # the other message's data ID does not
+    other = parse_scheme({**VW, "data_id": 0xF5 if data_id == 0xDA else 0xDA}, "k")
+    assert not accepts(other, frame_id, frame, 0, counter=frame[1] & 0x0F)
+
+
+# ---------------------------------------------------------------------------
+# describe / params
+
+
+def test_describe_and_params():
+    vw = parse_scheme({**VW, "data_id": 0xDA}, "k")
+    assert vw.describe() == ("crc8 poly=0x2F init=0xFF xor_out=0xFF reflect=no over payload bytes [1, -1], "
+                             "data ID 0xDA at the end")
+    assert vw.params() == {"scheme": "crc8", "kind": "crc8", "width_bits": 8, "poly": 0x2F, "init": 0xFF,
+                           "xor_out": 0xFF, "reflect": False, "bytes": [1, -1], "include_id": "none",
+                           "data_id": 0xDA, "data_id_at": "end"}
+    assert parse_scheme("j1850", "k").describe().startswith("j1850 (crc8 poly=0x1D init=0xFF xor_out=0xFF")
+    assert parse_scheme(TOYOTA, "k").describe() == "sum8: low byte of the sum of the id bytes, the length, " \
+                                                   "all payload bytes"
+    assert parse_scheme(HONDA, "k").describe() == \
+        "nibble4: (8 (29-bit ids: 11) - sum of the id's nibbles and all payload bytes's nibbles) mod 16"
+    assert parse_scheme(HONDA, "k").params()["base_extended"] == 11
+    # a scheme rebuilt from its params is the same scheme
+    for spec in (TOYOTA, HONDA, {**VW, "data_ids": list(range(16))}, {"scheme": "crc16", "poly": 0x1021}):
+        s = parse_scheme(spec, "k")
+        again = {k: v for k, v in s.params().items() if k not in ("kind", "width_bits")}
+        assert parse_scheme(again, "k") == s
+
+
+def test_check_counter():
+    table = parse_scheme({**VW, "data_ids": list(range(16))}, "units.vw-hca.messages.HCA_01.checksum")
+    table.check_counter(4, "units.vw-hca.messages.HCA_01.checksum")
+    with pytest.raises(ProtocolError) as e:
+        table.check_counter(2, "units.vw-hca.messages.HCA_01.checksum")
+    assert e.value.key == "units.vw-hca.messages.HCA_01.checksum.data_ids"
+    assert str(e.value) == "4 data IDs (one per value of the 2-bit counter), got 16"
+    parse_scheme({**VW, "data_id": 1}, "k").check_counter(0, "k")  # a constant needs no counter
+
+
+# ---------------------------------------------------------------------------
+# bad specs: the key named, the exact text
+
+K = "units.vw-hca.messages.HCA_01.checksum"
+BAD = [
+    (42, K, "a scheme name (crc8, crc16, sum8, nibble4, none, j1850) or a mapping with 'scheme', got 42"),
+    ({}, K + ".scheme", "one of crc8, crc16, sum8, nibble4, none, j1850, got nothing"),
+    ({"scheme": "crc32"}, K + ".scheme", "one of crc8, crc16, sum8, nibble4, none, j1850, got 'crc32'"),
+    ({"scheme": "crc8"}, K + ".poly", "an integer in [0x1, 0xFF] (required), got nothing"),
+    ({"scheme": "crc8", "poly": 0x1021}, K + ".poly", "an integer in [0x1, 0xFF], got 4129"),
+    ({"scheme": "crc8", "poly": "0x2F"}, K + ".poly", "an integer in [0x1, 0xFF], got '0x2F'"),
+    ({"scheme": "crc8", "poly": True}, K + ".poly", "an integer in [0x1, 0xFF], got True"),
+    ({"scheme": "crc16", "poly": 0x1021, "init": -1}, K + ".init", "an integer in [0x0, 0xFFFF], got -1"),
+    ({"scheme": "crc8", "poly": 7, "reflect": "yes"}, K + ".reflect", "true or false, got 'yes'"),
+    ({"scheme": "crc8", "poly": 7, "bytes": [3]}, K + ".bytes",
+     "[first, last]: two byte indices in [-64, 63] (negative: from the end), got [3]"),
+    ({"scheme": "crc8", "poly": 7, "bytes": [5, 2]}, K + ".bytes", "[first, last] with first <= last, got [5, 2]"),
+    ({"scheme": "crc8", "poly": 7, "include_id": "yes"}, K + ".include_id", "one of none, before, after, got 'yes'"),
+    ({"scheme": "crc8", "poly": 7, "data_id": 256}, K + ".data_id", "an integer in [0x0, 0xFF], got 256"),
+    ({"scheme": "crc8", "poly": 7, "data_id": 1, "data_ids": [1]}, K + ".data_ids",
+     "either data_id (one value) or data_ids (one per counter value), got both"),
+    ({"scheme": "crc8", "poly": 7, "data_ids": []}, K + ".data_ids",
+     "a list of byte values (one per counter value), got []"),
+    ({"scheme": "crc8", "poly": 7, "data_ids": [1, 2, 300]}, K + ".data_ids[2]", "an integer in [0x0, 0xFF], got 300"),
+    ({"scheme": "crc8", "poly": 7, "data_id_at": "end"}, K + ".data_id_at",
+     "data_id_at only with data_id or data_ids, got no data ID"),
+    ({"scheme": "crc8", "poly": 7, "data_id": 1, "data_id_at": "middle"}, K + ".data_id_at",
+     "one of end, start, got 'middle'"),
+    ({"scheme": "crc8", "poly": 7, "polynomial": 7}, K + ".polynomial",
+     "a key of scheme crc8 (poly, init, xor_out, reflect, bytes, include_id, data_id, data_ids, data_id_at), "
+     "got an unknown key"),
+    ({"scheme": "sum8", "poly": 7}, K + ".poly", "a key of scheme sum8 (bytes, include_id, include_length), "
+     "got an unknown key"),
+    ({"scheme": "sum8", "include_id": "before"}, K + ".include_id", "true or false, got 'before'"),
+    ({"scheme": "nibble4", "base": 16}, K + ".base", "an integer in [0x0, 0xF], got 16"),
+    ({"scheme": "j1850", "poly": 0x1D}, K + ".poly", "a key of scheme j1850 (no other key), got an unknown key"),
+    ({"scheme": "none", "bytes": [0, 1]}, K + ".bytes", "a key of scheme none (no other key), got an unknown key"),
+]
+
+
+@pytest.mark.parametrize("spec,key,text", BAD, ids=[str(i) for i in range(len(BAD))])
+def test_bad_spec(spec, key, text):
+    with pytest.raises(ProtocolError) as e:
+        parse_scheme(spec, K)
+    assert (e.value.key, str(e.value)) == (key, text)
