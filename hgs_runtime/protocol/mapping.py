@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from .codegen import Check, Encode, generate_codec
+from .errors import ProtocolError
 from .fields import Field, any_big_endian, compile_field
 from .integrity import id_bytes
 from .profiled import Slot, wrap_codec
@@ -24,21 +25,6 @@ INTEGRITY_ROLES = ("counter", "crc", "sequence")
 MESSAGE_KEYS = (*INTEGRITY_ROLES, "checksum", "constants", "period_s")
 # what a signal's mapping may hold besides the plain "Message.Signal"
 SIGNAL_KEYS = ("signal", "factor", "offset", "unit", "sign", "values")
-
-
-class ProtocolError(ValueError):
-    """A mapping that does not fit the DBC, at the config key ``key``.
-
-    ``message`` (also the exception's text) reads "<what was expected>, got <what was
-    found>": the config loader reports it as "<file>: <key>: expected <message>".
-    ``expected`` and ``got`` are its two parts."""
-
-    def __init__(self, key: str, expected: str, got: str):
-        self.key = key
-        self.expected = expected
-        self.got = got
-        self.message = f"{expected}, got {got}"
-        super().__init__(self.message)
 
 
 @dataclass(frozen=True, slots=True)
