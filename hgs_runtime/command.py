@@ -37,17 +37,34 @@ class CommandConfig:
         self.period: Final = period  # s: the first command's dt
 
 
-class CommandLayout:
-    """The command message as the phase writes and reads it (from the protocol)."""
+class ExtraLayout:
+    """A further command message (sent after the torque's each cycle), e.g. a mode request."""
 
     def __init__(self, codec: MessageCodec) -> None:
         logical = codec.logical
+        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1
+        self.fields: Final = len(logical)
+        self.encode: Final = codec.encode
+        self.check: Final = codec.check
+        self.modulus: Final = codec.modulus if codec.counter is not None else 0
+
+
+class CommandLayout:
+    """The command messages as the phase writes and reads them (from the protocol): the one
+    with the torque request, then the ``extras``."""
+
+    def __init__(self, codec: MessageCodec, extra: tuple = ()) -> None:
+        logical = codec.logical
         self.torque_i: Final = logical.index("torque_request")
-        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1  # -1: torque != 0 enables
+        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1  # -1: see enable_part
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode  # (values, counter) -> payload
         self.check: Final = codec.check  # payload, dlc -> (reason, values, counter, sequence)
         self.modulus: Final = codec.modulus if codec.counter is not None else 0  # 0: no counter
+        extras = tuple([ExtraLayout(c) for c in extra])
+        self.extras: Final = extras
+        # the extra message carrying the enable (-1: the torque's, or none: torque != 0 enables)
+        self.enable_part: Final = next((j for j, x in enumerate(extras) if x.enable_i >= 0), -1)
 
 
 class CommandState:
@@ -66,8 +83,9 @@ class Command:
     """One cycle's command frame and what went into it."""
 
     def __init__(self, *, payload: bytes, torque: float, enable: bool, target: float, violation: Violation,
-                 supervision: Supervision) -> None:
+                 supervision: Supervision, extras: tuple = ()) -> None:
         self.payload: Final = payload  # the command frame's payload (always sent)
+        self.extras: Final = extras  # the further command messages' payloads, in the layout's order
         self.torque: Final = torque  # N·m, as a receiver decodes it from the payload
         self.enable: Final = enable  # as a receiver decodes it
         self.target: Final = target  # N·m: the limiter's target (clamped, ramped)
@@ -85,22 +103,45 @@ def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: 
     return layout.encode(values, counter)
 
 
-def read_back(layout: CommandLayout, payload: bytes) -> tuple[float, bool]:
-    """Torque and enable as a receiver decodes them from the command payload (NaN: unreadable)."""
+def encode_extras(layout: CommandLayout, enable: bool, counter: int) -> tuple:
+    """The further command messages' payloads (each with ``enable`` where it carries it)."""
+    out = []
+    for x in layout.extras:
+        extra: ExtraLayout = x
+        values = [0.0] * extra.fields
+        if extra.enable_i >= 0:
+            values[extra.enable_i] = 1.0 if enable else 0.0
+        out.append(extra.encode(values, counter % extra.modulus if extra.modulus > 0 else 0))
+    return tuple(out)
+
+
+def read_back(layout: CommandLayout, payload: bytes, extras: tuple = ()) -> tuple[float, bool]:
+    """Torque and enable as a receiver decodes them from the command payloads (NaN: unreadable)."""
     judged = layout.check(payload, len(payload))
     reason: RejectReason = judged[0]
     if reason is not OK:
         return math.nan, False
     values: tuple = judged[1]
     torque: float = values[layout.torque_i]
-    enable = bool(values[layout.enable_i]) if layout.enable_i >= 0 else torque != 0.0
-    return torque, enable
+    if layout.enable_i >= 0:
+        return torque, bool(values[layout.enable_i])
+    j = layout.enable_part
+    if j < 0:
+        return torque, torque != 0.0
+    extra: ExtraLayout = layout.extras[j]
+    data: bytes = extras[j]
+    ej = extra.check(data, len(data))
+    ereason: RejectReason = ej[0]
+    if ereason is not OK:
+        return math.nan, False
+    evalues: tuple = ej[1]
+    return torque, bool(evalues[extra.enable_i])
 
 
-def zero_frame_reads_back(codec: MessageCodec) -> bool:
+def zero_frame_reads_back(codec: MessageCodec, extra: tuple = ()) -> bool:
     """Does a zero, disabled command of this layout decode back as exactly that?"""
-    layout = CommandLayout(codec)
-    torque, enable = read_back(layout, encode_command(layout, 0.0, False, 0))
+    layout = CommandLayout(codec, extra)
+    torque, enable = read_back(layout, encode_command(layout, 0.0, False, 0), encode_extras(layout, False, 0))
     return torque == 0.0 and not enable
 
 
@@ -118,7 +159,8 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     if tx_failed & 1 and layout.modulus > 0:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
     payload = encode_command(layout, torque, enable, counter)
-    sent_torque, sent_enable = read_back(layout, payload)
+    extras = encode_extras(layout, enable, counter) if layout.extras else ()
+    sent_torque, sent_enable = read_back(layout, payload, extras)
     violation = check_command(sent_torque, sent_enable, state.sent, dt, lim)
     violations = state.violations
     if violation is not V_OK:
@@ -126,13 +168,14 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": state.sent}))
         payload = encode_command(layout, 0.0, False, counter)
+        extras = encode_extras(layout, False, counter) if layout.extras else ()
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sv = faulted(sv, Fault.OUTPUT_CHECK)
     if layout.modulus > 0:
         counter = (counter + 1) % layout.modulus
     return (CommandState(sent=sent_torque, exact=exact, sent_t=t, counter=counter, violations=violations),
             Command(payload=payload, torque=sent_torque, enable=sent_enable, target=target, violation=violation,
-                    supervision=sv))
+                    supervision=sv, extras=extras))
 
 
 def dt_since_command(cfg: CommandConfig, state: CommandState, t: float) -> float:

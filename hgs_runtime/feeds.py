@@ -15,6 +15,12 @@ sample of each feed is kept. Rules, each written once below:
 * **Bad-frame history**: per feed, a bit per judged frame (1 = rejected) over the last
   ``invalid_window`` frames; the watchdog counts it. A rejection after a clean history
   is reported as a ``frame_rejected`` event (steering and vehicle feeds).
+* **Steering messages**: the steering signals may come in several messages (a profile's
+  torque in one, angle in another); each is judged on its own (counter, history, its own
+  staleness limit: ``stale_after`` plus its ``steering_slack`` for a message slower than the
+  loop), and the steering sample is made of every message's newest valid values once each has
+  sent one. The combined feed's time is the oldest message's, less its slack, so the
+  watchdog's one staleness rule holds every message to its own limit.
 * **Vehicle instant**: the vehicle state may span several messages; it is taken when
   every part carries the same, new sequence value and arrived within ``pair_window``
   (a simulator repeating the same frames is not fresh: it goes stale). It is combined
@@ -54,11 +60,12 @@ class FeedConfig:
     """The drain's tunables (from the config's watchdog section and the rate)."""
 
     def __init__(self, *, stale_after: float, pair_window: float, invalid_window: int,
-                 max_counter_step: int) -> None:
+                 max_counter_step: int, steering_slack: tuple = ()) -> None:
         self.stale_after: Final = stale_after  # s; also the counter's resynchronisation gap
         self.pair_window: Final = pair_window  # s; the parts of one vehicle instant arrive within this
         self.history_mask: Final = (1 << invalid_window) - 1
         self.max_counter_step: Final = max_counter_step
+        self.steering_slack: Final = steering_slack  # s per steering message beyond stale_after (several only)
 
 
 class Route:
@@ -100,14 +107,20 @@ class FeedTables:
     """What the drain derives from the protocol: routes by frame key and sample layouts."""
 
     def __init__(self, protocol: Protocol) -> None:
-        vehicle_part = {m.name: i for i, m in enumerate(protocol.vehicle)}
+        steering = protocol.steering_parts or (protocol.steering,)
+        part_of = {m.name: i for i, m in enumerate(protocol.vehicle)}
+        part_of.update({m.name: i for i, m in enumerate(steering)})
         routes: dict[int, Route] = {}
         for codec in protocol.by_id().values():
             routes[frame_key(codec.frame_id, codec.is_extended)] = Route(
-                name=codec.name, feed=FEED_OF_GROUP[codec.group], part=vehicle_part.get(codec.name, -1),
+                name=codec.name, feed=FEED_OF_GROUP[codec.group], part=part_of.get(codec.name, -1),
                 check=codec.check, modulus=codec.modulus if codec.counter is not None else -1)
         self.routes: Final = routes
-        self.steering: Final = SteeringLayout(protocol.steering.logical)
+        names: tuple[str, ...] = ()
+        for m in steering:
+            names += m.logical
+        self.steering: Final = SteeringLayout(names)  # over the steering messages' values, concatenated
+        self.steering_parts: Final = len(steering)
         self.control: Final = ControlLayout(protocol.control.logical if protocol.control is not None else ())
         self.vehicle: Final = VehicleLayout(protocol.vehicle)
         self.vehicle_parts: Final = len(protocol.vehicle)
@@ -213,19 +226,23 @@ class VehicleFeed:
 
 
 class Feeds:
-    """The drain's state: the three input feeds."""
+    """The drain's state: the three input feeds (and, with several steering messages, one
+    feed per message: ``steering`` is then their combination)."""
 
-    def __init__(self, *, steering: Feed, vehicle: VehicleFeed, control: Feed) -> None:
+    def __init__(self, *, steering: Feed, vehicle: VehicleFeed, control: Feed, steering_parts: tuple = ()) -> None:
         self.steering: Final = steering
         self.vehicle: Final = vehicle
         self.control: Final = control
+        self.steering_parts: Final = steering_parts  # Feed per steering message (sample: its values), or ()
 
 
 def initial_feeds(tables: FeedTables) -> Feeds:
     n = tables.vehicle_parts
+    m = tables.steering_parts
     return Feeds(steering=Feed(), control=Feed(),
                  vehicle=VehicleFeed(parts=tuple([VehiclePart() for _ in range(n)]),
-                                     tracks=tuple([CounterTrack() for _ in range(n)])))
+                                     tracks=tuple([CounterTrack() for _ in range(n)])),
+                 steering_parts=tuple([Feed() for _ in range(m)]) if m > 1 else ())
 
 
 class Drained:
@@ -237,6 +254,7 @@ class Drained:
         self.foreign = False  # a frame with the runtime's own command id
         self.bus_error = False  # an error frame
         self.new_vehicle_sample = False
+        self.rejections: list = []  # (message, reason name) of each rejected frame
 
 
 # ---------------------------------------------------------------------------
@@ -369,11 +387,41 @@ def _used(part: VehiclePart) -> VehiclePart:
     return VehiclePart(sequence=part.sequence, values=part.values, t=None)
 
 
+def _take_steering_part(cfg: FeedConfig, parts: list, route: Route, judged: tuple, t: float) -> RejectReason:
+    """A frame of one of several steering messages judged and taken into ``parts``: its reason."""
+    i = route.part
+    part: Feed = parts[i]
+    slack: float = cfg.steering_slack[i] if i < len(cfg.steering_slack) else 0.0
+    reason, track, history = _judge(cfg, part, route, judged, t, cfg.stale_after + slack)
+    if reason is OK:
+        parts[i] = Feed(sample=judged[1], t=t, track=track, history=history)
+    else:
+        parts[i] = Feed(sample=part.sample, t=part.t, track=track, history=history)
+    return reason
+
+
+def _combined_steering(cfg: FeedConfig, layout: SteeringLayout, parts: list) -> Feed:
+    """The steering feed of several messages: the sample of every message's newest values
+    (None until each has sent one), dated by the oldest, less its slack (see the module text)."""
+    values: tuple = ()
+    oldest = INF
+    for i in range(len(parts)):
+        part: Feed = parts[i]
+        pt = part.t
+        if pt is None or part.sample is None:
+            return Feed()
+        slack: float = cfg.steering_slack[i] if i < len(cfg.steering_slack) else 0.0
+        oldest = min(oldest, pt + slack)
+        values += part.sample
+    return Feed(sample=_steering_sample(layout, values), t=oldest)
+
+
 def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: float,
           events: list) -> tuple[Feeds, Drained]:
     """Take a cycle's received frames (oldest first) into the feeds."""
     steering, control = feeds.steering, feeds.control
     vehicle: _VehicleWork | None = None  # made on the first vehicle frame
+    parts: list | None = None  # the steering messages' feeds, when there are several (made on the first)
     drained = Drained()
     routes = tables.routes
     for f in frames:
@@ -392,7 +440,13 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
         if feed == FEED_STATUS:
             continue  # another runtime's status frame: its command frames are what matter
         judged = route.check(data, dlc)
-        if feed == FEED_STEERING:
+        if feed == FEED_STEERING and tables.steering_parts > 1:
+            if parts is None:
+                parts = list(feeds.steering_parts)
+            part: Feed = parts[route.part]
+            clean = part.history == 0
+            reason = _take_steering_part(cfg, parts, route, judged, t)
+        elif feed == FEED_STEERING:
             clean = steering.history == 0
             reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
             if reason is OK:
@@ -414,7 +468,12 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
                 control = Feed(sample=control.sample, t=control.t, track=track, history=history)
         if reason is not OK:
             drained.rejected += 1
+            drained.rejections.append((route.name, reason.name))
             if clean:
                 events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
+    if parts is not None:
+        return Feeds(steering=_combined_steering(cfg, tables.steering, parts), control=control,
+                     vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
+                     steering_parts=tuple(parts)), drained
     return Feeds(steering=steering, vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
-                 control=control), drained
+                 control=control, steering_parts=feeds.steering_parts), drained

@@ -32,7 +32,7 @@ from typing import Callable
 import can
 
 from .logs import get_logger
-from .command import encode_command
+from .command import encode_command, encode_extras
 from .step import CycleInputs, StepParams, initial_state, step
 from .supervisor import State
 
@@ -205,6 +205,7 @@ class LiveLoop:
         proto = params.protocol
         cmd = proto.command
         self._cmd_id, self._cmd_ext = cmd.frame_id, cmd.is_extended
+        self._extra_ids = tuple((c.frame_id, c.is_extended) for c in proto.command_extra)
         st = proto.status
         self._status_id = (st.frame_id, st.is_extended) if st is not None else None
         self._steer_id = proto.steering.frame_id
@@ -353,6 +354,9 @@ class LiveLoop:
         """Send the command frame and, when due, the status frame: ``(tx_failed bits, sent)``."""
         sent: list = []
         tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
+        for (fid, ext), payload in zip(self._extra_ids, out.extra):  # the unit's further command messages
+            if not self._send(fid, ext, payload, sent):
+                tx_failed |= 1
         if out.status is not None and self._status_id is not None:
             if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
                 tx_failed |= 2
@@ -383,9 +387,12 @@ class LiveLoop:
         if tx_failed & 1 and layout.modulus > 0:
             counter = (counter - 1) % layout.modulus
         payload = encode_command(layout, 0.0, False, counter)
+        extras = encode_extras(layout, False, counter)
         sent: list = []
         for _ in range(attempts):
             if self._send(self._cmd_id, self._cmd_ext, payload, sent):
+                for (fid, ext), data in zip(self._extra_ids, extras):
+                    self._send(fid, ext, data, sent)
                 log.info("final_zero_frame_sent")
                 break
             time.sleep(0.001)

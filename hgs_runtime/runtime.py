@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -43,13 +44,13 @@ def _profile_dbcs(profile: UnitProfile, files: list[str]) -> list:
     try:
         from .protocol.dbcload import load_dbcs
     except ImportError:  # (the lenient loader not there yet: each file strictly)
-        return [m for p in files for m in load_dbc(p).messages]
+        return [m for p in files for m in load_dbc(p).messages], []
     try:
         loaded = load_dbcs(files, sorted(mapped), "dbc")
     except ProtocolError as e:
         raise ConfigError(profile.path, e.key, e.message) from None
-    db = loaded[0] if isinstance(loaded, tuple) else loaded
-    return list(db.messages)
+    db, warnings = loaded
+    return list(db.messages), list(warnings)
 
 
 def _unit_database(cfg: Config, profile: UnitProfile):
@@ -61,14 +62,14 @@ def _unit_database(cfg: Config, profile: UnitProfile):
     names = {m.name: cfg.protocol.dbc for m in messages}
     reference = str((config_dir() / DEFAULT_DBC).resolve())
     vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(cfg.protocol.dbc).resolve()))]
-    vendor = _profile_dbcs(profile, vendor_files) if vendor_files else []
+    vendor, warnings = _profile_dbcs(profile, vendor_files) if vendor_files else ([], [])
     for m in vendor:
         if m.name in names:
             raise ConfigError(profile.path, "dbc", f"message names of their own (the runtime's DBC "
                               f"{cfg.protocol.dbc} has {m.name} too)", m.name)
         names[m.name] = "profile"
         messages.append(m)
-    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, cfg.protocol.dbc)))
+    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, cfg.protocol.dbc))), warnings
 
 
 def load_unit_profile(cfg: Config) -> UnitProfile | None:
@@ -84,9 +85,10 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
     if profile is None:
         db, dbc_path, signals, messages = _read_dbc(cfg, pc.dbc, "protocol.dbc", cfg.source), pc.dbc, pc.signals, \
             pc.messages
+        warnings = []
         ready, fault, idle, active, step = pc.unit_state_ready, pc.unit_state_fault, None, None, pc.max_counter_step
     else:
-        db, dbc_path = _unit_database(cfg, profile)
+        db, dbc_path, warnings = _unit_database(cfg, profile)
         signals = {**{g: v for g, v in pc.signals.items() if g not in profile.signals}, **profile.signals}
         messages = merged_messages(profile, pc.messages)
         ready, fault = (*profile.ready, *profile.active), profile.fault
@@ -94,13 +96,14 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
         active = profile.active[0] if profile.active else None
         step = profile.max_counter_step
     try:
-        return build_protocol(
+        protocol = build_protocol(
             db, dbc_path, signals, messages, pc.unit_overrides, ready, fault, pc.turn_signal_active, step,
             profile_groups=profile.signals if profile else (), profile_messages=profile.messages if profile else (),
             unit_state_idle=idle, unit_state_active=active)
     except ProtocolError as e:
         file = profile.path if profile is not None and not e.key.startswith("protocol.") else cfg.source
         raise ConfigError(file, e.key, e.message) from None
+    return dataclasses.replace(protocol, load_warnings=tuple(warnings)) if warnings else protocol
 
 
 def load_course_for(cfg: Config):
@@ -139,7 +142,7 @@ def cfg_without_preset(cfg: Config) -> Config:
     return from_mapping(Config, raw, "", path)
 
 
-def check_command_signal(cfg: Config, cmd, field, limits: Limits) -> None:
+def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple = ()) -> None:
     """The command signal must carry ±max_torque exactly enough, and a zero frame must read
     back as exactly 0 N·m and disabled; otherwise no frame the checker passes would mean
     what it says."""
@@ -154,7 +157,7 @@ def check_command_signal(cfg: Config, cmd, field, limits: Limits) -> None:
     if abs(field.factor) > limits.max_torque / 100.0:
         raise ConfigError(cfg.source, key, f"a resolution of at most 1 % of the bound "
                           f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
-    if not zero_frame_reads_back(cmd):
+    if not zero_frame_reads_back(cmd, extra):
         raise ConfigError(cfg.source, key, "a layout in which a zero, disabled command encodes to exactly "
                           "0 N·m and enable 0 (check the signal's offset)")
 
@@ -220,7 +223,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     cmd = protocol.command
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
-    check_command_signal(cfg, cmd, torque_field, limits)
+    check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra)
     _check_distinct_ids(cfg, protocol)
     _check_course_offset(cfg, course)
     config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits)

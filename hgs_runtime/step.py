@@ -95,7 +95,7 @@ class StepTables:
 
     def __init__(self, protocol: Protocol, course: Course) -> None:
         self.feeds: Final = FeedTables(protocol)
-        self.command: Final = CommandLayout(protocol.command)
+        self.command: Final = CommandLayout(protocol.command, protocol.command_extra)
         self.status: Final = StatusLayout(protocol) if protocol.status is not None else None
         self.sideslip_mapped: Final = self.feeds.vehicle.sideslip >= 0
         self.lane_half_width: Final = course.lane_width / 2.0  # m
@@ -169,8 +169,11 @@ class CycleInputs:
 class CycleOutputs:
     """What the shell sends and logs after the cycle."""
 
-    def __init__(self, *, command: bytes, status: bytes | None, torque: float, enable: bool, events: tuple) -> None:
+    def __init__(self, *, command: bytes, status: bytes | None, torque: float, enable: bool, events: tuple,
+                 extra: tuple = (), rejections: tuple = ()) -> None:
         self.command: Final = command  # the command frame payload (always sent)
+        self.extra: Final = extra  # the further command messages' payloads (protocol.command_extra), sent after it
+        self.rejections: Final = rejections  # ((message, reason name), ...) of the input frames the drain rejected
         self.status: Final = status  # the status frame payload, when due
         self.torque: Final = torque  # N·m, the commanded torque in the frame
         self.enable: Final = enable
@@ -317,7 +320,8 @@ def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, 
     new_state = StepState(feeds=feeds, preset=host.preset, lane=lane, sup=sup, command=command_state,
                           misses=misses, counts=counts)
     outputs = CycleOutputs(command=cmd.payload, status=status, torque=cmd.torque, enable=cmd.enable,
-                           events=tuple(events) if events else ())
+                           events=tuple(events) if events else (), extra=cmd.extras,
+                           rejections=tuple(drained.rejections) if drained.rejections else ())
     record = _record(inputs, t, feeds, drained, lane, host, terms, conditions, cmd)
     return new_state, outputs, record
 

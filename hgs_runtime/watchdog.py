@@ -35,7 +35,7 @@ import math
 from typing import Final
 
 from .course import CourseStatus
-from .feeds import Drained, Feeds, SteeringSample, VehicleSample
+from .feeds import Drained, Feed, Feeds, SteeringSample, VehicleSample
 from .lane import LaneErrors
 from .supervisor import F_NONE, I_NONE, Fault, Inhibit
 
@@ -95,6 +95,15 @@ def _too_many_bad(history: int, limit: int) -> bool:
     return history.bit_count() >= limit
 
 
+def _any_part_bad(feeds: Feeds, limit: int) -> bool:
+    """Has one of several steering messages too many bad frames (each is judged on its own)?"""
+    for p in feeds.steering_parts:
+        part: Feed = p
+        if _too_many_bad(part.history, limit):
+            return True
+    return False
+
+
 def find_fault(cfg: WatchdogConfig, feeds: Feeds, drained: Drained, bus_error: bool, tx_failed: int,
                misses: tuple, t: float) -> Fault:
     """The highest-priority fault condition of the cycle (see the module text)."""
@@ -110,7 +119,7 @@ def find_fault(cfg: WatchdogConfig, feeds: Feeds, drained: Drained, bus_error: b
         return Fault.STEERING_STALE
     if vehicle_t is not None and t - vehicle_t > cfg.stale_after:
         return Fault.VEHICLE_STALE
-    if _too_many_bad(feeds.steering.history, cfg.invalid_to_fault):
+    if _too_many_bad(feeds.steering.history, cfg.invalid_to_fault) or _any_part_bad(feeds, cfg.invalid_to_fault):
         return Fault.STEERING_INVALID
     if _too_many_bad(feeds.vehicle.history, cfg.invalid_to_fault):
         return Fault.VEHICLE_INVALID

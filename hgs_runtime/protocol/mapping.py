@@ -100,6 +100,7 @@ class Protocol:
     command_extra: tuple[MessageCodec, ...] = ()  # further command messages, sent after ``command`` each cycle
     unit_state_idle: int = 1  # the state the emulated unit reports when ready but not applying torque
     unit_state_active: int = 2  # ... while applying torque
+    load_warnings: tuple[str, ...] = ()  # what reading the DBC files found (dropped comment lines, ...)
 
     def messages(self) -> tuple[MessageCodec, ...]:
         """Every mapped message: steering, vehicle, command, status, control."""

@@ -60,7 +60,7 @@ class Emulator:
                                       os.sched_param(self.fifo_priority))
             except (OSError, AttributeError) as e:
                 log.warning("emulator_sched_fifo_refused", error=str(e))
-        cmd_id = node.protocol.command.frame_id
+        cmd_ids = {c.frame_id for c in (node.protocol.command, *node.protocol.command_extra)}
         t0 = self.clock()
         if self.phase is not None:
             t0 = (math.floor(t0 / T) + 1 + self.phase) * T
@@ -82,7 +82,7 @@ class Emulator:
                 m = bus.recv(timeout=0)
                 if m is None:
                     break
-                if m.arbitration_id == cmd_id and not m.is_error_frame:
+                if m.arbitration_id in cmd_ids and not m.is_error_frame:
                     node.receive(m.arbitration_id, m.data, m.dlc, t, m.is_extended_id)
             delay = node._active("delay", t)
             for f in node.frames(t):

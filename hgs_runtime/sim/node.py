@@ -123,7 +123,6 @@ class PlantNode:
         self.cmd_t: float | None = None
         self.cmd_track = CounterTrack()  # see hgs_runtime.feeds.track_counter
         self.timed_out = True
-        self.steer_counter = 0
         self.seq = 0
         self.foreign_counter = 0
         self._hints = LaneHints()  # the driver's lane errors' station hints
@@ -136,22 +135,27 @@ class PlantNode:
         self._cmd = p.command
         self._ti = self._cmd.logical.index("torque_request")
         self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
-        sc = p.steering
+        # a further command message carrying the enable (a mode request), when the torque's does not
+        self._extra_enable: dict[tuple[int, bool], tuple[Any, int]] = {
+            (c.frame_id, c.is_extended): (c.check, c.logical.index("enable"))
+            for c in p.command_extra if "enable" in c.logical}
+        self._no_enable = self._ei < 0 and not self._extra_enable  # no enable signal at all: every command enables
         # the codecs' functions and fields the cycle uses, looked up once
         self._cmd_check = self._cmd.check
         self._cmd_modulus_rx = self._cmd.modulus if self._cmd.counter is not None else -1
         self._cmd_id, self._cmd_ext = self._cmd.frame_id, self._cmd.is_extended
-        self._steer_encode = sc.encode
-        self._steer_id, self._steer_ext, self._steer_len = sc.frame_id, sc.is_extended, sc.length
+        # every steering message: (codec, picker of its values from the sensor tuple)
+        self._steer = [(sc, _source_picker(sc, _STEER_SOURCES)) for sc in (p.steering_parts or (p.steering,))]
+        self.steer_counters = [0] * len(self._steer)
         self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
-        self._steer_pick = _source_picker(sc, _STEER_SOURCES)
-        self._steer_modulus = sc.counter_modulus() if sc.counter is not None else 0
         self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
         seq = p.vehicle[0].sequence
         self._seq_modulus = seq.mask + 1 if seq is not None else 16
         self._cmd_modulus = self._cmd.counter_modulus() if self._cmd.counter is not None else 0
         self._max_step = p.max_counter_step
-        self._unit_fault_state = next(iter(p.unit_state_fault), 3)
+        self._unit_fault_state = next(iter(sorted(p.unit_state_fault)), 3)
+        self._unit_idle_state = p.unit_state_idle
+        self._unit_active_state = p.unit_state_active
 
     # -- inputs from the runtime --------------------------------------------
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
@@ -170,8 +174,23 @@ class PlantNode:
             return
         self.counters.commands_ok += 1
         self.cmd_torque = values[self._ti]
-        self.cmd_enable = bool(values[self._ei]) if self._ei >= 0 else True
+        if self._ei >= 0:
+            self.cmd_enable = bool(values[self._ei])
+        elif self._no_enable:
+            self.cmd_enable = True
         self.cmd_t = t
+
+    def _receive_extra(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int,
+                       is_extended: bool) -> None:
+        """A further command message: the enable (a mode request) where it carries it."""
+        found = self._extra_enable.get((arbitration_id, is_extended))
+        if found is None:
+            return
+        reason, values, _, _ = found[0](data if isinstance(data, bytes) else bytes(data), dlc)
+        if reason is not R_OK:
+            self.counters.commands_rejected += 1
+            return
+        self.cmd_enable = bool(values[found[1]])
 
     def applied_command(self, t: float) -> tuple[float, bool]:
         """The torque the unit's motor is asked for, after the unit's own checks."""
@@ -208,7 +227,7 @@ class PlantNode:
             return []
         out: list[Frame] = []
         if not (act and "drop-steering" in act):
-            out.append(self._steering_frame(t, act))
+            self._steering_frames(t, act, out)
         if not (act and "drop-vehicle" in act):
             self._vehicle_frames(t, act, out)
         if act:
@@ -216,24 +235,26 @@ class PlantNode:
         self.counters.frames_sent += len(out)
         return out
 
-    def _steering_frame(self, t: float, act: dict[str, Injection]) -> Frame:
-        """The steering unit's frame: its sensors, its state, its counter (and the injected faults)."""
+    def _steering_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
+        """The steering unit's frames: its sensors, its state, its counters (and the injected faults)."""
         s = self.plant.sensors()
-        unit_state = 2 if self.cmd_enable and not self.timed_out else 1
+        unit_state = self._unit_active_state if self.cmd_enable and not self.timed_out else self._unit_idle_state
         if act and "unit-fault" in act:
             unit_state = self._unit_fault_state
-        payload = self._steer_encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
-                                                       s.motor_torque, unit_state)), self.steer_counter)
-        if self._steer_modulus and not (act and "counter" in act):
-            self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
-        dlc = self._steer_len
-        if act:
-            sc = self.protocol.steering
-            if "crc" in act and sc.crc is not None:
-                payload = _flip_crc(sc, payload)
-            if "wrong-dlc" in act:
-                payload, dlc = payload[:-1], sc.length - 1
-        return make_frame(self._steer_id, payload, dlc, self._steer_ext, t)
+        source = (s.driver_torque, s.wheel_angle, s.wheel_rate, s.motor_torque, unit_state)
+        for i in range(len(self._steer)):
+            sc: MessageCodec = self._steer[i][0]
+            counter = self.steer_counters[i]
+            payload = sc.encode(self._steer[i][1](source), counter)
+            if sc.counter is not None and not (act and "counter" in act):
+                self.steer_counters[i] = (counter + 1) % sc.modulus
+            dlc = sc.length
+            if act:
+                if "crc" in act and sc.crc is not None:
+                    payload = _flip_crc(sc, payload)
+                if "wrong-dlc" in act:
+                    payload, dlc = payload[:-1], sc.length - 1
+            out.append(make_frame(sc.frame_id, payload, dlc, sc.is_extended, t))
 
     def _vehicle_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """The simulator's vehicle-state frames of one instant, all with its sequence value."""
