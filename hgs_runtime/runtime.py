@@ -57,19 +57,21 @@ def _unit_database(cfg: Config, profile: UnitProfile):
     """The runtime's own DBC and the profile's, one set of messages. A profile on the shipped
     reference DBC (the reference profile) reads the runtime's DBC instead, so a config that
     replaces ``protocol.dbc`` replaces it for the steering unit too."""
-    own = _read_dbc(cfg, cfg.protocol.dbc, "protocol.dbc", cfg.source)
+    own_path = profile.runtime_dbc or cfg.protocol.dbc
+    own = _read_dbc(cfg, own_path, "protocol.dbc", cfg.source) if profile.runtime_dbc is None else \
+        _read_dbc(cfg, own_path, "runtime_dbc", profile.path)
     messages = list(own.messages)
-    names = {m.name: cfg.protocol.dbc for m in messages}
+    names = {m.name: own_path for m in messages}
     reference = str((config_dir() / DEFAULT_DBC).resolve())
-    vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(cfg.protocol.dbc).resolve()))]
+    vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(own_path).resolve()))]
     vendor, warnings = _profile_dbcs(profile, vendor_files) if vendor_files else ([], [])
     for m in vendor:
         if m.name in names:
             raise ConfigError(profile.path, "dbc", f"message names of their own (the runtime's DBC "
-                              f"{cfg.protocol.dbc} has {m.name} too)", m.name)
+                              f"{own_path} has {m.name} too)", m.name)
         names[m.name] = "profile"
         messages.append(m)
-    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, cfg.protocol.dbc))), warnings
+    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, own_path))), warnings
 
 
 def load_unit_profile(cfg: Config) -> UnitProfile | None:
@@ -93,7 +95,7 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
         messages = merged_messages(profile, pc.messages)
         ready, fault = (*profile.ready, *profile.active), profile.fault
         idle = profile.ready[0] if profile.ready else None
-        active = profile.active[0] if profile.active else None
+        active = profile.active[0] if profile.active else idle
         step = profile.max_counter_step
     try:
         protocol = build_protocol(
@@ -142,23 +144,28 @@ def cfg_without_preset(cfg: Config) -> Config:
     return from_mapping(Config, raw, "", path)
 
 
-def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple = ()) -> None:
+def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple = (), profile=None) -> None:
     """The command signal must carry ±max_torque exactly enough, and a zero frame must read
     back as exactly 0 N·m and disabled; otherwise no frame the checker passes would mean
     what it says."""
-    key = f"protocol.signals.command.torque_request ({cmd.name}.{field.name})"
+    if profile is not None:
+        file, key = profile.path, f"signals.command.torque_request ({cmd.name}.{field.name})"
+    else:
+        file, key = cfg.source, f"protocol.signals.command.torque_request ({cmd.name}.{field.name})"
     lo_raw = -(field.mask + 1) // 2 if field.sign_bit else 0
     hi_raw = field.mask // 2 if field.sign_bit else field.mask
     ends = sorted((lo_raw * field.factor + field.offset, hi_raw * field.factor + field.offset))
     lo, hi = max(ends[0], field.minimum), min(ends[1], field.maximum)
+    if cmd.signs and cmd.signs[cmd.logical.index("torque_request")]:  # sign-magnitude: the magnitude either way
+        lo, hi = -hi, hi
     if not (lo <= -limits.max_torque and limits.max_torque <= hi):
-        raise ConfigError(cfg.source, key, f"a signal whose range covers ±limits.max_torque_nm "
+        raise ConfigError(file, key, f"a signal whose range covers ±limits.max_torque_nm "
                           f"({limits.max_torque:g} N·m); it carries {lo:g}..{hi:g} N·m")
     if abs(field.factor) > limits.max_torque / 100.0:
-        raise ConfigError(cfg.source, key, f"a resolution of at most 1 % of the bound "
+        raise ConfigError(file, key, f"a resolution of at most 1 % of the bound "
                           f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
     if not zero_frame_reads_back(cmd, extra):
-        raise ConfigError(cfg.source, key, "a layout in which a zero, disabled command encodes to exactly "
+        raise ConfigError(file, key, "a layout in which a zero, disabled command encodes to exactly "
                           "0 N·m and enable 0 (check the signal's offset)")
 
 
@@ -172,13 +179,14 @@ def _check_course_offset(cfg: Config, course) -> None:
                           le.max_course_offset_m)
 
 
-def _check_distinct_ids(cfg: Config, protocol) -> None:
-    seen: set[int] = set()
-    for fid, _ext in protocol.by_id():
-        if fid in seen:
-            raise ConfigError(cfg.source, "protocol.signals",
-                              "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
-        seen.add(fid)
+def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
+    seen: dict[int, str] = {}
+    for m in protocol.messages():
+        if m.frame_id in seen:
+            file, key = (profile.path, "runtime_dbc") if profile is not None else (cfg.source, "protocol.signals")
+            raise ConfigError(file, key, "distinct arbitration ids for the mapped messages (11- and 29-bit alike)",
+                              f"{hex(m.frame_id)} for {seen[m.frame_id]} and {m.name}")
+        seen[m.frame_id] = m.name
 
 
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
@@ -213,7 +221,8 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
 
 
 def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
-    protocol = protocol or load_protocol(cfg)
+    profile = load_unit_profile(cfg)
+    protocol = protocol or load_protocol(cfg, profile)
     course = course or load_course_for(cfg)
     names, gains = preset_gains(cfg)
     initial = names.index(cfg.preset) if cfg.preset in names else -1
@@ -223,8 +232,8 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     cmd = protocol.command
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
-    check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra)
-    _check_distinct_ids(cfg, protocol)
+    check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra, profile)
+    _check_distinct_ids(cfg, protocol, profile)
     _check_course_offset(cfg, course)
     config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits)
     return StepParams(config, protocol, course)

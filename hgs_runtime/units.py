@@ -11,11 +11,15 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
 ``dbc``
     one DBC file or a list, relative to the profile; loaded as the vendor publishes them
     (see :mod:`hgs_runtime.protocol.dbcload`).
+``runtime_dbc``
+    (optional) the runtime's own messages from this DBC instead of the config's
+    ``protocol.dbc``, for a unit whose ids collide with the reference ones (the SENSO-Wheel's
+    0x200/0x201 are the reference vehicle-state ids): ``dbc/hgs_runtime_0x300.dbc``.
 ``signals``
     ``steering`` (driver_torque, wheel_angle, wheel_rate, motor_torque, unit_state) and
     ``command`` (torque_request, enable): each ``Message.Signal`` or a mapping with
     ``signal`` and ``factor``/``offset`` (SI per raw count), ``unit``, ``sign`` (the sign
-    signal of a sign-magnitude pair) or ``values`` ({off: RAW, on: RAW} of the enable).
+    signal of a sign-magnitude pair) or ``values`` ({disabled: RAW, enabled: RAW} of the enable).
     Each signal may be in a different message; every steering message is judged on its own
     (staleness, integrity), every command message is sent every cycle, the one carrying the
     torque request first.
@@ -42,8 +46,8 @@ from typing import Any, Mapping
 
 from .yamlfile import ConfigError, check_keys, read_mapping
 
-PROFILE_KEYS = ("name", "description", "dbc", "signals", "messages", "unit_state", "envelope", "lifecycle",
-                "max_counter_step")
+PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
+                "lifecycle", "max_counter_step")
 PROFILE_GROUPS = ("steering", "command")
 UNIT_STATE_KEYS = ("ready", "active", "fault")
 ENVELOPE_KEYS = ("max_torque_nm", "max_rate_up_nm_per_s", "max_rate_down_nm_per_s", "min_ramp_in_s",
@@ -54,13 +58,15 @@ DEFAULT_UNIT = "reference"
 class UnitProfile:
     """A loaded steering-unit profile (see the module text); ``path`` is its file."""
 
-    def __init__(self, *, name: str, path: str, description: str, dbc: tuple[str, ...], signals: dict,
+    def __init__(self, *, name: str, path: str, description: str, dbc: tuple[str, ...], runtime_dbc: str | None,
+                 signals: dict,
                  messages: dict, ready: tuple[int, ...], active: tuple[int, ...], fault: tuple[int, ...],
                  envelope: dict, lifecycle: Any, max_counter_step: int) -> None:
         self.name = name
         self.path = path
         self.description = description
         self.dbc = dbc  # absolute paths
+        self.runtime_dbc = runtime_dbc  # absolute path, or None: the config's protocol.dbc
         self.signals = signals  # steering / command -> logical -> spec
         self.messages = messages  # message name -> its entry
         self.ready = ready
@@ -167,7 +173,9 @@ def load_profile(path: str | Path) -> UnitProfile:
     name = raw.get("name", path.stem)
     return UnitProfile(
         name=str(name), path=str(path), description=str(raw.get("description", "")),
-        dbc=_dbc_paths(raw["dbc"], path), signals={g: dict(signals[g]) for g in PROFILE_GROUPS},
+        dbc=_dbc_paths(raw["dbc"], path),
+        runtime_dbc=_dbc_paths(raw["runtime_dbc"], path)[0] if raw.get("runtime_dbc") is not None else None,
+        signals={g: dict(signals[g]) for g in PROFILE_GROUPS},
         messages={n: dict(e or {}) for n, e in messages.items()},
         ready=_int_list(states.get("ready", []), path, "unit_state.ready"),
         active=_int_list(states.get("active", []), path, "unit_state.active"),

@@ -212,7 +212,7 @@ class SignalSpec:
         self.offset = offset  # SI, with ``factor``
         self.unit = unit  # replaces the DBC's unit (None: the DBC's)
         self.sign = sign  # the sign signal of a sign-magnitude pair (same message; 1: negative)
-        self.values = values  # (off raw, on raw) of a 0/1 value
+        self.values = values  # (disabled raw, enabled raw) of a 0/1 value
 
 
 def _number(value: object, key: str) -> float:
@@ -228,9 +228,9 @@ def _raw_value(value: object, key: str) -> int:
 
 
 def _value_map(spec: object, key: str) -> tuple[int, int]:
-    if not isinstance(spec, Mapping) or set(spec) != {"off", "on"}:
-        raise ProtocolError(key, "a mapping {off: RAW, on: RAW}", repr(spec))
-    return _raw_value(spec["off"], f"{key}.off"), _raw_value(spec["on"], f"{key}.on")
+    if not isinstance(spec, Mapping) or set(spec) != {"disabled", "enabled"}:
+        raise ProtocolError(key, "a mapping {disabled: RAW, enabled: RAW}", repr(spec))
+    return _raw_value(spec["disabled"], f"{key}.disabled"), _raw_value(spec["enabled"], f"{key}.enabled")
 
 
 def signal_spec(ref: object, key: str) -> SignalSpec:

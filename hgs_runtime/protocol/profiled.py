@@ -11,7 +11,7 @@ of a steering-unit profile:
 * **sign-magnitude**: a logical value is carried as a magnitude signal (scaled) and a sign
   signal (1: negative), e.g. VW's ``HCA_01_LM_Offset`` + ``HCA_01_LM_OffSign``;
 * **value maps**: a logical 0/1 (the command's enable) written as two raw values of a
-  signal (e.g. a mode request 0x10 off / 0x14 on); read back, only the ``on`` value is 1;
+  signal (e.g. a mode request 0x10 off / 0x14 on); read back, only the enabled value is 1;
 * **constants**: fields written with the same value into every frame (Toyota's ``SET_ME_1``).
 
 The wrapped functions keep the generated ones' signatures, so the phases, the emulated unit

@@ -161,6 +161,7 @@ class PlantNode:
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
                 is_extended: bool = False) -> None:
         if arbitration_id != self._cmd_id or bool(is_extended) != self._cmd_ext:
+            self._receive_extra(arbitration_id, data, dlc, bool(is_extended))
             return
         reason, values, counter, _ = self._cmd_check(data if isinstance(data, bytes) else bytes(data), dlc)
         # the runtime's counter rule; a controller restarted after a gap longer than the
