@@ -77,7 +77,8 @@ def layout_of(params: Any) -> ReplayLayout:
         late_index=_index(st, "late_cycles"),
         missed_field=_bit_field(st, "missed_cycles"),
         late_field=_bit_field(st, "late_cycles"),
-        inputs=tuple((m.name, m.frame_id, m.is_extended) for m in (proto.steering, *proto.vehicle)),
+        inputs=tuple((m.name, m.frame_id, m.is_extended)
+                     for m in (*(proto.steering_parts or (proto.steering,)), *proto.vehicle)),
         mapped={key: route.feed in STEP_INPUT_FEEDS for key, route in params.tables.feeds.routes.items()},
     )
 

@@ -176,6 +176,27 @@ def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault
     report["config"]["rejected_frames"] = rejected
 
 
+def add_integrity_report(report: dict, protocol, cycle_frames, rejections: Counter) -> None:
+    """Per input message (steering, vehicle, control): the frames the step was given, those it
+    accepted, and those it rejected by reason (CRC, COUNTER, REPEATED, DLC, RANGE), as its
+    drain judged them (live and sim judge them in the same place)."""
+    inputs = [m for m in protocol.messages() if m.group in ("steering", "vehicle", "control")]
+    wanted = {(m.frame_id, m.is_extended): m.name for m in inputs}
+    fed: Counter = Counter()
+    for frames in cycle_frames:
+        for f in frames:
+            key = (f[0], bool(f[3]))
+            if key in wanted and not f[4]:
+                fed[wanted[key]] += 1
+    out = {}
+    for m in inputs:
+        by_reason = {reason: n for (name, reason), n in sorted(rejections.items()) if name == m.name}
+        rejected = sum(by_reason.values())
+        out[m.name] = {"group": m.group, "id": _id_name(m.frame_id, m.is_extended), "frames": fed[m.name],
+                       "accepted": fed[m.name] - rejected, "rejected": rejected, "rejected_by_reason": by_reason}
+    report["integrity"] = out
+
+
 def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) -> dict:
     """The config the replay ran with, and the warnings about it (first in the list)."""
     report["config"].update(source=cfg.source, warnings=list(config_warnings), overrides=list(overrides),

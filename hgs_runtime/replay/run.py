@@ -19,7 +19,7 @@ from .cycles import Cycles, cut_cycles
 from .layout import ReplayLayout, layout_of
 from .logdata import LogData
 from .nogc import gc_paused
-from .report import add_step_report, fault_name, log_report, state_name
+from .report import add_integrity_report, add_step_report, fault_name, log_report, state_name
 
 
 @dataclass
@@ -115,6 +115,7 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
     fault_first: dict[int, tuple] = {}
     fault_cycles: Counter = Counter()
     prev_fault = 0
+    rejections: Counter = Counter()  # (message, reason) -> frames, as the step's drain judged them
     sd_after = shutdown_after_cycle if shutdown_after_cycle is not None else math.inf
     cyc_frames, cyc_cmd, ks, ms, ls, txs = cyc.frames, cyc.cmd, cyc.k, cyc.missed, cyc.late, cyc.tx_failed
     every = max(1, n // 200)
@@ -128,6 +129,8 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         if keep_records:
             rec_a(rec)
             cmd_a(out.command)
+        if out.rejections:
+            rejections.update(out.rejections)
         f = rec.fault
         if f:
             fault_cycles[f] += 1
@@ -148,4 +151,5 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         if keep_records:
             tq_a(tr)
     add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, state.counts.rejected)
+    add_integrity_report(report, params.protocol, cyc_frames, rejections)
     return ReplayResult(records, commands, rec_torque, report)
