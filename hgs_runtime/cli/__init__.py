@@ -190,6 +190,8 @@ def add_config_parsers(sub) -> None:
 
     p = sub.add_parser("dbc", help="print the protocol (mapped messages and signals) as a table")
     p.add_argument("--config", "-c", default=None)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config value, e.g. --set unit=sensodrive (repeatable)")
 
 
 def add_sim_parser(sub) -> None:

@@ -3,26 +3,45 @@
 from __future__ import annotations
 
 from ..config import load_config, to_yaml
-from ..protocol import describe
-from ..runtime import build_params, load_protocol
+from ..protocol import MESSAGE_HEADER, describe, describe_messages
+from ..runtime import build_params, load_protocol, load_unit_profile
+from ..units import profile_warnings
 
 DBC_HEADER = ("group", "message", "id", "logical", "signal", "bits", "SI/raw", "integrity")
 
 
+def unit_lines(cfg, params) -> list[str]:
+    """The unit profile, its warnings and its messages (one row each), as lines."""
+    profile = load_unit_profile(cfg)
+    proto = params.protocol
+    lines = []
+    if profile is not None:
+        lines.append(f"unit: {profile.name} ({profile.path})" + (f": {profile.description}"
+                                                                  if profile.description else ""))
+        lines += [f"warning: {w}" for w in profile_warnings(profile, proto)]
+    lines += [f"warning: {w}" for w in proto.load_warnings]
+    rows = describe_messages(proto, cfg.period_s, cfg.watchdog.stale_periods)
+    return lines + format_columns([MESSAGE_HEADER, *rows]).splitlines()
+
+
 def check_config_cli(args) -> int:
     cfg = load_config(args.file, args.preset, args.overrides)
-    build_params(cfg)  # DBC mapping, course, presets
+    params = build_params(cfg)  # DBC mapping, course, presets
     print(f"# {cfg.source}: valid" + (f" (preset {cfg.preset})" if cfg.preset else ""))
+    for line in unit_lines(cfg, params):
+        print(f"# {line}")
     print(to_yaml(cfg), end="")
     return 0
 
 
 def dbc_cli(args) -> int:
-    cfg = load_config(args.config)
-    proto = load_protocol(cfg)
+    cfg = load_config(args.config, overrides=getattr(args, "overrides", ()) or ())
+    params = build_params(cfg)
+    proto = params.protocol
     print(format_columns([DBC_HEADER, *describe(proto)]))
+    print()
+    print("\n".join(unit_lines(cfg, params)))
     print(f"\nDBC: {proto.dbc_path}")
-    print("CRC: CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xor 0xFF) over ID (LE) + payload with CRC cleared")
     print(f"Counter: +1 mod 2^n per frame; accepted step 1..{proto.max_counter_step}")
     return 0
 

@@ -24,10 +24,10 @@ from .fields import Field, compile_field
 from .integrity import J1850_TABLE, RejectReason, crc8_j1850, id_bytes
 from .mapping import MessageCodec, Protocol, ProtocolError, build_protocol, load_dbc
 from .schema import LOGICAL_SIGNALS, OPTIONAL_GROUPS, REQUIRED_GROUPS, Dim
-from .table import describe
+from .table import MESSAGE_HEADER, describe, describe_messages
 
 __all__ = [
     "Dim", "Field", "J1850_TABLE", "LOGICAL_SIGNALS", "MessageCodec", "OPTIONAL_GROUPS", "Protocol",
     "ProtocolError", "REQUIRED_GROUPS", "RejectReason", "build_protocol", "codec_key", "codec_source",
-    "compile_field", "crc8_j1850", "describe", "exec_codec", "generate_codec", "id_bytes", "load_dbc",
+    "compile_field", "crc8_j1850", "describe", "describe_messages", "MESSAGE_HEADER", "exec_codec", "generate_codec", "id_bytes", "load_dbc",
 ]
