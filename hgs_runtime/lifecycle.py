@@ -1,0 +1,488 @@
+"""The steering unit's lifecycle: switching a unit on and off by a sequence of mode requests.
+
+Some units (a SENSO-Wheel, for one) apply no torque until the host has switched them on with a
+sequence of mode requests, want a request in every cycle (it is also their poll / keep-alive),
+answer each with their state, and must be switched off again at the end. This phase drives such
+a unit; it is pure and clock-free like the step's other phases (time comes in as ``t``). A
+profile describes the unit in its ``lifecycle:`` section (:func:`parse_lifecycle`)::
+
+    lifecycle:
+      switch_on: [0x10, 0x12, 0x14]   # mode requests, in order
+      switch_off: [0x12, 0x10]
+      clear_error: 0x1F               # optional: without it an error latches at once
+      states: {ready: [0x10], on: [0x14], error: [0x18]}   # the unit's state values
+      hold_s: 0.05                    # each request held at least this long (default 0.05)
+      step_timeout_s: 0.5             # a request not answered this long after it began: a fault
+      max_restarts: 3                 # the unit switched on again this often per run (default 3)
+      idle: 0x10                      # optional: the request sent while off (default: the last switch_off one)
+
+A request of a sequence may also be written ``{request: 0x12, answer: [0x10]}``.
+
+**When a request is answered.** Each request of a sequence is sent every cycle, held for at
+least ``hold_s`` (so that the unit has seen it before the next one goes out), and answered by the
+newest state feedback once the hold is over:
+
+* the last request of ``switch_on``: by an ``on`` state;
+* the last request of ``switch_off`` and ``clear_error``: by a ``ready`` state;
+* any other request (SensoDrive's transition request 0x12, which has no state of its own): by any
+  state that is not an ``error`` state — the unit is alive and has not refused it;
+* a request written with ``answer:``: by one of those states.
+
+No state feedback (``unit_state`` None: none yet, or the steering feed is stale) answers
+nothing. A request still not answered ``step_timeout_s`` after it began is a fault
+(``unit_timeout``).
+
+**Rules**, in the order they are applied each cycle:
+
+1. **Shutdown** (``shutdown``) always ends with the switch-off sequence, from any mode and even
+   while ``want_on``: a unit in error is first sent ``clear_error`` (when the profile has one),
+   then every ``switch_off`` request in turn. A request the unit does not answer in time is
+   logged (``unit_timeout``) and the next one is sent, so a shutdown ends after at most
+   ``(1 + len(switch_off)) · step_timeout_s``: then ``off_done`` is true (and stays so), and
+   ``unit_off`` says whether the unit confirmed every step.
+2. **Latched fault**: after a timeout, an error that cannot be cleared, or restarts used up, the
+   phase sends ``idle`` and reports ``error`` until a fault-reset edge (``reset``), which also
+   renews the restart budget.
+3. **Unit error**: an ``error`` state (in any mode but clearing) is cleared — ``clear_error`` held
+   until the unit reports ``ready`` — and counts as a restart; the unit is then switched on again
+   while ``want_on``. Without ``clear_error``, or with ``max_restarts`` used up, it latches.
+4. **Off**: the phase sends ``idle``; it switches the unit on when ``want_on`` and the unit reports
+   ``ready``. A unit found ``on`` that the phase did not switch on is switched off.
+5. **Switching on / off**: a sequence once begun is sent to its end (only a shutdown or an error
+   interrupts it); then the phase is on (or off) and follows ``want_on`` from there.
+6. **On**: the phase repeats the last switch-on request; it switches off when ``want_on`` is
+   withdrawn. A unit that leaves its ``on`` state by itself (its own command timeout, say) has
+   dropped out: that counts as a restart and the phase starts again from off.
+
+Why an error is cleared rather than latched here: guidance itself is already latched elsewhere —
+the watchdog reports the unit's error state as ``STEERING_UNIT_FAULT`` and the supervisor holds the
+torque at 0 until the host's fault reset — so this phase only restores the unit's power state, and
+the restart budget keeps a unit that fails again and again from being switched on without end.
+
+**Output** each cycle: ``request`` (the mode request to send: there is one in every cycle),
+``on`` (the phase is on and the unit reports ``on``: only then may torque be applied; otherwise
+the step commands 0 N·m, disabled), ``error`` (the unit reports an error state, or a fault is
+latched), ``off_done`` (the shutdown has completed) and ``events`` for the log:
+``unit_state`` (the feedback changed), ``unit_request`` (the request sent changed),
+``unit_switching_on``, ``unit_on``, ``unit_switching_off``, ``unit_off``, ``unit_error``,
+``unit_cleared``, ``unit_dropped``, ``unit_timeout``, ``unit_fault_reset``.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from pathlib import Path
+from typing import Any, Final
+
+from .yamlfile import ConfigError, Reader, integer, item_key
+
+# a time reached within this counts as reached (nominal times k·T are sums of floats)
+EPS: Final = 1e-9
+MAX_CODE: Final = 2 ** 32 - 1  # a mode request or state value: a raw unsigned signal value
+
+
+class Mode(IntEnum):
+    """What the phase is doing."""
+
+    OFF = 0
+    SWITCHING_ON = 1
+    ON = 2
+    SWITCHING_OFF = 3
+    CLEARING = 4
+    FAULT = 5
+    SHUTDOWN_CLEARING = 6
+    SHUTTING_DOWN = 7
+    DONE = 8
+
+
+class LifecycleFault(IntEnum):
+    """Why the phase latched."""
+
+    NONE = 0
+    TIMEOUT = 1  # a request not answered within step_timeout_s
+    UNIT_ERROR = 2  # an error state and no clear_error
+    RESTARTS = 3  # an error or a drop-out with max_restarts used up
+
+
+M_OFF: Final = Mode.OFF
+M_SWITCHING_ON: Final = Mode.SWITCHING_ON
+M_ON: Final = Mode.ON
+M_SWITCHING_OFF: Final = Mode.SWITCHING_OFF
+M_CLEARING: Final = Mode.CLEARING
+M_FAULT: Final = Mode.FAULT
+M_SHUTDOWN_CLEARING: Final = Mode.SHUTDOWN_CLEARING
+M_SHUTTING_DOWN: Final = Mode.SHUTTING_DOWN
+M_DONE: Final = Mode.DONE
+F_NONE: Final = LifecycleFault.NONE
+
+
+class Step:
+    """One mode request of a sequence and the states that answer it (None: any but an error state)."""
+
+    def __init__(self, *, request: int, answer: frozenset | None) -> None:
+        self.request: Final = request
+        self.answer: Final = answer
+
+
+class LifecycleConfig:
+    """A unit's lifecycle, as its profile describes it (:func:`parse_lifecycle`)."""
+
+    def __init__(self, *, switch_on: tuple, switch_off: tuple, clear: Step | None, idle: int, ready: frozenset,
+                 on: frozenset, error: frozenset, hold_s: float, step_timeout_s: float, max_restarts: int) -> None:
+        self.switch_on: Final = switch_on  # tuple[Step, ...], non-empty
+        self.switch_off: Final = switch_off  # tuple[Step, ...], non-empty
+        self.clear: Final = clear  # None: an error latches
+        self.idle: Final = idle  # the request sent while off
+        self.ready: Final = ready  # state values
+        self.on: Final = on
+        self.error: Final = error
+        self.hold_s: Final = hold_s  # s
+        self.step_timeout_s: Final = step_timeout_s  # s
+        self.max_restarts: Final = max_restarts
+
+    def summary(self) -> dict:
+        """The lifecycle as plain data, codes in hexadecimal (for ``hgs check-config``)."""
+        def steps(seq: tuple) -> list:
+            return [_step_text(s) for s in seq]
+        return {"switch_on": steps(self.switch_on), "switch_off": steps(self.switch_off),
+                "clear_error": _step_text(self.clear) if self.clear is not None else None,
+                "idle": code_text(self.idle),
+                "states": {"ready": _codes(self.ready), "on": _codes(self.on), "error": _codes(self.error)},
+                "hold_s": self.hold_s, "step_timeout_s": self.step_timeout_s, "max_restarts": self.max_restarts}
+
+
+class LifecycleState:
+    """The phase's state between cycles."""
+
+    def __init__(self, *, mode: Mode = M_OFF, step: int = 0, since: float = 0.0, restarts: int = 0,
+                 fault: LifecycleFault = F_NONE, confirmed: bool = True, reset_prev: bool = False,
+                 last_state: int | None = None, last_request: int | None = None) -> None:
+        self.mode: Final = mode
+        self.step: Final = step  # index of the request being sent in the mode's sequence
+        self.since: Final = since  # s: when that request (or the mode) began
+        self.restarts: Final = restarts  # errors cleared and drop-outs since the start or the last reset
+        self.fault: Final = fault  # latched (F_NONE: none)
+        self.confirmed: Final = confirmed  # the shutdown so far without a timeout
+        self.reset_prev: Final = reset_prev  # for the reset edge
+        self.last_state: Final = last_state  # the previous cycle's feedback (for the unit_state event)
+        self.last_request: Final = last_request  # the previous cycle's request (for the unit_request event)
+
+
+class LifecycleOutput:
+    """What the phase says this cycle."""
+
+    def __init__(self, *, request: int, on: bool, error: bool, off_done: bool, events: tuple) -> None:
+        self.request: Final = request  # the mode request to send this cycle
+        self.on: Final = on  # torque may be applied
+        self.error: Final = error  # the unit reports an error, or a fault is latched
+        self.off_done: Final = off_done  # the shutdown's switch-off sequence has ended
+        self.events: Final = events  # ((event, {fields}), ...)
+
+
+class _Next:
+    """The mode part of the next state."""
+
+    def __init__(self, *, mode: Mode, step: int, since: float, restarts: int, fault: LifecycleFault,
+                 confirmed: bool) -> None:
+        self.mode: Final = mode
+        self.step: Final = step
+        self.since: Final = since
+        self.restarts: Final = restarts
+        self.fault: Final = fault
+        self.confirmed: Final = confirmed
+
+
+def code_text(value: int) -> str:
+    """A mode request or state value as the log and the tables show it: ``0x12``."""
+    return f"0x{value:02X}"
+
+
+def _codes(values: frozenset) -> list:
+    return [code_text(v) for v in sorted(values)]
+
+
+def _step_text(s: Step) -> Any:
+    return code_text(s.request) if s.answer is None else {"request": code_text(s.request), "answer": _codes(s.answer)}
+
+
+# ---------------------------------------------------------------------------
+# the phase
+
+
+def _sequence(cfg: LifecycleConfig, mode: Mode) -> tuple:
+    """The requests a mode sends in turn (empty: a mode that sends a single request)."""
+    if mode is M_SWITCHING_ON:
+        return cfg.switch_on
+    if mode is M_SWITCHING_OFF or mode is M_SHUTTING_DOWN:
+        return cfg.switch_off
+    if (mode is M_CLEARING or mode is M_SHUTDOWN_CLEARING) and cfg.clear is not None:
+        return (cfg.clear,)
+    return ()
+
+
+def _request(cfg: LifecycleConfig, mode: Mode, step: int) -> int:
+    """The mode request a mode sends."""
+    if mode is M_ON:
+        return cfg.switch_on[-1].request
+    seq = _sequence(cfg, mode)
+    return seq[step].request if seq else cfg.idle
+
+
+def answered(cfg: LifecycleConfig, s: Step, unit_state: int | None, started: float, t: float) -> bool:
+    """The unit has answered request ``s`` (begun at ``started``) by time ``t`` (module text)."""
+    if unit_state is None or t - started < cfg.hold_s - EPS:
+        return False
+    if s.answer is None:
+        return unit_state not in cfg.error
+    return unit_state in s.answer
+
+
+def timed_out(cfg: LifecycleConfig, started: float, t: float) -> bool:
+    return t - started >= cfg.step_timeout_s - EPS
+
+
+def _go(st: LifecycleState, mode: Mode, t: float, *, restarts: int = -1, fault: LifecycleFault = F_NONE,
+        confirmed: bool = True) -> _Next:
+    """A new mode, begun at ``t`` with its first request (``restarts`` -1: unchanged)."""
+    return _Next(mode=mode, step=0, since=t, restarts=st.restarts if restarts < 0 else restarts, fault=fault,
+                 confirmed=confirmed)
+
+
+def _stay(st: LifecycleState) -> _Next:
+    return _Next(mode=st.mode, step=st.step, since=st.since, restarts=st.restarts, fault=st.fault,
+                 confirmed=st.confirmed)
+
+
+def _latch(st: LifecycleState, fault: LifecycleFault, t: float) -> _Next:
+    return _go(st, M_FAULT, t, fault=fault)
+
+
+def _shutdown_begins(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
+                     events: list) -> _Next:
+    clear_first = cfg.clear is not None and unit_state is not None and unit_state in cfg.error
+    events.append(("unit_switching_off", {"reason": "shutdown", "clear_error_first": clear_first}))
+    return _go(st, M_SHUTDOWN_CLEARING if clear_first else M_SHUTTING_DOWN, t)
+
+
+def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
+                   events: list) -> _Next:
+    """One cycle of the shutdown: a request answered or timed out, the next one is sent."""
+    seq = _sequence(cfg, st.mode)
+    s = seq[st.step]
+    confirmed = st.confirmed
+    if not answered(cfg, s, unit_state, st.since, t):
+        if not timed_out(cfg, st.since, t):
+            return _stay(st)
+        confirmed = False
+        events.append(("unit_timeout", {"request": code_text(s.request), "during": "shutdown"}))
+    if st.step + 1 < len(seq):
+        return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
+                     confirmed=confirmed)
+    if st.mode is M_SHUTDOWN_CLEARING:
+        return _Next(mode=M_SHUTTING_DOWN, step=0, since=t, restarts=st.restarts, fault=st.fault,
+                     confirmed=confirmed)
+    events.append(("unit_off", {"confirmed": confirmed, "reason": "shutdown"}))
+    return _Next(mode=M_DONE, step=0, since=t, restarts=st.restarts, fault=st.fault, confirmed=confirmed)
+
+
+def _restart_or_latch(cfg: LifecycleConfig, st: LifecycleState, mode: Mode, t: float) -> _Next:
+    """Count a restart into ``mode``, or latch when the budget is used up."""
+    if st.restarts >= cfg.max_restarts:
+        return _latch(st, LifecycleFault.RESTARTS, t)
+    return _go(st, mode, t, restarts=st.restarts + 1)
+
+
+def _unit_error(cfg: LifecycleConfig, st: LifecycleState, unit_state: int, t: float, events: list) -> _Next:
+    if cfg.clear is None:
+        nxt = _latch(st, LifecycleFault.UNIT_ERROR, t)
+    else:
+        nxt = _restart_or_latch(cfg, st, M_CLEARING, t)
+    events.append(("unit_error", {"state": code_text(unit_state), "then": "clear" if nxt.mode is M_CLEARING
+                                  else "fault", "restarts": st.restarts, "mode": st.mode.name}))
+    return nxt
+
+
+def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
+                 events: list) -> _Next:
+    """One cycle of switching on, off or clearing: the request answered, timed out, or held."""
+    seq = _sequence(cfg, st.mode)
+    s = seq[st.step]
+    if answered(cfg, s, unit_state, st.since, t):
+        if st.step + 1 < len(seq):
+            return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
+                         confirmed=st.confirmed)
+        if st.mode is M_SWITCHING_ON:
+            events.append(("unit_on", {}))
+            return _go(st, M_ON, t)
+        events.append(("unit_cleared", {}) if st.mode is M_CLEARING else ("unit_off", {"confirmed": True,
+                                                                                       "reason": "released"}))
+        return _go(st, M_OFF, t)
+    if timed_out(cfg, st.since, t):
+        events.append(("unit_timeout", {"request": code_text(s.request), "during": st.mode.name}))
+        return _latch(st, LifecycleFault.TIMEOUT, t)
+    return _stay(st)
+
+
+def _off(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_on: bool, t: float,
+         events: list) -> _Next:
+    if unit_state is None:
+        return _stay(st)
+    if unit_state in cfg.on:
+        events.append(("unit_switching_off", {"reason": "found on"}))
+        return _go(st, M_SWITCHING_OFF, t)
+    if want_on and unit_state in cfg.ready:
+        events.append(("unit_switching_on", {}))
+        return _go(st, M_SWITCHING_ON, t)
+    return _stay(st)
+
+
+def _on(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_on: bool, t: float,
+        events: list) -> _Next:
+    if not want_on:
+        events.append(("unit_switching_off", {"reason": "released"}))
+        return _go(st, M_SWITCHING_OFF, t)
+    if unit_state is None or unit_state in cfg.on:
+        return _stay(st)
+    nxt = _restart_or_latch(cfg, st, M_OFF, t)
+    events.append(("unit_dropped", {"state": code_text(unit_state), "then": "off" if nxt.mode is M_OFF
+                                    else "fault", "restarts": st.restarts}))
+    return nxt
+
+
+def _next(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_on: bool, shutdown: bool,
+          reset_edge: bool, t: float, events: list) -> _Next:
+    """The rules of the module text, in their order."""
+    mode = st.mode
+    if mode is M_DONE:
+        return _stay(st)
+    if mode is M_SHUTDOWN_CLEARING or mode is M_SHUTTING_DOWN:
+        return _shutting_down(cfg, st, unit_state, t, events)
+    if shutdown:
+        return _shutdown_begins(cfg, st, unit_state, t, events)
+    if mode is M_FAULT:
+        if not reset_edge:
+            return _stay(st)
+        events.append(("unit_fault_reset", {"fault": st.fault.name}))
+        return _go(st, M_OFF, t, restarts=0)
+    if unit_state is not None and unit_state in cfg.error and mode is not M_CLEARING:
+        return _unit_error(cfg, st, unit_state, t, events)
+    if mode is M_OFF:
+        return _off(cfg, st, unit_state, want_on, t, events)
+    if mode is M_ON:
+        return _on(cfg, st, unit_state, want_on, t, events)
+    return _in_sequence(cfg, st, unit_state, t, events)
+
+
+def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | None, want_on: bool,
+              shutdown: bool, t: float, reset: bool = False) -> tuple[LifecycleState, LifecycleOutput]:
+    """One cycle of the lifecycle phase (see the module text). Pure.
+
+    ``unit_state``: the newest valid state feedback (None: none, or the steering feed is stale);
+    ``want_on``: guidance is wanted; ``shutdown``: switch the unit off now (the torque has ramped
+    out); ``reset``: the fault-reset request (its rising edge clears a latched fault)."""
+    events: list = []
+    if unit_state != state.last_state:
+        events.append(("unit_state", {"from": None if state.last_state is None else code_text(state.last_state),
+                                      "to": None if unit_state is None else code_text(unit_state)}))
+    nxt = _next(cfg, state, unit_state, want_on, shutdown, reset and not state.reset_prev, t, events)
+    request = _request(cfg, nxt.mode, nxt.step)
+    if request != state.last_request:
+        events.append(("unit_request", {"request": code_text(request), "mode": nxt.mode.name, "step": nxt.step}))
+    new = LifecycleState(mode=nxt.mode, step=nxt.step, since=nxt.since, restarts=nxt.restarts, fault=nxt.fault,
+                         confirmed=nxt.confirmed, reset_prev=reset, last_state=unit_state, last_request=request)
+    unit_error = unit_state is not None and unit_state in cfg.error
+    out = LifecycleOutput(request=request, on=nxt.mode is M_ON and unit_state is not None and unit_state in cfg.on,
+                          error=unit_error or nxt.mode is M_FAULT, off_done=nxt.mode is M_DONE,
+                          events=tuple(events))
+    return new, out
+
+
+# ---------------------------------------------------------------------------
+# the profile's lifecycle section
+
+_KEYS: Final = ("switch_on", "switch_off", "clear_error", "idle", "states", "hold_s", "step_timeout_s",
+                "max_restarts")
+DEFAULT_HOLD_S: Final = 0.05
+DEFAULT_MAX_RESTARTS: Final = 3
+_CODE: Final = f"an integer in [0, {MAX_CODE}]"
+
+
+def _code(value: Any, file: str, key: str) -> int:
+    return integer(value, file, key, lo=0, hi=MAX_CODE, expected=_CODE)
+
+
+def _code_set(value: Any, file: str, key: str, *, non_empty: bool) -> frozenset:
+    """A state value or a list of them."""
+    what = f"{'a non-empty list' if non_empty else 'a list'} of integers in [0, {MAX_CODE}] (or one)"
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, list) or (non_empty and not value):
+        raise ConfigError(file, key, what, value)
+    codes = [integer(v, file, item_key(key, i), lo=0, hi=MAX_CODE, expected=_CODE) for i, v in enumerate(value)]
+    return frozenset(codes)
+
+
+def _states(r: Reader) -> tuple[frozenset, frozenset, frozenset]:
+    s = r.section("states")
+    ready = _code_set(s.take("ready", "a list of state values"), r.file, s.path("ready"), non_empty=True)
+    on = _code_set(s.take("on", "a list of state values"), r.file, s.path("on"), non_empty=True)
+    error = _code_set(s.take("error", "", []), r.file, s.path("error"), non_empty=False)
+    s.finish()
+    for name, values, others in (("on", on, ready), ("error", error, ready | on)):
+        both = sorted(values & others)
+        if both:
+            raise s.fail(name, "states that are not also ready" + (" or on" if name == "error" else ""),
+                         [code_text(v) for v in both])
+    return ready, on, error
+
+
+def _step(value: Any, file: str, key: str, default: frozenset | None, error: frozenset) -> Step:
+    """A request written as a number, or as ``{request: N, answer: [states]}``."""
+    if not isinstance(value, dict):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(file, key, f"{_CODE} or a mapping with request (and answer)", value)
+        return Step(request=_code(value, file, key), answer=default)
+    r = Reader(file, value, ConfigError, key)
+    request = _code(r.take("request", _CODE), file, r.path("request"))
+    answer = default
+    if r.has("answer"):
+        answer = _code_set(r.take("answer", ""), file, r.path("answer"), non_empty=True)
+        if answer & error:
+            raise r.fail("answer", "states that are not error states", [code_text(v) for v in sorted(answer & error)])
+    r.finish()
+    return Step(request=request, answer=answer)
+
+
+def _sequence_of(r: Reader, key: str, last_answer: frozenset, error: frozenset) -> tuple:
+    """A non-empty list of requests; the last one is answered by ``last_answer`` unless it says otherwise."""
+    value = r.take(key, "a non-empty list of mode requests")
+    if not isinstance(value, list) or not value:
+        raise r.fail(key, "a non-empty list of mode requests", value)
+    n = len(value)
+    return tuple(_step(v, r.file, item_key(r.path(key), i), last_answer if i == n - 1 else None, error)
+                 for i, v in enumerate(value))
+
+
+def parse_lifecycle(spec: Any, key: str = "lifecycle", file: str | Path | None = None) -> LifecycleConfig | None:
+    """A profile's ``lifecycle:`` section (``spec``, at key path ``key`` of ``file``); None when it
+    has none. Raises :class:`~hgs_runtime.yamlfile.ConfigError` ("FILE: key.path: expected …, got …")."""
+    if spec is None:
+        return None
+    where = str(file) if file is not None else ConfigError.no_file
+    r = Reader(where, spec, ConfigError, key)
+    r.only(_KEYS)
+    ready, on, error = _states(r)
+    switch_on = _sequence_of(r, "switch_on", on, error)
+    switch_off = _sequence_of(r, "switch_off", ready, error)
+    clear = None
+    if r.take("clear_error", "", None) is not None:
+        clear = _step(r.take("clear_error", ""), where, r.path("clear_error"), ready, error)
+    idle = _code(r.take("idle", "", switch_off[-1].request), where, r.path("idle"))
+    timeout = r.take_float("step_timeout_s", 0.0, lo_open=True)
+    hold = r.take_float("hold_s", 0.0, default=DEFAULT_HOLD_S)
+    if hold >= timeout:
+        raise r.fail("hold_s", f"a value below step_timeout_s ({timeout:g})", hold)
+    max_restarts = r.take_int("max_restarts", 0, default=DEFAULT_MAX_RESTARTS)
+    r.finish()
+    return LifecycleConfig(switch_on=switch_on, switch_off=switch_off, clear=clear, idle=idle, ready=ready, on=on,
+                           error=error, hold_s=hold, step_timeout_s=timeout, max_restarts=max_restarts)
