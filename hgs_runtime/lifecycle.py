@@ -49,7 +49,8 @@ nothing. A request still not answered ``step_timeout_s`` after it began is a fau
 4. **Off**: the phase sends ``idle``; it switches the unit on when ``want_on`` and the unit reports
    ``ready``. A unit found ``on`` that the phase did not switch on is switched off.
 5. **Switching on / off**: a sequence once begun is sent to its end (only a shutdown or an error
-   interrupts it); then the phase is on (or off) and follows ``want_on`` from there.
+   interrupts it); then the phase is on (or off) and follows ``want_on`` from there (a switch-on
+   that ends while ``want_on`` is withdrawn goes on to the switch-off at once).
 6. **On**: the phase repeats the last switch-on request; it switches off when ``want_on`` is
    withdrawn. A unit that leaves its ``on`` state by itself (its own command timeout, say) has
    dropped out: that counts as a restart and the phase starts again from off.
@@ -302,7 +303,7 @@ def _unit_error(cfg: LifecycleConfig, st: LifecycleState, unit_state: int, t: fl
     return nxt
 
 
-def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
+def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_on: bool, t: float,
                  events: list) -> _Next:
     """One cycle of switching on, off or clearing: the request answered, timed out, or held."""
     seq = _sequence(cfg, st.mode)
@@ -313,6 +314,9 @@ def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | Non
                          confirmed=st.confirmed)
         if st.mode is M_SWITCHING_ON:
             events.append(("unit_on", {}))
+            if not want_on:  # withdrawn while switching on: off again at once, never on meanwhile
+                events.append(("unit_switching_off", {"reason": "released"}))
+                return _go(st, M_SWITCHING_OFF, t)
             return _go(st, M_ON, t)
         events.append(("unit_cleared", {}) if st.mode is M_CLEARING else ("unit_off", {"confirmed": True,
                                                                                        "reason": "released"}))
@@ -370,7 +374,7 @@ def _next(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want
         return _off(cfg, st, unit_state, want_on, t, events)
     if mode is M_ON:
         return _on(cfg, st, unit_state, want_on, t, events)
-    return _in_sequence(cfg, st, unit_state, t, events)
+    return _in_sequence(cfg, st, unit_state, want_on, t, events)
 
 
 def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | None, want_on: bool,
@@ -404,16 +408,20 @@ _KEYS: Final = ("switch_on", "switch_off", "clear_error", "idle", "states", "hol
                 "max_restarts")
 DEFAULT_HOLD_S: Final = 0.05
 DEFAULT_MAX_RESTARTS: Final = 3
-_CODE: Final = f"an integer in [0, {MAX_CODE}]"
+_CODE: Final = "an integer in [0, 0xFFFFFFFF]"
 
 
 def _code(value: Any, file: str, key: str) -> int:
     return integer(value, file, key, lo=0, hi=MAX_CODE, expected=_CODE)
 
 
+def _set_text(non_empty: bool) -> str:
+    return f"{_CODE} or a {'non-empty ' if non_empty else ''}list of them"
+
+
 def _code_set(value: Any, file: str, key: str, *, non_empty: bool) -> frozenset:
     """A state value or a list of them."""
-    what = f"{'a non-empty list' if non_empty else 'a list'} of integers in [0, {MAX_CODE}] (or one)"
+    what = _set_text(non_empty)
     if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
     if not isinstance(value, list) or (non_empty and not value):
@@ -424,8 +432,8 @@ def _code_set(value: Any, file: str, key: str, *, non_empty: bool) -> frozenset:
 
 def _states(r: Reader) -> tuple[frozenset, frozenset, frozenset]:
     s = r.section("states")
-    ready = _code_set(s.take("ready", "a list of state values"), r.file, s.path("ready"), non_empty=True)
-    on = _code_set(s.take("on", "a list of state values"), r.file, s.path("on"), non_empty=True)
+    ready = _code_set(s.take("ready", _set_text(True)), r.file, s.path("ready"), non_empty=True)
+    on = _code_set(s.take("on", _set_text(True)), r.file, s.path("on"), non_empty=True)
     error = _code_set(s.take("error", "", []), r.file, s.path("error"), non_empty=False)
     s.finish()
     for name, values, others in (("on", on, ready), ("error", error, ready | on)):
@@ -434,6 +442,14 @@ def _states(r: Reader) -> tuple[frozenset, frozenset, frozenset]:
             raise s.fail(name, "states that are not also ready" + (" or on" if name == "error" else ""),
                          [code_text(v) for v in both])
     return ready, on, error
+
+
+def _bare_on(spec: Any) -> Any:
+    """``spec`` with a ``states`` key read as true renamed ``on`` (YAML 1.1 reads a bare ``on`` as true)."""
+    states = spec.get("states") if isinstance(spec, dict) else None
+    if not isinstance(states, dict) or True not in states or "on" in states:
+        return spec
+    return {**spec, "states": {("on" if k is True else k): v for k, v in states.items()}}
 
 
 def _step(value: Any, file: str, key: str, default: frozenset | None, error: frozenset) -> Step:
@@ -446,7 +462,7 @@ def _step(value: Any, file: str, key: str, default: frozenset | None, error: fro
     request = _code(r.take("request", _CODE), file, r.path("request"))
     answer = default
     if r.has("answer"):
-        answer = _code_set(r.take("answer", ""), file, r.path("answer"), non_empty=True)
+        answer = _code_set(r.take("answer", _set_text(True)), file, r.path("answer"), non_empty=True)
         if answer & error:
             raise r.fail("answer", "states that are not error states", [code_text(v) for v in sorted(answer & error)])
     r.finish()
@@ -469,7 +485,7 @@ def parse_lifecycle(spec: Any, key: str = "lifecycle", file: str | Path | None =
     if spec is None:
         return None
     where = str(file) if file is not None else ConfigError.no_file
-    r = Reader(where, spec, ConfigError, key)
+    r = Reader(where, _bare_on(spec), ConfigError, key)
     r.only(_KEYS)
     ready, on, error = _states(r)
     switch_on = _sequence_of(r, "switch_on", on, error)

@@ -131,24 +131,31 @@ def _take(model: UnitModel, st: UnitState, request: int, t: float, events: list)
                      last_request_t=t)
 
 
+def _poll_timed_out(model: UnitModel, st: UnitState, t: float) -> bool:
+    """No request for longer than the poll timeout, while the unit is not idle (nor in error)."""
+    timeout, since = model.poll_timeout_s, st.last_request_t
+    if timeout is None or since is None or st.error or st.last == model.idle:
+        return False
+    return t - since > timeout
+
+
 def unit_step(model: UnitModel, state: UnitState, *, request: int | None, t: float,
               faults: UnitFaults = NO_FAULTS) -> tuple[UnitState, UnitOutput]:
-    """One cycle of the emulated unit: injected faults due, then ``request`` (None: none arrived)."""
+    """One cycle of the emulated unit: the poll timeout, ``request`` (None: none arrived), then an
+    injected error due by ``t`` (reported in this very cycle)."""
     events: list = []
     st = state
     n = st.errors_injected
-    if n < len(faults.error_at) and t >= faults.error_at[n] - EPS:
-        events.append(("emulated_unit_error_injected", {"t": t}))
-        st = UnitState(last=st.last, error=st.error or model.error_state is not None, errors_injected=n + 1,
-                       last_request_t=st.last_request_t)
-    timeout = model.poll_timeout_s
-    quiet = request is None and st.last_request_t is not None and timeout is not None
-    if quiet and not st.error and st.last != model.idle and t - st.last_request_t > timeout:
+    if request is None and _poll_timed_out(model, st, t):
         events.append(("emulated_unit_dropped_out", {"after": code_text(st.last)}))
         st = UnitState(last=model.idle, errors_injected=st.errors_injected, last_request_t=st.last_request_t)
     deaf = faults.deaf_from - EPS <= t < faults.deaf_until - EPS
     if request is not None and not deaf:
         st = _take(model, st, request, t, events)
+    if n < len(faults.error_at) and t >= faults.error_at[n] - EPS:
+        events.append(("emulated_unit_error_injected", {"t": t}))
+        st = UnitState(last=st.last, error=st.error or model.error_state is not None, errors_injected=n + 1,
+                       last_request_t=st.last_request_t)
     mute = faults.mute_from - EPS <= t < faults.mute_until - EPS
     on = not st.error and st.last == model.on_request
     return st, UnitOutput(state=None if mute else _reported(model, st), applies_torque=on, events=tuple(events))
