@@ -143,9 +143,8 @@ class LifecycleConfig:
 
     def summary(self) -> dict:
         """The lifecycle as plain data, codes in hexadecimal (for ``hgs check-config``)."""
-        def steps(seq: tuple) -> list:
-            return [_step_text(s) for s in seq]
-        return {"switch_on": steps(self.switch_on), "switch_off": steps(self.switch_off),
+        return {"switch_on": [_step_text(s) for s in self.switch_on],
+                "switch_off": [_step_text(s) for s in self.switch_off],
                 "clear_error": _step_text(self.clear) if self.clear is not None else None,
                 "idle": code_text(self.idle),
                 "states": {"ready": _codes(self.ready), "on": _codes(self.on), "error": _codes(self.error)},
@@ -377,6 +376,14 @@ def _next(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want
     return _in_sequence(cfg, st, unit_state, want_on, t, events)
 
 
+def _steady_on(cfg: LifecycleConfig, state: LifecycleState, unit_state: int | None, want_on: bool, shutdown: bool,
+               reset: bool) -> bool:
+    """On, still wanted, and nothing new (the same on-state feedback, no shutdown, no reset change):
+    the rules keep everything as it is, so the common cycle is kept short."""
+    return (state.mode is M_ON and want_on and not shutdown and reset == state.reset_prev
+            and unit_state is not None and unit_state == state.last_state and unit_state in cfg.on)
+
+
 def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | None, want_on: bool,
               shutdown: bool, t: float, reset: bool = False) -> tuple[LifecycleState, LifecycleOutput]:
     """One cycle of the lifecycle phase (see the module text). Pure.
@@ -384,6 +391,9 @@ def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | 
     ``unit_state``: the newest valid state feedback (None: none, or the steering feed is stale);
     ``want_on``: guidance is wanted; ``shutdown``: switch the unit off now (the torque has ramped
     out); ``reset``: the fault-reset request (its rising edge clears a latched fault)."""
+    if _steady_on(cfg, state, unit_state, want_on, shutdown, reset):
+        return state, LifecycleOutput(request=cfg.switch_on[-1].request, on=True, error=False, off_done=False,
+                                      events=())
     events: list = []
     if unit_state != state.last_state:
         events.append(("unit_state", {"from": None if state.last_state is None else code_text(state.last_state),

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from hgs_runtime.lifecycle import (LifecycleFault, LifecycleState, Mode, answered, code_text, lifecycle,
                                    parse_lifecycle, timed_out)
-from hgs_runtime.sim.unit import NO_FAULTS, UnitFaults, initial_unit, unit_model, unit_step
+from hgs_runtime.sim.unit import NO_FAULTS, UnitFaults, initial_unit, unit_faults, unit_model, unit_step
 from hgs_runtime.yamlfile import ConfigError, read_mapping
 
 DT = 1.0 / 120.0
@@ -129,8 +129,15 @@ def test_on_repeats_the_last_switch_on_request_every_cycle():
     rig.switched_on()
     outs = rig.run(200)
     assert {o.request for o in outs} == {ON}
-    assert all(o.on and not o.error for o in outs)
+    assert all(o.on and not o.error and not o.events for o in outs)
     assert rig.state.mode is Mode.ON
+    state = rig.state
+    same, out = lifecycle(rig.cfg, state, unit_state=ON, want_on=True, shutdown=False, t=100.0)
+    assert same is state and out.request == ON and out.on  # nothing new: the state unchanged
+    for kw in ({"want_on": False}, {"shutdown": True}, {"reset": True}, {"unit_state": READY}):
+        args = {"unit_state": ON, "want_on": True, "shutdown": False, "reset": False, **kw}
+        after, out = lifecycle(rig.cfg, state, t=100.0, **args)
+        assert after is not state, kw
 
 
 def test_switch_off_when_guidance_is_no_longer_wanted():
@@ -544,6 +551,15 @@ def test_the_emulated_unit_faults():
     state, outs = _feed(model, state, [0x12, 0x14, 0x14, 0x14], faults)
     assert [o.state for o in outs] == [READY, None, None, ON]
     assert [o.applies_torque for o in outs] == [False, True, True, True]
+
+
+def test_unit_faults_from_injections():
+    faults = unit_faults([("unit-fault", 3.0, math.inf), ("crc", 1.0, 2.0), ("unit-fault", 1.0, 0.5),
+                          ("unit-deaf", 2.0, 0.5), ("unit-mute", 4.0, 1.0)])
+    assert faults.error_at == (1.0, 3.0)
+    assert (faults.deaf_from, faults.deaf_until, faults.mute_from, faults.mute_until) == (2.0, 2.5, 4.0, 5.0)
+    none = unit_faults([("drop-steering", 1.0, 1.0)])
+    assert none.error_at == () and none.deaf_from == math.inf and none.mute_from == math.inf
 
 
 def test_the_emulated_unit_poll_timeout_edges():

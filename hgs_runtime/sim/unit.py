@@ -65,6 +65,22 @@ class UnitFaults:
 
 
 NO_FAULTS: Final = UnitFaults()
+# the fault injections (``hgs emulate --inject KIND@START[:DURATION]``) that reach the emulated unit
+UNIT_FAULT_KINDS: Final = (
+    "unit-fault",  # falls into its error state at START (until cleared)
+    "unit-deaf",  # takes no request from START for DURATION: its state frozen
+    "unit-mute",  # reports no state from START for DURATION
+)
+
+
+def unit_faults(injections: list) -> UnitFaults:
+    """The unit's faults from ``(kind, start_s, duration_s)`` injections (other kinds are ignored)."""
+    errors = sorted(start for kind, start, _ in injections if kind == "unit-fault")
+    deaf = [(start, start + duration) for kind, start, duration in injections if kind == "unit-deaf"]
+    mute = [(start, start + duration) for kind, start, duration in injections if kind == "unit-mute"]
+    return UnitFaults(error_at=tuple(errors),
+                      deaf_from=deaf[0][0] if deaf else math.inf, deaf_until=deaf[0][1] if deaf else math.inf,
+                      mute_from=mute[0][0] if mute else math.inf, mute_until=mute[0][1] if mute else math.inf)
 
 
 class UnitState:
