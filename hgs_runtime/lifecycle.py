@@ -67,6 +67,13 @@ latched), ``off_done`` (the shutdown has completed) and ``events`` for the log:
 ``unit_state`` (the feedback changed), ``unit_request`` (the request sent changed),
 ``unit_switching_on``, ``unit_on``, ``unit_switching_off``, ``unit_off``, ``unit_error``,
 ``unit_cleared``, ``unit_dropped``, ``unit_timeout``, ``unit_fault_reset``.
+
+**Use** in the step, once per cycle, for a profile with a lifecycle: ``unit_state`` is the
+steering sample's unit state (None while there is none or the feed is stale), ``want_on`` the
+host's enable request, ``shutdown`` the shell's shutdown request once the torque has ramped out,
+``reset`` the fault reset; the command then carries ``request`` in the unit's mode-request
+signal and is 0 N·m, disabled unless ``on``. The shell keeps cycling after a shutdown until
+``off_done``, at most :meth:`LifecycleConfig.shutdown_bound_s` (plus the ramp-out).
 """
 
 from __future__ import annotations
@@ -75,7 +82,7 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Any, Final
 
-from .yamlfile import ConfigError, Reader, integer, item_key
+from .yamlfile import ConfigError, Description, Reader, integer, item_key, join_key
 
 # a time reached within this counts as reached (nominal times k·T are sums of floats)
 EPS: Final = 1e-9
@@ -140,6 +147,10 @@ class LifecycleConfig:
         self.hold_s: Final = hold_s  # s
         self.step_timeout_s: Final = step_timeout_s  # s
         self.max_restarts: Final = max_restarts
+
+    def shutdown_bound_s(self) -> float:
+        """The longest a shutdown can take (a clear and every switch-off request timed out), in s."""
+        return (1 + len(self.switch_off)) * self.step_timeout_s
 
     def summary(self) -> dict:
         """The lifecycle as plain data, codes in hexadecimal (for ``hgs check-config``)."""
@@ -489,15 +500,31 @@ def _sequence_of(r: Reader, key: str, last_answer: frozenset, error: frozenset) 
                  for i, v in enumerate(value))
 
 
-def parse_lifecycle(spec: Any, key: str = "lifecycle", file: str | Path | None = None) -> LifecycleConfig | None:
+def _given_states(states: tuple, file: str, key: str) -> tuple[frozenset, frozenset, frozenset]:
+    """The (ready, on, error) states given by the caller (the profile's unit-state map), checked as ``states``."""
+    ready, on, error = (frozenset(int(v) for v in values) for values in states)
+    if not ready or not on or ready & on or error & (ready | on):
+        raise ConfigError(file, join_key(key, "states"), "a states section (the unit-state map's ready, on and "
+                          "error values must be non-empty and apart to stand for it)",
+                          Description(f"ready {_codes(ready)}, on {_codes(on)}, error {_codes(error)}"))
+    return ready, on, error
+
+
+def parse_lifecycle(spec: Any, key: str = "lifecycle", file: str | Path | None = None, *,
+                    states: tuple | None = None) -> LifecycleConfig | None:
     """A profile's ``lifecycle:`` section (``spec``, at key path ``key`` of ``file``); None when it
-    has none. Raises :class:`~hgs_runtime.yamlfile.ConfigError` ("FILE: key.path: expected …, got …")."""
+    has none. ``states``: the (ready, on, error) state values to use when the section has no
+    ``states`` of its own (the profile's unit-state map, so that they are written once).
+    Raises :class:`~hgs_runtime.yamlfile.ConfigError` ("FILE: key.path: expected …, got …")."""
     if spec is None:
         return None
     where = str(file) if file is not None else ConfigError.no_file
     r = Reader(where, _bare_on(spec), ConfigError, key)
     r.only(_KEYS)
-    ready, on, error = _states(r)
+    if states is not None and not r.has("states"):
+        ready, on, error = _given_states(states, where, key)
+    else:
+        ready, on, error = _states(r)
     switch_on = _sequence_of(r, "switch_on", on, error)
     switch_off = _sequence_of(r, "switch_off", ready, error)
     clear = None

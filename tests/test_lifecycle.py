@@ -450,6 +450,7 @@ def test_a_shutdown_the_unit_does_not_answer_ends_after_its_timeouts():
         outs.append(out)
     done = [o.off_done for o in outs]
     assert done.index(True) == 2 * TIMEOUT and all(done[2 * TIMEOUT:])
+    assert cfg.shutdown_bound_s() == 3 * 0.5  # with a clear first (the longest shutdown, below)
     assert runs([o.request for o in outs]) == [(TRANSITION, TIMEOUT), (READY, TIMEOUT + 10)]
     timeouts = [(k, f) for k, o in enumerate(outs) for e, f in o.events if e == "unit_timeout"]
     assert timeouts == [(TIMEOUT, {"request": "0x12", "during": "shutdown"}),
@@ -466,7 +467,7 @@ def test_the_longest_shutdown_clear_and_every_switch_off_request_timed_out():
     while not out.off_done:
         k += 1
         state, out = lifecycle(cfg, state, unit_state=ERROR, want_on=True, shutdown=True, t=k * DT)
-    assert k == 3 * TIMEOUT
+    assert k == 3 * TIMEOUT and math.isclose(k * DT, cfg.shutdown_bound_s())
 
 
 # ---------------------------------------------------------------------------
@@ -669,6 +670,23 @@ def test_parse_optional_keys_and_single_values():
     assert cfg.idle == 0x11 and cfg.clear is None and cfg.error == frozenset() and cfg.max_restarts == 0
     assert cfg.on == frozenset({0x14, 0x15}) and cfg.ready == frozenset({0x10})
     assert parse_lifecycle(None, "lifecycle", "unit.yaml") is None
+
+
+def test_parse_with_the_states_of_the_profiles_unit_state_map():
+    spec = {k: v for k, v in SENSODRIVE.items() if k != "states"}
+    cfg = parse_lifecycle(spec, "lifecycle", "unit.yaml", states=([0x10], [0x14], [0x18]))
+    assert (cfg.ready, cfg.on, cfg.error) == (frozenset({READY}), frozenset({ON}), frozenset({ERROR}))
+    assert cfg.switch_on[-1].answer == frozenset({ON}) and cfg.clear.answer == frozenset({READY})
+    own = parse_lifecycle(SENSODRIVE, "lifecycle", "unit.yaml", states=([0x11], [0x15], []))
+    assert own.ready == frozenset({READY})  # the section's own states come first
+    with pytest.raises(ConfigError) as e:
+        parse_lifecycle(spec, "lifecycle", "unit.yaml", states=([0x10], [0x10, 0x14], [0x18]))
+    assert str(e.value) == ("unit.yaml: lifecycle.states: expected a states section (the unit-state map's ready, "
+                            "on and error values must be non-empty and apart to stand for it), got ready ['0x10'], "
+                            "on ['0x10', '0x14'], error ['0x18']")
+    with pytest.raises(ConfigError) as e:
+        parse_lifecycle(spec, "lifecycle", "unit.yaml")
+    assert str(e.value) == "unit.yaml: lifecycle.states: missing required section (expected a mapping)"
 
 
 def test_parse_from_a_yaml_file(tmp_path):
