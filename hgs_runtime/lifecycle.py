@@ -63,7 +63,7 @@ the restart budget keeps a unit that fails again and again from being switched o
 **Output** each cycle: ``request`` (the mode request to send: there is one in every cycle),
 ``on`` (the phase is on and the unit reports ``on``: only then may torque be applied; otherwise
 the step commands 0 N·m, disabled), ``error`` (the unit reports an error state, or a fault is
-latched), ``off_done`` (the shutdown has completed) and ``events`` for the log:
+latched — kept through a shutdown, and set by a shutdown request that timed out), ``off_done`` (the shutdown has completed) and ``events`` for the log:
 ``unit_state`` (the feedback changed), ``unit_request`` (the request sent changed),
 ``unit_switching_on``, ``unit_on``, ``unit_switching_off``, ``unit_off``, ``unit_error``,
 ``unit_cleared``, ``unit_dropped``, ``unit_timeout``, ``unit_fault_reset``.
@@ -272,7 +272,7 @@ def _shutdown_begins(cfg: LifecycleConfig, st: LifecycleState, unit_state: int |
                      events: list) -> _Next:
     clear_first = cfg.clear is not None and unit_state is not None and unit_state in cfg.error
     events.append(("unit_switching_off", {"reason": "shutdown", "clear_error_first": clear_first}))
-    return _go(st, M_SHUTDOWN_CLEARING if clear_first else M_SHUTTING_DOWN, t)
+    return _go(st, M_SHUTDOWN_CLEARING if clear_first else M_SHUTTING_DOWN, t, fault=st.fault)
 
 
 def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
@@ -280,20 +280,19 @@ def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | N
     """One cycle of the shutdown: a request answered or timed out, the next one is sent."""
     seq = _sequence(cfg, st.mode)
     s = seq[st.step]
-    confirmed = st.confirmed
+    confirmed, fault = st.confirmed, st.fault
     if not answered(cfg, s, unit_state, st.since, t):
         if not timed_out(cfg, st.since, t):
             return _stay(st)
         confirmed = False
+        fault = fault if fault is not F_NONE else LifecycleFault.TIMEOUT
         events.append(("unit_timeout", {"request": code_text(s.request), "during": "shutdown"}))
     if st.step + 1 < len(seq):
-        return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
-                     confirmed=confirmed)
+        return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
     if st.mode is M_SHUTDOWN_CLEARING:
-        return _Next(mode=M_SHUTTING_DOWN, step=0, since=t, restarts=st.restarts, fault=st.fault,
-                     confirmed=confirmed)
+        return _Next(mode=M_SHUTTING_DOWN, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
     events.append(("unit_off", {"confirmed": confirmed, "reason": "shutdown"}))
-    return _Next(mode=M_DONE, step=0, since=t, restarts=st.restarts, fault=st.fault, confirmed=confirmed)
+    return _Next(mode=M_DONE, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
 
 
 def _restart_or_latch(cfg: LifecycleConfig, st: LifecycleState, mode: Mode, t: float) -> _Next:
@@ -417,7 +416,7 @@ def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | 
                          confirmed=nxt.confirmed, reset_prev=reset, last_state=unit_state, last_request=request)
     unit_error = unit_state is not None and unit_state in cfg.error
     out = LifecycleOutput(request=request, on=nxt.mode is M_ON and unit_state is not None and unit_state in cfg.on,
-                          error=unit_error or nxt.mode is M_FAULT, off_done=nxt.mode is M_DONE,
+                          error=unit_error or nxt.fault is not F_NONE, off_done=nxt.mode is M_DONE,
                           events=tuple(events))
     return new, out
 

@@ -55,6 +55,7 @@ class Rig:
         self.feedbacks = []
         self.modes = []
         self.units = []
+        self.faults_latched = []
 
     def cycle(self, *, want_on=True, shutdown=False, reset=False, feedback=KEEP):
         t = self.k * DT
@@ -69,6 +70,7 @@ class Rig:
         self.feedbacks.append(fb)
         self.modes.append(self.state.mode)
         self.units.append(self.unit)
+        self.faults_latched.append(self.state.fault)
         self.k += 1
         return out
 
@@ -416,6 +418,7 @@ def test_shutdown_from_every_mode_ends_with_the_unit_switched_off(mode):
     assert not any(o.on for o in rig.outs[k0:])
     outs = rig.run(50, want_on=True, shutdown=True)  # done stays done, idle requested
     assert all(o.off_done and o.request == READY and not o.on for o in outs)
+    assert all(o.error == (mode is Mode.FAULT) for o in outs)  # a latched fault stays reported to the end
     assert rig.feedback == READY and not rig.unit_outs[-1].applies_torque  # the unit is off, not in error
     # the switch-off sequence was sent to its end: its requests appear in order after the shutdown
     distinct = [r for r, _ in runs(rig.requests(k0))]
@@ -456,6 +459,8 @@ def test_a_shutdown_the_unit_does_not_answer_ends_after_its_timeouts():
     assert timeouts == [(TIMEOUT, {"request": "0x12", "during": "shutdown"}),
                         (2 * TIMEOUT, {"request": "0x10", "during": "shutdown"})]
     assert ("unit_off", {"confirmed": False, "reason": "shutdown"}) in outs[2 * TIMEOUT].events
+    assert [o.error for o in outs] == [False] * TIMEOUT + [True] * (TIMEOUT + 10)  # a timeout is no silent end
+    assert state.fault is LifecycleFault.TIMEOUT
 
 
 def test_the_longest_shutdown_clear_and_every_switch_off_request_timed_out():
@@ -611,9 +616,10 @@ def _play(scenario):
 @given(scenarios())
 def test_torque_only_when_on_and_every_shutdown_ends(scenario):
     rig, shutdown, bound = _play(scenario)
-    for out, fb, mode in zip(rig.outs, rig.feedbacks, rig.modes):
+    for out, fb, mode, fault in zip(rig.outs, rig.feedbacks, rig.modes, rig.faults_latched):
         assert out.on == (mode is Mode.ON and fb == ON)
-        assert out.error == (fb == ERROR or mode is Mode.FAULT)
+        assert out.error == (fb == ERROR or fault is not LifecycleFault.NONE)
+        assert mode is not Mode.FAULT or fault is not LifecycleFault.NONE
     for unit, unit_out in zip(rig.units, rig.unit_outs):  # the emulated unit applies torque only when on
         assert unit_out.applies_torque == (not unit.error and unit.last == ON)
     assert not any(o.on for o in rig.outs[shutdown:])
