@@ -89,7 +89,7 @@ EPS: Final = 1e-9
 MAX_CODE: Final = 2 ** 32 - 1  # a mode request or state value: a raw unsigned signal value
 
 
-class Mode(IntEnum):
+class LifecycleMode(IntEnum):
     """What the phase is doing."""
 
     OFF = 0
@@ -112,15 +112,15 @@ class LifecycleFault(IntEnum):
     RESTARTS = 3  # an error or a drop-out with max_restarts used up
 
 
-M_OFF: Final = Mode.OFF
-M_SWITCHING_ON: Final = Mode.SWITCHING_ON
-M_ON: Final = Mode.ON
-M_SWITCHING_OFF: Final = Mode.SWITCHING_OFF
-M_CLEARING: Final = Mode.CLEARING
-M_FAULT: Final = Mode.FAULT
-M_SHUTDOWN_CLEARING: Final = Mode.SHUTDOWN_CLEARING
-M_SHUTTING_DOWN: Final = Mode.SHUTTING_DOWN
-M_DONE: Final = Mode.DONE
+M_OFF: Final = LifecycleMode.OFF
+M_SWITCHING_ON: Final = LifecycleMode.SWITCHING_ON
+M_ON: Final = LifecycleMode.ON
+M_SWITCHING_OFF: Final = LifecycleMode.SWITCHING_OFF
+M_CLEARING: Final = LifecycleMode.CLEARING
+M_FAULT: Final = LifecycleMode.FAULT
+M_SHUTDOWN_CLEARING: Final = LifecycleMode.SHUTDOWN_CLEARING
+M_SHUTTING_DOWN: Final = LifecycleMode.SHUTTING_DOWN
+M_DONE: Final = LifecycleMode.DONE
 F_NONE: Final = LifecycleFault.NONE
 
 
@@ -165,7 +165,7 @@ class LifecycleConfig:
 class LifecycleState:
     """The phase's state between cycles."""
 
-    def __init__(self, *, mode: Mode = M_OFF, step: int = 0, since: float = 0.0, restarts: int = 0,
+    def __init__(self, *, mode: LifecycleMode = M_OFF, step: int = 0, since: float = 0.0, restarts: int = 0,
                  fault: LifecycleFault = F_NONE, confirmed: bool = True, reset_prev: bool = False,
                  last_state: int | None = None, last_request: int | None = None) -> None:
         self.mode: Final = mode
@@ -193,7 +193,7 @@ class LifecycleOutput:
 class _Next:
     """The mode part of the next state."""
 
-    def __init__(self, *, mode: Mode, step: int, since: float, restarts: int, fault: LifecycleFault,
+    def __init__(self, *, mode: LifecycleMode, step: int, since: float, restarts: int, fault: LifecycleFault,
                  confirmed: bool) -> None:
         self.mode: Final = mode
         self.step: Final = step
@@ -220,7 +220,7 @@ def _step_text(s: Step) -> Any:
 # the phase
 
 
-def _sequence(cfg: LifecycleConfig, mode: Mode) -> tuple:
+def _sequence(cfg: LifecycleConfig, mode: LifecycleMode) -> tuple:
     """The requests a mode sends in turn (empty: a mode that sends a single request)."""
     if mode is M_SWITCHING_ON:
         return cfg.switch_on
@@ -231,7 +231,7 @@ def _sequence(cfg: LifecycleConfig, mode: Mode) -> tuple:
     return ()
 
 
-def _request(cfg: LifecycleConfig, mode: Mode, step: int) -> int:
+def _request(cfg: LifecycleConfig, mode: LifecycleMode, step: int) -> int:
     """The mode request a mode sends."""
     if mode is M_ON:
         return cfg.switch_on[-1].request
@@ -252,7 +252,7 @@ def timed_out(cfg: LifecycleConfig, started: float, t: float) -> bool:
     return t - started >= cfg.step_timeout_s - EPS
 
 
-def _go(st: LifecycleState, mode: Mode, t: float, *, restarts: int = -1, fault: LifecycleFault = F_NONE,
+def _go(st: LifecycleState, mode: LifecycleMode, t: float, *, restarts: int = -1, fault: LifecycleFault = F_NONE,
         confirmed: bool = True) -> _Next:
     """A new mode, begun at ``t`` with its first request (``restarts`` -1: unchanged)."""
     return _Next(mode=mode, step=0, since=t, restarts=st.restarts if restarts < 0 else restarts, fault=fault,
@@ -295,7 +295,7 @@ def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | N
     return _Next(mode=M_DONE, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
 
 
-def _restart_or_latch(cfg: LifecycleConfig, st: LifecycleState, mode: Mode, t: float) -> _Next:
+def _restart_or_latch(cfg: LifecycleConfig, st: LifecycleState, mode: LifecycleMode, t: float) -> _Next:
     """Count a restart into ``mode``, or latch when the budget is used up."""
     if st.restarts >= cfg.max_restarts:
         return _latch(st, LifecycleFault.RESTARTS, t)

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.lifecycle import (LifecycleFault, LifecycleState, Mode, answered, code_text, lifecycle,
+from hgs_runtime.lifecycle import (LifecycleFault, LifecycleMode, LifecycleState, answered, code_text, lifecycle,
                                    parse_lifecycle, timed_out)
 from hgs_runtime.sim.unit import NO_FAULTS, UnitFaults, initial_unit, unit_faults, unit_model, unit_step
 from hgs_runtime.yamlfile import ConfigError, read_mapping
@@ -132,7 +132,7 @@ def test_on_repeats_the_last_switch_on_request_every_cycle():
     outs = rig.run(200)
     assert {o.request for o in outs} == {ON}
     assert all(o.on and not o.error and not o.events for o in outs)
-    assert rig.state.mode is Mode.ON
+    assert rig.state.mode is LifecycleMode.ON
     state = rig.state
     same, out = lifecycle(rig.cfg, state, unit_state=ON, want_on=True, shutdown=False, t=100.0)
     assert same is state and out.request == ON and out.on  # nothing new: the state unchanged
@@ -146,7 +146,7 @@ def test_switch_off_when_guidance_is_no_longer_wanted():
     rig = Rig()
     rig.switched_on()
     k0 = rig.k
-    rig.until(lambda o: rig.state.mode is Mode.OFF, want_on=False)
+    rig.until(lambda o: rig.state.mode is LifecycleMode.OFF, want_on=False)
     assert runs(rig.requests(k0)) == [(TRANSITION, HOLD), (READY, HOLD + 1)]
     assert not any(o.on for o in rig.outs[k0:])  # no torque from the cycle guidance was withdrawn
     assert rig.events("unit_switching_off")[-1][1:] == ("unit_switching_off", {"reason": "released"})
@@ -158,25 +158,25 @@ def test_switch_off_when_guidance_is_no_longer_wanted():
 def test_no_switch_on_while_not_wanted_and_none_without_feedback():
     rig = Rig()
     rig.run(100, want_on=False)
-    assert set(rig.requests()) == {READY} and rig.state.mode is Mode.OFF
+    assert set(rig.requests()) == {READY} and rig.state.mode is LifecycleMode.OFF
     mute = Rig(faults=UnitFaults(mute_from=0.0))
     mute.run(100)  # a unit that never reports is never switched on, and nothing times out while off
-    assert mute.state.mode is Mode.OFF and not any(o.error for o in mute.outs)
+    assert mute.state.mode is LifecycleMode.OFF and not any(o.error for o in mute.outs)
 
 
 def test_a_switch_on_only_from_a_ready_state():
     rig = Rig()
     rig.run(20, feedback=0x42)  # not ready, not on, not an error
-    assert rig.state.mode is Mode.OFF and set(rig.requests()) == {READY}
+    assert rig.state.mode is LifecycleMode.OFF and set(rig.requests()) == {READY}
 
 
 def test_a_sequence_once_begun_is_sent_to_its_end_then_want_on_is_followed():
     rig = Rig()
     rig.run(1 + HOLD + 2)  # switching on, at the transition request
-    assert rig.state.mode is Mode.SWITCHING_ON and rig.state.step == 1
-    k = rig.until(lambda o: rig.state.mode is Mode.OFF, want_on=False)
+    assert rig.state.mode is LifecycleMode.SWITCHING_ON and rig.state.step == 1
+    k = rig.until(lambda o: rig.state.mode is LifecycleMode.OFF, want_on=False)
     modes = runs(rig.modes)
-    assert [m for m, _ in modes] == [Mode.OFF, Mode.SWITCHING_ON, Mode.SWITCHING_OFF, Mode.OFF]
+    assert [m for m, _ in modes] == [LifecycleMode.OFF, LifecycleMode.SWITCHING_ON, LifecycleMode.SWITCHING_OFF, LifecycleMode.OFF]
     assert [e for _, e, _ in rig.events() if e.startswith("unit_") and e not in ("unit_state", "unit_request")] == \
         ["unit_switching_on", "unit_on", "unit_switching_off", "unit_off"]
     assert not any(o.on for o in rig.outs)  # never on while not wanted
@@ -186,7 +186,7 @@ def test_a_sequence_once_begun_is_sent_to_its_end_then_want_on_is_followed():
 def test_a_unit_found_on_is_switched_off():
     rig = Rig()
     rig.cycle(feedback=ON)
-    assert rig.state.mode is Mode.SWITCHING_OFF and rig.outs[0].request == TRANSITION
+    assert rig.state.mode is LifecycleMode.SWITCHING_OFF and rig.outs[0].request == TRANSITION
     assert rig.events("unit_switching_off")[0][2] == {"reason": "found on"}
     assert not rig.outs[0].on
 
@@ -231,9 +231,9 @@ def test_a_request_not_answered_in_time_is_a_latched_fault():
     rig = Rig(faults=UnitFaults(deaf_from=(1 + 2 * HOLD) * DT))
     k_step = 1 + 2 * HOLD  # the on request begins here
     rig.run(k_step + TIMEOUT)
-    assert rig.state.mode is Mode.SWITCHING_ON and not rig.outs[-1].error  # one cycle before the timeout
+    assert rig.state.mode is LifecycleMode.SWITCHING_ON and not rig.outs[-1].error  # one cycle before the timeout
     out = rig.cycle()
-    assert rig.state.mode is Mode.FAULT and rig.state.fault is LifecycleFault.TIMEOUT
+    assert rig.state.mode is LifecycleMode.FAULT and rig.state.fault is LifecycleFault.TIMEOUT
     assert out.error and not out.on and out.request == READY
     assert rig.events("unit_timeout") == [(k_step + TIMEOUT, "unit_timeout",
                                            {"request": "0x14", "during": "SWITCHING_ON"})]
@@ -245,16 +245,16 @@ def test_an_answer_in_the_timeout_cycle_still_counts():
     state, _ = lifecycle(cfg, state, unit_state=READY, want_on=True, shutdown=False, t=0.0)
     for k in range(1, TIMEOUT):  # the unit answers nothing (no feedback)
         state, out = lifecycle(cfg, state, unit_state=None, want_on=True, shutdown=False, t=k * DT)
-    assert state.mode is Mode.SWITCHING_ON and state.step == 0
+    assert state.mode is LifecycleMode.SWITCHING_ON and state.step == 0
     state, out = lifecycle(cfg, state, unit_state=READY, want_on=True, shutdown=False, t=TIMEOUT * DT)
-    assert state.mode is Mode.SWITCHING_ON and state.step == 1 and not out.error
+    assert state.mode is LifecycleMode.SWITCHING_ON and state.step == 1 and not out.error
 
 
 def test_a_latched_fault_holds_until_a_reset_edge():
     rig = Rig(faults=UnitFaults(deaf_from=(1 + 2 * HOLD) * DT, deaf_until=1.0))
     rig.until(lambda o: o.error)
     rig.run(200)  # the unit takes requests again: the fault stays latched
-    assert rig.state.mode is Mode.FAULT and all(o.error and o.request == READY for o in rig.outs[-200:])
+    assert rig.state.mode is LifecycleMode.FAULT and all(o.error and o.request == READY for o in rig.outs[-200:])
     rig.run(5, reset=True)  # a level, not an edge, after the first cycle
     assert rig.events("unit_fault_reset") == [(rig.k - 5, "unit_fault_reset", {"fault": "TIMEOUT"})]
     k = rig.switched_on()
@@ -265,10 +265,10 @@ def test_a_reset_held_since_before_the_fault_is_no_edge():
     rig = Rig(faults=UnitFaults(deaf_from=(1 + 2 * HOLD) * DT, deaf_until=1.0))
     rig.until(lambda o: o.error, reset=True)
     rig.run(100, reset=True)
-    assert rig.state.mode is Mode.FAULT
+    assert rig.state.mode is LifecycleMode.FAULT
     rig.cycle(reset=False)
     rig.cycle(reset=True)
-    assert rig.state.mode is Mode.OFF
+    assert rig.state.mode is LifecycleMode.OFF
 
 
 # ---------------------------------------------------------------------------
@@ -278,7 +278,7 @@ def test_a_reset_held_since_before_the_fault_is_no_edge():
 def test_an_error_is_cleared_and_the_unit_switched_on_again():
     rig = Rig(faults=UnitFaults(error_at=(1.0,)))
     rig.switched_on()
-    rig.until(lambda o: rig.state.mode is Mode.CLEARING)
+    rig.until(lambda o: rig.state.mode is LifecycleMode.CLEARING)
     k_err = rig.k - 1
     assert rig.feedbacks[k_err] == ERROR and rig.outs[k_err].error and not rig.outs[k_err].on
     assert rig.events("unit_error") == [(k_err, "unit_error", {"state": "0x18", "then": "clear", "restarts": 0,
@@ -297,47 +297,47 @@ def test_the_restart_budget_then_a_latched_fault(max_restarts):
     errors = tuple(1.0 + 1.0 * i for i in range(max_restarts + 1))
     rig = Rig(profile(max_restarts=max_restarts), faults=UnitFaults(error_at=errors))
     for i in range(max_restarts):  # each of these errors is cleared and the unit switched on again
-        rig.until(lambda o: rig.state.mode is Mode.CLEARING)
+        rig.until(lambda o: rig.state.mode is LifecycleMode.CLEARING)
         rig.switched_on()
         assert rig.state.restarts == i + 1
     rig.until(lambda o: o.error)
-    assert rig.state.mode is Mode.FAULT and rig.state.fault is LifecycleFault.RESTARTS
+    assert rig.state.mode is LifecycleMode.FAULT and rig.state.fault is LifecycleFault.RESTARTS
     assert rig.events("unit_error")[-1][2]["then"] == "fault"
     rig.run(300)
-    assert rig.state.mode is Mode.FAULT and not any(o.on for o in rig.outs[-300:])
+    assert rig.state.mode is LifecycleMode.FAULT and not any(o.on for o in rig.outs[-300:])
 
 
 def test_an_error_still_reported_while_clearing_is_no_second_restart():
     cfg = profile()
-    state = LifecycleState(mode=Mode.ON, last_state=ON, last_request=ON)
+    state = LifecycleState(mode=LifecycleMode.ON, last_state=ON, last_request=ON)
     state, out = lifecycle(cfg, state, unit_state=ERROR, want_on=True, shutdown=False, t=0.0)
-    assert state.mode is Mode.CLEARING and state.restarts == 1 and out.request == CLEAR
+    assert state.mode is LifecycleMode.CLEARING and state.restarts == 1 and out.request == CLEAR
     for k in range(1, TIMEOUT):  # the unit takes its time to clear
         state, out = lifecycle(cfg, state, unit_state=ERROR, want_on=True, shutdown=False, t=k * DT)
-        assert state.mode is Mode.CLEARING and state.restarts == 1 and out.error and not out.events
+        assert state.mode is LifecycleMode.CLEARING and state.restarts == 1 and out.error and not out.events
     state, out = lifecycle(cfg, state, unit_state=READY, want_on=True, shutdown=False, t=(TIMEOUT - 1) * DT)
-    assert state.mode is Mode.OFF and ("unit_cleared", {}) in out.events
+    assert state.mode is LifecycleMode.OFF and ("unit_cleared", {}) in out.events
 
 
 def test_a_fault_reset_renews_the_restart_budget():
     rig = Rig(profile(max_restarts=1), faults=UnitFaults(error_at=(1.0, 2.0, 3.0)))
-    rig.until(lambda o: rig.state.mode is Mode.CLEARING)
+    rig.until(lambda o: rig.state.mode is LifecycleMode.CLEARING)
     rig.switched_on()
-    rig.until(lambda o: rig.state.mode is Mode.FAULT)  # the second error: the budget is used up
+    rig.until(lambda o: rig.state.mode is LifecycleMode.FAULT)  # the second error: the budget is used up
     assert rig.state.fault is LifecycleFault.RESTARTS and rig.state.restarts == 1
     rig.cycle(reset=True)
-    assert rig.state.mode is Mode.OFF and rig.state.restarts == 0
-    rig.until(lambda o: rig.state.mode is Mode.CLEARING, reset=True)  # the unit is still in error: cleared
+    assert rig.state.mode is LifecycleMode.OFF and rig.state.restarts == 0
+    rig.until(lambda o: rig.state.mode is LifecycleMode.CLEARING, reset=True)  # the unit is still in error: cleared
     rig.switched_on()
     assert rig.state.restarts == 1
-    rig.until(lambda o: rig.state.mode is Mode.FAULT)  # the third error latches again
+    rig.until(lambda o: rig.state.mode is LifecycleMode.FAULT)  # the third error latches again
 
 
 def test_without_clear_error_an_error_latches_at_once():
     rig = Rig(profile(clear_error=None), faults=UnitFaults(error_at=(1.0,)))
     rig.switched_on()
     rig.until(lambda o: o.error)
-    assert rig.state.mode is Mode.FAULT and rig.state.fault is LifecycleFault.UNIT_ERROR
+    assert rig.state.mode is LifecycleMode.FAULT and rig.state.fault is LifecycleFault.UNIT_ERROR
     assert rig.outs[-1].request == READY
 
 
@@ -367,14 +367,14 @@ def test_a_drop_out_with_the_budget_used_up_latches():
     rig = Rig(cfg)
     rig.switched_on()
     out = rig.cycle(feedback=READY)
-    assert rig.state.mode is Mode.FAULT and rig.state.fault is LifecycleFault.RESTARTS and out.error
+    assert rig.state.mode is LifecycleMode.FAULT and rig.state.fault is LifecycleFault.RESTARTS and out.error
 
 
 def test_stale_feedback_while_on_means_no_torque_but_no_transition():
     rig = Rig()
     rig.switched_on()
     outs = rig.run(30, feedback=None)
-    assert rig.state.mode is Mode.ON and not any(o.on for o in outs) and {o.request for o in outs} == {ON}
+    assert rig.state.mode is LifecycleMode.ON and not any(o.on for o in outs) and {o.request for o in outs} == {ON}
     assert rig.cycle(feedback=ON).on
 
 
@@ -384,29 +384,29 @@ def test_stale_feedback_while_on_means_no_torque_but_no_transition():
 
 def _to_mode(mode):
     """A rig brought into ``mode``, still wanting guidance."""
-    if mode is Mode.OFF:
+    if mode is LifecycleMode.OFF:
         rig = Rig()
         rig.cycle()  # no feedback yet: still off
         return rig
-    if mode is Mode.FAULT:
+    if mode is LifecycleMode.FAULT:
         rig = Rig(faults=UnitFaults(deaf_from=(1 + 2 * HOLD) * DT, deaf_until=(1 + 2 * HOLD + TIMEOUT) * DT))
         rig.until(lambda o: o.error)
         return rig
     rig = Rig(faults=UnitFaults(error_at=(1.0,)))
-    if mode is Mode.SWITCHING_ON:
+    if mode is LifecycleMode.SWITCHING_ON:
         rig.run(1 + HOLD + 2)
-    elif mode is Mode.ON:
+    elif mode is LifecycleMode.ON:
         rig.switched_on()
-    elif mode is Mode.SWITCHING_OFF:
+    elif mode is LifecycleMode.SWITCHING_OFF:
         rig.switched_on()
         rig.run(HOLD + 2, want_on=False)
-    elif mode is Mode.CLEARING:
-        rig.until(lambda o: rig.state.mode is Mode.CLEARING)
+    elif mode is LifecycleMode.CLEARING:
+        rig.until(lambda o: rig.state.mode is LifecycleMode.CLEARING)
     return rig
 
 
-@pytest.mark.parametrize("mode", [Mode.OFF, Mode.SWITCHING_ON, Mode.ON, Mode.SWITCHING_OFF, Mode.CLEARING,
-                                  Mode.FAULT], ids=lambda m: m.name)
+@pytest.mark.parametrize("mode", [LifecycleMode.OFF, LifecycleMode.SWITCHING_ON, LifecycleMode.ON, LifecycleMode.SWITCHING_OFF, LifecycleMode.CLEARING,
+                                  LifecycleMode.FAULT], ids=lambda m: m.name)
 def test_shutdown_from_every_mode_ends_with_the_unit_switched_off(mode):
     rig = _to_mode(mode)
     assert rig.state.mode is mode
@@ -418,7 +418,7 @@ def test_shutdown_from_every_mode_ends_with_the_unit_switched_off(mode):
     assert not any(o.on for o in rig.outs[k0:])
     outs = rig.run(50, want_on=True, shutdown=True)  # done stays done, idle requested
     assert all(o.off_done and o.request == READY and not o.on for o in outs)
-    assert all(o.error == (mode is Mode.FAULT) for o in outs)  # a latched fault stays reported to the end
+    assert all(o.error == (mode is LifecycleMode.FAULT) for o in outs)  # a latched fault stays reported to the end
     assert rig.feedback == READY and not rig.unit_outs[-1].applies_torque  # the unit is off, not in error
     # the switch-off sequence was sent to its end: its requests appear in order after the shutdown
     distinct = [r for r, _ in runs(rig.requests(k0))]
@@ -426,7 +426,7 @@ def test_shutdown_from_every_mode_ends_with_the_unit_switched_off(mode):
 
 
 def test_shutdown_from_on_takes_the_switch_off_sequence_only():
-    rig = _to_mode(Mode.ON)
+    rig = _to_mode(LifecycleMode.ON)
     k0 = rig.k
     rig.until(lambda o: o.off_done, shutdown=True)
     assert runs(rig.requests(k0)) == [(TRANSITION, HOLD), (READY, HOLD + 1)]
@@ -436,7 +436,7 @@ def test_shutdown_from_on_takes_the_switch_off_sequence_only():
 def test_shutdown_of_a_unit_in_error_clears_it_first():
     rig = Rig(faults=UnitFaults(error_at=(1.0,)))  # the unit reports the error from cycle 120 on
     rig.run(121)
-    assert rig.state.mode is Mode.ON and rig.feedback == ERROR  # the phase sees it in the next cycle
+    assert rig.state.mode is LifecycleMode.ON and rig.feedback == ERROR  # the phase sees it in the next cycle
     k0 = rig.k
     rig.until(lambda o: o.off_done, shutdown=True)
     assert rig.events("unit_switching_off")[-1][2] == {"reason": "shutdown", "clear_error_first": True}
@@ -446,7 +446,7 @@ def test_shutdown_of_a_unit_in_error_clears_it_first():
 
 def test_a_shutdown_the_unit_does_not_answer_ends_after_its_timeouts():
     cfg = profile()
-    state = LifecycleState(mode=Mode.ON, last_state=ON, last_request=ON)
+    state = LifecycleState(mode=LifecycleMode.ON, last_state=ON, last_request=ON)
     outs = []
     for k in range(2 * TIMEOUT + 10):  # no feedback at all
         state, out = lifecycle(cfg, state, unit_state=None, want_on=True, shutdown=True, t=k * DT)
@@ -465,9 +465,9 @@ def test_a_shutdown_the_unit_does_not_answer_ends_after_its_timeouts():
 
 def test_the_longest_shutdown_clear_and_every_switch_off_request_timed_out():
     cfg = profile()
-    state = LifecycleState(mode=Mode.ON, last_state=ON, last_request=ON)
+    state = LifecycleState(mode=LifecycleMode.ON, last_state=ON, last_request=ON)
     state, out = lifecycle(cfg, state, unit_state=ERROR, want_on=True, shutdown=True, t=0.0)
-    assert state.mode is Mode.SHUTDOWN_CLEARING and out.request == CLEAR
+    assert state.mode is LifecycleMode.SHUTDOWN_CLEARING and out.request == CLEAR
     k = 0
     while not out.off_done:
         k += 1
@@ -487,9 +487,9 @@ def test_a_request_with_its_own_answer_waits_for_that_state():
     k = rig.switched_on()
     assert 0x12 in rig.feedbacks  # the emulated unit reports the transition state named in the profile
     assert k == 1 + 3 * HOLD
-    state = LifecycleState(mode=Mode.SWITCHING_ON, step=1, since=0.0, last_state=READY, last_request=0x12)
+    state = LifecycleState(mode=LifecycleMode.SWITCHING_ON, step=1, since=0.0, last_state=READY, last_request=0x12)
     state, _ = lifecycle(cfg, state, unit_state=READY, want_on=True, shutdown=False, t=0.2)
-    assert state.mode is Mode.SWITCHING_ON and state.step == 1  # ready does not answer a request whose answer is 0x12
+    assert state.mode is LifecycleMode.SWITCHING_ON and state.step == 1  # ready does not answer a request whose answer is 0x12
 
 
 def test_a_unit_whose_first_switch_on_request_is_not_its_idle_one():
@@ -500,7 +500,7 @@ def test_a_unit_whose_first_switch_on_request_is_not_its_idle_one():
     rig = Rig(cfg)
     k = rig.switched_on()
     assert runs(rig.requests()) == [(0x10, 1), (0x11, HOLD), (0x14, HOLD + 1)] and k == 1 + 2 * HOLD
-    rig.until(lambda o: rig.state.mode is Mode.OFF, want_on=False)
+    rig.until(lambda o: rig.state.mode is LifecycleMode.OFF, want_on=False)
     assert not rig.unit_events() and rig.feedback == READY
 
 
@@ -617,9 +617,9 @@ def _play(scenario):
 def test_torque_only_when_on_and_every_shutdown_ends(scenario):
     rig, shutdown, bound = _play(scenario)
     for out, fb, mode, fault in zip(rig.outs, rig.feedbacks, rig.modes, rig.faults_latched):
-        assert out.on == (mode is Mode.ON and fb == ON)
+        assert out.on == (mode is LifecycleMode.ON and fb == ON)
         assert out.error == (fb == ERROR or fault is not LifecycleFault.NONE)
-        assert mode is not Mode.FAULT or fault is not LifecycleFault.NONE
+        assert mode is not LifecycleMode.FAULT or fault is not LifecycleFault.NONE
     for unit, unit_out in zip(rig.units, rig.unit_outs):  # the emulated unit applies torque only when on
         assert unit_out.applies_torque == (not unit.error and unit.last == ON)
     assert not any(o.on for o in rig.outs[shutdown:])
