@@ -695,6 +695,14 @@ def test_parse_with_the_states_of_the_profiles_unit_state_map():
     assert str(e.value) == "unit.yaml: lifecycle.states: missing required section (expected a mapping)"
 
 
+@pytest.mark.parametrize("states", [([], [0x14], []), ([0x10], [], []), ([0x10], [0x14], [0x14]),
+                                    ([0x10], [0x14], [0x10, 0x18])])
+def test_the_unit_state_maps_values_must_be_apart_and_non_empty(states):
+    spec = {k: v for k, v in SENSODRIVE.items() if k != "states"}
+    with pytest.raises(ConfigError, match=r"^unit\.yaml: lifecycle\.states: expected a states section"):
+        parse_lifecycle(spec, "lifecycle", "unit.yaml", states=states)
+
+
 def test_parse_from_a_yaml_file(tmp_path):
     path = tmp_path / "sensodrive.yaml"
     path.write_text("lifecycle:\n  switch_on: [0x10, 0x12, 0x14]\n  switch_off: [0x12, 0x10]\n"
