@@ -13,10 +13,12 @@ profile describes the unit in its ``lifecycle:`` section (:func:`parse_lifecycle
       states: {ready: [0x10], on: [0x14], error: [0x18]}   # the unit's state values
       hold_s: 0.05                    # each request held at least this long (default 0.05)
       step_timeout_s: 0.5             # a request not answered this long after it began: a fault
-      max_restarts: 3                 # the unit switched on again this often per run (default 3)
+      max_restarts: 3                 # errors cleared and drop-outs per run before one latches (default 3)
       idle: 0x10                      # optional: the request sent while off (default: the last switch_off one)
 
-A request of a sequence may also be written ``{request: 0x12, answer: [0x10]}``.
+A request of a sequence may also be written ``{request: 0x12, answer: [0x10]}``. Without
+``states`` of its own the section takes those of the profile's unit-state map (the caller passes
+them: ``parse_lifecycle(..., states=(ready, on, error))``), so they are written once.
 
 **When a request is answered.** Each request of a sequence is sent every cycle, held for at
 least ``hold_s`` (so that the unit has seen it before the next one goes out), and answered by the
@@ -63,7 +65,8 @@ the restart budget keeps a unit that fails again and again from being switched o
 **Output** each cycle: ``request`` (the mode request to send: there is one in every cycle),
 ``on`` (the phase is on and the unit reports ``on``: only then may torque be applied; otherwise
 the step commands 0 N·m, disabled), ``error`` (the unit reports an error state, or a fault is
-latched — kept through a shutdown, and set by a shutdown request that timed out), ``off_done`` (the shutdown has completed) and ``events`` for the log:
+latched — kept through a shutdown, and set by a shutdown request that timed out), ``off_done``
+(the shutdown has completed) and ``events`` for the log:
 ``unit_state`` (the feedback changed), ``unit_request`` (the request sent changed),
 ``unit_switching_on``, ``unit_on``, ``unit_switching_off``, ``unit_off``, ``unit_error``,
 ``unit_cleared``, ``unit_dropped``, ``unit_timeout``, ``unit_fault_reset``.

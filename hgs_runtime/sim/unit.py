@@ -11,7 +11,7 @@ behaviour is derived from the same profile section the runtime drives it by
 * any other request is a wrong order: the unit falls into its error state and stays there
   until it receives ``clear_error``, which makes it ready (last request: ``idle``);
   ``clear_error`` without an error changes nothing (the runtime holds it for a while);
-* it reports its ``on`` state after the last ``switch_on`` request, the first state of a
+* it reports its ``on`` state after the last ``switch_on`` request, the lowest state of a
   request's ``answer`` where the profile names one, its ``ready`` state otherwise (a
   transition request such as SensoDrive's 0x12 has no state of its own), its error state in
   error;
@@ -24,8 +24,15 @@ For SensoDrive (``switch_on: [0x10, 0x12, 0x14]``, ``switch_off: [0x12, 0x10]``,
 0x10 after 0x12 ready again, anything else (0x14 from ready, 0x10 from on) error 0x18, and
 0x1F clears the error.
 
-Fault injection for tests (:class:`UnitFaults`): a unit that falls into error at given times,
-one that stops taking requests (deaf: its state frozen), one that stops reporting its state.
+Fault injection for tests (:class:`UnitFaults`, or :func:`unit_faults` from ``--inject``
+kinds): a unit that falls into error at given times, one that stops taking requests (deaf: its
+state frozen), one that stops reporting its state (mute).
+
+**Use** in the plant node: keep a :class:`UnitState` (:func:`initial_unit`); once per node
+cycle call :func:`unit_step` with the newest mode request received since the last cycle (None
+when none arrived); put ``state`` into the unit-state signal of the steering frames (None: send
+that frame without a fresh state, or not at all), and let the motor apply the commanded torque
+only while ``applies_torque``.
 """
 
 from __future__ import annotations
