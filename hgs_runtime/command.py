@@ -43,6 +43,7 @@ class ExtraLayout:
     def __init__(self, codec: MessageCodec) -> None:
         logical = codec.logical
         self.enable_i: Final = logical.index("enable") if "enable" in logical else -1
+        self.mode_i: Final = logical.index("mode_request") if "mode_request" in logical else -1
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode
         self.check: Final = codec.check
@@ -53,10 +54,14 @@ class CommandLayout:
     """The command messages as the phase writes and reads them (from the protocol): the one
     with the torque request, then the ``extras``."""
 
-    def __init__(self, codec: MessageCodec, extra: tuple = ()) -> None:
+    def __init__(self, codec: MessageCodec, extra: tuple = (), *, mode_on: int = -1, mode_idle: int = 0) -> None:
         logical = codec.logical
         self.torque_i: Final = logical.index("torque_request")
         self.enable_i: Final = logical.index("enable") if "enable" in logical else -1  # -1: see enable_part
+        self.mode_i: Final = logical.index("mode_request") if "mode_request" in logical else -1
+        # a unit with a lifecycle: its mode request is the enable, read back (the request meaning on)
+        self.mode_on: Final = mode_on
+        self.mode_idle: Final = mode_idle  # the request of a unit switched off (the final frame's)
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode  # (values, counter) -> payload
         self.check: Final = codec.check  # payload, dlc -> (reason, values, counter, sequence)
@@ -65,6 +70,7 @@ class CommandLayout:
         self.extras: Final = extras
         # the extra message carrying the enable (-1: the torque's, or none: torque != 0 enables)
         self.enable_part: Final = next((j for j, x in enumerate(extras) if x.enable_i >= 0), -1)
+        self.mode_part: Final = next((j for j, x in enumerate(extras) if x.mode_i >= 0), -1)
 
 
 class CommandState:
@@ -93,24 +99,30 @@ class Command:
         self.supervision: Final = supervision  # the cycle's supervision (FAULT after a refusal)
 
 
-def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: int) -> bytes:
-    """The command payload of ``torque`` (N·m) and ``enable``."""
+def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: int, request: int = -1) -> bytes:
+    """The command payload of ``torque`` (N·m) and ``enable`` (and a lifecycle's mode ``request``,
+    -1: the idle one)."""
     e = 1.0 if enable else 0.0
     values = [0.0] * layout.fields
     values[layout.torque_i] = torque
     if layout.enable_i >= 0:
         values[layout.enable_i] = e
+    if layout.mode_i >= 0:
+        values[layout.mode_i] = float(request if request >= 0 else layout.mode_idle)
     return layout.encode(values, counter)
 
 
-def encode_extras(layout: CommandLayout, enable: bool, counter: int) -> tuple:
-    """The further command messages' payloads (each with ``enable`` where it carries it)."""
+def encode_extras(layout: CommandLayout, enable: bool, counter: int, request: int = -1) -> tuple:
+    """The further command messages' payloads (each with ``enable``, or the mode ``request``,
+    where it carries it)."""
     out = []
     for x in layout.extras:
         extra: ExtraLayout = x
         values = [0.0] * extra.fields
         if extra.enable_i >= 0:
             values[extra.enable_i] = 1.0 if enable else 0.0
+        if extra.mode_i >= 0:
+            values[extra.mode_i] = float(request if request >= 0 else layout.mode_idle)
         out.append(extra.encode(values, counter % extra.modulus if extra.modulus > 0 else 0))
     return tuple(out)
 
@@ -125,7 +137,9 @@ def read_back(layout: CommandLayout, payload: bytes, extras: tuple = ()) -> tupl
     torque: float = values[layout.torque_i]
     if layout.enable_i >= 0:
         return torque, bool(values[layout.enable_i])
-    j = layout.enable_part
+    if layout.mode_i >= 0:
+        return torque, int(values[layout.mode_i]) == layout.mode_on
+    j = layout.enable_part if layout.enable_part >= 0 else layout.mode_part
     if j < 0:
         return torque, torque != 0.0
     extra: ExtraLayout = layout.extras[j]
@@ -135,19 +149,23 @@ def read_back(layout: CommandLayout, payload: bytes, extras: tuple = ()) -> tupl
     if ereason is not OK:
         return math.nan, False
     evalues: tuple = ej[1]
-    return torque, bool(evalues[extra.enable_i])
+    if extra.enable_i >= 0:
+        return torque, bool(evalues[extra.enable_i])
+    return torque, int(evalues[extra.mode_i]) == layout.mode_on
 
 
-def zero_frame_reads_back(codec: MessageCodec, extra: tuple = ()) -> bool:
+def zero_frame_reads_back(codec: MessageCodec, extra: tuple = (), mode_on: int = -1, mode_idle: int = 0) -> bool:
     """Does a zero, disabled command of this layout decode back as exactly that?"""
-    layout = CommandLayout(codec, extra)
+    layout = CommandLayout(codec, extra, mode_on=mode_on, mode_idle=mode_idle)
     torque, enable = read_back(layout, encode_command(layout, 0.0, False, 0), encode_extras(layout, False, 0))
     return torque == 0.0 and not enable
 
 
 def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw: float, sv: Supervision,
-            sv_prev: Supervision, tx_failed: int, t: float, dt: float, events: list) -> tuple[CommandState, Command]:
-    """The command phase (see the module text); ``dt`` is :func:`dt_since_command`."""
+            sv_prev: Supervision, tx_failed: int, t: float, dt: float, events: list,
+            request: int = -1) -> tuple[CommandState, Command]:
+    """The command phase (see the module text); ``dt`` is :func:`dt_since_command`; ``request``:
+    the lifecycle's mode request (-1: no lifecycle)."""
     lim = cfg.limits
     if sv.mode is M_FAULT:
         target, exact, torque = 0.0, 0.0, 0.0
@@ -158,8 +176,8 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     counter = state.counter
     if tx_failed & 1 and layout.modulus > 0:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
-    payload = encode_command(layout, torque, enable, counter)
-    extras = encode_extras(layout, enable, counter) if layout.extras else ()
+    payload = encode_command(layout, torque, enable, counter, request)
+    extras = encode_extras(layout, enable, counter, request) if layout.extras else ()
     sent_torque, sent_enable = read_back(layout, payload, extras)
     violation = check_command(sent_torque, sent_enable, state.sent, dt, lim)
     violations = state.violations
@@ -167,8 +185,8 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
         violations += 1
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": state.sent}))
-        payload = encode_command(layout, 0.0, False, counter)
-        extras = encode_extras(layout, False, counter) if layout.extras else ()
+        payload = encode_command(layout, 0.0, False, counter, request)
+        extras = encode_extras(layout, False, counter, request) if layout.extras else ()
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sv = faulted(sv, Fault.OUTPUT_CHECK)
     if layout.modulus > 0:

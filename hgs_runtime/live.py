@@ -248,6 +248,9 @@ class LiveLoop:
         stats = self.stats
         max_cycles = None if duration_s is None else int(round(duration_s / period))
         shutdown_cycles = int(math.ceil(self.cfg.shutdown_ramp_s / period))
+        lc = p.config.lifecycle
+        if lc is not None:  # a unit with a lifecycle is switched off after the ramp-out: that long at most
+            shutdown_cycles += int(math.ceil(lc.shutdown_bound_s() / period))
         shutdown_left = None
         tx_failed = 0
         state = self.state
@@ -280,7 +283,8 @@ class LiveLoop:
                 k += 1
                 if shutdown_left is not None:
                     shutdown_left -= 1
-                    if (out.torque == 0.0 and not out.enable and rec.state != State.RAMP_OUT) or shutdown_left <= 0:
+                    ramped_out = out.torque == 0.0 and rec.state != State.RAMP_OUT and (not out.enable or lc is not None)
+                    if (ramped_out and out.unit_off) or shutdown_left <= 0:
                         break
                 if max_cycles is not None and k >= max_cycles:
                     break

@@ -93,8 +93,10 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
         db, dbc_path, warnings = _unit_database(cfg, profile)
         signals = {**{g: v for g, v in pc.signals.items() if g not in profile.signals}, **profile.signals}
         messages = merged_messages(profile, pc.messages)
-        ready, fault = (*profile.ready, *profile.active), profile.fault
-        idle = profile.ready[0] if profile.ready else None
+        # the states in which the unit takes torque: with a lifecycle, only when it is on
+        ready = profile.active if profile.lifecycle is not None else (*profile.ready, *profile.active)
+        fault = profile.fault
+        idle = profile.ready[0] if profile.ready else (profile.active[0] if profile.active else None)
         active = profile.active[0] if profile.active else idle
         step = profile.max_counter_step
     try:
@@ -164,7 +166,8 @@ def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple =
     if abs(field.factor) > limits.max_torque / 100.0:
         raise ConfigError(file, key, f"a resolution of at most 1 % of the bound "
                           f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
-    if not zero_frame_reads_back(cmd, extra):
+    lc = profile.lifecycle if profile is not None else None
+    if not zero_frame_reads_back(cmd, extra, lc.switch_on[-1].request if lc else -1, lc.idle if lc else 0):
         raise ConfigError(file, key, "a layout in which a zero, disabled command encodes to exactly "
                           "0 N·m and enable 0 (check the signal's offset)")
 
@@ -190,7 +193,7 @@ def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
 
 
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
-                preset_names: tuple[str, ...], initial_preset: int, limits: Limits) -> StepConfig:
+                preset_names: tuple[str, ...], initial_preset: int, limits: Limits, lifecycle=None) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
     wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
     stale_after = wd.stale_periods * period + 1e-9
@@ -217,6 +220,7 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
         command=CommandConfig(limits=limits, period=period),
         status_every=cfg.live.status_every,
         initial_preset=initial_preset,
+        lifecycle=lifecycle,
     )
 
 
@@ -235,5 +239,7 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra, profile)
     _check_distinct_ids(cfg, protocol, profile)
     _check_course_offset(cfg, course)
-    config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits)
+    lifecycle = profile.lifecycle if profile is not None else None
+    config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits,
+                         lifecycle)
     return StepParams(config, protocol, course)

@@ -14,6 +14,7 @@ One cycle is the diagram of the thesis' Figure 2.13, a phase a line::
     guidance     lane errors → raw torque            (guidance.py)
     watch        inputs → fault, inhibit, lane change (watchdog.py)
     supervise    conditions → state, ramp gain       (supervisor.py)
+    switch_unit  unit lifecycle → mode request       (lifecycle.py; units that have one)
     command      limiter → encode → output check     (command.py, limits.py, checker.py)
     report       status frame, record, events        (below)
 
@@ -38,6 +39,7 @@ from .frames import Frame
 from .guidance import GuidanceTerms, guidance_terms
 from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
+from .lifecycle import LifecycleState, lifecycle
 from .protocol import LOGICAL_SIGNALS, Protocol
 from .supervisor import Inhibit, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
@@ -55,7 +57,7 @@ class StepConfig:
 
     def __init__(self, *, period: float, feeds: FeedConfig, lane: LaneConfig, host: HostConfig,
                  watchdog: WatchdogConfig, ramps: Ramps, command: CommandConfig, status_every: int,
-                 initial_preset: int) -> None:
+                 initial_preset: int, lifecycle: Any = None) -> None:
         self.period: Final = period  # s
         self.feeds: Final = feeds
         self.lane: Final = lane
@@ -65,6 +67,7 @@ class StepConfig:
         self.command: Final = command  # the limits of the limiter and the checker
         self.status_every: Final = status_every  # send the status frame every N cycles
         self.initial_preset: Final = initial_preset  # -1: the config's own gains
+        self.lifecycle: Final = lifecycle  # the unit's LifecycleConfig (hgs_runtime.lifecycle), None: none
 
 
 # the status signals in their one order (the protocol's); the report phase builds its values so
@@ -93,9 +96,13 @@ def _picker(indices: list[int]) -> Callable[[tuple], tuple]:
 class StepTables:
     """What the phases derive from the protocol and the course, built in one place."""
 
-    def __init__(self, protocol: Protocol, course: Course) -> None:
+    def __init__(self, protocol: Protocol, course: Course, lifecycle: Any = None) -> None:
         self.feeds: Final = FeedTables(protocol)
-        self.command: Final = CommandLayout(protocol.command, protocol.command_extra)
+        # with a lifecycle, the mode request is the enable: on is its last switch-on request
+        self.command: Final = CommandLayout(
+            protocol.command, protocol.command_extra,
+            mode_on=lifecycle.switch_on[-1].request if lifecycle is not None else -1,
+            mode_idle=lifecycle.idle if lifecycle is not None else 0)
         self.status: Final = StatusLayout(protocol) if protocol.status is not None else None
         self.sideslip_mapped: Final = self.feeds.vehicle.sideslip >= 0
         self.lane_half_width: Final = course.lane_width / 2.0  # m
@@ -110,7 +117,7 @@ class StepParams:
         self.config: Final = config
         self.protocol: Final = protocol
         self.course: Final = course
-        self.tables: Final = StepTables(protocol, course)
+        self.tables: Final = StepTables(protocol, course, config.lifecycle)
 
     @property
     def period(self) -> float:
@@ -137,7 +144,8 @@ class StepState:
     """The step's state: one part per phase."""
 
     def __init__(self, *, feeds: Feeds, preset: int, lane: Lane = Lane(), sup: Supervision = Supervision(),
-                 command: CommandState = CommandState(), misses: tuple = (), counts: Counts = Counts()) -> None:
+                 command: CommandState = CommandState(), misses: tuple = (), counts: Counts = Counts(),
+                 unit: Any = None) -> None:
         self.feeds: Final = feeds  # drain
         self.preset: Final = preset  # host: the preset in force (-1: the config's own gains)
         self.lane: Final = lane  # lane errors and their derivatives
@@ -145,10 +153,12 @@ class StepState:
         self.command: Final = command  # limiter, counter, checker
         self.misses: Final = misses  # watchdog: cycle indices of recent deadline misses
         self.counts: Final = counts  # report
+        self.unit: Final = unit  # the unit's LifecycleState (None: the unit has no lifecycle)
 
 
 def initial_state(params: StepParams) -> StepState:
-    return StepState(feeds=initial_feeds(params.tables.feeds), preset=params.config.initial_preset)
+    return StepState(feeds=initial_feeds(params.tables.feeds), preset=params.config.initial_preset,
+                     unit=LifecycleState() if params.config.lifecycle is not None else None)
 
 
 class CycleInputs:
@@ -170,10 +180,11 @@ class CycleOutputs:
     """What the shell sends and logs after the cycle."""
 
     def __init__(self, *, command: bytes, status: bytes | None, torque: float, enable: bool, events: tuple,
-                 extra: tuple = (), rejections: tuple = ()) -> None:
+                 extra: tuple = (), rejections: tuple = (), unit_off: bool = True) -> None:
         self.command: Final = command  # the command frame payload (always sent)
         self.extra: Final = extra  # the further command messages' payloads (protocol.command_extra), sent after it
         self.rejections: Final = rejections  # ((message, reason name), ...) of the input frames the drain rejected
+        self.unit_off: Final = unit_off  # the unit is switched off after a shutdown (always, without a lifecycle)
         self.status: Final = status  # the status frame payload, when due
         self.torque: Final = torque  # N·m, the commanded torque in the frame
         self.enable: Final = enable
@@ -279,10 +290,34 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs,
     sup = supervise(state.sup, SupervisorInputs(
         fault=conditions.fault, requested=host.requested, reset=host.reset, lane_change=conditions.lane_change,
         inhibit=conditions.inhibit, shutdown=inputs.shutdown), t, dt, cfg.ramps)
+    unit, request, unit_off = switch_unit(cfg, state, feeds, host.requested, host.reset, inputs.shutdown, t, events)
     command_state, cmd = command(cfg.command, tables.command, state.command, terms.total, sup, state.sup,
-                                 inputs.tx_failed, t, dt, events)
+                                 inputs.tx_failed, t, dt, events, request)
     return report(params, state, inputs, t, events, feeds=feeds, drained=drained, lane=lane, host=host,
-                  terms=terms, conditions=conditions, misses=misses, command_state=command_state, cmd=cmd)
+                  terms=terms, conditions=conditions, misses=misses, command_state=command_state, cmd=cmd,
+                  unit=unit, unit_off=unit_off)
+
+
+def switch_unit(cfg: StepConfig, state: StepState, feeds: Feeds, requested: bool, reset: bool, shutdown: bool,
+                t: float, events: list) -> tuple[Any, int, bool]:
+    """The lifecycle phase, for a unit that has one (:mod:`hgs_runtime.lifecycle`): (its new
+    state, the mode request to send, whether a shutdown has switched it off). The unit is
+    wanted on while guidance is requested or a torque is still being sent, and is switched
+    off once a shutdown has ramped the torque out; its state feedback counts while the
+    steering feed is fresh. Without a lifecycle: (None, -1, True)."""
+    lc = cfg.lifecycle
+    if lc is None:
+        return None, -1, True
+    sample = feeds.steering.sample
+    seen = feeds.steering.t
+    fresh = sample is not None and seen is not None and t - seen <= cfg.feeds.stale_after
+    unit_state = sample.unit_state if fresh and sample.unit_state >= 0 else None
+    sent = state.command.sent
+    new, out = lifecycle(lc, state.unit, unit_state=unit_state, want_on=requested or sent != 0.0,
+                         shutdown=shutdown and sent == 0.0 and state.sup.gain == 0.0, t=t, reset=reset)
+    if out.events:
+        events.extend(out.events)
+    return new, out.request, out.off_done
 
 
 # ---------------------------------------------------------------------------
@@ -307,7 +342,8 @@ def _status_frame(layout: StatusLayout | None, every: int, cycle: int, sup: Supe
 
 def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, events: list, *, feeds: Feeds,
            drained: Drained, lane: Lane, host: HostRequest, terms: GuidanceTerms, conditions: Conditions,
-           misses: tuple, command_state: CommandState, cmd: Command) -> tuple[StepState, CycleOutputs, CycleRecord]:
+           misses: tuple, command_state: CommandState, cmd: Command, unit: Any = None,
+           unit_off: bool = True) -> tuple[StepState, CycleOutputs, CycleRecord]:
     """The report phase: the status frame, the events, the new state and the cycle record."""
     sup = cmd.supervision
     _state_changed(state.sup, sup, conditions.inhibit, events)
@@ -318,10 +354,10 @@ def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, 
     counts = Counts(late=late, missed=missed, rejected=before.rejected + drained.rejected,
                     unknown=before.unknown + drained.unknown, status_counter=status_counter)
     new_state = StepState(feeds=feeds, preset=host.preset, lane=lane, sup=sup, command=command_state,
-                          misses=misses, counts=counts)
+                          misses=misses, counts=counts, unit=unit)
     outputs = CycleOutputs(command=cmd.payload, status=status, torque=cmd.torque, enable=cmd.enable,
                            events=tuple(events) if events else (), extra=cmd.extras,
-                           rejections=tuple(drained.rejections) if drained.rejections else ())
+                           rejections=tuple(drained.rejections) if drained.rejections else (), unit_off=unit_off)
     record = _record(inputs, t, feeds, drained, lane, host, terms, conditions, cmd)
     return new_state, outputs, record
 

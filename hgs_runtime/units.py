@@ -36,7 +36,10 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     the safe envelope of the unit (max_torque_nm, max_rate_up_nm_per_s,
     max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s), a plain mapping for the checker.
 ``lifecycle``
-    switching the unit on and off (kept as given, for the lifecycle phase).
+    switching the unit on and off by mode requests (:mod:`hgs_runtime.lifecycle`; its states
+    default to ``unit_state``'s ready, active and fault values). The command then maps
+    ``mode_request`` (the signal the requests go in) instead of ``enable``: the enable read
+    back from a frame is "the request is the last switch-on one".
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
+from .lifecycle import parse_lifecycle
 from .yamlfile import ConfigError, check_keys, read_mapping
 
 PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
@@ -73,7 +77,7 @@ class UnitProfile:
         self.active = active
         self.fault = fault
         self.envelope = envelope  # a plain mapping (the checker's envelope reads it)
-        self.lifecycle = lifecycle  # the raw ``lifecycle`` section, or None
+        self.lifecycle = lifecycle  # its LifecycleConfig, or None
         self.max_counter_step = max_counter_step
 
 
@@ -171,16 +175,21 @@ def load_profile(path: str | Path) -> UnitProfile:
     if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 7:
         raise ConfigError(path, "max_counter_step", "an integer in [1, 7]", step)
     name = raw.get("name", path.stem)
+    ready = _int_list(states.get("ready", []), path, "unit_state.ready")
+    active = _int_list(states.get("active", []), path, "unit_state.active")
+    fault = _int_list(states.get("fault", []), path, "unit_state.fault")
+    lifecycle = parse_lifecycle(raw.get("lifecycle"), "lifecycle", path, states=(ready, active, fault))
+    if lifecycle is not None and "mode_request" not in signals["command"]:
+        raise ConfigError(path, "signals.command.mode_request", "the signal the lifecycle's mode requests go in "
+                          "(the profile has a lifecycle)", "nothing")
     return UnitProfile(
         name=str(name), path=str(path), description=str(raw.get("description", "")),
         dbc=_dbc_paths(raw["dbc"], path),
         runtime_dbc=_dbc_paths(raw["runtime_dbc"], path)[0] if raw.get("runtime_dbc") is not None else None,
         signals={g: dict(signals[g]) for g in PROFILE_GROUPS},
         messages={n: dict(e or {}) for n, e in messages.items()},
-        ready=_int_list(states.get("ready", []), path, "unit_state.ready"),
-        active=_int_list(states.get("active", []), path, "unit_state.active"),
-        fault=_int_list(states.get("fault", []), path, "unit_state.fault"),
-        envelope=_envelope(raw["envelope"], path), lifecycle=raw.get("lifecycle"), max_counter_step=step)
+        ready=ready, active=active, fault=fault,
+        envelope=_envelope(raw["envelope"], path), lifecycle=lifecycle, max_counter_step=step)
 
 
 def profile_warnings(profile: UnitProfile, protocol: Any) -> list[str]:

@@ -68,7 +68,7 @@ def _vendor_db(cfg):
 
 
 VALUES = {"driver_torque": -1.23, "wheel_angle": 0.4321, "wheel_rate": -0.8, "motor_torque": 0.55,
-          "unit_state": None, "torque_request": -2.345, "enable": 1}
+          "unit_state": None, "torque_request": -2.345, "enable": 1, "mode_request": 0x12}
 
 
 def _raw_expected(codec, lname, value):
@@ -224,8 +224,10 @@ def test_sensodrive_sends_torque_then_mode_request_every_cycle():
         node.receive(0x201, out.command, 8, k * params.period)
         node.receive(0x200, out.extra[0], 8, k * params.period)
         node.advance(params.period)
-    assert set(modes) <= {0x10, 0x14} and modes[-1] == 0x14  # on while guidance is enabled
+    changes = [m for i, m in enumerate(modes) if i == 0 or m != modes[i - 1]]
+    assert changes == [0x10, 0x12, 0x14]  # the switch-on sequence, then on while guidance is wanted
     assert rec.unit_state == 0x14  # the emulated unit answers with its on state
+    assert node.unit_events == []  # never a request out of order
 
 
 def test_sensodrive_check_config_says_staleness_is_its_only_check():
@@ -268,6 +270,35 @@ def test_the_emulated_unit_rejects_a_command_with_a_wrong_checksum():
     node.receive(0x126, bytes([good[0] ^ 0xFF]) + good[1:], 8, 0.01)
     assert (node.counters.commands_ok, node.counters.commands_rejected) == (1, 1)
     assert node.applied_command(0.01) == (pytest.approx(1.0), True)
+
+
+def test_sensodrive_applies_torque_only_once_switched_on():
+    cfg, params = params_of("sensodrive")
+    node = build_node(cfg, params)
+    result = simulate(params, node, duration_s=1.0)
+    on = next(i for i, r in enumerate(result.records) if r.unit_state == 0x14)
+    assert on > 0
+    assert all(r.guidance_torque_nm == 0.0 and r.inhibit.name == "UNIT_NOT_READY" for r in result.records[:on])
+
+
+def test_a_shutdown_ends_with_the_unit_switched_off():
+    cfg, params = params_of("sensodrive")
+    node = build_node(cfg, params)
+    state = initial_state(params)
+    requests, off = [], []
+    for k in range(400):
+        t = k * params.period
+        state, out, rec = step(params, state, CycleInputs(k, node.frames(t), shutdown=k >= 200), t)
+        node.receive(0x201, out.command, 8, t)
+        node.receive(0x200, out.extra[0], 8, t)
+        node.advance(params.period)
+        requests.append(out.extra[0][0])
+        off.append(out.unit_off)
+    assert requests[199] == 0x14 and requests[-1] == 0x10
+    after = [m for i, m in enumerate(requests[200:]) if i == 0 or m != requests[199 + i]]
+    assert after == [0x14, 0x12, 0x10]  # torque ramped out first, then the switch-off sequence
+    assert off[-1] and not any(off[:200])
+    assert rec.unit_state == 0x10 and node.unit_events == []
 
 
 def test_sim_of_the_live_default_with_sensodrive_holds_the_lane():

@@ -27,9 +27,18 @@ signals:
     unit_state: SENSO_State.State
   command:
     torque_request: {signal: SENSO_Torque.Torque, factor: 0.001}               # mN·m per count
-    # the mode request: 0x10 off/ready, 0x14 on (the unit answers each request; sent every cycle)
-    enable: {signal: SENSO_ModeRequest.ModeRequest, values: {disabled: 0x10, enabled: 0x14}}
+    # the mode request (the lifecycle's, sent every cycle: the unit answers each); the enable
+    # read back from a frame is "the request is 0x14 (on)"
+    mode_request: SENSO_ModeRequest.ModeRequest
 unit_state: {ready: [0x10], active: [0x14], fault: [0x18]}   # 0x210 byte 0: 0x10 ready, 0x14 on, 0x18 error
+# switching on is 0x10 -> 0x12 -> 0x14, off 0x12 -> 0x10; 0x1F clears an error (the issue's
+# description of the unit); each request held 50 ms at least, answered within 0.5 s
+lifecycle:
+  switch_on: [0x10, 0x12, 0x14]
+  switch_off: [0x12, 0x10]
+  clear_error: 0x1F
+  hold_s: 0.05
+  step_timeout_s: 0.5
 # the wheel's motor is far stronger than guidance needs; the envelope is the thesis' 5 N·m bound
 # and the runtime's default rates and ramps (config/default.yaml)
 envelope:

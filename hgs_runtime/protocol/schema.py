@@ -56,6 +56,7 @@ LOGICAL_SIGNALS: dict[str, dict[str, tuple[Dim, bool]]] = {
     "command": {
         "torque_request": (Dim.TORQUE, True),
         "enable": (Dim.NONE, False),
+        "mode_request": (Dim.NONE, False),  # a unit with a lifecycle: the request it sends (raw)
     },
     "status": {
         "state": (Dim.NONE, False),

@@ -34,6 +34,7 @@ from ..feeds import CounterTrack, track_counter
 from ..frames import Frame, make_frame
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
+from .unit import initial_unit, unit_model, unit_step
 
 FAULT_KINDS: Final = (
     "drop-steering",  # steering-unit frames not sent
@@ -106,7 +107,8 @@ class PlantNode:
 
     def __init__(self, protocol: Protocol, course: Course, plant: Plant, driver: Driver, period: float,
                  driver_t_near: float = 0.3, driver_t_far: float = 1.0, command_timeout_s: float = 0.05,
-                 injections: list[Injection] | None = None, counters: NodeCounters | None = None) -> None:
+                 injections: list[Injection] | None = None, counters: NodeCounters | None = None,
+                 lifecycle: Any = None) -> None:
         self.protocol = protocol
         self.course = course
         self.plant = plant
@@ -139,7 +141,8 @@ class PlantNode:
         self._extra_enable: dict[tuple[int, bool], tuple[Any, int]] = {
             (c.frame_id, c.is_extended): (c.check, c.logical.index("enable"))
             for c in p.command_extra if "enable" in c.logical}
-        self._no_enable = self._ei < 0 and not self._extra_enable  # no enable signal at all: every command enables
+        # no enable signal at all (or a lifecycle's mode request instead): every command enables
+        self._no_enable = self._ei < 0 and not self._extra_enable
         # the codecs' functions and fields the cycle uses, looked up once
         self._cmd_check = self._cmd.check
         self._cmd_modulus_rx = self._cmd.modulus if self._cmd.counter is not None else -1
@@ -156,6 +159,17 @@ class PlantNode:
         self._unit_fault_state = next(iter(sorted(p.unit_state_fault)), 3)
         self._unit_idle_state = p.unit_state_idle
         self._unit_active_state = p.unit_state_active
+        # a unit with a lifecycle (hgs_runtime.sim.unit): it takes the mode requests, answers with its state
+        # and applies torque only when on
+        self._unit_model = unit_model(lifecycle) if lifecycle is not None else None
+        self.unit = initial_unit(self._unit_model) if self._unit_model is not None else None
+        self.unit_events: list = []  # what the emulated unit did (for the log)
+        self._mode_rx: dict[tuple[int, bool], tuple[Any, int]] = {
+            (c.frame_id, c.is_extended): (c.check, c.logical.index("mode_request"))
+            for c in (p.command, *p.command_extra) if "mode_request" in c.logical}
+        self._request: int | None = None  # the newest mode request received since the last cycle
+        self._unit_reports = self._unit_idle_state
+        self._unit_on = self._unit_model is None
 
     # -- inputs from the runtime --------------------------------------------
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
@@ -179,11 +193,22 @@ class PlantNode:
             self.cmd_enable = bool(values[self._ei])
         elif self._no_enable:
             self.cmd_enable = True
+        mode = self._mode_rx.get((arbitration_id, bool(is_extended)))
+        if mode is not None:
+            self._request = int(values[mode[1]])
         self.cmd_t = t
 
     def _receive_extra(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int,
                        is_extended: bool) -> None:
-        """A further command message: the enable (a mode request) where it carries it."""
+        """A further command message: the enable, or a lifecycle's mode request, where it carries it."""
+        mode = self._mode_rx.get((arbitration_id, is_extended))
+        if mode is not None:
+            reason, values, _, _ = mode[0](data if isinstance(data, bytes) else bytes(data), dlc)
+            if reason is R_OK:
+                self._request = int(values[mode[1]])
+            else:
+                self.counters.commands_rejected += 1
+            return
         found = self._extra_enable.get((arbitration_id, is_extended))
         if found is None:
             return
@@ -203,7 +228,7 @@ class PlantNode:
             self.timed_out = True
             return 0.0, False
         self.timed_out = False
-        if not self.cmd_enable or not is_finite(self.cmd_torque):
+        if not self.cmd_enable or not self._unit_on or not is_finite(self.cmd_torque):
             return 0.0, False
         return self.cmd_torque, True
 
@@ -236,10 +261,27 @@ class PlantNode:
         self.counters.frames_sent += len(out)
         return out
 
+    def _switch_unit(self, t: float) -> None:
+        """The emulated unit's lifecycle: the newest mode request taken, its state answered."""
+        model = self._unit_model
+        if model is None:
+            return
+        self.unit, out = unit_step(model, self.unit, request=self._request, t=t)
+        self._request = None
+        if out.state is not None:
+            self._unit_reports = out.state
+        self._unit_on = out.applies_torque
+        if out.events:
+            self.unit_events.extend(out.events)
+
     def _steering_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """The steering unit's frames: its sensors, its state, its counters (and the injected faults)."""
         s = self.plant.sensors()
-        unit_state = self._unit_active_state if self.cmd_enable and not self.timed_out else self._unit_idle_state
+        self._switch_unit(t)
+        if self._unit_model is not None:
+            unit_state = self._unit_reports
+        else:
+            unit_state = self._unit_active_state if self.cmd_enable and not self.timed_out else self._unit_idle_state
         if act and "unit-fault" in act:
             unit_state = self._unit_fault_state
         source = (s.driver_torque, s.wheel_angle, s.wheel_rate, s.motor_torque, unit_state)
@@ -342,4 +384,4 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
                      driver_t_near=driver.near_lookahead,
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
                      command_timeout_s=cfg.sim.unit_command_timeout_s,
-                     injections=list(injections or []))
+                     injections=list(injections or []), lifecycle=params.config.lifecycle)
