@@ -19,7 +19,9 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     ``steering`` (driver_torque, wheel_angle, wheel_rate, motor_torque, unit_state) and
     ``command`` (torque_request, enable): each ``Message.Signal`` or a mapping with
     ``signal`` and ``factor``/``offset`` (SI per raw count), ``unit``, ``sign`` (the sign
-    signal of a sign-magnitude pair) or ``values`` ({disabled: RAW, enabled: RAW} of the enable).
+    signal of a sign-magnitude pair), ``values`` ({disabled: RAW, enabled: RAW} of the enable)
+    or ``range`` (``none`` or ``[lo, hi]`` in SI: the values accepted, instead of the DBC's
+    ``[min|max]``, for a published file whose range is wrong).
     Each signal may be in a different message; every steering message is judged on its own
     (staleness, integrity), every command message is sent every cycle, the one carrying the
     torque request first.

@@ -363,3 +363,22 @@ def test_steering_signals_in_both_config_and_profile_is_an_error():
         load_config(overrides=["unit=vw-hca", "protocol.signals.steering.driver_torque=EPS_Status.DriverTorque"])
     assert "protocol.signals.steering: expected the steering and command signals in the unit profile only " \
            "(unit is set), got a mapping here as well" in str(ei.value)
+
+
+def test_toyota_profile_on_the_vendors_published_dbc_unmodified(tmp_path, capsys):
+    """The profile's dbc pointed at opendbc's toyota_nodsu_pt.dbc as published (it imports
+    _toyota_2017.dbc and _toyota_adas_standard.dbc): sim --out works and replays bit-identically."""
+    opendbc = pytest.importorskip("opendbc")
+    vendor = Path(opendbc.__file__).parent / "dbc" / "generator" / "toyota" / "toyota_nodsu_pt.dbc"
+    if not vendor.is_file():
+        pytest.skip(f"{vendor} is not in this opendbc package")
+    text = (UNITS / "toyota-lka.yaml").read_text(encoding="utf-8")
+    profile = tmp_path / "toyota.yaml"
+    profile.write_text(text.replace("dbc: ../../dbc/units/toyota_lka.dbc", f"dbc: {vendor}"), encoding="utf-8")
+    out = tmp_path / "trial"
+    assert hgs(["sim", "--set", f"unit={profile}", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert hgs(["replay", str(out), "--compare", "--json", "--out", str(tmp_path / "replay")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["compare"]["identical"]
+    assert report["integrity"]["STEER_TORQUE_SENSOR"]["accepted"] == 240

@@ -25,7 +25,8 @@ signals:
   command:
     # raw counts; openpilot limits this command to 1500 counts. No N·m figure is published:
     # 0.002 N·m per count assumed, so the 3 N·m envelope below is 1500 counts (verify on the unit)
-    torque_request: {signal: STEERING_LKA.STEER_TORQUE_CMD, factor: 0.002}
+    # (range: none -- opendbc's file gives this signed signal the range [0|65535])
+    torque_request: {signal: STEERING_LKA.STEER_TORQUE_CMD, factor: 0.002, range: none}
     enable: STEERING_LKA.STEER_REQUEST
 # LKA_STATE: 1 standby, 5 active; 9, 17, 25 temporary / permanent faults (opendbc's value table)
 unit_state: {ready: [1], active: [5], fault: [9, 17, 25]}

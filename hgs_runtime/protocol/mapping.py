@@ -10,6 +10,7 @@ message per group) and compiles every mapped message into a :class:`MessageCodec
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
@@ -24,7 +25,7 @@ INTEGRITY_ROLES = ("counter", "crc", "sequence")
 # what a message's entry under ``messages`` may hold besides the integrity roles
 MESSAGE_KEYS = (*INTEGRITY_ROLES, "checksum", "constants", "period_s")
 # what a signal's mapping may hold besides the plain "Message.Signal"
-SIGNAL_KEYS = ("signal", "factor", "offset", "unit", "sign", "values")
+SIGNAL_KEYS = ("signal", "factor", "offset", "unit", "sign", "values", "range")
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,13 +207,15 @@ class SignalSpec:
     """A logical signal's mapping: the DBC signal and what the profile adds to it."""
 
     def __init__(self, *, ref: str, factor: float | None = None, offset: float = 0.0, unit: str | None = None,
-                 sign: str | None = None, values: tuple[int, int] | None = None) -> None:
+                 sign: str | None = None, values: tuple[int, int] | None = None,
+                 range_si: tuple[float, float] | None = None) -> None:
         self.ref = ref  # "Message.Signal"
         self.factor = factor  # SI per raw count, replacing the DBC's scale and unit (None: the DBC's)
         self.offset = offset  # SI, with ``factor``
         self.unit = unit  # replaces the DBC's unit (None: the DBC's)
         self.sign = sign  # the sign signal of a sign-magnitude pair (same message; 1: negative)
         self.values = values  # (disabled raw, enabled raw) of a 0/1 value
+        self.range_si = range_si  # the accepted range in SI instead of the DBC's [min|max] (None: the DBC's)
 
 
 def _number(value: object, key: str) -> float:
@@ -257,7 +260,20 @@ def signal_spec(ref: object, key: str) -> SignalSpec:
         raise ProtocolError(f"{key}.sign", "the name of the sign signal (string)", repr(sign))
     values = _value_map(ref["values"], f"{key}.values") if "values" in ref else None
     return SignalSpec(ref=str(ref["signal"]), factor=factor,
-                      offset=_number(ref.get("offset", 0.0), f"{key}.offset"), unit=unit, sign=sign, values=values)
+                      offset=_number(ref.get("offset", 0.0), f"{key}.offset"), unit=unit, sign=sign, values=values,
+                      range_si=_range(ref["range"], f"{key}.range") if "range" in ref else None)
+
+
+def _range(spec: object, key: str) -> tuple[float, float]:
+    """``none`` (any value the signal holds) or ``[lo, hi]`` in SI."""
+    if spec == "none":
+        return -math.inf, math.inf
+    if not isinstance(spec, list) or len(spec) != 2:
+        raise ProtocolError(key, "'none' or [lo, hi] in SI units", repr(spec))
+    lo, hi = _number(spec[0], f"{key}[0]"), _number(spec[1], f"{key}[1]")
+    if lo > hi:
+        raise ProtocolError(key, "[lo, hi] with lo <= hi", repr(spec))
+    return lo, hi
 
 
 def _unit_of(ctx: _Context, group: str, lname: str, msg, sig, key: str, spec_unit: str | None = None) -> float:
@@ -323,6 +339,8 @@ def _mapped_signal(ctx: _Context, group: str, lname: str, ref: object) -> Mapped
     else:
         field = compile_field(sig, msg.length, _unit_of(ctx, group, lname, msg, sig, key, spec.unit))
     sign = _signal_of(ctx, msg, spec.sign, f"{key}.sign") if spec.sign is not None else None
+    if spec.range_si is not None:
+        field = field._replace(minimum=spec.range_si[0], maximum=spec.range_si[1])
     return Mapped(lname=lname, msg=msg, field=field, sign=sign, values=spec.values)
 
 
