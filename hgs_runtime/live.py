@@ -33,6 +33,7 @@ import can
 
 from .logs import get_logger
 from .command import encode_command
+from .frames import is_fd_payload
 from .step import CycleInputs, StepParams, initial_state, step
 from .supervisor import State
 
@@ -223,7 +224,8 @@ class LiveLoop:
 
     # -- the loop ----------------------------------------------------------
     def _send(self, arb_id: int, ext: bool, payload: bytes, sent: list | None = None) -> bool:
-        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload,
+        fd = is_fd_payload(payload)
+        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload, is_fd=fd, bitrate_switch=fd,
                           timestamp=time.time(), is_rx=False)
         try:
             self.bus.send(msg, timeout=0)

@@ -47,6 +47,7 @@ import can
 import yaml
 
 from . import __version__
+from .frames import is_fd_payload
 from .step import RECORD_FIELDS, CycleRecord
 
 CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
@@ -332,6 +333,14 @@ def load_cycles(folder: str | Path, regenerate: bool = True) -> tuple[dict, str]
 # CAN log writers
 
 
+def mark_fd(msg: can.Message) -> None:
+    """``msg`` marked as a CAN FD frame (with the bit-rate switch) when its payload says it is one
+    (:func:`~hgs_runtime.frames.is_fd_payload`), so BLF and ASC keep every byte (a classic frame
+    object holds 8); a frame the bus marked FD keeps its own flags."""
+    if not msg.is_fd and is_fd_payload(msg.data):
+        msg.is_fd = msg.bitrate_switch = True
+
+
 def open_can_writer(path: Path, fmt: str, channel: str = "can0"):
     """A python-can writer for ``fmt`` and the function that flushes it to the OS."""
     if fmt == "blf":
@@ -530,6 +539,7 @@ class TrialRecorder:
             for m in msgs:
                 m.is_rx = rx
                 m.channel = None  # one bus: the writer's default channel (names like "vcan0" vary)
+                mark_fd(m)
                 try:
                     w(m)
                 except (struct.error, ValueError, TypeError, OverflowError) as e:
@@ -549,6 +559,7 @@ class TrialRecorder:
             self._rows.clear()
 
     def write_message(self, msg: can.Message) -> None:
+        mark_fd(msg)
         self._writer.on_message_received(msg)
         self.frames += 1
 
@@ -627,8 +638,9 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     Message = can.Message
     write = rec._writer.on_message_received
     for f in result.frames:
+        fd = is_fd_payload(f.data)
         write(Message(timestamp=t0 + f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                      data=f.data, dlc=f.dlc, is_rx=f.is_rx))
+                      data=f.data, dlc=f.dlc, is_rx=f.is_rx, is_fd=fd, bitrate_switch=fd))
     rec.frames = len(result.frames)
     offs = result.true_offsets
     for i, r in enumerate(result.records):

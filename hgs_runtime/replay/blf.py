@@ -9,8 +9,13 @@ whose header was never finalised, by a container or object cut off at the end; a
 corrupted container (``zlib.error``) stops the reading at its byte offset.
 
 Runs of plain 48-byte CAN messages (the recorder's whole output) are read with numpy, a
-run at a time; anything else (error frames, CAN FD, version-2 headers, a run's last few
-objects) object by object. Both give the same frames, directions and time stamps.
+run at a time; anything else (error frames, CAN FD — ``CAN_FD_MESSAGE``, what python-can
+writes, and ``CAN_FD_MESSAGE_64``, what Vector tools write —, version-2 headers, a run's last
+few objects) object by object. Both give the same frames, directions and time stamps.
+
+An object of any other type (a marker, a text, a bus statistic, a type this reader does not
+know) is not a frame: it is counted by type (``LogData.skipped_objects``), and the replay
+report names each type and its count among its warnings — never skipped silently.
 """
 
 from __future__ import annotations
@@ -31,6 +36,11 @@ _CONTAINER = struct.Struct("<H6xL4x")
 _CAN_V1 = struct.Struct("<4sHHLL LHHQ HBBL8s")  # base + v1 header + CAN_MESSAGE, 48 bytes
 _CAN = struct.Struct("<HBBL8s")
 _CAN_FD = struct.Struct("<HBBLLBBB5x64s")
+# CAN_FD_MESSAGE_64: channel, dlc, valid bytes, tx count, id, frame length, flags, bit-rate
+# configurations of the arbitration and data phases, time offsets of the BRS and CRC delimiter
+# fields, bit count, direction (0 rx, 1 tx), extended-data offset, CRC; the data follows
+_CAN_FD64 = struct.Struct("<BBBBLLLLLLLHBBL")
+_FD64_EDL, _FD64_BRS, _FD64_ESI = 0x1000, 0x2000, 0x4000
 _ERR = struct.Struct("<HHLBBBxLLH2x8s")
 _DLC2LEN = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 _MASK29 = 0x1FFFFFFF
@@ -39,6 +49,10 @@ _LOG_CONTAINER = 10
 _CAN_MESSAGE = (1, 86)  # CAN_MESSAGE, CAN_MESSAGE2
 _CAN_ERROR_EXT = 73
 _CAN_FD_MESSAGE = 100
+_CAN_FD_MESSAGE_64 = 101
+# names of some object types (the numbers of the BLF format, as python-can names them)
+OBJECT_NAMES = {1: "CAN_MESSAGE", 10: "LOG_CONTAINER", 73: "CAN_ERROR_EXT", 86: "CAN_MESSAGE2", 96: "GLOBAL_MARKER",
+                100: "CAN_FD_MESSAGE", 101: "CAN_FD_MESSAGE_64"}
 _RUN_MIN = 16  # objects: shorter runs are not worth numpy's set-up
 _PROGRESS_EVERY = 1 << 22  # bytes
 
@@ -105,7 +119,7 @@ def _read_objects(f, head: _FileHeader, out: LogData, cols: FrameColumns, progre
         if data is not None:
             if tail:
                 data = tail + data
-            p, n, damage = _parse_objects(data, head.start, cols)
+            p, n, damage = _parse_objects(data, head.start, cols, out.skipped_objects)
             nobj += n
             if damage is not None:
                 out.damage, out.damage_offset = f"{damage} inside the container at byte {pos}", pos
@@ -161,9 +175,11 @@ def _next_object(f, pos: int, out: LogData) -> tuple[int, bytes | None] | None:
     return osize + pad, None
 
 
-def _parse_objects(data: bytes, start: float, cols: FrameColumns) -> tuple[int, int, str | None]:
+def _parse_objects(data: bytes, start: float, cols: FrameColumns,
+                   skipped: dict[int, int]) -> tuple[int, int, str | None]:
     """The objects in ``data``, appended to ``cols``: ``(where the unread rest begins (an
-    object that continues in the next container), objects read, damage or None)``."""
+    object that continues in the next container), objects read, damage or None)``; objects
+    that are not frames are counted by type in ``skipped``."""
     ids_a, data_a, dlc_a, ext_a, err_a = cols.ids.append, cols.data.append, cols.dlc.append, \
         cols.extended.append, cols.error.append
     ts_a, rx_a = cols.ts.append, cols.rx.append
@@ -205,7 +221,8 @@ def _parse_objects(data: bytes, start: float, cols: FrameColumns) -> tuple[int, 
             return p, nobj, f"corrupt: an object of {osz} bytes"
         if p + osz > n:
             break  # continues in the next container
-        _other_object(data, p, hver, ot, start, cols)
+        if not _other_object(data, p, osz, hver, ot, start, cols):
+            skipped[ot] = skipped.get(ot, 0) + 1
         nobj += 1
         p += osz
     return p, nobj, None
@@ -255,9 +272,10 @@ def _can_run(data: bytes, p: int, start: float, cols: FrameColumns) -> int:
     return p + 48 * r
 
 
-def _other_object(data: bytes, p: int, hver: int, ot: int, start: float, cols: FrameColumns) -> None:
+def _other_object(data: bytes, p: int, osz: int, hver: int, ot: int, start: float, cols: FrameColumns) -> bool:
     """CAN error frames, CAN FD frames and header-version-2 objects (rare: not on the fast
-    path); other object types are skipped."""
+    path), appended to ``cols``; False for an object that is not a frame (or has a header
+    version this reader does not know), which the caller counts."""
     q = p + 16
     if hver == 1:
         tflags, _c, _v, tstamp = _V1.unpack_from(data, q)
@@ -266,7 +284,7 @@ def _other_object(data: bytes, p: int, hver: int, ot: int, start: float, cols: F
         tflags, _st, _v, tstamp = _V2.unpack_from(data, q)
         q += _V2.size
     else:
-        return
+        return False
     if ot in _CAN_MESSAGE:
         _ch, mflags, dlc, can_id, pl = _CAN.unpack_from(data, q)
         payload, error, rx = pl[:dlc], False, 0 if mflags & 1 else 1
@@ -277,8 +295,11 @@ def _other_object(data: bytes, p: int, hver: int, ot: int, start: float, cols: F
     elif ot == _CAN_FD_MESSAGE:
         _ch, mflags, fd_dlc, can_id, _fl, _bl, _fdf, valid, pl = _CAN_FD.unpack_from(data, q)
         payload, dlc, error, rx = pl[:valid], _DLC2LEN[fd_dlc & 15], False, 0 if mflags & 1 else 1
+    elif ot == _CAN_FD_MESSAGE_64:
+        can_id, payload, dlc, rx = _fd64(data, p, q, osz)
+        error = False
     else:
-        return
+        return False
     cols.ids.append(can_id & _MASK29)
     cols.data.append(payload)
     cols.dlc.append(dlc)
@@ -286,6 +307,20 @@ def _other_object(data: bytes, p: int, hver: int, ot: int, start: float, cols: F
     cols.error.append(error)
     cols.ts.append(start + tstamp * (1e-5 if tflags == 1 else 1e-9))
     cols.rx.append(rx)
+    return True
+
+
+def _fd64(data: bytes, p: int, q: int, osz: int) -> tuple[int, bytes, int, int]:
+    """``(id with its extended flag, payload, length, rx)`` of the CAN_FD_MESSAGE_64 object at
+    ``p`` whose fields start at ``q``. The data follows the fields, up to the extended-data part
+    when the object has one; a payload announced longer than the data present is padded with
+    zero bytes (as Vector's own reader does)."""
+    (_ch, fd_dlc, valid, _tx, can_id, _fl, _flags, _b1, _b2, _o1, _o2, _bits, direction, ext_offset,
+     _crc) = _CAN_FD64.unpack_from(data, q)
+    first = q + _CAN_FD64.size
+    end = p + (ext_offset or osz)
+    payload = data[first:min(first + valid, end)].ljust(valid, b"\x00")
+    return can_id, payload, _DLC2LEN[fd_dlc & 15], 0 if direction else 1
 
 
 def _check_complete(out: LogData, head: _FileHeader) -> None:

@@ -31,6 +31,7 @@ class LogData:
     objects_read: int = 0
     has_direction: bool = True
     first_timestamp: float | None = None
+    skipped_objects: dict = field(default_factory=dict)  # BLF object type -> count of objects that are not frames
     # (frames, ids, extended, error): the ids, id types and error flags of ``frames`` (this
     # very list) as numpy arrays, made by the reader (see cycles.frame_columns)
     columns: tuple | None = field(default=None, repr=False, compare=False)
@@ -50,6 +51,7 @@ class LogData:
             "objects_read": self.objects_read,
             "has_direction": self.has_direction,
             "notes": list(self.notes),
+            "skipped_objects": [{"type": t, "count": n} for t, n in sorted(self.skipped_objects.items())],
         }
 
 

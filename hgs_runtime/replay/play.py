@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from array import array
 
+from ..frames import is_fd_payload
 from .logdata import LogData
 
 
@@ -44,7 +45,9 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
         while clock() < target:
             sleep(0)
         f = frames[i]
-        msg = can.Message(arbitration_id=f[0], is_extended_id=f[3], data=f[1], dlc=f[2], timestamp=time.time())
+        fd = is_fd_payload(f[1])
+        msg = can.Message(arbitration_id=f[0], is_extended_id=f[3], data=f[1], dlc=f[2], is_fd=fd, bitrate_switch=fd,
+                          timestamp=time.time())
         late.append(clock() - target)
         try:
             bus.send(msg, timeout=0.01)

@@ -58,8 +58,11 @@ def log_report(lay: ReplayLayout, log: LogData, cyc: Cycles) -> dict:
     absent = [name for name, fid, ext in lay.inputs if ids.get((fid, ext), 0) == 0]
     warnings.extend(_frame_warnings(log, cyc, unknown, absent))
     mapped = sum(n for (i, e), n in ids.items() if lay.is_input(i, e))
+    summary = log.summary()
+    for entry in summary["skipped_objects"]:
+        entry["name"] = object_name(entry["type"])
     return {
-        "log": log.summary(),
+        "log": summary,
         "cycles": cycles_summary(cyc),
         "timestamps": timestamps,
         "ids": {"unknown_frames": sum(unknown.values()), "unknown": unknown, "absent_inputs": absent,
@@ -77,7 +80,21 @@ def damage_warnings(log: LogData) -> list[str]:
                    f"({log.bytes_read} of {log.file_size} bytes, last time stamp {last})")
     elif log.format == "blf":
         out.extend(log.notes)
+    if log.skipped_objects:
+        out.append(skipped_objects_warning(log.skipped_objects))
     return out
+
+
+def object_name(object_type: int) -> str:
+    from .blf import OBJECT_NAMES
+
+    return OBJECT_NAMES.get(object_type, "unknown")
+
+
+def skipped_objects_warning(skipped: dict[int, int]) -> str:
+    """The log's objects that are not CAN frames, by type: named, never skipped silently."""
+    kinds = ", ".join(f"type {t} ({object_name(t)}): {n}" for t, n in sorted(skipped.items()))
+    return f"{sum(skipped.values())} objects of the log are not CAN frames and were not read ({kinds})"
 
 
 def timestamp_report(log: LogData, warnings: list[str]) -> dict:

@@ -20,6 +20,7 @@ import time
 
 import can
 
+from ..frames import is_fd_payload
 from ..logs import get_logger
 from .node import PlantNode, build_node
 
@@ -86,8 +87,9 @@ class Emulator:
                     node.receive(m.arbitration_id, m.data, m.dlc, t, m.is_extended_id)
             delay = node._active("delay", t)
             for f in node.frames(t):
+                fd = is_fd_payload(f.data)
                 msg = can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                                  data=f.data[:f.dlc], dlc=f.dlc)
+                                  data=f.data[:f.dlc], dlc=f.dlc, is_fd=fd, bitrate_switch=fd)
                 if delay:
                     self._seq += 1
                     heapq.heappush(self._held, (now + (delay.value or 0.1), self._seq, msg))
