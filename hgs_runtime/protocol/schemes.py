@@ -184,10 +184,18 @@ class IntegrityScheme:
         table = crc_table(width, self.poly, self.reflect)
         init = _reflect(self.init, width) if self.reflect else self.init
         xor_out, covered, place = self.xor_out, _byte_slice(self.first, self.last), self.include_id
-        ids, ids_n, ids_first = self.data_ids, len(self.data_ids), self.data_id_at == "start"
+        extras = tuple(bytes((d,)) for d in self.data_ids) or (b"",)
+        ids_n, ids_first = len(extras), self.data_id_at == "start"
         shift = width - 8
 
-        if self.reflect:
+        if width == 8:  # both directions reduce to one look-up per byte
+            table8 = bytes(table)
+
+            def feed(reg: int, data: bytes) -> int:
+                for b in data:
+                    reg = table8[reg ^ b]
+                return reg
+        elif self.reflect:
             def feed(reg: int, data: bytes) -> int:
                 for b in data:
                     reg = (reg >> 8) ^ table[(reg ^ b) & 0xFF]
@@ -200,7 +208,7 @@ class IntegrityScheme:
 
         def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
             reg = init
-            extra = bytes((ids[counter % ids_n],)) if ids_n else b""
+            extra = extras[counter % ids_n]
             if ids_first:
                 reg = feed(reg, extra)
             if place == "before":
