@@ -14,20 +14,27 @@ One job per module:
   of :class:`MessageCodec` (:func:`build_protocol`, :class:`ProtocolError`, :func:`load_dbc`);
 * :mod:`.fields` — one DBC signal compiled to integer constants (:class:`Field`);
 * :mod:`.integrity` — the integrity rules: CRC-8 SAE J1850, identifier bytes, :class:`RejectReason`;
+* :mod:`.schemes` — integrity schemes as data (CRC-8/16 of any parameters, sums, nibble sums):
+  :func:`parse_scheme`, :class:`IntegrityScheme`;
+* :mod:`.dbcload` — vendor DBC files as published, several merged (:func:`load_dbcs`);
+* :mod:`.errors` — :class:`ProtocolError`, the one error of the protocol modules;
 * :mod:`.codegen` — the generated codec source, ``exec``, and the shipped codecs of
   ``hgs_runtime/_codecs.py`` (which ``tools/gen_codecs.py`` writes);
 * :mod:`.table` — the protocol as a table (:func:`describe`, printed by ``hgs dbc``).
 """
 
 from .codegen import codec_key, codec_source, exec_codec, generate_codec
+from .dbcload import load_dbcs
 from .fields import Field, compile_field
 from .integrity import J1850_TABLE, RejectReason, crc8_j1850, id_bytes
 from .mapping import MessageCodec, Protocol, ProtocolError, build_protocol, load_dbc
 from .schema import LOGICAL_SIGNALS, OPTIONAL_GROUPS, REQUIRED_GROUPS, Dim
+from .schemes import IntegrityScheme, parse_scheme
 from .table import describe
 
 __all__ = [
-    "Dim", "Field", "J1850_TABLE", "LOGICAL_SIGNALS", "MessageCodec", "OPTIONAL_GROUPS", "Protocol",
-    "ProtocolError", "REQUIRED_GROUPS", "RejectReason", "build_protocol", "codec_key", "codec_source",
-    "compile_field", "crc8_j1850", "describe", "exec_codec", "generate_codec", "id_bytes", "load_dbc",
+    "Dim", "Field", "IntegrityScheme", "J1850_TABLE", "LOGICAL_SIGNALS", "MessageCodec", "OPTIONAL_GROUPS",
+    "Protocol", "ProtocolError", "REQUIRED_GROUPS", "RejectReason", "build_protocol", "codec_key", "codec_source",
+    "compile_field", "crc8_j1850", "describe", "exec_codec", "generate_codec", "id_bytes", "load_dbc", "load_dbcs",
+    "parse_scheme",
 ]

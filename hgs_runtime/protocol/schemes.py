@@ -319,8 +319,15 @@ def _integer(spec: Mapping[str, Any], name: str, key: str, lo: int, hi: int, def
         return default
     value = spec[name]
     if not isinstance(value, numbers.Integral) or isinstance(value, bool) or not lo <= int(value) <= hi:
-        raise ProtocolError(join(key, name), f"an integer in [0x{lo:X}, 0x{hi:X}]", describe(value))
+        raise ProtocolError(join(key, name), f"an integer in [0x{lo:X}, 0x{hi:X}]", _number_text(value))
     return int(value)
+
+
+def _number_text(value: Any) -> str:
+    """A found value as the error shows it; a whole number also in hexadecimal (``4129 (0x1021)``)."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 0:
+        return f"{value} (0x{int(value):X})"
+    return describe(value)
 
 
 def _boolean(spec: Mapping[str, Any], name: str, key: str, default: bool) -> bool:
@@ -366,7 +373,7 @@ def _data_ids(spec: Mapping[str, Any], key: str) -> tuple[int, ...]:
         raise ProtocolError(join(key, "data_ids"), "a list of byte values (one per counter value)", describe(value))
     for i, v in enumerate(value):
         if not isinstance(v, numbers.Integral) or isinstance(v, bool) or not 0 <= v <= 0xFF:
-            raise ProtocolError(f"{join(key, 'data_ids')}[{i}]", "an integer in [0x0, 0xFF]", describe(v))
+            raise ProtocolError(f"{join(key, 'data_ids')}[{i}]", "an integer in [0x0, 0xFF]", _number_text(v))
     return tuple(int(v) for v in value)
 
 
