@@ -213,10 +213,46 @@ def test_honda_steering_control():
     assert not accepts(s, 0x18F, bytes.fromhex("005A0000000011"), 6, mask=0x0F)
 
 
+def test_skip_bytes_leave_a_byte_out():
+    """Hyundai's LKAS11 CRC covers bytes 0-5 and 7: its checksum sits in byte 6, in the middle.
+    The published parameters: poly 0x1D, a start value 0xFD given as "the register XORed with the
+    final XOR" (so the register starts at 0xFD ^ 0xDF = 0x22), final XOR 0xDF."""
+    s = crc(scheme="crc8", poly=0x1D, init=0xFD ^ 0xDF, xor_out=0xDF, skip_bytes=[6])
+    frame = bytes.fromhex("0040001100000000")
+    lib = Crc(8, 0x1D, 0x22, False, False, 0xDF)
+    assert s.compute(0x340, False, frame, 0) == lib.calc(frame[:6] + frame[7:])
+    assert lib.calc(b"") == 0xFD  # the start value as published is the CRC of nothing
+    assert s.compute(0x340, False, frame, 0) != lib.calc(frame)  # the cleared byte is not covered
+    assert crc(scheme="crc8", poly=0x1D, init=0x22, xor_out=0xDF, skip_bytes=[-2]).compute(0, False, frame, 0) == \
+        s.compute(0, False, frame, 0)
+    # sums and nibbles alike: 1 + 2 + 4 (byte 2 left out)
+    assert crc(scheme="sum8", skip_bytes=[2]).compute(0, False, b"\x01\x02\x03\x04", 0) == 7
+    assert crc(scheme="nibble4", include_id=False, skip_bytes=[0]).compute(0, False, b"\xff\x12", 0) == (8 - 3) % 16
+    assert crc(scheme="sum8", skip_bytes=[2]).describe() == "sum8: low byte of the sum of all payload bytes but 2"
+
+
 # frames recorded from a VW MQB car, as published with opendbc's checksum tests (data, not code)
 HCA_01_RECORDED = ["00300dc005fe0700", "3e3154c005fe0700", "a732bb4005fe0700", "5f34000003fe0700",
                    "9b3f204005fe0700"]
 LH_EPS_03_RECORDED = ["11302e00051c8030", "5b318e0305530030", "a13e490103048030", "e23f0500050a0030"]
+
+
+# ESP_20 (0x65D): a data ID per counter value, the table as published with opendbc's VW code
+ESP_20_DATA_IDS = [0xAC, 0xB3, 0xAB, 0xEB, 0x7A, 0xE1, 0x3B, 0xF7, 0x73, 0xBA, 0x7C, 0x9E, 0x06, 0x5F, 0x02, 0xD9]
+ESP_20_RECORDED = ["98302b1000002281", "c8312b1000002281", "9d322b1000002281", "1f332b1000002281",
+                   "6e342b1000002281", "61352b1000002281", "6f362b1000002281", "e5372b1000002281",
+                   "f8382b1000002281", "e1392b1000002281", "aa3a2b1000002281", "e63b2b1000002281",
+                   "ef3c2b1000002281", "bb3d2b1000002281", "9b3e2b1000002281", "723f2b1000002281"]
+
+
+def test_vw_data_id_per_counter_on_recorded_frames():
+    s = parse_scheme({**VW, "data_ids": ESP_20_DATA_IDS}, "k")
+    s.check_counter(4, "k")
+    for hexed in ESP_20_RECORDED:
+        frame = bytes.fromhex(hexed)
+        counter = frame[1] & 0x0F
+        assert accepts(s, 0x65D, frame, 0, counter=counter), hexed
+        assert not accepts(s, 0x65D, frame, 0, counter=(counter + 1) % 16)  # the next counter's ID: wrong
 
 
 @pytest.mark.parametrize("frame_id,data_id,frames", [(0x126, 0xDA, HCA_01_RECORDED),
@@ -257,7 +293,8 @@ def test_describe_and_params():
         "nibble4: (8 (29-bit ids: 11) - sum of the id's nibbles and all payload bytes's nibbles) mod 16"
     assert parse_scheme(HONDA, "k").params()["base_extended"] == 11
     # a scheme rebuilt from its params is the same scheme
-    for spec in (TOYOTA, HONDA, {**VW, "data_ids": list(range(16))}, {"scheme": "crc16", "poly": 0x1021}):
+    for spec in (TOYOTA, HONDA, {**VW, "data_ids": list(range(16))}, {"scheme": "crc16", "poly": 0x1021},
+                 {"scheme": "crc8", "poly": 0x1D, "init": 0x22, "skip_bytes": [6]}, {"scheme": "none"}):
         s = parse_scheme(spec, "k")
         again = {k: v for k, v in s.params().items() if k not in ("kind", "width_bits")}
         assert parse_scheme(again, "k") == s
@@ -302,10 +339,14 @@ BAD = [
     ({"scheme": "crc8", "poly": 7, "data_id": 1, "data_id_at": "middle"}, K + ".data_id_at",
      "one of end, start, got 'middle'"),
     ({"scheme": "crc8", "poly": 7, "polynomial": 7}, K + ".polynomial",
-     "a key of scheme crc8 (poly, init, xor_out, reflect, bytes, include_id, data_id, data_ids, data_id_at), "
-     "got an unknown key"),
-    ({"scheme": "sum8", "poly": 7}, K + ".poly", "a key of scheme sum8 (bytes, include_id, include_length), "
-     "got an unknown key"),
+     "a key of scheme crc8 (poly, init, xor_out, reflect, bytes, skip_bytes, include_id, data_id, data_ids, "
+     "data_id_at), got an unknown key"),
+    ({"scheme": "sum8", "poly": 7}, K + ".poly", "a key of scheme sum8 (bytes, skip_bytes, include_id, "
+     "include_length), got an unknown key"),
+    ({"scheme": "sum8", "skip_bytes": 6}, K + ".skip_bytes",
+     "a list of byte indices in [-64, 63] (negative: from the end), got 6"),
+    ({"scheme": "crc8", "poly": 7, "skip_bytes": [1, 99]}, K + ".skip_bytes",
+     "a list of byte indices in [-64, 63] (negative: from the end), got [1, 99]"),
     ({"scheme": "sum8", "include_id": "before"}, K + ".include_id", "true or false, got 'before'"),
     ({"scheme": "nibble4", "base": 16}, K + ".base", "an integer in [0x0, 0xF], got 16 (0x10)"),
     ({"scheme": "j1850", "poly": 0x1D}, K + ".poly", "a key of scheme j1850 (no other key), got an unknown key"),

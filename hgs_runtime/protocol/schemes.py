@@ -19,6 +19,8 @@ reflection and final XOR)
     ``poly`` (required; the polynomial without its top bit, e.g. 0x2F), ``init`` (default 0),
     ``xor_out`` (default 0), ``reflect`` (input and output reflected, default false),
     ``bytes`` (``[first, last]`` inclusive, negative counting from the end; default all),
+    ``skip_bytes`` (a list of byte indices left out of that range, e.g. a checksum byte in the
+    middle that the CRC does not cover — Hyundai's ``LKAS11``; default none),
     ``include_id`` (``none``, ``before`` or ``after`` the covered bytes; the identifier as
     2 bytes little-endian for an 11-bit id, 4 for a 29-bit id; default ``none``),
     ``data_id`` (one byte value) or ``data_ids`` (a list indexed by the counter value: the
@@ -26,11 +28,11 @@ reflection and final XOR)
     ``data_id_at`` ``end`` (after the covered bytes and the id, default) or ``start``.
 
 ``sum8`` (the low byte of a sum)
-    ``bytes`` (as above), ``include_id`` (true: add the identifier's bytes, little-endian,
+    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (true: add the identifier's bytes, little-endian,
     2 or 4 as above), ``include_length`` (true: add the payload length in bytes).
 
 ``nibble4`` (a 4-bit sum of nibbles: ``(base - sum) mod 16``)
-    ``bytes`` (as above), ``include_id`` (add the identifier's nibbles, default true),
+    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (add the identifier's nibbles, default true),
     ``base`` (default 8), ``base_extended`` (the base for a 29-bit id; default ``base``).
 
 Examples — VW's HCA_01 (AUTOSAR CRC-8H2F with a data ID after the payload), Toyota's
@@ -60,13 +62,13 @@ ID_PLACES = ("none", "before", "after")
 DATA_ID_PLACES = ("end", "start")
 WIDTHS = {"crc8": 8, "crc16": 16, "sum8": 8, "nibble4": 4, "none": 0}
 
-_CRC_KEYS = ("scheme", "poly", "init", "xor_out", "reflect", "bytes", "include_id", "data_id", "data_ids",
-             "data_id_at")
+_CRC_KEYS = ("scheme", "poly", "init", "xor_out", "reflect", "bytes", "skip_bytes", "include_id", "data_id",
+             "data_ids", "data_id_at")
 _KEYS = {
     "crc8": _CRC_KEYS,
     "crc16": _CRC_KEYS,
-    "sum8": ("scheme", "bytes", "include_id", "include_length"),
-    "nibble4": ("scheme", "bytes", "include_id", "base", "base_extended"),
+    "sum8": ("scheme", "bytes", "skip_bytes", "include_id", "include_length"),
+    "nibble4": ("scheme", "bytes", "skip_bytes", "include_id", "base", "base_extended"),
     "none": ("scheme",),
     "j1850": ("scheme",),
 }
@@ -112,6 +114,24 @@ def _byte_slice(first: int, last: int) -> slice:
     return slice(first, None if last == -1 else last + 1)
 
 
+def byte_selector(first: int, last: int, skip: tuple[int, ...]) -> Callable[[bytes], bytes]:
+    """The covered bytes of a payload: ``[first, last]`` without the ``skip`` indices (negative
+    counting from the end); the indices are worked out once per payload length."""
+    covered = _byte_slice(first, last)
+    if not skip:
+        return lambda payload: payload[covered]
+    picks: dict[int, tuple[int, ...]] = {}
+
+    def select(payload: bytes) -> bytes:
+        n = len(payload)
+        idx = picks.get(n)
+        if idx is None:
+            left_out = {i % n for i in skip if -n <= i < n}
+            idx = picks[n] = tuple(i for i in range(n)[covered] if i not in left_out)
+        return bytes(map(payload.__getitem__, idx))
+    return select
+
+
 @dataclass(frozen=True)
 class IntegrityScheme:
     """One message's integrity scheme (see the module text for the parameters).
@@ -129,6 +149,7 @@ class IntegrityScheme:
     reflect: bool = False
     first: int = 0
     last: int = -1
+    skip: tuple[int, ...] = ()  # byte indices left out of [first, last]
     include_id: str = "none"  # crc: none/before/after; sums: none/before (i.e. included)
     include_length: bool = False
     data_ids: tuple[int, ...] = ()
@@ -183,7 +204,7 @@ class IntegrityScheme:
         mask = (1 << width) - 1
         table = crc_table(width, self.poly, self.reflect)
         init = _reflect(self.init, width) if self.reflect else self.init
-        xor_out, covered, place = self.xor_out, _byte_slice(self.first, self.last), self.include_id
+        xor_out, covered, place = self.xor_out, byte_selector(self.first, self.last, self.skip), self.include_id
         extras = tuple(bytes((d,)) for d in self.data_ids) or (b"",)
         ids_n, ids_first = len(extras), self.data_id_at == "start"
         shift = width - 8
@@ -213,7 +234,7 @@ class IntegrityScheme:
                 reg = feed(reg, extra)
             if place == "before":
                 reg = feed(reg, id_bytes(frame_id, is_extended))
-            reg = feed(reg, payload[covered])
+            reg = feed(reg, covered(payload))
             if place == "after":
                 reg = feed(reg, id_bytes(frame_id, is_extended))
             if not ids_first:
@@ -222,11 +243,11 @@ class IntegrityScheme:
         return compute
 
     def _sum8_fn(self) -> Callable[[int, bool, bytes, int], int]:
-        covered, with_id, with_length = _byte_slice(self.first, self.last), self.include_id != "none", \
+        covered, with_id, with_length = byte_selector(self.first, self.last, self.skip), self.include_id != "none", \
             self.include_length
 
         def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
-            total = sum(payload[covered])
+            total = sum(covered(payload))
             if with_id:
                 total += sum(id_bytes(frame_id, is_extended))
             if with_length:
@@ -235,12 +256,13 @@ class IntegrityScheme:
         return compute
 
     def _nibble4_fn(self) -> Callable[[int, bool, bytes, int], int]:
-        covered, with_id, nibbles = _byte_slice(self.first, self.last), self.include_id != "none", NIBBLE_SUMS
+        covered, with_id, nibbles = byte_selector(self.first, self.last, self.skip), self.include_id != "none", \
+            NIBBLE_SUMS
         base, base_extended = self.base, self.base_extended
 
         def compute(frame_id: int, is_extended: bool, payload: bytes, counter: int) -> int:
             total = 0
-            for b in payload[covered]:
+            for b in covered(payload):
                 total += nibbles[b]
             if with_id:
                 for b in id_bytes(frame_id, is_extended):
@@ -253,26 +275,29 @@ class IntegrityScheme:
     def params(self) -> dict[str, Any]:
         """The scheme as plain data (JSON-ready), with the spec's own key names."""
         out: dict[str, Any] = {"scheme": self.name, "kind": self.kind, "width_bits": self.width_bits}
+        if self.kind == "none":
+            return out
+        out["bytes"] = [self.first, self.last]
+        if self.skip:
+            out["skip_bytes"] = list(self.skip)
         if self.kind in ("crc8", "crc16"):
             out.update(poly=self.poly, init=self.init, xor_out=self.xor_out, reflect=self.reflect,
-                       bytes=[self.first, self.last], include_id=self.include_id)
+                       include_id=self.include_id)
             if len(self.data_ids) == 1:
                 out.update(data_id=self.data_ids[0], data_id_at=self.data_id_at)
             elif self.data_ids:
                 out.update(data_ids=list(self.data_ids), data_id_at=self.data_id_at)
         elif self.kind == "sum8":
-            out.update(bytes=[self.first, self.last], include_id=self.include_id != "none",
-                       include_length=self.include_length)
-        elif self.kind == "nibble4":
-            out.update(bytes=[self.first, self.last], include_id=self.include_id != "none", base=self.base,
-                       base_extended=self.base_extended)
+            out.update(include_id=self.include_id != "none", include_length=self.include_length)
+        else:
+            out.update(include_id=self.include_id != "none", base=self.base, base_extended=self.base_extended)
         return out
 
     def describe(self) -> str:
         """One line: the scheme and its parameters (``hgs check-config``, ``hgs dbc``)."""
         if self.kind == "none":
             return "none (no checksum: staleness is the only integrity check)"
-        over = _range_text(self.first, self.last)
+        over = _range_text(self.first, self.last, self.skip)
         if self.kind == "sum8":
             parts = [p for p, on in (("the id bytes", self.include_id != "none"),
                                      ("the length", self.include_length)) if on]
@@ -294,10 +319,9 @@ class IntegrityScheme:
         return text if self.name == self.kind else f"{self.name} ({text})"
 
 
-def _range_text(first: int, last: int) -> str:
-    if (first, last) == (0, -1):
-        return "all payload bytes"
-    return f"payload bytes [{first}, {last}]"
+def _range_text(first: int, last: int, skip: tuple[int, ...]) -> str:
+    text = "all payload bytes" if (first, last) == (0, -1) else f"payload bytes [{first}, {last}]"
+    return text + (f" but {', '.join(str(i) for i in skip)}" if skip else "")
 
 
 def join(key: str, sub: str) -> str:
@@ -344,10 +368,23 @@ def _choice(spec: Mapping[str, Any], name: str, key: str, options: tuple[str, ..
     return value
 
 
+def _is_index(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool) and -64 <= v <= 63
+
+
+def _coverage(spec: Mapping[str, Any], key: str) -> dict[str, Any]:
+    """``first``, ``last`` and ``skip`` of the covered bytes (``bytes``, ``skip_bytes``)."""
+    first, last = _byte_range(spec, key)
+    skip = spec.get("skip_bytes", [])
+    if not isinstance(skip, list) or not all(_is_index(v) for v in skip):
+        raise ProtocolError(join(key, "skip_bytes"), "a list of byte indices in [-64, 63] (negative: from the end)",
+                            describe(skip))
+    return {"first": first, "last": last, "skip": tuple(int(v) for v in skip)}
+
+
 def _byte_range(spec: Mapping[str, Any], key: str) -> tuple[int, int]:
     value = spec.get("bytes", [0, -1])
-    ok = (isinstance(value, list) and len(value) == 2
-          and all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and -64 <= v <= 63 for v in value))
+    ok = isinstance(value, list) and len(value) == 2 and all(_is_index(v) for v in value)
     if not ok:
         raise ProtocolError(join(key, "bytes"), "[first, last]: two byte indices in [-64, 63] (negative: from the end)",
                             describe(value))
@@ -379,14 +416,12 @@ def _data_ids(spec: Mapping[str, Any], key: str) -> tuple[int, ...]:
 
 def _parse_crc(spec: Mapping[str, Any], key: str, kind: str) -> IntegrityScheme:
     top = (1 << WIDTHS[kind]) - 1
-    first, last = _byte_range(spec, key)
     return IntegrityScheme(
-        kind=kind,
+        kind=kind, **_coverage(spec, key),
         poly=_integer(spec, "poly", key, 1, top),
         init=_integer(spec, "init", key, 0, top, 0),
         xor_out=_integer(spec, "xor_out", key, 0, top, 0),
         reflect=_boolean(spec, "reflect", key, False),
-        first=first, last=last,
         include_id=_choice(spec, "include_id", key, ID_PLACES),
         data_ids=_data_ids(spec, key),
         data_id_at=_choice(spec, "data_id_at", key, DATA_ID_PLACES),
@@ -394,19 +429,17 @@ def _parse_crc(spec: Mapping[str, Any], key: str, kind: str) -> IntegrityScheme:
 
 
 def _parse_sum8(spec: Mapping[str, Any], key: str) -> IntegrityScheme:
-    first, last = _byte_range(spec, key)
     return IntegrityScheme(
-        kind="sum8", first=first, last=last,
+        kind="sum8", **_coverage(spec, key),
         include_id="before" if _boolean(spec, "include_id", key, False) else "none",
         include_length=_boolean(spec, "include_length", key, False),
     )
 
 
 def _parse_nibble4(spec: Mapping[str, Any], key: str) -> IntegrityScheme:
-    first, last = _byte_range(spec, key)
     base = _integer(spec, "base", key, 0, 0xF, 8)
     return IntegrityScheme(
-        kind="nibble4", first=first, last=last,
+        kind="nibble4", **_coverage(spec, key),
         include_id="before" if _boolean(spec, "include_id", key, True) else "none",
         base=base, base_extended=_integer(spec, "base_extended", key, 0, 0xF, base),
     )
