@@ -300,6 +300,18 @@ def test_describe_and_params():
         assert parse_scheme(again, "k") == s
 
 
+def test_check_signal():
+    honda = parse_scheme(HONDA, "k")
+    honda.check_signal(4, "units.honda-lkas.messages.STEERING_CONTROL.checksum")
+    with pytest.raises(ProtocolError) as e:
+        honda.check_signal(8, "units.honda-lkas.messages.STEERING_CONTROL.checksum")
+    assert (e.value.key, str(e.value)) == ("units.honda-lkas.messages.STEERING_CONTROL.checksum",
+                                           "a 4-bit checksum signal for scheme nibble4, got an 8-bit signal")
+    parse_scheme("j1850", "k").check_signal(8, "k")
+    with pytest.raises(ProtocolError, match="a 16-bit checksum signal for scheme crc16, got an 8-bit signal"):
+        parse_scheme({"scheme": "crc16", "poly": 0x1021}, "k").check_signal(8, "k")
+
+
 def test_check_counter():
     table = parse_scheme({**VW, "data_ids": list(range(16))}, "units.vw-hca.messages.HCA_01.checksum")
     table.check_counter(4, "units.vw-hca.messages.HCA_01.checksum")

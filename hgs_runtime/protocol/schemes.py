@@ -192,6 +192,12 @@ class IntegrityScheme:
                                 f"{1 << counter_bits} data IDs (one per value of the {counter_bits}-bit counter)",
                                 f"{len(self.data_ids)}")
 
+    def check_signal(self, length_bits: int, key: str) -> None:
+        """The checksum signal must be as wide as the scheme's value (8, 16 or 4 bits)."""
+        if self.kind != "none" and length_bits != self.width_bits:
+            raise ProtocolError(key, f"{_a(self.width_bits)} {self.width_bits}-bit checksum signal for scheme "
+                                     f"{self.name}", f"{_a(length_bits)} {length_bits}-bit signal")
+
     # -- the computations, one closure per kind, its constants bound once
 
     def _none_fn(self) -> Callable[[int, bool, bytes, int], int]:
@@ -317,6 +323,11 @@ class IntegrityScheme:
         elif self.data_ids:
             text += f", data IDs per counter [{' '.join(f'{d:02X}' for d in self.data_ids)}] at the {self.data_id_at}"
         return text if self.name == self.kind else f"{self.name} ({text})"
+
+
+def _a(number: int) -> str:
+    """The article before a number said aloud: an 8-bit, an 11-bit, a 4-bit."""
+    return "an" if str(number).startswith("8") or number in (11, 18) else "a"
 
 
 def _range_text(first: int, last: int, skip: tuple[int, ...]) -> str:
