@@ -51,6 +51,7 @@ def test_an_overlap_in_an_unrelated_message_does_not_reject_the_file(tmp_path):
     assert {m.name for m in db.messages} == {"STEER", "UNRELATED_HUD"}
     assert db.get_message_by_frame_id(0x120).get_signal_by_name("Angle").start == 16
     assert warnings == []
+    assert {m.name for m in load_dbcs(str(path), ["STEER"], KEY)[0].messages} == {"STEER", "UNRELATED_HUD"}
 
 
 def test_a_mapped_message_is_checked_strictly(tmp_path):

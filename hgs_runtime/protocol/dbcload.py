@@ -218,13 +218,15 @@ def check_message_strictly(message: Any, path: Path, key: str) -> None:
 
 
 def load_dbcs(paths: Sequence[str | Path], mapped: Iterable[str], key: str) -> tuple[Any, list[str]]:
-    """One cantools database from the DBC files ``paths``, and the warnings of reading them.
+    """One cantools database from the DBC files ``paths`` (or one path), and the warnings of reading them.
 
     ``mapped``: the names of the messages the profile uses (checked strictly; a name no file
     defines is left to the mapping to report). ``key``: the config key of the file list.
     Raises :class:`ProtocolError` (see the module text)."""
     import cantools
 
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
     if not paths:
         raise ProtocolError(key, "one DBC file or a list of them", "an empty list")
     merged = _Merged(key)
