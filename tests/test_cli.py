@@ -124,7 +124,10 @@ def test_check_config_and_dbc_print(capsys):
     assert _hgs(["dbc"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split()[:3] == ["group", "message", "id"] and set(lines[1]) <= {"-", " "}
-    assert any("HGS_TorqueCommand" in ln for ln in lines) and any(ln.startswith("CRC:") for ln in lines)
+    assert any("HGS_TorqueCommand" in ln for ln in lines) and any(ln.startswith("unit: reference") for ln in lines)
+    # the message table: one row per message with its direction, staleness, counter and integrity
+    eps = next(ln for ln in lines if ln.startswith("EPS_Status "))
+    assert "unit -> runtime" in eps and "25.0 ms" in eps and "4 bits" in eps and "CRC-8 SAE J1850" in eps
 
 
 def test_sim_runs_without_recording(capsys, tmp_path, monkeypatch):

@@ -72,9 +72,10 @@ def test_j1850_alias_is_the_reference_crc():
 
 def test_j1850_alias_on_the_reference_protocol_frames():
     """Every reference message with a CRC: the scheme gives the byte the generated codec wrote."""
-    cfg = yaml.safe_load((REPO / "config" / "default.yaml").read_text(encoding="utf-8"))["protocol"]
-    dbc = REPO / "dbc" / "hgs_eps.dbc"
-    proto = build_protocol(cantools.database.load_file(str(dbc)), str(dbc), cfg["signals"], cfg["messages"])
+    from hgs_runtime.config import load_config
+    from hgs_runtime.runtime import load_protocol
+
+    proto = load_protocol(load_config())  # the default config: the reference unit profile
     s = parse_scheme({"scheme": "j1850"}, "k")
     frames = [(proto.steering, proto.steering.encode([1.25, 0.17, 0.5, 0.3, 1], counter=c)) for c in range(16)]
     frames.append((proto.command, proto.command.encode([-2.5, 1], counter=7)))
