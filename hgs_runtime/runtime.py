@@ -20,6 +20,7 @@ from .protocol import ProtocolError, build_protocol, load_dbc
 from .step import StepConfig, StepParams
 from .supervisor import Ramps
 from .units import UnitProfile, load_profile, merged_messages
+from .yamlfile import Description
 from .watchdog import WatchdogConfig
 
 
@@ -48,7 +49,7 @@ def _profile_dbcs(profile: UnitProfile, files: list[str]) -> list:
     try:
         loaded = load_dbcs(files, sorted(mapped), "dbc")
     except ProtocolError as e:
-        raise ConfigError(profile.path, e.key, e.message) from None
+        raise ConfigError(profile.path, e.key, e.expected, Description(e.got)) from None
     db, warnings = loaded
     return list(db.messages), list(warnings)
 
@@ -106,7 +107,7 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
             unit_state_idle=idle, unit_state_active=active)
     except ProtocolError as e:
         file = profile.path if profile is not None and not e.key.startswith("protocol.") else cfg.source
-        raise ConfigError(file, e.key, e.message) from None
+        raise ConfigError(file, e.key, e.expected, Description(e.got)) from None
     return dataclasses.replace(protocol, load_warnings=tuple(warnings)) if warnings else protocol
 
 
@@ -161,11 +162,11 @@ def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple =
     if cmd.signs and cmd.signs[cmd.logical.index("torque_request")]:  # sign-magnitude: the magnitude either way
         lo, hi = -hi, hi
     if not (lo <= -limits.max_torque and limits.max_torque <= hi):
-        raise ConfigError(file, key, f"a signal whose range covers ±limits.max_torque_nm "
-                          f"({limits.max_torque:g} N·m); it carries {lo:g}..{hi:g} N·m")
+        raise ConfigError(file, key, f"a signal whose range covers ±limits.max_torque_nm ({limits.max_torque:g} N·m)",
+                          Description(f"{lo:g}..{hi:g} N·m"))
     if abs(field.factor) > limits.max_torque / 100.0:
-        raise ConfigError(file, key, f"a resolution of at most 1 % of the bound "
-                          f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
+        raise ConfigError(file, key, f"a resolution of at most 1 % of the bound ({limits.max_torque / 100.0:g} N·m)",
+                          Description(f"{abs(field.factor):g} N·m"))
     lc = profile.lifecycle if profile is not None else None
     if not zero_frame_reads_back(cmd, extra, lc.switch_on[-1].request if lc else -1, lc.idle if lc else 0):
         raise ConfigError(file, key, "a layout in which a zero, disabled command encodes to exactly "
@@ -192,6 +193,15 @@ def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
         seen[m.frame_id] = m.name
 
 
+def steering_slack(protocol, stale_periods: int, period: float) -> tuple:
+    """Per steering message (when there are several), how much longer than ``stale_periods``
+    loop periods it may stay silent: the same number of its own, longer, period (``period_s``)."""
+    parts = protocol.steering_parts
+    if len(parts) < 2:
+        return ()
+    return tuple(stale_periods * max(0.0, m.period - period) for m in parts)
+
+
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
                 preset_names: tuple[str, ...], initial_preset: int, limits: Limits, lifecycle=None) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
@@ -200,7 +210,8 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
     return StepConfig(
         period=period,
         feeds=FeedConfig(stale_after=stale_after, pair_window=2 * period + 1e-9,
-                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step),
+                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step,
+                         steering_slack=steering_slack(protocol, wd.stale_periods, period)),
         lane=LaneConfig(t_near=le.near_time_s, t_far=le.far_time_s,
                         use_sideslip=le.movement_direction == "yaw+sideslip",
                         diff_tau=cfg.guidance.derivative_time_constant_s,

@@ -89,8 +89,11 @@ def test_command_signal_layouts_that_cannot_mean_what_they_say_are_refused(tmp_p
     cfg = load_config(overrides=[f"protocol.dbc={dbc}"])
     with pytest.raises(ConfigError) as ei:
         build_params(cfg)
-    assert ei.value.key.startswith("protocol.signals.command.torque_request")
+    # (the reference unit profile maps the command signal, on the DBC the config names)
+    assert ei.value.key.startswith("signals.command.torque_request (HGS_TorqueCommand.TorqueRequest)")
+    assert ei.value.file.endswith("config/units/reference.yaml")
     assert expected in ei.value.expected
+    assert str(ei.value).count("expected") == 1
 
 
 @pytest.mark.parametrize("overrides, key", [

@@ -382,3 +382,24 @@ def test_toyota_profile_on_the_vendors_published_dbc_unmodified(tmp_path, capsys
     report = json.loads(capsys.readouterr().out)
     assert report["compare"]["identical"]
     assert report["integrity"]["STEER_TORQUE_SENSOR"]["accepted"] == 240
+
+
+def test_a_slower_steering_message_is_stale_after_its_own_periods(tmp_path):
+    """STEERING_SENSORS declared at 50 ms: silent for 3 × 50 ms it is stale, not after 3 loop periods."""
+    text = (UNITS / "honda-lkas.yaml").read_text(encoding="utf-8").replace(
+        "../../dbc/units/honda_lkas.dbc", str(REPO / "dbc" / "units" / "honda_lkas.dbc"))
+    text = text.replace("  STEERING_SENSORS:\n    counter: COUNTER\n",
+                        "  STEERING_SENSORS:\n    period_s: 0.05\n    counter: COUNTER\n")
+    profile = tmp_path / "honda.yaml"
+    profile.write_text(text, encoding="utf-8")
+    cfg, params = params_of(str(profile))
+    assert params.config.feeds.steering_slack == (0.0, pytest.approx(3 * (0.05 - 1 / 120)))
+    node = build_node(cfg, params)
+    sensors = params.protocol.steering_parts[1].frame_id
+
+    def frames(k):  # STEERING_SENSORS only in cycle 0
+        return [f for f in node.frames(k * params.period) if k == 0 or f.arbitration_id != sensors]
+
+    _, outs = _step_frames(params, frames, cycles=24)
+    stale = [k for k, (_, rec) in enumerate(outs) if rec.fault == Fault.STEERING_STALE]
+    assert stale and stale[0] == 19  # 3 × 50 ms = 0.15 s = 18 loop periods after cycle 0, then one more
