@@ -5,15 +5,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import cantools
 import pytest
-import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hgs_runtime.checker import Violation, check_command
 from hgs_runtime.limits import Limits, clamp, limit, quantise, rate_limit
-from hgs_runtime.protocol import build_protocol
 
 REPO = Path(__file__).resolve().parents[1]
 DT = 1.0 / 120.0
@@ -131,9 +128,10 @@ def test_limiter_reaches_a_reachable_target_at_once(lim, raw, dt):
 
 def test_limiter_through_the_command_frame():
     """The checker reads the command back from the encoded frame; that must pass too."""
-    cfg = yaml.safe_load((REPO / "config" / "default.yaml").read_text(encoding="utf-8"))["protocol"]
-    dbc = str(REPO / "dbc" / "hgs_eps.dbc")
-    proto = build_protocol(cantools.database.load_file(dbc, strict=True), dbc, cfg["signals"], cfg["messages"])
+    from hgs_runtime.config import load_config
+    from hgs_runtime.runtime import load_protocol
+
+    proto = load_protocol(load_config())  # the default config: the reference unit profile
     codec = proto.command
     i_t = codec.logical.index("torque_request")
     res = abs(codec.fields[i_t].factor)
