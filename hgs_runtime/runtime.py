@@ -189,7 +189,7 @@ def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
         if m.frame_id in seen:
             file, key = (profile.path, "runtime_dbc") if profile is not None else (cfg.source, "protocol.signals")
             raise ConfigError(file, key, "distinct arbitration ids for the mapped messages (11- and 29-bit alike)",
-                              f"{hex(m.frame_id)} for {seen[m.frame_id]} and {m.name}")
+                              Description(f"{hex(m.frame_id)} for {seen[m.frame_id]} and {m.name}"))
         seen[m.frame_id] = m.name
 
 

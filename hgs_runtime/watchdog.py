@@ -119,7 +119,8 @@ def find_fault(cfg: WatchdogConfig, feeds: Feeds, drained: Drained, bus_error: b
         return Fault.STEERING_STALE
     if vehicle_t is not None and t - vehicle_t > cfg.stale_after:
         return Fault.VEHICLE_STALE
-    if _too_many_bad(feeds.steering.history, cfg.invalid_to_fault) or _any_part_bad(feeds, cfg.invalid_to_fault):
+    if _too_many_bad(feeds.steering.history, cfg.invalid_to_fault) or (
+            feeds.steering_parts and _any_part_bad(feeds, cfg.invalid_to_fault)):
         return Fault.STEERING_INVALID
     if _too_many_bad(feeds.vehicle.history, cfg.invalid_to_fault):
         return Fault.VEHICLE_INVALID

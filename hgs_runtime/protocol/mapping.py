@@ -385,8 +385,8 @@ def _checksum(ctx: _Context, msg) -> tuple[Field | None, Any, bool]:
     field = compile_field(sig, msg.length, 1.0)
     width = int(getattr(scheme, "width_bits", field.length_bits) or field.length_bits)
     if width != field.length_bits:
-        raise ProtocolError(f"{key}.signal", f"a {width}-bit signal for the {scheme.kind} scheme",
-                            f"{sig.name}, a {field.length_bits}-bit signal")
+        raise ProtocolError(f"{key}.signal", f"a signal of {width} bits for the {scheme.kind} scheme",
+                            f"{sig.name}, a signal of {field.length_bits} bits")
     return field, scheme, False
 
 

@@ -73,13 +73,15 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
             sent = node.frames(t)
             state, out, rec = step(params, state, CycleInputs(k, sent), t)
             node.receive(cmd_id, out.command, cmd_len, t)
-            for j in range(len(extra)):
-                node.receive(extra[j][0], out.extra[j], extra[j][2], t, extra[j][1])
+            if extra:
+                for j in range(len(extra)):
+                    node.receive(extra[j][0], out.extra[j], extra[j][2], t, extra[j][1])
             if keep_frames:
                 frames_log.extend(sent)
                 frames_log.append(make_frame(cmd_id, out.command, cmd_len, cmd_ext, t, False))
-                for j in range(len(extra)):
-                    frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
+                if extra:
+                    for j in range(len(extra)):
+                        frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
                 if out.status is not None and st_codec is not None:
                     frames_log.append(make_frame(st_codec.frame_id, out.status, st_codec.length, st_codec.is_extended,
                                                  t, False))

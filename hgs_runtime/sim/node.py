@@ -150,6 +150,9 @@ class PlantNode:
         # every steering message: (codec, picker of its values from the sensor tuple)
         self._steer = [(sc, _source_picker(sc, _STEER_SOURCES)) for sc in (p.steering_parts or (p.steering,))]
         self.steer_counters = [0] * len(self._steer)
+        # what each steering frame needs per cycle, looked up once: (encode, picker, id, extended, length, modulus)
+        self._steer_fast = [(sc.encode, pick, sc.frame_id, sc.is_extended, sc.length,
+                             sc.modulus if sc.counter is not None else 0) for sc, pick in self._steer]
         self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
         self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
         seq = p.vehicle[0].sequence
@@ -193,9 +196,10 @@ class PlantNode:
             self.cmd_enable = bool(values[self._ei])
         elif self._no_enable:
             self.cmd_enable = True
-        mode = self._mode_rx.get((arbitration_id, bool(is_extended)))
-        if mode is not None:
-            self._request = int(values[mode[1]])
+        if self._mode_rx:
+            mode = self._mode_rx.get((arbitration_id, bool(is_extended)))
+            if mode is not None:
+                self._request = int(values[mode[1]])
         self.cmd_t = t
 
     def _receive_extra(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int,
@@ -277,27 +281,29 @@ class PlantNode:
     def _steering_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """The steering unit's frames: its sensors, its state, its counters (and the injected faults)."""
         s = self.plant.sensors()
-        self._switch_unit(t)
         if self._unit_model is not None:
+            self._switch_unit(t)
             unit_state = self._unit_reports
         else:
             unit_state = self._unit_active_state if self.cmd_enable and not self.timed_out else self._unit_idle_state
         if act and "unit-fault" in act:
             unit_state = self._unit_fault_state
         source = (s.driver_torque, s.wheel_angle, s.wheel_rate, s.motor_torque, unit_state)
-        for i in range(len(self._steer)):
-            sc: MessageCodec = self._steer[i][0]
-            counter = self.steer_counters[i]
-            payload = sc.encode(self._steer[i][1](source), counter)
-            if sc.counter is not None and not (act and "counter" in act):
-                self.steer_counters[i] = (counter + 1) % sc.modulus
-            dlc = sc.length
+        counters = self.steer_counters
+        for i in range(len(self._steer_fast)):
+            encode, pick, fid, ext, length, modulus = self._steer_fast[i]
+            counter = counters[i]
+            payload = encode(pick(source), counter)
+            if modulus and not (act and "counter" in act):
+                counters[i] = (counter + 1) % modulus
+            dlc = length
             if act:
+                sc: MessageCodec = self._steer[i][0]
                 if "crc" in act and sc.crc is not None:
                     payload = _flip_crc(sc, payload)
                 if "wrong-dlc" in act:
-                    payload, dlc = payload[:-1], sc.length - 1
-            out.append(make_frame(sc.frame_id, payload, dlc, sc.is_extended, t))
+                    payload, dlc = payload[:-1], length - 1
+            out.append(make_frame(fid, payload, dlc, ext, t))
 
     def _vehicle_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """The simulator's vehicle-state frames of one instant, all with its sequence value."""
