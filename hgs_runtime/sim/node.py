@@ -267,10 +267,10 @@ class PlantNode:
 
     def _switch_unit(self, t: float) -> None:
         """The emulated unit's lifecycle: the newest mode request taken, its state answered."""
-        model = self._unit_model
-        if model is None:
+        model, unit = self._unit_model, self.unit
+        if model is None or unit is None:
             return
-        self.unit, out = unit_step(model, self.unit, request=self._request, t=t)
+        self.unit, out = unit_step(model, unit, request=self._request, t=t)
         self._request = None
         if out.state is not None:
             self._unit_reports = out.state
