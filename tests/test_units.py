@@ -403,3 +403,35 @@ def test_a_slower_steering_message_is_stale_after_its_own_periods(tmp_path):
     _, outs = _step_frames(params, frames, cycles=24)
     stale = [k for k, (_, rec) in enumerate(outs) if rec.fault == Fault.STEERING_STALE]
     assert stale and stale[0] == 19  # 3 × 50 ms = 0.15 s = 18 loop periods after cycle 0, then one more
+
+
+def test_replay_integrity_counts_the_drains_rejections_per_message():
+    """The replay's integrity section: frames given to the step per input message, and the
+    drain's rejections of them by reason: a wrong checksum in cycle 3, cycle 4's frame again in
+    cycle 5 (a repeated counter), after which cycle 6's counter is two steps on (COUNTER)."""
+    from collections import Counter
+
+    from hgs_runtime.replay.report import add_integrity_report
+
+    cfg, params = params_of("vw-hca")
+    node = build_node(cfg, params)
+    eps = params.protocol.steering
+    cycles, rejections, state = [], Counter(), initial_state(params)
+    previous = None
+    for k in range(8):
+        frames = node.frames(k * params.period)
+        if k == 3:
+            frames = [make_frame(f.arbitration_id, bytes([f.data[0] ^ 0x5A]) + f.data[1:], f.dlc, f.is_extended_id)
+                      if f.arbitration_id == eps.frame_id else f for f in frames]
+        if k == 5:
+            frames = [previous if f.arbitration_id == eps.frame_id else f for f in frames]
+        previous = next(f for f in frames if f.arbitration_id == eps.frame_id)
+        state, out, _ = step(params, state, CycleInputs(k, frames), k * params.period)
+        rejections.update(out.rejections)
+        cycles.append(frames)
+    report: dict = {}
+    add_integrity_report(report, params.protocol, cycles, rejections)
+    assert report["integrity"]["LH_EPS_03"] == {
+        "group": "steering", "id": "0x9F", "frames": 8, "accepted": 5, "rejected": 3,
+        "rejected_by_reason": {"COUNTER": 1, "CRC": 1, "REPEATED": 1}}
+    assert report["integrity"]["SIM_VehiclePose"]["accepted"] == 8

@@ -19,6 +19,8 @@ def unit_lines(cfg, params) -> list[str]:
         lines.append(f"unit: {profile.name} ({profile.path})" + (f": {profile.description}"
                                                                   if profile.description else ""))
         lines += [f"warning: {w}" for w in profile_warnings(profile, proto)]
+        if profile.lifecycle is not None:
+            lines.append(f"lifecycle: {profile.lifecycle.summary()}")
     lines += [f"warning: {w}" for w in proto.load_warnings]
     rows = describe_messages(proto, cfg.period_s, cfg.watchdog.stale_periods)
     return lines + format_columns([MESSAGE_HEADER, *rows]).splitlines()

@@ -88,6 +88,10 @@ def _print_report(rep: dict, compare: bool) -> None:
     print(f"missed / late / tx-fail  {cy['missed_cycles']} / {cy['late_cycles']} / {cy['tx_failed_cycles']}")
     if rep.get("realtime_factor"):
         print(f"replay                   {rep['replay_s']:.2f} s, {rep['realtime_factor']:.0f}x real time")
+    for name, m in rep.get("integrity", {}).items():
+        reasons = ", ".join(f"{r} {n}" for r, n in m["rejected_by_reason"].items())
+        print(f"{'input ' + name:<24} {m['frames']} frames, {m['accepted']} accepted"
+              + (f", {m['rejected']} rejected ({reasons})" if m["rejected"] else ""))
     for k, v in rep["faults"].items():
         print(f"fault                    {k}: {v['cycles']} cycles, first at cycle {v['first_cycle']}")
     if compare:
