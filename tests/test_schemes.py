@@ -371,3 +371,58 @@ def test_bad_spec(spec, key, text):
     with pytest.raises(ProtocolError) as e:
         parse_scheme(spec, K)
     assert (e.value.key, str(e.value)) == (key, text)
+
+
+# ---------------------------------------------------------------------------
+# every scheme detects any single flipped bit it covers
+
+DETECTING = {
+    "j1850": ("j1850", 8, 7, 0xFF),
+    "toyota": (TOYOTA, 5, 4, 0xFF),
+    "honda": (HONDA, 5, 4, 0x0F),
+    "vw": ({**VW, "data_id": 0xDA}, 8, 0, 0xFF),
+    "crc16": ({"scheme": "crc16", "poly": 0x1021, "init": 0xFFFF, "bytes": [0, -3]}, 64, None, None),
+}
+
+
+@HSET
+@given(name=st.sampled_from(sorted(DETECTING)), data=st.data())
+def test_a_single_flipped_bit_is_rejected(name, data):
+    spec, length, checksum_byte, mask = DETECTING[name]
+    s = parse_scheme(spec, "k")
+    payload = bytearray(data.draw(st.binary(min_size=length, max_size=length)))
+    if checksum_byte is None:  # crc16 in the last two bytes, little-endian
+        payload[-2:] = b"\0\0"
+        payload[-2:] = s.compute(0x50, False, bytes(payload), 0).to_bytes(2, "little")
+        covered = [(i, b) for i in range(length - 2) for b in range(8)]
+    else:
+        payload[checksum_byte] &= ~mask & 0xFF
+        value = s.compute(0x2E4, False, bytes(payload), 3)
+        payload[checksum_byte] |= value
+        assert accepts(s, 0x2E4, bytes(payload), checksum_byte, mask=mask, counter=3)
+        covered = [(i, b) for i in range(length) for b in range(8)
+                   if (i, b) not in {(checksum_byte, k) for k in range(8) if mask >> k & 1}]
+    byte, bit = data.draw(st.sampled_from(covered))
+    flipped = bytearray(payload)
+    flipped[byte] ^= 1 << bit
+    if checksum_byte is None:
+        cleared = bytes(flipped[:-2]) + b"\0\0"
+        assert s.compute(0x50, False, cleared, 0) != int.from_bytes(flipped[-2:], "little")
+    else:
+        assert not accepts(s, 0x2E4, bytes(flipped), checksum_byte, mask=mask, counter=3)
+
+
+@HSET
+@given(n=st.integers(0, 64), first=st.integers(-8, 8), last=st.integers(-8, 70),
+       skip=st.lists(st.integers(-64, 63), max_size=5))
+def test_covered_bytes(n, first, last, skip):
+    """The covered bytes: the inclusive range, negative from the end, without the skipped ones."""
+    from hgs_runtime.protocol.schemes import byte_selector
+
+    payload = bytes(range(100, 100 + n))
+    stop = None if last == -1 else last + 1
+    left_out = {i % n for i in skip if -n <= i < n} if n else set()
+    want = bytes(payload[i] for i in range(n)[first:stop] if i not in left_out)
+    select = byte_selector(first, last, tuple(skip))
+    assert select(payload) == want
+    assert select(payload) == want  # the second call from the cached cuts

@@ -116,20 +116,33 @@ def _byte_slice(first: int, last: int) -> slice:
 
 def byte_selector(first: int, last: int, skip: tuple[int, ...]) -> Callable[[bytes], bytes]:
     """The covered bytes of a payload: ``[first, last]`` without the ``skip`` indices (negative
-    counting from the end); the indices are worked out once per payload length."""
+    counting from the end), as slices worked out once per payload length."""
     covered = _byte_slice(first, last)
     if not skip:
         return lambda payload: payload[covered]
-    picks: dict[int, tuple[int, ...]] = {}
+    runs: dict[int, tuple[slice, ...]] = {}
 
     def select(payload: bytes) -> bytes:
         n = len(payload)
-        idx = picks.get(n)
-        if idx is None:
-            left_out = {i % n for i in skip if -n <= i < n}
-            idx = picks[n] = tuple(i for i in range(n)[covered] if i not in left_out)
-        return bytes(map(payload.__getitem__, idx))
+        cuts = runs.get(n)
+        if cuts is None:
+            cuts = runs[n] = _runs(range(n)[covered], {i % n for i in skip if -n <= i < n})
+        return b"".join([payload[c] for c in cuts])
     return select
+
+
+def _runs(indices: range, left_out: set[int]) -> tuple[slice, ...]:
+    """``indices`` without ``left_out``, as slices of consecutive indices."""
+    cuts: list[slice] = []
+    start = None
+    for i in [*indices, None]:
+        if i is not None and i not in left_out:
+            start = i if start is None else start
+            continue
+        if start is not None:
+            cuts.append(slice(start, (indices[-1] + 1) if i is None else i))
+            start = None
+    return tuple(cuts)
 
 
 @dataclass(frozen=True)
