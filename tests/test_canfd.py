@@ -131,7 +131,7 @@ def test_blf_can_fd_message_64_objects(tmp_path):
 
 def test_blf_objects_that_are_not_frames_are_counted_and_named(tmp_path):
     classic = can.Message(arbitration_id=0x110, data=bytes(8), timestamp=5.0)
-    writer_objects = [(None, classic, 5.0), (999, b"\x00" * 12, 5.001), (999, b"\x00" * 4, 5.002),
+    writer_objects = [(None, classic, 5.0), (999, b"\x00" * 12, 5.001), (999, b"\x00" * 5, 5.002),
                       (None, classic, 5.003), (96, b"\x00" * 40, 5.004)]
     path = write_blf(tmp_path / "odd.blf", writer_objects)
     log = read_log(path)
