@@ -81,6 +81,23 @@ def test_a_big_endian_overlap_in_a_mapped_message(tmp_path):
     load_dbcs([ok], ["MOTO"], KEY)  # A ends at bit 12 of the sawtooth (byte 1, bit 4); C is bits 11..8
 
 
+def test_a_range_beyond_the_signals_bits_is_warned_about(tmp_path):
+    text = HEADER + """BO_ 740 LKA: 6 A
+ SG_ TorqueCmd : 15|16@0- (1,0) [0|65535] "" B
+ SG_ Angle : 31|16@0- (0.1,0) [-500|500] "" B
+ SG_ Flag : 40|1@1+ (1,0) [0|255] "" B
+
+"""
+    path = write(tmp_path, "lka.dbc", text)
+    _, warnings = load_dbcs([path], ["LKA"], KEY)
+    assert warnings == [
+        f"{path}: LKA.TorqueCmd: the DBC range [0|65535] reaches beyond what its 16 signed bits hold "
+        "([-32768|32767])",
+        f"{path}: LKA.Flag: the DBC range [0|255] reaches beyond what its 1 unsigned bit holds ([0|1])",
+    ]  # a range narrower than the bits (Angle: +-500 of +-3276.8) is the DBC's to set
+    assert load_dbcs([path], [], KEY)[1] == []  # only mapped messages are looked at
+
+
 def test_signal_bits_of_both_byte_orders():
     db = cantools.database.load_string(HEADER + """BO_ 300 M: 8 A
  SG_ LE : 36|8@1+ (1,0) [0|255] "" B
@@ -272,17 +289,30 @@ def _loads_plainly(path: Path, mapped: list[str]) -> bool:
 
 PUBLISHED = [
     # file (relative to opendbc/dbc), mapped messages, the warnings' kinds
-    ("generator/toyota/toyota_nodsu_pt.dbc", ["STEERING_LKA", "STEER_TORQUE_SENSOR", "EPS_STATUS"], []),
-    ("generator/toyota/toyota_tnga_k_pt.dbc", ["STEERING_LKA", "STEER_TORQUE_SENSOR", "EPS_STATUS"], []),
+    ("generator/toyota/toyota_nodsu_pt.dbc", ["STEERING_LKA", "STEER_TORQUE_SENSOR", "EPS_STATUS"],
+     ["range STEERING_LKA.STEER_TORQUE_CMD"]),
+    ("generator/toyota/toyota_tnga_k_pt.dbc", ["STEERING_LKA", "STEER_TORQUE_SENSOR", "EPS_STATUS"],
+     ["range STEERING_LKA.STEER_TORQUE_CMD"]),
     ("generator/honda/honda_civic_touring_2016_can.dbc", ["STEERING_CONTROL", "STEER_STATUS", "STEERING_SENSORS"],
-     ["comment", "comment"]),
+     ["comment", "comment", "range STEER_STATUS.STEER_ANGLE_RATE"]),
     ("generator/honda/honda_civic_hatchback_ex_2017_can.dbc", ["STEERING_CONTROL", "STEER_STATUS",
                                                               "STEERING_SENSORS"],
-     ["comment", "comment", "29-bit", "29-bit"]),
-    ("hyundai_kia_generic.dbc", ["LKAS11", "MDPS12", "SAS11"], ["comment", "comment"]),
-    ("generator/hyundai/hyundai_canfd.dbc", ["LKAS", "MDPS"], []),
+     ["comment", "comment", "29-bit", "29-bit", "range STEER_STATUS.STEER_ANGLE_RATE"]),
+    ("hyundai_kia_generic.dbc", ["LKAS11", "MDPS12", "SAS11"],
+     ["comment", "comment", "range LKAS11.CR_Lkas_StrToqReq", "range MDPS12.CR_Mdps_StrColTq"]),
+    ("generator/hyundai/hyundai_canfd.dbc", ["MDPS"], []),
     ("vw_mqb.dbc", ["HCA_01", "LH_EPS_03"], []),
 ]
+
+
+def _kind(warning: str) -> str:
+    if "dropped a comment" in warning:
+        return "comment"
+    if "29-bit" in warning:
+        return "29-bit"
+    if "the DBC range" in warning:
+        return "range " + warning.split(": ")[1]
+    return warning
 
 
 @pytest.mark.parametrize("name,mapped,kinds", PUBLISHED, ids=[Path(p[0]).name for p in PUBLISHED])
@@ -292,8 +322,7 @@ def test_published_vendor_files_load_unmodified(name, mapped, kinds):
     db, warnings = load_dbcs([path], mapped, KEY)
     names = {m.name for m in db.messages}
     assert set(mapped) <= names
-    found = ["comment" if "dropped a comment" in w else "29-bit" if "29-bit" in w else w for w in warnings]
-    assert found == kinds
+    assert [_kind(w) for w in warnings] == kinds
 
 
 @pytest.mark.parametrize("name,mapped", [

@@ -15,7 +15,9 @@
 * the messages of all files are merged: the same frame id (or message name) defined differently
   in two files is an error naming both;
 * the messages the profile maps are then checked strictly: no two signals overlapping (unless
-  they belong to different multiplexer values), no signal beyond the message's length.
+  they belong to different multiplexer values), no signal beyond the message's length; a
+  signal whose DBC range reaches beyond what its bits hold (Toyota's ``STEER_TORQUE_CMD``,
+  signed, ``[0|65535]``) is warned about.
 
 Errors are :class:`~.errors.ProtocolError` at the config key given (``<key>[i]`` for the i-th
 of several files); warnings come back as plain lines for the caller to log or print.
@@ -217,6 +219,30 @@ def check_message_strictly(message: Any, path: Path, key: str) -> None:
             owner.setdefault(bit, []).append(signal)
 
 
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def range_warnings(message: Any, path: Path) -> list[str]:
+    """The signals of a mapped message whose DBC ``[min|max]`` reaches beyond what their bits
+    can hold (e.g. ``[0|65535]`` on a signed 16-bit signal): a range check against the DBC would
+    refuse values the signal carries, so the profile should set the range itself."""
+    out = []
+    for s in message.signals:
+        if s.minimum is None or s.maximum is None or (s.minimum == 0 and s.maximum == 0):
+            continue
+        lo_raw = -(1 << (s.length - 1)) if s.is_signed else 0
+        hi_raw = (1 << (s.length - 1)) - 1 if s.is_signed else (1 << s.length) - 1
+        lo, hi = sorted((lo_raw * s.scale + s.offset, hi_raw * s.scale + s.offset))
+        tol = abs(s.scale) * 0.5
+        if s.minimum < lo - tol or s.maximum > hi + tol:
+            kind = "signed" if s.is_signed else "unsigned"
+            bits = f"{s.length} {kind} bits hold" if s.length > 1 else f"1 {kind} bit holds"
+            out.append(f"{path}: {message.name}.{s.name}: the DBC range [{_fmt(s.minimum)}|{_fmt(s.maximum)}] "
+                       f"reaches beyond what its {bits} ([{_fmt(lo)}|{_fmt(hi)}])")
+    return out
+
+
 def load_dbcs(paths: Sequence[str | Path], mapped: Iterable[str], key: str) -> tuple[Any, list[str]]:
     """One cantools database from the DBC files ``paths`` (or one path), and the warnings of reading them.
 
@@ -242,6 +268,7 @@ def load_dbcs(paths: Sequence[str | Path], mapped: Iterable[str], key: str) -> t
     for name in mapped:
         if name in merged.by_name:
             check_message_strictly(merged.by_name[name][0], merged.origin(name), key)
+            warnings.extend(range_warnings(merged.by_name[name][0], merged.origin(name)))
     db = cantools.database.can.Database(messages=merged.messages(), strict=False)
     db.refresh()
     return db, warnings
