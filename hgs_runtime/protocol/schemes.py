@@ -1,6 +1,6 @@
 """Integrity schemes as data: a named, parameterised checksum read from a profile's YAML.
 
-A message's ``checksum`` (or ``crc``) entry names a scheme and its parameters;
+A message's checksum entry in a unit profile names a scheme and its parameters;
 :func:`parse_scheme` checks it and returns an immutable :class:`IntegrityScheme` whose
 :meth:`~IntegrityScheme.compute` gives the value of the checksum signal for one frame.
 The caller clears the checksum signal's own bits in the payload first, so a scheme never
@@ -28,12 +28,12 @@ reflection and final XOR)
     ``data_id_at`` ``end`` (after the covered bytes and the id, default) or ``start``.
 
 ``sum8`` (the low byte of a sum)
-    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (true: add the identifier's bytes, little-endian,
-    2 or 4 as above), ``include_length`` (true: add the payload length in bytes).
+    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (true: add the identifier's bytes,
+    little-endian, 2 or 4 as above), ``include_length`` (true: add the payload length in bytes).
 
 ``nibble4`` (a 4-bit sum of nibbles: ``(base - sum) mod 16``)
-    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (add the identifier's nibbles, default true),
-    ``base`` (default 8), ``base_extended`` (the base for a 29-bit id; default ``base``).
+    ``bytes``, ``skip_bytes`` (as above), ``include_id`` (add the identifier's nibbles, default
+    true), ``base`` (default 8), ``base_extended`` (the base for a 29-bit id; default ``base``).
 
 Examples — VW's HCA_01 (AUTOSAR CRC-8H2F with a data ID after the payload), Toyota's
 additive checksum and Honda's nibble checksum::
