@@ -72,10 +72,12 @@ latched — kept through a shutdown, and set by a shutdown request that timed ou
 ``unit_cleared``, ``unit_dropped``, ``unit_timeout``, ``unit_fault_reset``.
 
 **Use** in the step, once per cycle, for a profile with a lifecycle: ``unit_state`` is the
-steering sample's unit state (None while there is none or the feed is stale), ``want_on`` the
-host's enable request, ``shutdown`` the shell's shutdown request once the torque has ramped out,
-``reset`` the fault reset; the command then carries ``request`` in the unit's mode-request
-signal and is 0 N·m, disabled unless ``on``. The shell keeps cycling after a shutdown until
+steering sample's unit state (None while there is none or the feed is stale); ``want_on`` the
+host's enable request, or the torque still ramping out (the previous cycle's ramp gain above 0,
+so that a withdrawn request ramps the torque out before the unit is switched off); ``shutdown``
+the shell's shutdown request once the torque has ramped out (that gain at 0); ``reset`` the
+fault reset. The command then carries ``request`` in the unit's mode-request signal and is
+0 N·m, disabled unless ``on``. The shell keeps cycling after a shutdown until
 ``off_done``, at most :meth:`LifecycleConfig.shutdown_bound_s` (plus the ramp-out).
 """
 
