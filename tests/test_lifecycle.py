@@ -628,6 +628,19 @@ def test_torque_only_when_on_and_every_shutdown_ends(scenario):
     assert all(done[done.index(True):])
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(0, 300), max_size=8), st.integers(0, 320))
+def test_a_sound_unit_is_never_sent_a_request_out_of_order(toggles, shutdown):
+    rig = Rig()
+    toggles = sorted(toggles)
+    for k in range(320 + len(rig.cfg.switch_off) * TIMEOUT):
+        want = sum(1 for c in toggles if c <= k) % 2 == 0
+        rig.cycle(want_on=want, shutdown=k >= shutdown)
+    assert not rig.unit_events()  # every request was one the unit takes
+    assert not any(o.error for o in rig.outs)
+    assert rig.outs[-1].off_done and rig.feedback == READY
+
+
 @settings(max_examples=15, deadline=None)
 @given(scenarios())
 def test_same_inputs_same_outputs(scenario):
