@@ -8,7 +8,8 @@ in one sentence what it found; a failing check's sentence names the problem.
 feeds          every input message at its expected rate, its frames valid, no gap
                the runtime would call stale
 zero offset    the driver-torque sensor's mean with hands off
-latency        command → the unit's echoed motor torque, at half of each step
+latency        command → the unit's echoed motor torque, at half of each step (a unit
+               that echoes none: the dead time fitted to the wheel's response)
 response       the wheel's response to the torque pulses against the plant model's
                (``config/plant.yaml`` through :class:`hgs_runtime.sim.plant.Plant`):
                its sign and its scale (least-squares gain)
@@ -65,11 +66,14 @@ class Check:
 
 def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: float,
                 th: Thresholds) -> Check:
-    """Rate, integrity and gaps of every input message (a control message is optional).
+    """Rate, integrity and gaps of every input message (a control message is optional), each
+    judged on its own: against its own rate and staleness limit where the message has them
+    (``MessageStats.expected_hz``, ``stale_s``: a steering message of a profile slower than the
+    loop), else ``rate_hz`` and ``stale_after``.
 
-    A gap fails when it is longer than the staleness limit plus a period: the runtime, which
-    judges a feed's age once a period, then sees it stale in at least one cycle whatever
-    its phase."""
+    A gap fails when it is longer than the staleness limit plus the loop's period: the
+    runtime, which judges a feed's age once a period, then sees it stale in at least one
+    cycle whatever its phase."""
     problems: list[str] = []
     notes: list[str] = []
     figures = {}
@@ -79,16 +83,17 @@ def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: flo
         if st.frames == 0:
             (notes if st.group == "control" else problems).append(f"{name}: no frames")
             continue
-        rate = f["rate_hz"]
-        if abs(rate / rate_hz - 1.0) > th.rate_tolerance:
-            problems.append(f"{name}: {rate:.1f} Hz, expected {rate_hz:g} Hz ±{th.rate_tolerance:.0%}")
+        rate, expected = f["rate_hz"], st.expected_hz or rate_hz
+        stale = st.stale_s if st.stale_s is not None else stale_after
+        if abs(rate / expected - 1.0) > th.rate_tolerance:
+            problems.append(f"{name}: {rate:.1f} Hz, expected {expected:g} Hz ±{th.rate_tolerance:.0%}")
         bad = f["rejected_total"]
         if bad > th.max_rejected_share * st.frames:
             reasons = ", ".join(f"{r} {n}" for r, n in sorted(st.rejected.items()))
             problems.append(f"{name}: {bad} of {st.frames} frames rejected ({reasons})")
-        if st.max_gap_s > stale_after + 1.0 / rate_hz:  # a gap this long is a stale feed in some cycle
+        if st.max_gap_s > stale + 1.0 / rate_hz:  # a gap this long is a stale feed in some cycle
             problems.append(f"{name}: a gap of {st.max_gap_s * 1e3:.0f} ms (the runtime faults a feed older "
-                            f"than {stale_after * 1e3:.0f} ms)")
+                            f"than {stale * 1e3:.0f} ms)")
     if problems:
         message = "input feeds: " + "; ".join(problems)
     else:
@@ -167,6 +172,22 @@ def check_latency(commands: Sequence[CommandRow], steering: Sequence[SteeringRow
                          f"{lat[0] * 1e3:.0f}–{lat[-1] * 1e3:.0f} ms; limit {th.max_latency_s * 1e3:.0f} ms)")
 
 
+def check_response_latency(dead_time_s: float, motor_time_constant_s: float, period: float,
+                           th: Thresholds) -> Check:
+    """The latency of a unit that echoes no motor torque: the dead time that fits the wheel's
+    response best (:func:`fitted_dead_time`, to a period) plus the motor's time constant,
+    comparable with an echo's half-step delay."""
+    latency = dead_time_s + motor_time_constant_s
+    figures = {"median_s": latency, "dead_time_s": dead_time_s, "resolution_s": period, "from": "wheel response"}
+    said = (f"command latency {latency * 1e3:.0f} ms (from the wheel's response, ±{period * 1e3:.0f} ms: "
+            f"the unit echoes no motor torque)")
+    if latency > th.max_latency_s:
+        return Check(name="latency", passed=False, figures=figures,
+                     message=f"{said} exceeds {th.max_latency_s * 1e3:.0f} ms")
+    return Check(name="latency", passed=True, figures=figures,
+                 message=f"{said}; limit {th.max_latency_s * 1e3:.0f} ms")
+
+
 # ---------------------------------------------------------------------------
 # sign and scale of the wheel's response
 
@@ -238,6 +259,22 @@ def expected_response(plant_params: PlantParams, commands: Sequence[CommandRow],
     return Response(t=t_out, command=cmd_out, measured=meas, expected=exp, speed=v, delay_s=delay_s)
 
 
+def fitted_dead_time(plant_params: PlantParams, commands: Sequence[CommandRow], steering: Sequence[SteeringRow],
+                     start_t: float, end_t: float, period: float, speed: float, max_delay_s: float) -> float:
+    """The dead time (a whole number of periods up to ``max_delay_s``) with which the plant
+    model's response fits the measured wheel angle best (least squares, the gain free, so a
+    wrong sign or scale does not bias it)."""
+    best, best_residual = 0.0, math.inf
+    for k in range(int(max_delay_s / period) + 1):
+        resp = expected_response(plant_params, commands, steering, start_t, end_t, period, speed, k * period)
+        pp = sum(p * p for p in resp.expected)
+        mp = sum(m * p for m, p in zip(resp.measured, resp.expected))
+        residual = sum(m * m for m in resp.measured) - (mp * mp / pp if pp > 0.0 else 0.0)
+        if residual < best_residual - 1e-15:
+            best, best_residual = k * period, residual
+    return best
+
+
 def check_response(resp: Response, amplitude: float, echo_gain: float, th: Thresholds) -> Check:
     """Sign and scale of the wheel's response against the plant model's."""
     gain = resp.gain()
@@ -245,8 +282,9 @@ def check_response(resp: Response, amplitude: float, echo_gain: float, th: Thres
     figures = {"gain": gain, "echo_gain": echo_gain, "first_peak_measured_deg": meas / DEG,
                "first_peak_expected_deg": exp / DEG, "model_speed_mps": resp.speed, "model_delay_s": resp.delay_s}
     side = {True: "left", False: "right"}
-    said = (f"{meas / DEG:+.1f}° where the plant expects {exp / DEG:+.1f}°, to the {side[exp > 0.0]}; "
-            f"echoed motor torque {echo_gain:+.2f}× the command")
+    said = f"{meas / DEG:+.1f}° where the plant expects {exp / DEG:+.1f}°, to the {side[exp > 0.0]}"
+    if math.isfinite(echo_gain):  # (a unit may echo no motor torque)
+        said += f"; echoed motor torque {echo_gain:+.2f}× the command"
     if not math.isfinite(gain):
         return Check(name="response", passed=False, figures=figures,
                      message="torque response: the plant model expects no wheel movement (no pulse was sent)")

@@ -9,12 +9,15 @@
    and the longest gap per message (:class:`MessageStats`);
 2. keeps every valid steering frame as a :class:`SteeringRow` (its time, echoed motor
    torque, wheel angle, driver torque) and the newest vehicle speed;
-3. sends one command frame: the torque the playing :class:`Program` asks for, shaped by
-   the runtime's limiter (:func:`hgs_runtime.limits.limit`, with the commissioning
-   limits: at most 0.5 N·m, the config's rates) and held to the same limits by the
-   independent output checker (:func:`hgs_runtime.checker.check_command`) on the frame
-   as decoded back from its bytes. A refused frame is never sent: a zero, disabled one
-   goes out instead and the program is aborted.
+3. sends the cycle's command messages, made by the step's own command phase
+   (:func:`hgs_runtime.command.command`): the torque the playing :class:`Program` asks
+   for, shaped by the runtime's limiter (with the commissioning limits: at most 0.5 N·m,
+   the config's rates) and held to the same limits by the independent output checker on
+   the frames as decoded back from their bytes. A refused frame is never sent: a zero,
+   disabled one goes out instead and the program is aborted. A unit with a lifecycle
+   (:mod:`hgs_runtime.lifecycle`) gets the lifecycle phase's mode request in them: it is
+   switched on by :meth:`Link.switch_on` and off by :meth:`Link.switch_off` (and always
+   before the link stops).
 
 A program is aborted, and the torque cut to 0 at once, on a refused frame, a steering
 unit that reports its fault state, no valid steering frame for longer than the routine
@@ -32,21 +35,32 @@ from typing import Callable
 
 import can
 
-from ..checker import Violation, check_command
-from ..command import CommandLayout, encode_command, read_back
+from ..checker import Violation
+from ..command import Command, CommandConfig, CommandLayout, CommandState, command, dt_since_command, \
+    encode_command, encode_extras
+from ..frames import is_fd_payload
 from ..feeds import CounterTrack, counter_step_ok, track_counter
-from ..limits import Limits, limit
-from ..protocol import Protocol, RejectReason
+from ..lifecycle import LifecycleConfig, LifecycleState, lifecycle
+from ..limits import Limits
+from ..protocol import MessageCodec, Protocol, RejectReason
+from ..supervisor import Mode, Supervision
 
 INPUT_GROUPS = ("steering", "vehicle", "control")
+STEERING_SIGNALS = ("motor_torque", "wheel_angle", "driver_torque", "unit_state")
+# the supervision the command phase is given: a program playing (full gain), or none (torque 0 at once)
+PLAYING = Supervision(mode=Mode.NORMAL, gain=1.0)
+IDLE = Supervision(mode=Mode.FAULT, gain=0.0)
 
 
 class MessageStats:
     """Frames of one input message over a measuring window."""
 
-    def __init__(self, *, name: str, group: str) -> None:
+    def __init__(self, *, name: str, group: str, expected_hz: float | None = None,
+                 stale_s: float | None = None) -> None:
         self.name = name
         self.group = group
+        self.expected_hz = expected_hz  # the message's own rate (None: the loop's)
+        self.stale_s = stale_s  # the runtime's staleness limit for it (None: the config's)
         self.frames = 0  # all frames with the message's id
         self.rejected: dict[str, int] = {}  # reason name -> count
         self.first_t: float | None = None
@@ -149,10 +163,15 @@ def _plausible(ts: float, now: float) -> float:
 class _Judge:
     """Judges the frames of every mapped input message and keeps their figures."""
 
-    def __init__(self, protocol: Protocol, resync_after: float) -> None:
+    def __init__(self, protocol: Protocol, resync_after: float, steering_slack: tuple = ()) -> None:
         self.protocol = protocol
         self.resync_after = resync_after
         self.routes = {key: codec for key, codec in protocol.by_id().items() if codec.group in INPUT_GROUPS}
+        # per message: its own rate and the staleness limit the runtime holds it to (a steering
+        # message slower than the loop gets its slack, see hgs_runtime.feeds)
+        slack = dict(zip((c.name for c in protocol.steering_parts), steering_slack))
+        self.expect = {c.name: (1.0 / c.period if c.period > 0.0 else None, resync_after + slack.get(c.name, 0.0))
+                       for c in self.routes.values()}
         self.stats: dict[str, MessageStats] = {}
         self.tracks: dict[str, CounterTrack] = {}
         self.sequences: dict[str, int] = {}
@@ -160,11 +179,12 @@ class _Judge:
         self.reset()
 
     def reset(self) -> None:
-        self.stats = {c.name: MessageStats(name=c.name, group=c.group) for c in self.routes.values()}
+        self.stats = {c.name: MessageStats(name=c.name, group=c.group, expected_hz=self.expect[c.name][0],
+                                           stale_s=self.expect[c.name][1]) for c in self.routes.values()}
         self.unknown = 0
 
-    def judge(self, msg: can.Message, t: float) -> tuple[str, tuple] | None:
-        """``(group, values)`` of a valid input frame, else None (the frame is counted either way)."""
+    def judge(self, msg: can.Message, t: float) -> tuple[MessageCodec, tuple] | None:
+        """``(codec, values)`` of a valid input frame, else None (the frame is counted either way)."""
         codec = self.routes.get((msg.arbitration_id, bool(msg.is_extended_id)))
         if codec is None:
             self.unknown += 1
@@ -179,14 +199,15 @@ class _Judge:
             reason = counter_step_ok(self.sequences.get(codec.name, -1), sequence, modulus, modulus - 1)
             self.sequences[codec.name] = sequence
         self.stats[codec.name].count(t, reason)
-        return (codec.group, values) if reason is RejectReason.NONE else None
+        return (codec, values) if reason is RejectReason.NONE else None
 
 
 class Link:
     """The commissioning loop on ``bus`` (see the module text)."""
 
     def __init__(self, *, bus: can.BusABC, protocol: Protocol, period: float, limits: Limits, stale_after: float,
-                 bounds: Bounds, clock: Callable[[], float] = time.perf_counter) -> None:
+                 bounds: Bounds, clock: Callable[[], float] = time.perf_counter, layout: CommandLayout | None = None,
+                 lifecycle: LifecycleConfig | None = None, steering_slack: tuple = ()) -> None:
         self.bus = bus
         self.protocol = protocol
         self.period = period
@@ -194,11 +215,16 @@ class Link:
         self.stale_after = stale_after
         self.bounds = bounds
         self.clock = clock
-        self.layout = CommandLayout(protocol.command)
-        self.judge = _Judge(protocol, stale_after)
-        steer = protocol.steering.logical
-        self._si = {name: steer.index(name) if name in steer else -1
-                    for name in ("motor_torque", "wheel_angle", "driver_torque", "unit_state")}
+        # the step's command layout (params.tables.command: with a lifecycle, its mode request is the enable)
+        self.layout = layout if layout is not None else CommandLayout(protocol.command, protocol.command_extra)
+        self.lifecycle = lifecycle
+        self.judge = _Judge(protocol, stale_after, steering_slack)
+        parts = protocol.steering_parts or (protocol.steering,)
+        # per steering message: where each steering signal it carries sits in its values
+        self._si = {p.name: {n: p.logical.index(n) for n in STEERING_SIGNALS if n in p.logical} for p in parts}
+        self.mapped = frozenset(n for m in self._si.values() for n in m)  # the steering signals mapped at all
+        self._newest: dict[str, float] = {n: math.nan for n in STEERING_SIGNALS}
+        self._state_t: float | None = None  # when the newest unit state arrived
         self._speed_at = protocol.vehicle_index("speed")
         self.steering: list[SteeringRow] = []
         self.commands: list[CommandRow] = []
@@ -211,10 +237,17 @@ class Link:
         self._aborted: str | None = None
         self._done = threading.Event()
         self._stop = threading.Event()
-        self._sent = 0.0
-        self._exact = 0.0
-        self._sent_t: float | None = None
-        self._counter = 0
+        self._cmd_cfg = CommandConfig(limits=limits, period=period)
+        self._cmd_state = CommandState()
+        self._tx_failed = 0
+        self._unit = LifecycleState() if lifecycle is not None else None
+        self._want_on = False
+        self._shutdown = False
+        self.unit_on = lifecycle is None  # the lifecycle phase's figures (a unit without one is always on)
+        self.unit_off = lifecycle is None
+        self.unit_error = False
+        self._unit_done = False
+        self.unit_events: list = []
         self._thread = threading.Thread(target=self._run, name="hgs-commission", daemon=True)
 
     # -- control from the routine ----------------------------------------------
@@ -223,8 +256,37 @@ class Link:
         return self
 
     def stop(self) -> None:
+        """Switch the unit off (one with a lifecycle), then end the loop with a zero, disabled frame."""
+        if self._thread.is_alive():
+            self.switch_off()
         self._stop.set()
         self._thread.join(timeout=2.0)
+
+    def switch_on(self) -> str | None:
+        """Have the lifecycle phase switch the unit on; why it did not (None: it is on)."""
+        lc = self.lifecycle
+        if lc is None:
+            return None
+        self._shutdown, self._want_on = False, True
+        deadline = time.time() + (len(lc.switch_on) + 1) * lc.step_timeout_s + 0.5
+        while not self.unit_on and time.time() < deadline and self._thread.is_alive():
+            time.sleep(0.01)
+        if self.unit_on:
+            return None
+        self._want_on = False
+        seen = ", ".join(e[0] for e in self.unit_events) or "no answer"
+        return f"the steering unit did not switch on ({seen})"
+
+    def switch_off(self) -> bool:
+        """Have the lifecycle phase switch the unit off (its shutdown); whether the unit confirmed it."""
+        lc = self.lifecycle
+        if lc is None:
+            return True
+        self._want_on, self._shutdown = False, True
+        deadline = time.time() + lc.shutdown_bound_s() + 0.5
+        while not self._off_done and time.time() < deadline and self._thread.is_alive():
+            time.sleep(0.01)
+        return self.unit_off
 
     def play(self, program: Program, on_wait: Callable[[], str | None] | None = None) -> Played:
         """Play ``program`` and wait for its end; ``on_wait()`` is polled meanwhile and
@@ -298,17 +360,18 @@ class Link:
         judged = self.judge.judge(msg, t)
         if judged is None:
             return
-        group, values = judged
+        codec, values = judged
+        group = codec.group
         if group == "steering":
-            si = self._si
-
-            def v(name: str) -> float:
-                return float(values[si[name]]) if si[name] >= 0 else math.nan
-
-            us = si["unit_state"]
-            self.steering.append(SteeringRow(t=t, motor_torque=v("motor_torque"), wheel_angle=v("wheel_angle"),
-                                             driver_torque=v("driver_torque"),
-                                             unit_state=int(values[us]) if us >= 0 else -1))
+            newest = self._newest  # every steering message's newest values: one row per valid frame
+            for name, i in self._si[codec.name].items():
+                newest[name] = float(values[i])
+            if "unit_state" in self._si[codec.name]:
+                self._state_t = t
+            us = newest["unit_state"]
+            self.steering.append(SteeringRow(t=t, motor_torque=newest["motor_torque"],
+                                             wheel_angle=newest["wheel_angle"], driver_torque=newest["driver_torque"],
+                                             unit_state=int(us) if not math.isnan(us) else -1))
         elif group == "vehicle":
             part, field = self._speed_at
             if part >= 0 and self.protocol.vehicle[part].frame_id == msg.arbitration_id:
@@ -332,35 +395,57 @@ class Link:
                     f"±{math.degrees(b.max_wheel_rad):.0f}°")
         return None
 
+    @property
+    def _off_done(self) -> bool:
+        return self._unit is None or self._unit_done
+
+    def _unit_request(self, now: float) -> int:
+        """The lifecycle phase (:func:`hgs_runtime.lifecycle.lifecycle`): this cycle's mode request
+        (-1: the unit has no lifecycle). Its state feedback counts while it is fresh."""
+        lc, st = self.lifecycle, self._unit
+        if lc is None or st is None:
+            return -1
+        us = self._newest["unit_state"]
+        fresh = self._state_t is not None and now - self._state_t <= self.stale_after and not math.isnan(us)
+        new, out = lifecycle(lc, st, unit_state=int(us) if fresh else None, want_on=self._want_on,
+                             shutdown=self._shutdown, t=now, reset=False)
+        self._unit = new
+        self.unit_on, self.unit_error, self._unit_done = out.on, out.error, out.off_done
+        self.unit_off = out.off_done and not out.error  # a switch-off step that timed out is reported an error
+        self.unit_events.extend(out.events)
+        return out.request
+
     def _command(self, target: float, playing: bool, now: float) -> None:
-        """The limiter, the encoding, the independent check of the frame's bytes, the send."""
-        lim = self.limits
-        dt = now - self._sent_t if self._sent_t is not None else self.period
-        exact, torque = 0.0, 0.0
-        if playing:
-            shaped = limit(self._exact, target, 1.0, dt, lim)
-            exact, torque = shaped.exact, shaped.command
-        payload = encode_command(self.layout, torque, playing, self._counter)
-        torque, enable = read_back(self.layout, payload)
-        if check_command(torque, enable, self._sent, dt, lim) is not Violation.OK:
-            self.violations += 1  # never sent: a zero, disabled frame instead; the program aborts
-            payload = encode_command(self.layout, 0.0, False, self._counter)
-            torque, enable, exact = 0.0, False, 0.0
-        self._exact = exact
-        self._send(payload, torque, enable, now)
+        """The step's command phase (limiter, encoding, the independent check of the frames'
+        bytes) with the lifecycle's request, then the send."""
+        request = self._unit_request(now)
+        dt = dt_since_command(self._cmd_cfg, self._cmd_state, now)
+        sv = PLAYING if playing else IDLE
+        self._cmd_state, cmd = command(self._cmd_cfg, self.layout, self._cmd_state, target, sv, sv, self._tx_failed,
+                                       now, dt, [], request)
+        if cmd.violation is not Violation.OK:
+            self.violations += 1  # never sent: a zero, disabled frame went out instead; the program aborts
+        self._send(cmd, now)
 
     def _final_frame(self) -> None:
-        self._send(encode_command(self.layout, 0.0, False, self._counter), 0.0, False, time.time())
+        layout = self.layout
+        counter = self._cmd_state.counter
+        self._send(Command(payload=encode_command(layout, 0.0, False, counter),
+                           extras=encode_extras(layout, False, counter) if layout.extras else (),
+                           torque=0.0, enable=False, target=0.0, violation=Violation.OK, supervision=IDLE),
+                   time.time())
 
-    def _send(self, payload: bytes, torque: float, enable: bool, t: float) -> None:
-        """Send a checked frame; a frame that never reached the bus gives its counter to the next."""
-        cmd = self.protocol.command
+    def _send(self, cmd: Command, t: float) -> None:
+        """Send a cycle's checked frames; a frame that never reached the bus gives its counter to the
+        next (the command phase's ``tx_failed``)."""
+        codecs = (self.protocol.command, *self.protocol.command_extra)
         try:
-            self.bus.send(can.Message(arbitration_id=cmd.frame_id, is_extended_id=cmd.is_extended,
-                                      data=payload, timestamp=t), timeout=0)
+            for codec, data in zip(codecs, (cmd.payload, *cmd.extras)):
+                fd = is_fd_payload(data)
+                self.bus.send(can.Message(arbitration_id=codec.frame_id, is_extended_id=codec.is_extended,
+                                          data=data, is_fd=fd, bitrate_switch=fd, timestamp=t), timeout=0)
         except (can.CanError, OSError):
-            return  # the unit's own command timeout cuts the torque; the feeds' figures show the gap
-        if self.layout.modulus > 0:
-            self._counter = (self._counter + 1) % self.layout.modulus
-        self._sent, self._sent_t = torque, t
-        self.commands.append(CommandRow(t=t, torque=torque, enable=enable))
+            self._tx_failed = 1  # the unit's own command timeout cuts the torque; the feeds' figures show the gap
+            return
+        self._tx_failed = 0
+        self.commands.append(CommandRow(t=t, torque=cmd.torque, enable=cmd.enable))

@@ -2,11 +2,14 @@
 
 A report is kept in ``<root>/<unit>-<hash>/<YYYYmmdd-HHMMSS>/`` (``root`` is
 ``commissioning/`` under the current directory unless told otherwise) as
-``report.json`` and ``report.png``. The key is the unit profile's name (the config's
-top-level ``unit``, ``reference`` when it has none) and :func:`config_hash`: a SHA-256
-over what commissioning vouches for — the rate, the bus, the protocol mapping with the
-DBC file's own hash, the limits and the plant model's file — so changing the preset,
-the course or the gains keeps a unit commissioned, and changing its wiring does not.
+``report.json`` and ``report.png``. The key is the unit profile's name (the profile that
+the config's top-level ``unit`` chooses, :func:`hgs_runtime.runtime.load_unit_profile`:
+``reference`` when it is unset; ``inline`` for a config that maps the unit in its own
+``protocol`` section) and :func:`config_hash`: a SHA-256 over what commissioning vouches
+for — the rate, the bus, the protocol section, the unit profile's file and every DBC file
+the protocol is read from (each by its content's hash), the limits and the plant model's
+file — so changing the preset, the course or the gains keeps a unit commissioned, and
+changing its wiring, its profile or a DBC does not.
 """
 
 from __future__ import annotations
@@ -19,16 +22,26 @@ from pathlib import Path
 
 from ..config import resolve_sim_path
 from ..record import jsonable, sha256_file, write_json_atomic
+from ..runtime import load_unit_profile
 
 DEFAULT_ROOT = "commissioning"
-DEFAULT_UNIT = "reference"
+INLINE_UNIT = "inline"  # the key's name for a config that maps the steering unit itself
 
 
 def unit_name(cfg) -> str:
-    """The unit profile a config names (``reference`` without one)."""
-    unit = getattr(cfg, "unit", None)
-    name = getattr(unit, "name", unit)  # a profile object or its name
-    return str(name) if name else DEFAULT_UNIT
+    """The name of the config's steering-unit profile (``inline`` for an inline mapping)."""
+    profile = load_unit_profile(cfg)
+    return profile.name if profile is not None else INLINE_UNIT
+
+
+def _unit_files(cfg) -> list[str]:
+    """The files the steering unit's mapping is read from: the runtime's DBC, the profile and
+    its DBC files (absolute, in one order)."""
+    profile = load_unit_profile(cfg)
+    files = [str(Path(cfg.protocol.dbc).resolve())]
+    if profile is not None:
+        files += [profile.path, *profile.dbc, *([profile.runtime_dbc] if profile.runtime_dbc else [])]
+    return sorted(dict.fromkeys(str(Path(f).resolve()) for f in files))
 
 
 def config_hash(cfg) -> str:
@@ -39,7 +52,8 @@ def config_hash(cfg) -> str:
         "rate_hz": d["rate_hz"],
         "bus": d["bus"],
         "protocol": {k: v for k, v in d["protocol"].items() if k != "dbc"},
-        "dbc_sha256": sha256_file(cfg.protocol.dbc),
+        # by content: the same files elsewhere (another checkout) keep the key
+        "unit_files_sha256": sorted(sha256_file(f) for f in _unit_files(cfg)),
         "limits": d["limits"],
         "plant_sha256": sha256_file(resolve_sim_path(cfg, cfg.sim.plant)),
     }

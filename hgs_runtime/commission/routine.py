@@ -3,11 +3,14 @@
 1. **Hands off**: the operator confirms that the wheel is free.
 2. **Feeds and zero offset** (:data:`FEED_WINDOW_S`, no torque): every input message's
    rate and integrity, and the driver-torque sensor's mean.
-3. **Torque pulses** (only when the steering unit is heard and ready): :data:`PULSES`
-   pulses of alternating sign, :data:`AMPLITUDE_NM`, ramped by the limiter at the
-   config's rates and held to at most 0.5 N·m by the output checker (see
+3. **Torque pulses** (only when the steering unit is heard and ready; a unit with a
+   lifecycle is switched on first by the lifecycle phase, and off again after them):
+   :data:`PULSES` pulses of alternating sign, :data:`AMPLITUDE_NM`, ramped by the limiter
+   at the config's rates and held to at most 0.5 N·m by the output checker (see
    :mod:`.link`); any fault or key press aborts them. From them: the command latency
-   (the unit's echoed motor torque) and the wheel's response against the plant model's.
+   (the unit's echoed motor torque; for a unit that echoes none, the dead time that fits
+   the wheel's response best, plus the motor's time constant) and the wheel's response
+   against the plant model's.
 4. **Wheel-angle sign**: the operator turns the wheel to the left.
 
 The checks are :mod:`.checks`; the report is :mod:`.report`. On the built-in
@@ -32,11 +35,13 @@ from .checks import (
     Thresholds,
     check_feeds,
     check_latency,
+    check_response_latency,
     check_response,
     check_wheel_sign,
     check_zero_offset,
     echo_gain,
     expected_response,
+    fitted_dead_time,
     step_latencies,
 )
 from .link import Bounds, Link, Program, pulse_train
@@ -53,6 +58,7 @@ FEED_WINDOW_S = 2.0
 TURN_WAIT_S = 10.0  # for the operator to turn the wheel
 MAX_WHEEL_DEG = 30.0  # a pulse that turns the wheel further is aborted
 ECHO_MARGIN_NM = 0.25  # an echoed torque above the pulse by more than this aborts
+MAX_FIT_DELAY_S = 0.15  # the longest dead time fitted to the wheel's response (a unit without an echo)
 SILENCE_FACTOR = 2  # times the staleness limit without a valid steering frame aborts (the emulated
 # unit's own command timeout, 50 ms, is two staleness limits: it cuts the torque by itself then)
 
@@ -95,7 +101,9 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
                         stale_after=params.config.feeds.stale_after,
                         bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM,
                                       max_wheel_rad=math.radians(MAX_WHEEL_DEG),
-                                      max_silence_s=SILENCE_FACTOR * params.config.feeds.stale_after)).start()
+                                      max_silence_s=SILENCE_FACTOR * params.config.feeds.stale_after),
+                        layout=params.tables.command, lifecycle=params.config.lifecycle,
+                        steering_slack=params.config.feeds.steering_slack).start()
             checks, stopped, expected = _steps(link, operator, cfg, params, th)
         finally:
             if link is not None:
@@ -124,10 +132,17 @@ def _steps(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Chec
     newest = link.newest()
     if newest is None or time.time() - newest.t > params.config.feeds.stale_after:
         return checks, f"no torque applied: no valid {params.protocol.steering.name} frames", ()
-    if newest.unit_state not in params.protocol.unit_state_ready:
-        return checks, f"no torque applied: the steering unit is not ready (unit state {newest.unit_state})", ()
+    refused = link.switch_on()  # a unit with a lifecycle: switched on by the lifecycle phase
+    if refused:
+        return checks, f"no torque applied: {refused}", ()
+    newest = link.newest()
+    if newest is None or newest.unit_state not in params.protocol.unit_state_ready:
+        state = newest.unit_state if newest is not None else "none"
+        return checks, f"no torque applied: the steering unit is not ready (unit state {state})", ()
     pulses, stopped, expected = _pulses(link, operator, cfg, params, th)
     checks += pulses
+    if not link.switch_off() and not stopped:
+        stopped = "the steering unit did not confirm that it switched off"
     if stopped:
         return checks, stopped, expected
     checks.append(_turn_left(link, operator, th))
@@ -149,10 +164,16 @@ def _pulses(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Che
     time.sleep(0.1)  # the last echoes
     commands = [c for c in list(link.commands) if played.start_t <= c.t <= played.end_t]
     steering = [r for r in list(link.steering) if played.start_t <= r.t <= played.end_t + 0.1]
-    latency = check_latency(commands, steering, th)
-    lat = sorted(step_latencies(commands, steering))
     plant_params = load_plant_params(resolve_sim_path(cfg, cfg.sim.plant))
-    dead_time = max(0.0, lat[len(lat) // 2] - plant_params.motor_time_constant) if lat else 0.0
+    tau = plant_params.motor_time_constant
+    if "motor_torque" in link.mapped:
+        latency = check_latency(commands, steering, th)
+        lat = sorted(step_latencies(commands, steering))
+        dead_time = max(0.0, lat[len(lat) // 2] - tau) if lat else 0.0
+    else:  # no echo: the dead time that fits the wheel's response best
+        dead_time = fitted_dead_time(plant_params, commands, steering, played.start_t, played.end_t, params.period,
+                                     link.speed, MAX_FIT_DELAY_S)
+        latency = check_response_latency(dead_time, tau, params.period, th)
     resp = expected_response(plant_params, commands, steering, played.start_t, played.end_t, params.period,
                              link.speed, dead_time)
     response = check_response(resp, AMPLITUDE_NM, echo_gain(commands, steering, 0.1), th)
@@ -200,6 +221,7 @@ def _report(cfg, link: Link | None, checks: list[Check], stopped: str | None, th
         "stopped": stopped,
         "checks": [c.to_dict() for c in checks],
         "thresholds": th.figures(),
+        "unit_lifecycle": [{"event": e[0], **e[1]} for e in link.unit_events] if link is not None else [],
         "commands": {"sent": len(commands), "max_abs_nm": max((abs(c.torque) for c in commands), default=0.0),
                      "checker_refusals": link.violations if link is not None else 0,
                      "bound_nm": MAX_PULSE_NM},

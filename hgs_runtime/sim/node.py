@@ -35,6 +35,7 @@ from ..feeds import CounterTrack, track_counter
 from ..frames import Frame, make_frame
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
+from .unit import initial_unit, unit_model, unit_step
 
 FAULT_KINDS: Final = (
     "drop-steering",  # steering-unit frames not sent
@@ -114,7 +115,8 @@ class PlantNode:
 
     def __init__(self, protocol: Protocol, course: Course, plant: Plant, driver: Driver, period: float,
                  driver_t_near: float = 0.3, driver_t_far: float = 1.0, command_timeout_s: float = 0.05,
-                 injections: list[Injection] | None = None, counters: NodeCounters | None = None) -> None:
+                 injections: list[Injection] | None = None, counters: NodeCounters | None = None,
+                 lifecycle: Any = None) -> None:
         self.protocol = protocol
         self.course = course
         self.plant = plant
@@ -129,10 +131,9 @@ class PlantNode:
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
-        self._pending: list[tuple[float, float, bool]] = []  # (due, torque, enable): command-latency
+        self._pending: list[tuple[float, float, bool | None]] = []  # (due, torque, enable): command-latency
         self.cmd_track = CounterTrack()  # see hgs_runtime.feeds.track_counter
         self.timed_out = True
-        self.steer_counter = 0
         self.seq = 0
         self.foreign_counter = 0
         self._hints = LaneHints()  # the driver's lane errors' station hints
@@ -145,22 +146,42 @@ class PlantNode:
         self._cmd = p.command
         self._ti = self._cmd.logical.index("torque_request")
         self._ei = self._cmd.logical.index("enable") if "enable" in self._cmd.logical else -1
-        sc = p.steering
+        # a further command message carrying the enable (a mode request), when the torque's does not
+        self._extra_enable: dict[tuple[int, bool], tuple[Any, int]] = {
+            (c.frame_id, c.is_extended): (c.check, c.logical.index("enable"))
+            for c in p.command_extra if "enable" in c.logical}
+        # no enable signal at all (or a lifecycle's mode request instead): every command enables
+        self._no_enable = self._ei < 0 and not self._extra_enable
         # the codecs' functions and fields the cycle uses, looked up once
         self._cmd_check = self._cmd.check
         self._cmd_modulus_rx = self._cmd.modulus if self._cmd.counter is not None else -1
         self._cmd_id, self._cmd_ext = self._cmd.frame_id, self._cmd.is_extended
-        self._steer_encode = sc.encode
-        self._steer_id, self._steer_ext, self._steer_len = sc.frame_id, sc.is_extended, sc.length
+        # every steering message: (codec, picker of its values from the sensor tuple)
+        self._steer = [(sc, _source_picker(sc, _STEER_SOURCES)) for sc in (p.steering_parts or (p.steering,))]
+        self.steer_counters = [0] * len(self._steer)
+        # what each steering frame needs per cycle, looked up once: (encode, picker, id, extended, length, modulus)
+        self._steer_fast = [(sc.encode, pick, sc.frame_id, sc.is_extended, sc.length,
+                             sc.modulus if sc.counter is not None else 0) for sc, pick in self._steer]
         self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
-        self._steer_pick = _source_picker(sc, _STEER_SOURCES)
-        self._steer_modulus = sc.counter_modulus() if sc.counter is not None else 0
         self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
         seq = p.vehicle[0].sequence
         self._seq_modulus = seq.mask + 1 if seq is not None else 16
         self._cmd_modulus = self._cmd.counter_modulus() if self._cmd.counter is not None else 0
         self._max_step = p.max_counter_step
-        self._unit_fault_state = next(iter(p.unit_state_fault), 3)
+        self._unit_fault_state = next(iter(sorted(p.unit_state_fault)), 3)
+        self._unit_idle_state = p.unit_state_idle
+        self._unit_active_state = p.unit_state_active
+        # a unit with a lifecycle (hgs_runtime.sim.unit): it takes the mode requests, answers with its state
+        # and applies torque only when on
+        self._unit_model = unit_model(lifecycle) if lifecycle is not None else None
+        self.unit = initial_unit(self._unit_model) if self._unit_model is not None else None
+        self.unit_events: list = []  # what the emulated unit did (for the log)
+        self._mode_rx: dict[tuple[int, bool], tuple[Any, int]] = {
+            (c.frame_id, c.is_extended): (c.check, c.logical.index("mode_request"))
+            for c in (p.command, *p.command_extra) if "mode_request" in c.logical}
+        self._request: int | None = None  # the newest mode request received since the last cycle
+        self._unit_reports = self._unit_idle_state
+        self._unit_on = self._unit_model is None
 
     def inject(self, injection: Injection) -> None:
         """Add a fault injection while the node runs (an emulated operator turning the wheel, say)."""
@@ -171,6 +192,7 @@ class PlantNode:
     def receive(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int, t: float,
                 is_extended: bool = False) -> None:
         if arbitration_id != self._cmd_id or bool(is_extended) != self._cmd_ext:
+            self._receive_extra(arbitration_id, data, dlc, bool(is_extended))
             return
         reason, values, counter, _ = self._cmd_check(data if isinstance(data, bytes) else bytes(data), dlc)
         # the runtime's counter rule; a controller restarted after a gap longer than the
@@ -184,14 +206,23 @@ class PlantNode:
             return
         self.counters.commands_ok += 1
         torque: float = values[self._ti]
-        enable = bool(values[self._ei]) if self._ei >= 0 else True
+        enable: bool | None = None  # None: the enable comes from a further command message
+        if self._ei >= 0:
+            enable = bool(values[self._ei])
+        elif self._no_enable:
+            enable = True
+        if self._mode_rx:
+            mode = self._mode_rx.get((arbitration_id, bool(is_extended)))
+            if mode is not None:
+                self._request = int(values[mode[1]])
         lag = self._active("command-latency", t) if self.injections else None
         if lag is not None or self._pending:
             delay = 0.0 if lag is None else (lag.value if lag.value is not None else 0.04)
             self._pending.append((t + delay, torque, enable))  # in order, also once the injection ends
             return
         self.cmd_torque = torque
-        self.cmd_enable = enable
+        if enable is not None:
+            self.cmd_enable = enable
         self.cmd_t = t
 
     def _release(self, t: float) -> None:
@@ -200,8 +231,29 @@ class PlantNode:
         while pending and pending[0][0] <= t + 1e-9:
             due, torque, enable = pending.pop(0)
             self.cmd_torque = torque
-            self.cmd_enable = enable
+            if enable is not None:
+                self.cmd_enable = enable
             self.cmd_t = due
+
+    def _receive_extra(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int,
+                       is_extended: bool) -> None:
+        """A further command message: the enable, or a lifecycle's mode request, where it carries it."""
+        mode = self._mode_rx.get((arbitration_id, is_extended))
+        if mode is not None:
+            reason, values, _, _ = mode[0](data if isinstance(data, bytes) else bytes(data), dlc)
+            if reason is R_OK:
+                self._request = int(values[mode[1]])
+            else:
+                self.counters.commands_rejected += 1
+            return
+        found = self._extra_enable.get((arbitration_id, is_extended))
+        if found is None:
+            return
+        reason, values, _, _ = found[0](data if isinstance(data, bytes) else bytes(data), dlc)
+        if reason is not R_OK:
+            self.counters.commands_rejected += 1
+            return
+        self.cmd_enable = bool(values[found[1]])
 
     def applied_command(self, t: float) -> tuple[float, bool]:
         """The torque the unit's motor is asked for, after the unit's own checks."""
@@ -215,7 +267,7 @@ class PlantNode:
             self.timed_out = True
             return 0.0, False
         self.timed_out = False
-        if not self.cmd_enable or not is_finite(self.cmd_torque):
+        if not self.cmd_enable or not self._unit_on or not is_finite(self.cmd_torque):
             return 0.0, False
         return self.cmd_torque, True
 
@@ -240,7 +292,7 @@ class PlantNode:
             return []
         out: list[Frame] = []
         if not (act and "drop-steering" in act):
-            out.append(self._steering_frame(t, act))
+            self._steering_frames(t, act, out)
         if not (act and "drop-vehicle" in act):
             self._vehicle_frames(t, act, out)
         if act:
@@ -248,24 +300,45 @@ class PlantNode:
         self.counters.frames_sent += len(out)
         return out
 
-    def _steering_frame(self, t: float, act: dict[str, Injection]) -> Frame:
-        """The steering unit's frame: its sensors, its state, its counter (and the injected faults)."""
+    def _switch_unit(self, t: float) -> None:
+        """The emulated unit's lifecycle: the newest mode request taken, its state answered."""
+        model, unit = self._unit_model, self.unit
+        if model is None or unit is None:
+            return
+        self.unit, out = unit_step(model, unit, request=self._request, t=t)
+        self._request = None
+        if out.state is not None:
+            self._unit_reports = out.state
+        self._unit_on = out.applies_torque
+        if out.events:
+            self.unit_events.extend(out.events)
+
+    def _steering_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
+        """The steering unit's frames: its sensors, its state, its counters (and the injected faults)."""
         s = self.plant.sensors()
-        unit_state = 2 if self.cmd_enable and not self.timed_out else 1
+        if self._unit_model is not None:
+            self._switch_unit(t)
+            unit_state = self._unit_reports
+        else:
+            unit_state = self._unit_active_state if self.cmd_enable and not self.timed_out else self._unit_idle_state
         if act and "unit-fault" in act:
             unit_state = self._unit_fault_state
-        payload = self._steer_encode(self._steer_pick((s.driver_torque, s.wheel_angle, s.wheel_rate,
-                                                       s.motor_torque, unit_state)), self.steer_counter)
-        if self._steer_modulus and not (act and "counter" in act):
-            self.steer_counter = (self.steer_counter + 1) % self._steer_modulus
-        dlc = self._steer_len
-        if act:
-            sc = self.protocol.steering
-            if "crc" in act and sc.crc is not None:
-                payload = _flip_crc(sc, payload)
-            if "wrong-dlc" in act:
-                payload, dlc = payload[:-1], sc.length - 1
-        return make_frame(self._steer_id, payload, dlc, self._steer_ext, t)
+        source = (s.driver_torque, s.wheel_angle, s.wheel_rate, s.motor_torque, unit_state)
+        counters = self.steer_counters
+        for i in range(len(self._steer_fast)):
+            encode, pick, fid, ext, length, modulus = self._steer_fast[i]
+            counter = counters[i]
+            payload = encode(pick(source), counter)
+            if modulus and not (act and "counter" in act):
+                counters[i] = (counter + 1) % modulus
+            dlc = length
+            if act:
+                sc: MessageCodec = self._steer[i][0]
+                if "crc" in act and sc.crc is not None:
+                    payload = _flip_crc(sc, payload)
+                if "wrong-dlc" in act:
+                    payload, dlc = payload[:-1], length - 1
+            out.append(make_frame(fid, payload, dlc, ext, t))
 
     def _vehicle_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """The simulator's vehicle-state frames of one instant, all with its sequence value."""
@@ -366,4 +439,4 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
                      driver_t_near=driver.near_lookahead,
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
                      command_timeout_s=cfg.sim.unit_command_timeout_s,
-                     injections=list(injections or []))
+                     injections=list(injections or []), lifecycle=params.config.lifecycle)
