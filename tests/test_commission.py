@@ -26,6 +26,7 @@ from hgs_runtime.commission.checks import (
     Response,
     Thresholds,
     check_feeds,
+    check_response_latency,
     check_response,
     check_wheel_sign,
     check_zero_offset,
@@ -155,6 +156,32 @@ def test_feeds_pass_at_their_rate_and_name_each_problem():
     assert "SIM_VehiclePose: 10 of 240 frames rejected (CRC 10)" in check.message
     assert "SIM_VehicleMotion: a gap of 58 ms (the runtime faults a feed older than 25 ms)" in check.message
     assert check.figures["SIM_VehiclePose"]["rejected"] == {"CRC": 10}
+
+
+def test_feeds_each_message_against_its_own_rate_and_staleness_limit():
+    # a steering message of a profile slower than the loop (period_s): its own rate, its own limit
+    slow = MessageStats(name="Angle", group="steering", expected_hz=50.0, stale_s=0.085)
+    fast = MessageStats(name="Torque", group="steering")
+    for i in range(100):
+        slow.count(i / 50.0 + (0.06 if i >= 50 else 0.0), RejectReason.NONE)  # one gap of 80 ms
+        fast.count(i / 120.0, RejectReason.NONE)
+    check = check_feeds({"Angle": slow, "Torque": fast}, 120.0, 0.025, TH)
+    assert check.passed, check.message
+    assert "Angle 48.5 Hz" in check.message  # 99 periods of 20 ms and the gap's 60 ms more
+    slow.stale_s = 0.025
+    check = check_feeds({"Angle": slow, "Torque": fast}, 120.0, 0.025, TH)
+    assert not check.passed
+    assert "Angle: a gap of 80 ms (the runtime faults a feed older than 25 ms)" in check.message
+    slow.expected_hz = None
+    assert "Angle: 48.5 Hz, expected 120 Hz" in check_feeds({"Angle": slow}, 120.0, 0.025, TH).message
+
+
+def test_a_latency_taken_from_the_wheel_response_is_judged_as_an_echoed_one():
+    ok = check_response_latency(0.0083, 0.010, PERIOD, TH)
+    assert ok.passed and "command latency 18 ms (from the wheel's response" in ok.message
+    late = check_response_latency(0.05, 0.010, PERIOD, TH)
+    assert not late.passed and late.message.endswith("exceeds 30 ms")
+    assert late.figures["median_s"] == pytest.approx(0.06)
 
 
 def row(t, motor=0.0, wheel=0.0, driver=0.0, state=1):
@@ -310,6 +337,24 @@ def test_the_key_follows_the_wiring_not_the_experiment():
     assert config_hash(make_config("a", "rate_hz=100")) != base
 
 
+def test_the_key_names_the_unit_profile_and_covers_its_files(tmp_path):
+    from hgs_runtime.commission.report import _unit_files, key_folder, unit_name
+
+    reference, senso = make_config("a"), make_config("a", "unit=sensodrive")
+    assert unit_name(reference) == "reference" and unit_name(senso) == "sensodrive"
+    assert key_folder(senso, tmp_path).name == f"sensodrive-{config_hash(senso)}"
+    assert config_hash(senso) != config_hash(reference)
+    names = {Path(f).name for f in _unit_files(senso)}
+    assert {"sensodrive.yaml", "sensodrive.dbc", "hgs_runtime_0x300.dbc"} <= names
+    # the profile file by its content: a copy keeps the key, an edited copy does not
+    text = Path(reference.unit).read_text().replace("../../dbc/", str(Path(reference.unit).parents[2] / "dbc") + "/")
+    same, edited = tmp_path / "same.yaml", tmp_path / "edited.yaml"
+    same.write_text(text)
+    edited.write_text(text.replace("min_ramp_out_s: 0.5", "min_ramp_out_s: 0.6"))
+    assert unit_name(make_config("a", f"unit={same}")) == "reference"
+    assert config_hash(make_config("a", f"unit={same}")) != config_hash(make_config("a", f"unit={edited}"))
+
+
 def load_with_preset(name):
     from hgs_runtime.config import load_config
 
@@ -391,6 +436,34 @@ def test_commission_fails_against_each_faulty_emulated_unit(tmp_path, fault, pro
     if fault.startswith("command-latency"):
         assert "exceeds 30 ms" in report["first_problem"]
         assert report["checks"][2]["figures"]["median_s"] > 0.045  # the fault's 40 ms on top of the unit's own
+
+
+@pytest.mark.slow
+def test_commission_switches_a_unit_with_a_lifecycle_on_and_off(tmp_path):
+    # sensodrive: several steering messages, a mode-request message, no motor-torque echo
+    rc = commission(tmp_path, "--set", "unit=sensodrive")
+    report, folder = last_report(tmp_path)
+    assert rc == 0, report["first_problem"]
+    assert folder.parent.name == f"sensodrive-{report['config_hash']}"
+    feeds = report["checks"][0]["figures"]
+    assert {"SENSO_Measurement", "SENSO_State"} <= set(feeds)
+    assert report["checks"][2]["figures"]["from"] == "wheel response"
+    events = [e["event"] for e in report["unit_lifecycle"]]
+    assert "unit_on" in events and events.index("unit_on") < events.index("unit_off")
+    assert report["commands"]["checker_refusals"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault, problem", [
+    ("motor-reversed", "torque sign reversed: +0.5 N·m turned the wheel right"),
+    ("command-latency@0::0.04", "command latency"),
+])
+def test_commission_fails_against_a_faulty_unit_with_a_lifecycle(tmp_path, fault, problem):
+    rc = commission(tmp_path, "--set", "unit=sensodrive", "--inject", fault)
+    report, _ = last_report(tmp_path)
+    assert rc == 1
+    failed = [c["message"] for c in report["checks"] if not c["passed"]]
+    assert any(m.startswith(problem) for m in failed), failed
 
 
 def test_nothing_is_applied_unless_the_operator_confirms_hands_off(tmp_path):
