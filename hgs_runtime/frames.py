@@ -43,7 +43,7 @@ def make_frame(arbitration_id: int, data: bytes, dlc: int, is_extended_id: bool,
     return tuple.__new__(FRAME, (arbitration_id, data, dlc, is_extended_id, is_error_frame, timestamp, is_rx))
 
 
-def is_fd_payload(data: bytes) -> bool:
+def is_fd_payload(data: "bytes | bytearray | memoryview") -> bool:
     """A payload over 8 bytes is a CAN FD frame's: it goes on the bus and into the log as one,
     with the bit-rate switch (a classic frame holds 8 bytes). A :class:`Frame` does not say
     whether a frame of 8 bytes or fewer was FD: such a frame is sent and logged as classic."""
