@@ -93,7 +93,7 @@ live:
   spin_s: 0.001
   gc: freeze
   gil_switch_interval_s: 0.0005  # another thread (emulator, recorder) holds the GIL at most this long
-  sched_fifo_priority: null
+  sched_fifo_priority: 40         # SCHED_FIFO where permitted (said at start when not); null: normal scheduling
   cpu_affinity: null
   duration_s: null
   shutdown_ramp_s: 0.5

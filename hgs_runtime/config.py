@@ -43,8 +43,10 @@ def fld(default, *, lo=None, hi=None, gt=None, doc=""):
 
 @dataclass(frozen=True)
 class BusConfig:
-    interface: str = fld("virtual", doc="python-can interface: socketcan, virtual, pcan, kvaser, vector, ...")
-    channel: str = fld("hgs", doc="python-can channel, e.g. vcan0, can0, PCAN_USBBUS1")
+    interface: str = fld("virtual", doc="python-can interface: socketcan, virtual, pcan, kvaser, vector, ... "
+                                        "(checked against python-can's list)")
+    channel: str | int = fld("hgs", doc="python-can channel, e.g. vcan0, can0, PCAN_USBBUS1, or a number (Kvaser, "
+                                        "Vector: 0)")
     bitrate: int | None = fld(None, gt=0)
     fd: bool = fld(False)
     receive_own_messages: bool = fld(False)
@@ -127,7 +129,8 @@ class LiveConfig:
     gil_switch_interval_s: float | None = fld(0.0005, gt=0.0, hi=0.005,
                                               doc="how long another thread may hold the GIL while the loop "
                                                   "waits for it (Python's default is 5 ms); null: unchanged")
-    sched_fifo_priority: int | None = fld(None, lo=1, hi=99)
+    sched_fifo_priority: int | None = fld(40, lo=1, hi=99, doc="SCHED_FIFO priority of the loop where permitted "
+                                          "(SCHED_RESET_ON_FORK; said at start when refused); null: never asked")
     cpu_affinity: list[int] | None = fld(None)
     duration_s: float | None = fld(None, gt=0.0)
     shutdown_ramp_s: float = fld(0.5, gt=0.0, hi=0.5)
@@ -197,6 +200,8 @@ def _optional_inner(tp) -> Any:
 
 
 def _type_name(tp) -> str:
+    if tp in _SCALAR_NAMES:
+        return _SCALAR_NAMES[tp]
     origin = typing.get_origin(tp)
     inner = _optional_inner(tp)
     if inner is not None:
@@ -210,7 +215,15 @@ def _type_name(tp) -> str:
     return _SCALAR_NAMES.get(tp, str(tp))
 
 
-_SCALAR_NAMES = {float: "a number", int: "an integer", bool: "true or false", str: "a string", Any: "any value"}
+_SCALAR_NAMES = {float: "a number", int: "an integer", bool: "true or false", str: "a string", Any: "any value",
+                 str | int: "a string or an integer"}
+
+
+def _string_or_integer(v, file, key):
+    if isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool)):
+        return v
+    raise ConfigError(file, key, "a string or an integer", v)
+
 
 # scalar types: (value, file, key) -> the value, or a ConfigError
 _SCALARS: dict[Any, Any] = {
@@ -218,6 +231,7 @@ _SCALARS: dict[Any, Any] = {
     int: lambda v, file, key: integer(v, file, key),
     bool: lambda v, file, key: boolean(v, file, key),
     str: lambda v, file, key: string(v, file, key),
+    str | int: _string_or_integer,
     Any: lambda v, file, key: v,
 }
 
@@ -484,8 +498,19 @@ def resolve_sim_path(cfg: Config, rel: str) -> Path:
     return cand if cand.exists() else config_dir() / p
 
 
+def check_interface(cfg: Config, file) -> None:
+    """``bus.interface`` is one python-can knows (its own and installed plug-ins)."""
+    from .interfaces import valid_interfaces
+
+    known = valid_interfaces()
+    if cfg.bus.interface not in known:
+        raise ConfigError(file, "bus.interface", f"a python-can interface (one of: {', '.join(known)})",
+                          cfg.bus.interface)
+
+
 def validate(cfg: Config, file) -> None:
     """Cross-field checks that a single key cannot express."""
+    check_interface(cfg, file)
     lim = cfg.limits
     shortest = min(x for x in (lim.ramp_out_s, cfg.live.shutdown_ramp_s) if x > 0)
     if lim.rate_down_nm_per_s < lim.max_torque_nm / shortest:

@@ -31,6 +31,7 @@ from typing import Callable
 
 import can
 
+from .interfaces import open_can_bus
 from .logs import get_logger
 from .command import encode_command
 from .step import CycleInputs, StepParams, initial_state, step
@@ -40,7 +41,9 @@ log = get_logger("hgs.live")
 
 
 def open_bus(bus_cfg, protocol=None) -> can.BusABC:
-    """Open the configured python-can bus; any python-can interface passes through."""
+    """Open the configured python-can bus; any python-can interface passes through. A bus that
+    does not open raises :class:`~hgs_runtime.interfaces.BusOpenError` (one line: the cause and
+    what to check)."""
     kwargs = dict(bus_cfg.options)
     if bus_cfg.bitrate is not None:
         kwargs["bitrate"] = bus_cfg.bitrate
@@ -49,12 +52,8 @@ def open_bus(bus_cfg, protocol=None) -> can.BusABC:
     if bus_cfg.interface == "socketcan" and protocol is not None:
         # kernel-side filters: a flood of unrelated frames never reaches the loop
         kwargs.setdefault("can_filters", receive_filters(protocol))
-    return can.Bus(
-        interface=bus_cfg.interface,
-        channel=bus_cfg.channel,
-        receive_own_messages=bus_cfg.receive_own_messages,
-        **kwargs,
-    )
+    return open_can_bus(bus_cfg.interface, bus_cfg.channel, receive_own_messages=bus_cfg.receive_own_messages,
+                        **kwargs)
 
 
 def receive_filters(protocol) -> list[dict]:
@@ -103,6 +102,24 @@ class LoopStats:
         }
 
 
+# SCHED_FIFO, and children (threads included) start at normal priority again
+FIFO_POLICY = getattr(os, "SCHED_FIFO", 1) | getattr(os, "SCHED_RESET_ON_FORK", 0x40000000)
+
+
+def fifo_refused(priority: int | None) -> str | None:
+    """Why this thread may not run SCHED_FIFO at ``priority`` (None: permitted, or not asked for).
+    Tried and undone at once."""
+    if not priority:
+        return None
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, FIFO_POLICY, os.sched_param(priority))
+        os.sched_setscheduler(0, policy, param)
+    except (OSError, AttributeError) as e:
+        return str(e) or type(e).__name__
+    return None
+
+
 def apply_realtime(live_cfg) -> dict:
     """GC control, SCHED_FIFO (with SCHED_RESET_ON_FORK) and CPU affinity; harmless when refused."""
     done = {}
@@ -125,8 +142,7 @@ def apply_realtime(live_cfg) -> dict:
             log.warning("cpu_affinity_refused", error=str(e))
     if live_cfg.sched_fifo_priority:
         try:
-            policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0x40000000)
-            os.sched_setscheduler(0, policy, os.sched_param(live_cfg.sched_fifo_priority))
+            os.sched_setscheduler(0, FIFO_POLICY, os.sched_param(live_cfg.sched_fifo_priority))
             done["sched_fifo"] = live_cfg.sched_fifo_priority
         except (OSError, AttributeError) as e:
             log.warning("sched_fifo_refused", error=str(e))
@@ -229,15 +245,19 @@ class LiveLoop:
             self.bus.send(msg, timeout=0)
         except (can.CanError, OSError) as e:
             self.stats.tx_failures += 1
-            fields = {"arbitration_id": hex(arb_id), "error": str(e)}
-            if self._events is not None:
-                self._events.put("send_failed", fields, "error")
-            else:
-                log.error("send_failed", **fields)
+            self._event("send_failed", {"arbitration_id": hex(arb_id), "error": str(e)}, "error")
             return False
         if sent is not None:
             sent.append(msg)
         return True
+
+    def _event(self, name: str, fields: dict, level: str = "info") -> None:
+        """An event of the loop: through the event thread while it runs (so events keep the
+        order in which they happened), else logged at once."""
+        if self._events is not None:
+            self._events.put(name, fields, level)
+        else:
+            getattr(log, level)(name, **fields)
 
     def run(self, duration_s: float | None = None) -> dict:
         """Run until ``duration_s`` (the last ``shutdown_ramp_s`` of it a ramp-out), a
@@ -285,7 +305,7 @@ class LiveLoop:
                     break
         finally:
             self.state = state
-            self._final_frame(tx_failed)
+            self._final_frame(tx_failed)  # its event after every event of the loop
             self._events = None
             events.close()
         summary = stats.summary()
@@ -386,16 +406,16 @@ class LiveLoop:
         sent: list = []
         for _ in range(attempts):
             if self._send(self._cmd_id, self._cmd_ext, payload, sent):
-                log.info("final_zero_frame_sent")
+                self._event("final_zero_frame_sent", {})
                 break
             time.sleep(0.001)
         else:
-            log.error("final_zero_frame_not_sent", attempts=attempts)
+            self._event("final_zero_frame_not_sent", {"attempts": attempts}, "error")
         if self.on_final is not None:
             try:
                 self.on_final(sent)
             except Exception as e:  # noqa: BLE001 - the recorder must not hide the loop's own outcome
-                log.error("on_final_failed", error=str(e))
+                self._event("on_final_failed", {"error": str(e)}, "error")
 
     def _bus_in_error(self) -> bool:
         try:

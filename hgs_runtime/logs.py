@@ -1,29 +1,108 @@
-"""structlog set-up: readable console lines by default, JSON lines on request."""
+"""structlog set-up: readable console lines by default, JSON lines on request.
+
+Log lines go to :data:`CONSOLE`, which shares stderr with one status line (``hgs run``'s):
+on a terminal every log line is printed above the status line, which is redrawn below it, so
+neither is written onto the end of the other. Off a terminal there is no status line at all.
+
+Every event also goes, as a plain mapping, to the sinks added with :func:`add_sink` (a trial
+recorder keeps them as ``events.jsonl``).
+"""
 
 from __future__ import annotations
 
 import logging
 import sys
+import threading
+from typing import Callable
 
 import structlog
 
+CLEAR_LINE = "\r\x1b[K"  # to the start of the line, and erase it
 
-class _Stderr:
-    """Writes to whatever ``sys.stderr`` is at the time (it may be replaced, e.g. by pytest)."""
+
+class Console:
+    """stderr (whatever ``sys.stderr`` is at the time, unless a stream is given) shared by log
+    lines and one status line kept below them. Thread-safe: the loop thread shows the status,
+    the event thread writes log lines."""
+
+    def __init__(self, stream=None):
+        self._stream = stream
+        self._status = ""
+        self._pending = ""
+        self._lock = threading.Lock()
+
+    @property
+    def stream(self):
+        return self._stream if self._stream is not None else sys.stderr
+
+    def isatty(self) -> bool:
+        try:
+            return bool(self.stream.isatty())
+        except (AttributeError, ValueError):
+            return False
 
     def write(self, text: str) -> int:
-        return sys.stderr.write(text)
+        """Log output: whole lines are printed above the status line (a partial line waits)."""
+        with self._lock:
+            self._pending += text
+            if "\n" not in self._pending:
+                return len(text)
+            lines, _, self._pending = self._pending.rpartition("\n")
+            out = self.stream
+            out.write((CLEAR_LINE if self._status else "") + lines + "\n" + self._status)
+            out.flush()
+        return len(text)
 
     def flush(self) -> None:
-        sys.stderr.flush()
+        self.stream.flush()
+
+    def show_status(self, text: str) -> None:
+        """Draw (or redraw) the status line in place."""
+        with self._lock:
+            self._status = text
+            self.stream.write(CLEAR_LINE + text)
+            self.stream.flush()
+
+    def end_status(self) -> None:
+        """Leave the last status line on screen and go on below it; no status line from now on."""
+        with self._lock:
+            if self._status:
+                self.stream.write("\n")
+                self.stream.flush()
+            self._status = ""
+
+
+CONSOLE = Console()
+
+_sinks: list[Callable[[dict], None]] = []
+
+
+def add_sink(sink: Callable[[dict], None]) -> None:
+    """Call ``sink(event)`` with every event from now on (a copy of structlog's event dict)."""
+    _sinks.append(sink)
+
+
+def remove_sink(sink: Callable[[dict], None]) -> None:
+    if sink in _sinks:
+        _sinks.remove(sink)
+
+
+def _to_sinks(logger, method: str, event_dict: dict) -> dict:
+    for sink in tuple(_sinks):
+        try:
+            sink(dict(event_dict))
+        except Exception:  # noqa: BLE001 - a sink must never break logging
+            pass
+    return event_dict
 
 
 def configure(fmt: str = "console", level: str = "info", stream=None) -> None:
-    stream = stream or _Stderr()
+    stream = stream or CONSOLE
     processors = [
         structlog.contextvars.merge_contextvars,
         structlog.processors.add_log_level,
         structlog.processors.TimeStamper(fmt="iso", utc=True),
+        _to_sinks,
     ]
     if fmt == "json":
         processors.append(structlog.processors.JSONRenderer())

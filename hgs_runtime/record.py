@@ -14,7 +14,10 @@ A trial folder holds
 ``config.yaml``     the resolved config (preset merged in, absolute paths), which
                     ``load_config`` and ``hgs replay`` read back;
 ``manifest.json``   config, file hashes, versions, ids, host, command line, start/stop time,
-                    cycle count and the loop summary.
+                    cycle count and the loop summary;
+``events.jsonl``    every log event of a live run while it was recorded (state changes,
+                    faults, the shutdown, the loop's summary), one JSON object a line, in
+                    the order they were logged (:func:`hgs_runtime.logs.add_sink`).
 
 Crash safety: the 120 Hz loop's ``on_cycle`` hook only puts a tuple on a
 ``queue.SimpleQueue``; a writer thread formats and writes the frames and rows and
@@ -47,12 +50,14 @@ import can
 import yaml
 
 from . import __version__
+from .logs import add_sink, remove_sink
 from .step import RECORD_FIELDS, CycleRecord
 
 CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
 LIVE_COLUMNS = RECORD_FIELDS + ("lateness_s", "compute_s")
 SIM_COLUMNS = RECORD_FIELDS + ("true_lateral_offset_m",)
 FRAMES_STEM = "frames"
+EVENTS_FILE = "events.jsonl"
 _STOP = object()
 
 
@@ -432,6 +437,9 @@ class TrialRecorder:
         self.frames_path = self.folder / f"{FRAMES_STEM}.{self.live_format}"
         self.csv_path = self.folder / "cycles.csv"
         self.manifest_path = self.folder / "manifest.json"
+        self.events_path = self.folder / EVENTS_FILE
+        self._events = None
+        self.events = 0
         self.manifest: dict = {}
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
@@ -467,6 +475,7 @@ class TrialRecorder:
             "frames": {"file": self.frames_path.name, "format": self.live_format,
                        "requested_format": self.can_log},
             "cycles_file": self.csv_path.name,
+            "events_file": self.events_path.name if threaded else None,
             "columns": list(self.columns),
             "complete": False,
             **self.extra,
@@ -479,8 +488,10 @@ class TrialRecorder:
         self._csv.write(",".join(self.columns) + "\n")
         self._csv.flush()
         if threaded:
+            self._events = open(self.events_path, "w", buffering=1 << 16)
             self._thread = threading.Thread(target=self._run, name="hgs-recorder", daemon=True)
             self._thread.start()
+            add_sink(self.on_event)
         return self
 
     def note(self, **fields) -> None:
@@ -493,6 +504,10 @@ class TrialRecorder:
 
     def on_final(self, sent) -> None:
         self._q.put((None, 0.0, 0.0, (), sent))
+
+    def on_event(self, event: dict) -> None:
+        """A log event (any thread; no I/O): written to ``events.jsonl`` by the writer thread."""
+        self._q.put(event)
 
     # -- writer thread ------------------------------------------------------------------
     def _run(self) -> None:
@@ -524,6 +539,10 @@ class TrialRecorder:
         self._flush()
 
     def _write_item(self, item) -> None:
+        if isinstance(item, dict):
+            self._events.write(json.dumps(jsonable(item)) + "\n")
+            self.events += 1
+            return
         rec, lateness, compute, received, sent = item
         w = self._writer.on_message_received
         for msgs, rx in ((received, True), (sent, False)):
@@ -558,6 +577,8 @@ class TrialRecorder:
                 self._csv.write("".join(self._rows))
                 self._rows.clear()
             self._csv.flush()
+            if self._events is not None:
+                self._events.flush()
             self._flush_writer()
         except (OSError, ValueError) as e:
             self.write_errors += 1
@@ -569,6 +590,7 @@ class TrialRecorder:
         if self._finished:
             return self.manifest
         self._finished = True
+        remove_sink(self.on_event)
         if self._thread is not None:
             self._q.put(_STOP)
             self._thread.join()
@@ -579,6 +601,8 @@ class TrialRecorder:
         except Exception as e:  # noqa: BLE001 - report, keep finishing the folder
             self.error = e
         self._csv.close()
+        if self._events is not None:
+            self._events.close()
         parquet = None
         try:
             parquet = csv_to_parquet(self.csv_path).name
@@ -596,6 +620,7 @@ class TrialRecorder:
             "stop_utc": _utc_now(),
             "cycles": self.cycles,
             "frames_logged": self.frames,
+            "events_logged": self.events if self._events is not None else None,
             "cycles_parquet": parquet,
             "complete": True,
             "recorder_errors": (str(self.error) if self.error else None),

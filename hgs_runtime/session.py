@@ -10,22 +10,24 @@ the trial folder).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 from typing import Callable
 
 from .config import ConfigError
-from .live import LiveLoop, apply_realtime, open_bus, undo_realtime
+from .live import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
 from .logs import get_logger
 from .record import Recording, TrialRecorder
 from .sim.emulator import start_embedded_emulator
-from .supervisor import State
+from .supervisor import Fault, State
 
 log = get_logger("hgs.run")
 
 
 class RunMetrics:
-    """Figures of a live run gathered cycle by cycle: lateral offset, guidance torque, states."""
+    """Figures of a live run gathered cycle by cycle: lateral offset, guidance torque, states,
+    the state the run ended in and its first fault (code, cycle, time)."""
 
     def __init__(self):
         self.max_abs_offset = 0.0
@@ -33,10 +35,15 @@ class RunMetrics:
         self.sum_sq_offset = 0.0
         self.n_offset = 0
         self.states: dict[str, int] = {}
+        self.final_state: str | None = None
+        self.first_fault: dict | None = None
 
     def update(self, rec, out, timing=None, received=(), sent=()) -> None:
         name = State(rec.state).name
         self.states[name] = self.states.get(name, 0) + 1
+        self.final_state = name
+        if rec.fault and self.first_fault is None:
+            self.first_fault = {"fault": Fault(rec.fault).name, "cycle": rec.cycle, "t_s": rec.t_s}
         if not math.isnan(rec.lateral_offset_m) and rec.new_vehicle_sample:
             self.max_abs_offset = max(self.max_abs_offset, abs(rec.lateral_offset_m))
             self.sum_sq_offset += rec.lateral_offset_m ** 2
@@ -49,6 +56,8 @@ class RunMetrics:
             "rms_lateral_offset_m": math.sqrt(self.sum_sq_offset / self.n_offset) if self.n_offset else math.nan,
             "peak_guidance_torque_nm": self.peak_torque,
             "cycles_by_state": self.states,
+            "final_state": self.final_state,
+            "first_fault": self.first_fault,
         }
 
 
@@ -130,6 +139,18 @@ def start_recorder(cfg, recording: Recording) -> TrialRecorder:
     ).start()
 
 
+def realtime_settings(live_cfg):
+    """The live settings to apply: ``live_cfg``, without SCHED_FIFO where it is not permitted
+    (said in one line; the loop then runs at normal priority)."""
+    refused = fifo_refused(live_cfg.sched_fifo_priority)
+    if refused is None:
+        return live_cfg
+    log.warning("realtime_not_permitted", priority=live_cfg.sched_fifo_priority, error=refused,
+                effect="normal scheduling: a busy machine can make the loop miss deadlines",
+                remedy="CAP_SYS_NICE or an rtprio limit (ulimit -r), or live.sched_fifo_priority: null")
+    return dataclasses.replace(live_cfg, sched_fifo_priority=None)
+
+
 def run_live(cfg, params, duration_s: float | None = None, *, recording: Recording | None = None,
              on_cycle: Callable | None = None) -> dict:
     """Run the loop on the config's bus and return the summary (see the module docstring).
@@ -140,9 +161,11 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     """
     check_emulation(cfg)
     duration = live_duration(cfg, duration_s)
-    emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
+    bus = open_bus(cfg.bus, params.protocol)  # first: a bus that does not open leaves no trial folder
+    live_cfg = realtime_settings(cfg.live)
+    emulator = (start_embedded_emulator(dataclasses.replace(cfg, live=live_cfg), params)
+                if cfg.sim.emulate else None)
     recorder = start_recorder(cfg, recording) if recording is not None else None
-    bus = open_bus(cfg.bus, params.protocol)
     metrics = RunMetrics()
     hooks = (metrics.update,) if on_cycle is None else (metrics.update, on_cycle)
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
@@ -155,7 +178,7 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     else:
         loop.on_cycle = all_of(*hooks)
         loop.install_signal_handlers()
-    rt = apply_realtime(cfg.live)
+    rt = apply_realtime(live_cfg)
     log.info("run_started", config=cfg.source, preset=cfg.preset, duration_s=duration, realtime=rt,
              trial=str(recorder.folder) if recorder else None)
     summary: dict = {}

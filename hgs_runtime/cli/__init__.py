@@ -12,24 +12,31 @@ and returns the exit status:
 ``analyze``        :mod:`.analyze` (metrics and plots of trials)
 ``check-config``   :mod:`.config`
 ``dbc``            :mod:`.config`
+``interfaces``     :mod:`.interfaces` (the CAN interfaces usable here)
 =================  ==============================================================
 
 Exit status: 0 done, 1 the command failed (e.g. no readable trial), 2 a usage or
-config error, 130 interrupted.
+config error or a bus that does not open, 3 a live run that ended in FAULT,
+130 interrupted, 141 the output's reader went away (a closed pipe).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .. import __version__
 from ..config import ConfigError
+from ..interfaces import BusOpenError
 from ..logs import configure
 
 EXIT_USAGE = 2
 EXIT_CONFIG = 2
+EXIT_BUS = 2
+EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE
 CONDITIONS = ("normal", "low-visibility", "declined-attention", "hands-off")
 GROUPINGS = ("condition", "participant", "trial", "preset", "course", "kind", "none")
 
@@ -81,6 +88,12 @@ def analyze_command(args) -> int:
     return run_cli(args)
 
 
+def interfaces_command(args) -> int:
+    from .interfaces import run_cli
+
+    return run_cli(args)
+
+
 COMMANDS = {
     "run": run_command,
     "check-config": check_config_command,
@@ -89,6 +102,7 @@ COMMANDS = {
     "emulate": emulate_command,
     "replay": replay_command,
     "analyze": analyze_command,
+    "interfaces": interfaces_command,
 }
 
 
@@ -104,6 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"hgs: config error: {e}", file=sys.stderr)
         return EXIT_CONFIG
+    except BusOpenError as e:
+        print(f"hgs: {e}", file=sys.stderr)
+        return EXIT_BUS
+    except BrokenPipeError:  # the reader went away (`hgs dbc | head`): nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
 
@@ -148,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_emulate_parser(sub)
     add_replay_parser(sub)
     add_analyze_parser(sub)
+    p = sub.add_parser("interfaces", help="the CAN interfaces python-can can use here, and what the others need")
+    p.add_argument("--json", action="store_true", help="print the survey as one JSON object")
     return ap
 
 

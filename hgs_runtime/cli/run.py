@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+
 from ..config import load_config
 from ..runtime import build_params
 from ..session import run_live
 from .recording import recording_from_args
 from .status import StatusLine, print_summary
+
+EXIT_FAULT = 3  # the run ended in FAULT (hgs_runtime.cli's exit statuses)
 
 
 def run_cli(args) -> int:
@@ -19,4 +23,15 @@ def run_cli(args) -> int:
     finally:
         status.close()
     print_summary(summary, args.json)
+    sys.stdout.flush()
+    if summary.get("final_state") == "FAULT":
+        print(f"hgs: {fault_line(summary)}", file=sys.stderr)
+        return EXIT_FAULT
     return 0
+
+
+def fault_line(summary: dict) -> str:
+    """The last line of a run that ended in FAULT: its first fault, cycle and time."""
+    first = summary.get("first_fault") or {}
+    return (f"the run ended in FAULT; first fault {first.get('fault', '?')} at cycle {first.get('cycle', '?')} "
+            f"(t = {first.get('t_s', float('nan')):.3f} s)")

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import json
-import sys
 
+from ..logs import CONSOLE, Console
 from ..supervisor import State
 
 
 class StatusLine:
-    """A live one-line status on stderr (a terminal only), refreshed every ``every`` cycles."""
+    """A live one-line status below the log lines, refreshed every ``every`` cycles; only on a
+    terminal (off a terminal there is no status line at all). It is drawn through
+    :data:`hgs_runtime.logs.CONSOLE`, which prints every log line above it."""
 
     def __init__(self, enabled: bool = True, every: int = 12, stream=None):
-        self.stream = stream or sys.stderr
-        self.enabled = enabled and self.stream.isatty()
+        self.console = CONSOLE if stream is None else Console(stream)
+        self.enabled = enabled and self.console.isatty()
         self.every = every
         self.n = 0
         self.last = ""
@@ -22,12 +24,11 @@ class StatusLine:
         self.n += 1
         if self.enabled and self.n % self.every == 0:
             self.last = status_text(rec, out, timing)
-            self.stream.write("\r" + self.last)
-            self.stream.flush()
+            self.console.show_status(self.last)
 
     def close(self) -> None:
-        if self.enabled and self.last:
-            self.stream.write("\n")
+        if self.enabled:
+            self.console.end_status()
 
 
 def status_text(rec, out, timing) -> str:
@@ -37,20 +38,39 @@ def status_text(rec, out, timing) -> str:
             f"late={timing[0] * 1e6:7.1f} µs")
 
 
+# figures kept in seconds (SI) and printed in milliseconds, with the label saying so
+_MS_FIGURES = ("lateness", "compute", "input_age")
+# a key's last word -> the unit its value is printed with
+_UNITS = {"s": "s", "ms": "ms", "m": "m", "nm": "N·m", "hz": "Hz", "mps": "m/s"}
+
+
+def summary_line(key: str, value, width: int = 32) -> str:
+    """One summary entry as ``label value unit``: the label names the unit the value is printed
+    in (a time figure of the loop kept in seconds is printed as ``…_ms`` in milliseconds)."""
+    if isinstance(value, float):
+        unit = key.rsplit("_", 1)[-1] if "_" in key else ""
+        if unit == "s" and key.startswith(_MS_FIGURES):
+            return f"{key[:-2] + '_ms':<{width}} {value * 1e3:10.3f} ms"
+        if unit in _UNITS:
+            return f"{key:<{width}} {value:10.4f} {_UNITS[unit]}"
+        return f"{key:<{width}} {value:10.4f}"
+    if isinstance(value, bool) or value is None:
+        return f"{key:<{width}} {'none' if value is None else str(value).lower():>10}"
+    if isinstance(value, int):
+        return f"{key:<{width}} {value:10d}"
+    if isinstance(value, dict):
+        value = ", ".join(f"{k} {v}" for k, v in value.items()) if value else "none"
+    return f"{key:<{width}} {value}"
+
+
 def print_summary(summary: dict, as_json: bool = False, width: int = 32) -> None:
-    """A run's summary as one JSON object, or one ``key value`` line per entry
-    (lateness, compute time and input age in ms)."""
+    """A run's summary as one JSON object (SI values, as in the manifest), or one line per entry
+    (see :func:`summary_line`)."""
     if as_json:
         print(json.dumps(summary, default=float))
         return
     for k, v in summary.items():
-        if isinstance(v, float):
-            if k.endswith("_s") and ("lateness" in k or "compute" in k or "age" in k):
-                print(f"{k:<{width}} {v * 1e3:10.3f} ms")
-            else:
-                print(f"{k:<{width}} {v:10.4f}")
-        else:
-            print(f"{k:<{width}} {v}")
+        print(summary_line(k, v, width))
 
 
 def print_fields(summary: dict, width: int = 36) -> None:

@@ -1,0 +1,219 @@
+"""CAN interfaces: what python-can finds here, what the common adapters need, why a bus did not open.
+
+* :data:`ADAPTERS` — per common python-can interface what it is, what to install and what to
+  check when it does not open (the one place this advice is written);
+* :func:`open_can_bus` — ``can.Bus(...)``, with every failure to open turned into one
+  :class:`BusOpenError` line: interface, channel, the cause, what to check;
+* :func:`survey` — for ``hgs interfaces``: python-can's interface list, and per common adapter
+  whether python-can can use it here and which channels it detects.
+
+python-can itself is imported only inside the functions (the command line imports this module
+for :class:`BusOpenError` before it knows whether a bus is needed). Its interface modules log
+warnings when their vendor library is missing; while a bus is being opened or detected they are
+collected and become part of the cause, not loose lines on the console.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+
+@dataclass(frozen=True)
+class Adapter:
+    """A common interface: what it is, what it needs installed, a typical channel."""
+
+    what: str
+    install: str
+    channel: str
+
+
+ADAPTERS: dict[str, Adapter] = {
+    "socketcan": Adapter("SocketCAN, Linux's own CAN stack (can0, vcan0; any adapter with a kernel driver)",
+                         "a kernel with CAN (modules can, can_raw; vcan for a virtual bus) and iproute2 "
+                         "(`ip link set can0 type can bitrate 500000`, `ip link set can0 up`)", "can0"),
+    "pcan": Adapter("PEAK-System PCAN adapters",
+                    "PEAK's PCAN-Basic library (libpcanbasic on Linux, PCANBasic.dll on Windows, "
+                    "from peak-system.com)", "PCAN_USBBUS1"),
+    "kvaser": Adapter("Kvaser adapters",
+                      "Kvaser CANlib (the linuxcan driver package on Linux, Kvaser Drivers on Windows)", "0"),
+    "vector": Adapter("Vector adapters (VN16xx, VN56xx, ...)",
+                      "the Vector XL Driver Library (vxlapi64.dll; Windows only) and the device driver", "0"),
+    "slcan": Adapter("serial-line CAN adapters (CANable, USBtin, Lawicel)",
+                     "pyserial (`pip install pyserial`); the adapter appears as a serial port", "/dev/ttyACM0"),
+    "virtual": Adapter("python-can's in-process bus (the built-in demo; no hardware)", "nothing (built in)", "hgs"),
+}
+
+
+# python-can notes that say nothing about whether an adapter works
+_IRRELEVANT = ("uptime library",)
+
+
+class BusOpenError(Exception):
+    """A bus that could not be opened: ``interface``, ``channel``, ``cause``, ``check``; one line."""
+
+    def __init__(self, interface: str, channel: Any, cause: str, check: str):
+        self.interface = interface
+        self.channel = channel
+        self.cause = cause = cause.rstrip(". ")
+        self.check = check
+        super().__init__(f"cannot open CAN bus {interface} channel {channel!r}: {cause}; check: {check}")
+
+
+@contextmanager
+def collected_can_warnings() -> Iterator[list[str]]:
+    """The messages python-can's loggers emit meanwhile, kept instead of printed."""
+    messages: list[str] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            messages.append(record.getMessage())
+
+    logger = logging.getLogger("can")
+    handler = Collect(logging.WARNING)
+    old_propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield messages
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = old_propagate
+
+
+def _install_hint(interface: str) -> str:
+    a = ADAPTERS.get(interface)
+    return f"install {a.install}" if a else f"the requirements of python-can's {interface!r} interface"
+
+
+def _os_error(interface: str, channel: Any, e: OSError, warnings: list[str]) -> tuple[str, str]:
+    """Cause and check of an OSError while opening."""
+    code = e.errno
+    if code == errno.EAFNOSUPPORT:
+        return ("this kernel has no SocketCAN (address family AF_CAN not supported, errno 97)",
+                "`modprobe can can_raw` (and `modprobe vcan` for vcan); in a container or VM without CAN "
+                "use bus.interface 'virtual'")
+    if code == errno.ENODEV:
+        return (f"no network interface {channel!r} (errno 19)",
+                f"`ip link show` lists it; vcan: `ip link add dev {channel} type vcan`; an adapter: plugged in, "
+                "its driver loaded (`dmesg`)")
+    if code in (errno.EPERM, errno.EACCES):
+        return (f"permission denied ({e.strerror or e})",
+                "the user may open the device (group dialout for serial ports, the vendor's udev rules)")
+    if code == errno.ENETDOWN:
+        return f"interface {channel!r} is down", f"`ip link set {channel} up`"
+    if code == errno.ENOENT:
+        return f"no such device ({e.strerror or e})", "the adapter is plugged in and the channel names it"
+    cause = str(e) if not warnings else f"{e} ({warnings[-1]})"
+    return cause, f"{_install_hint(interface)}; the driver is loaded and the channel exists"
+
+
+def explain(interface: str, channel: Any, e: BaseException, warnings: list[str]) -> BusOpenError:
+    """A failure to open ``interface``/``channel`` as one :class:`BusOpenError`."""
+    if isinstance(e, OSError):
+        cause, check = _os_error(interface, channel, e, warnings)
+    elif isinstance(e, (NameError, ImportError, AttributeError)):
+        # python-can's vendor wrappers fail so when the vendor library was not found at import
+        found = warnings[-1] if warnings else f"{type(e).__name__}: {e}"
+        cause, check = f"the vendor library is not available ({found})", _install_hint(interface)
+    elif isinstance(e, NotImplementedError):  # can.CanInterfaceNotImplementedError among them
+        cause, check = f"{e}", _install_hint(interface)
+    else:
+        cause = f"{type(e).__name__}: {e}"
+        check = f"{_install_hint(interface)}; the channel and bus.options suit the interface"
+    return BusOpenError(interface, channel, cause, check)
+
+
+def link_is_down(channel: Any) -> bool:
+    """A SocketCAN network interface that exists and is not up (IFF_UP clear in sysfs)."""
+    flags = Path("/sys/class/net") / str(channel) / "flags"
+    try:
+        return not int(flags.read_text(), 16) & 0x1
+    except (OSError, ValueError):
+        return False
+
+
+def open_can_bus(interface: str, channel: Any, **kwargs: Any):
+    """``can.Bus(interface=..., channel=..., **kwargs)``; a failure is a :class:`BusOpenError`."""
+    if interface == "socketcan" and link_is_down(channel):
+        raise BusOpenError(interface, channel, f"interface {channel!r} is down",
+                           f"`ip link set {channel} type can bitrate 500000` (a real adapter), then "
+                           f"`ip link set {channel} up`")
+    with collected_can_warnings() as warnings:
+        try:
+            import can
+
+            return can.Bus(interface=interface, channel=channel, **kwargs)
+        except Exception as e:  # noqa: BLE001 - every interface fails in its own way; each is explained
+            relevant = [w for w in warnings if not w.startswith(_IRRELEVANT)]
+            raise explain(interface, channel, e, relevant) from None
+
+
+def valid_interfaces() -> list[str]:
+    """python-can's interface names (its built-in ones and those of installed plug-ins), sorted."""
+    with collected_can_warnings():
+        import can.interfaces
+
+        return sorted(can.interfaces.VALID_INTERFACES)
+
+
+def _detect(name: str) -> tuple[list[dict], list[str]]:
+    with collected_can_warnings() as warnings:
+        import can
+
+        try:
+            configs = can.detect_available_configs(interfaces=[name])
+        except Exception as e:  # noqa: BLE001 - a broken interface module is a finding, not a crash
+            warnings.append(f"{type(e).__name__}: {e}")
+            configs = []
+    return [dict(c) for c in configs], warnings
+
+
+def _socketcan_support() -> list[str]:
+    """Why SocketCAN cannot work on this kernel at all (empty when a CAN socket opens)."""
+    import socket
+
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (OSError, AttributeError) as e:
+        return [f"this kernel has no SocketCAN ({e})"]
+    return []
+
+
+def _pcan_library() -> list[str]:
+    """Why PEAK's PCAN-Basic library cannot be loaded (python-can's detection says nothing)."""
+    with collected_can_warnings():
+        try:
+            from can.interfaces.pcan.basic import PCANBasic
+
+            PCANBasic()
+        except Exception as e:  # noqa: BLE001 - OSError when the library is missing; any failure is the finding
+            return [f"PCAN-Basic not loadable ({e})"]
+    return []
+
+
+def survey() -> dict:
+    """What ``hgs interfaces`` prints: python-can's version and interface list, and per common
+    adapter whether it is usable here, the channels detected and what to install."""
+    import can
+
+    adapters = []
+    for name, a in ADAPTERS.items():
+        if name == "virtual":
+            configs, warnings = [], []
+        else:
+            configs, warnings = _detect(name)
+        if name == "socketcan":
+            warnings += _socketcan_support()
+        if name == "pcan":
+            warnings += _pcan_library()
+        adapters.append({
+            "interface": name, "what": a.what, "install": a.install, "example_channel": a.channel,
+            "channels": [str(c.get("channel")) for c in configs],
+            "notes": sorted({w for w in warnings if not w.startswith(_IRRELEVANT)}),
+        })
+    return {"python_can": can.__version__, "interfaces": valid_interfaces(), "adapters": adapters}
