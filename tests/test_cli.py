@@ -102,6 +102,7 @@ DISPATCH = [
     (["check-config", "x.yaml"], "hgs_runtime.cli.config", "check_config_cli"),
     (["dbc"], "hgs_runtime.cli.config", "dbc_cli"),
     (["replay", "trial"], "hgs_runtime.cli.replay", "run_cli"),
+    (["interfaces"], "hgs_runtime.cli.interfaces", "run_cli"),
 ]
 
 
@@ -157,11 +158,16 @@ def test_module_runs_as_hgs():
 # what the commands print
 
 
-def test_summary_lines_show_times_in_ms(capsys):
-    print_summary({"max_lateness_s": 0.0012, "cycles": 5, "rms_lateral_offset_m": 0.25})
+def test_summary_lines_are_labelled_in_the_unit_they_show(capsys):
+    print_summary({"lateness_p99_s": 0.0012, "cycles": 5, "rms_lateral_offset_m": 0.25, "duration_s": 60.0,
+                   "peak_guidance_torque_nm": 1.5, "first_fault": None})
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split()[1:] == ["1.200", "ms"]
-    assert lines[1].split() == ["cycles", "5"] and lines[2].split() == ["rms_lateral_offset_m", "0.2500"]
+    assert lines[0].split() == ["lateness_p99_ms", "1.200", "ms"]  # kept in s, shown in ms, labelled ms
+    assert lines[1].split() == ["cycles", "5"]
+    assert lines[2].split() == ["rms_lateral_offset_m", "0.2500", "m"]
+    assert lines[3].split() == ["duration_s", "60.0000", "s"]
+    assert lines[4].split() == ["peak_guidance_torque_nm", "1.5000", "N·m"]
+    assert lines[5].split() == ["first_fault", "none"]
     print_summary({"cycles_by_state": {"ACTIVE": 3}, "cycles": 3}, as_json=True)
     assert json.loads(capsys.readouterr().out) == {"cycles_by_state": {"ACTIVE": 3}, "cycles": 3}
 

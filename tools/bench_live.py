@@ -4,14 +4,15 @@
 1. Step cost in a hot loop (as replay runs it): median and p99 per call, on the
    frames of a 60 s lock-step simulation.
 2. Live loop on python-can's virtual bus against the in-process emulator, for
-   ``--duration`` seconds per variant, idle and with the other core busy:
-   a naive ``time.sleep(period)`` loop (the baseline), absolute-deadline sleeping,
-   sleep-then-spin (the default), and sleep-then-spin with SCHED_FIFO.
-   Lateness (median, p99, max), missed cycles, achieved rate, whole-cycle time
-   (drain, decode, step, encode, send) and CPU use, side by side with ratios to
-   the naive loop.
+   ``--duration`` seconds per variant, idle and with every core busy (one CPU-bound
+   burner process per core, at normal priority): a naive ``time.sleep(period)`` loop
+   (the baseline), absolute-deadline sleeping, sleep-then-spin at normal priority, and
+   sleep-then-spin with SCHED_FIFO (the default where permitted). Lateness (median,
+   p99, max), missed cycles, the first fault and the share of cycles with guidance
+   ACTIVE, achieved rate, whole-cycle time (drain, decode, step, encode, send) and CPU
+   use, side by side with ratios to the naive loop.
 
-    python tools/bench_live.py              # 60 s per variant (about 8 minutes)
+    python tools/bench_live.py              # 60 s per variant (about 10 minutes)
     python tools/bench_live.py --duration 10
     python tools/bench_live.py --step-only  # the step benchmark only
     python tools/bench_live.py --variants   # the step, compiled and pure side by side
@@ -36,6 +37,7 @@ from hgs_runtime.config import load_config
 from hgs_runtime.live import LiveLoop, apply_realtime, open_bus, undo_realtime
 from hgs_runtime.logs import configure
 from hgs_runtime.runtime import build_params
+from hgs_runtime.session import RunMetrics
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import build_node
@@ -162,14 +164,15 @@ def bare_spin_loop(duration: float, period: float) -> dict:
 
 def live_variant(duration: float, spin_s: float, fifo: bool) -> dict:
     ch = f"bench-{uuid.uuid4().hex[:8]}"
-    overrides = [f"bus.channel={ch}", f"live.spin_s={spin_s}"]
-    if fifo:
-        overrides.append("live.sched_fifo_priority=50")
+    overrides = [f"bus.channel={ch}", f"live.spin_s={spin_s}",
+                 f"live.sched_fifo_priority={40 if fifo else 'null'}"]  # 40: the default
     cfg = load_config(None, None, overrides)
     params = build_params(cfg)
     emu = start_embedded_emulator(cfg, params)
     bus = open_bus(cfg.bus, params.protocol)
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
+    metrics = RunMetrics()
+    loop.on_cycle = metrics.update
     rt = apply_realtime(cfg.live)
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     w0 = time.perf_counter()
@@ -192,11 +195,14 @@ def live_variant(duration: float, spin_s: float, fifo: bool) -> dict:
         "cpu_percent": 100.0 * cpu / wall,
         "sched_fifo": "sched_fifo" in rt,
         "summary": summary,
+        "first_fault": metrics.first_fault,
+        "active_share": metrics.states.get("ACTIVE", 0) / max(1, st.cycles),
     }
 
 
-def busy_other_core():
-    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+def burners(n: int) -> list:
+    """``n`` CPU-bound processes at normal priority."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
 def main() -> int:
@@ -226,8 +232,9 @@ def main() -> int:
 
     period = 1.0 / 120.0
     rows = []
-    for load in ("idle", "other core busy"):
-        busy = busy_other_core() if load != "idle" else None
+    cores = os.cpu_count() or 1
+    for load in ("idle", f"{cores} cores busy"):
+        busy = burners(cores) if load != "idle" else []
         try:
             time.sleep(0.5)
             nv = naive_loop(args.duration, period)
@@ -240,20 +247,21 @@ def main() -> int:
                 r = live_variant(args.duration, spin, fifo)
                 label = name if (not fifo or r["sched_fifo"]) else name + " (refused)"
                 rows.append((load, label, r["rate_hz"], r["lateness"], r["compute"], r["missed"],
-                             r["cpu_percent"], r["summary"]))
+                             r["cpu_percent"], r))
         finally:
-            if busy is not None:
-                busy.kill()
-                busy.wait()
+            for b in busy:
+                b.kill()
+                b.wait()
 
     print(f"\n== live loop, {args.duration:.0f} s per variant, virtual bus + in-process emulator ==")
-    hdr = (f"{'load':<16} {'variant':<28} {'rate Hz':>8} {'late med':>9} {'late p99':>9} {'late max':>9} "
-           f"{'missed':>6} {'cycle p99':>9} {'CPU %':>6} {'p99 vs naive':>12} {'p99 / floor':>11}")
+    hdr = (f"{'load':<14} {'variant':<28} {'rate Hz':>8} {'late med':>9} {'late p99':>9} {'late max':>9} "
+           f"{'missed':>6} {'first fault':<22} {'ACTIVE':>6} {'cycle p99':>9} {'CPU %':>6} {'p99 vs naive':>12} "
+           f"{'p99 / floor':>11}")
     print(hdr)
     print("-" * len(hdr))
     naive_p99 = {}
     floor_p99: dict = {}
-    for load, name, rate, late, comp, missed, cpu, _ in rows:
+    for load, name, rate, late, comp, missed, cpu, run in rows:
         med, p99, mx = pct(late, 0.5), pct(late, 0.99), max(late)
         if name.startswith("naive"):
             naive_p99[load] = p99
@@ -264,8 +272,13 @@ def main() -> int:
         vs_floor = f"{p99 / floor_p99[load]:10.2f}×" if floor_p99.get(load) else f"{'-':>11}"
         cyc = f"{pct(comp, 0.99) * 1e3:8.3f}ms" if comp else f"{'-':>9}"
         cpu_s = f"{cpu:6.1f}" if cpu is not None else f"{'-':>6}"
-        print(f"{load:<16} {name:<28} {rate:8.2f} {med * 1e3:8.3f}ms {p99 * 1e3:8.3f}ms {mx * 1e3:8.3f}ms "
-              f"{missed:>6} {cyc} {cpu_s} {ratio:11.0f}× {vs_floor}")
+        fault, active = "-", f"{'-':>6}"
+        if run is not None:
+            ff = run["first_fault"]
+            fault = "none" if ff is None else f"{ff['fault']} @{ff['t_s']:.1f}s"
+            active = f"{run['active_share'] * 100:5.1f}%"
+        print(f"{load:<14} {name:<28} {rate:8.2f} {med * 1e3:8.3f}ms {p99 * 1e3:8.3f}ms {mx * 1e3:8.3f}ms "
+              f"{missed:>6} {fault:<22} {active} {cyc} {cpu_s} {ratio:11.0f}× {vs_floor}")
     print("\nfloor: the same sleep-then-spin timing with no work and no other thread (SCHED_FIFO where"
           " permitted): the machine's own jitter, which no loop on it can beat.")
     print("lateness: wake time minus the cycle's absolute deadline t0 + k·T (the naive loop drifts, so its"

@@ -1,0 +1,285 @@
+"""Bring-up on a real rig: interfaces, bus-open failures, the console, the exit status, events.jsonl.
+
+The command line runs in-process through :mod:`clikit` (one test runs it in a pseudo-terminal,
+where the status line is drawn). Bus-open failures are the real ones of this machine where they
+are certain (a SocketCAN channel that does not exist), and python-can's exceptions otherwise.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import pty
+import select
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from hgs_runtime import interfaces, live, session
+from hgs_runtime.config import load_config
+from hgs_runtime.interfaces import ADAPTERS, BusOpenError, explain
+from hgs_runtime.logs import CLEAR_LINE, Console
+
+from clikit import HGS, hgs
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _channel() -> str:
+    return f"bus.channel=bringup-{uuid.uuid4().hex[:8]}"
+
+
+def _stderr_lines(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.strip()]
+
+
+# ---------------------------------------------------------------------------
+# bus-open failures: one line, interface, channel, cause, what to check; exit 2
+
+
+def test_a_socketcan_channel_that_does_not_exist_is_one_line_and_exit_2(capsys):
+    rc = hgs(["run", "--no-record", "--set", "bus.interface=socketcan", "--set", "bus.channel=nosuchcan7",
+              "--set", "sim.emulate=false"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "Traceback" not in err
+    line = _stderr_lines(err)[-1]
+    assert line.startswith("hgs: cannot open CAN bus socketcan channel 'nosuchcan7': ")
+    # without kernel CAN (these machines) errno 97, with it errno 19: either names its cause
+    assert "no SocketCAN" in line or "no network interface 'nosuchcan7'" in line
+    assert "; check: " in line
+
+
+PYTHON_CAN_FAILURES = [
+    # (interface, exception, what python-can logged, words of the cause, words of the check)
+    ("socketcan", OSError(errno.EAFNOSUPPORT, "Address family not supported by protocol"), [],
+     "no SocketCAN", "modprobe can can_raw"),
+    ("socketcan", OSError(errno.ENODEV, "No such device"), [], "no network interface", "ip link"),
+    ("socketcan", OSError(errno.EPERM, "Operation not permitted"), [], "permission denied", "udev"),
+    ("socketcan", OSError(errno.ENETDOWN, "Network is down"), [], "is down", "ip link set"),
+    ("pcan", OSError("pcanbasic library not found."), [], "pcanbasic library not found", "PCAN-Basic"),
+    ("kvaser", NameError("name 'canGetNumberOfChannels' is not defined"), ["Kvaser canlib is unavailable."],
+     "vendor library is not available (Kvaser canlib is unavailable.)", "CANlib"),
+    ("vector", NotImplementedError("The Vector interface is only supported on Windows"), [],
+     "only supported on Windows", "XL Driver Library"),
+    ("slcan", NotImplementedError("The serial module is not installed"), [], "serial module", "pyserial"),
+    ("pcan", ValueError("bitrate 123 not supported"), [], "ValueError: bitrate 123", "bus.options"),
+]
+
+
+@pytest.mark.parametrize("interface, exc, logged, cause, check", PYTHON_CAN_FAILURES,
+                         ids=[f"{f[0]}-{type(f[1]).__name__}-{i}" for i, f in enumerate(PYTHON_CAN_FAILURES)])
+def test_each_failure_to_open_names_its_cause_and_what_to_check(interface, exc, logged, cause, check):
+    e = explain(interface, "ch0", exc, logged)
+    text = str(e)
+    assert "\n" not in text
+    assert text.startswith(f"cannot open CAN bus {interface} channel 'ch0': ")
+    assert cause in e.cause and check in e.check
+
+
+def test_open_bus_turns_the_interface_modules_exceptions_into_bus_open_errors(monkeypatch):
+    import can
+
+    def refuse(**kwargs):
+        import logging
+
+        logging.getLogger("can.kvaser").warning("Kvaser canlib is unavailable.")
+        raise NameError("name 'canGetNumberOfChannels' is not defined")
+
+    monkeypatch.setattr(can, "Bus", refuse)
+    cfg = load_config(None, None, ["bus.interface=kvaser", "bus.channel=0", "sim.emulate=false"])
+    with pytest.raises(BusOpenError) as info:
+        live.open_bus(cfg.bus)
+    assert info.value.channel == 0 and info.value.interface == "kvaser"
+    assert "Kvaser canlib is unavailable" in info.value.cause  # what python-can logged, kept, not printed
+
+
+def test_a_channel_may_be_a_number_and_the_interface_must_be_python_cans():
+    assert load_config(None, None, ["bus.channel=0"]).bus.channel == 0
+    assert load_config(None, None, ["bus.channel='0'"]).bus.channel == "0"
+
+
+@pytest.mark.parametrize("name, interface, channel", [
+    ("bus-can0.yaml", "socketcan", "can0"), ("bus-pcan.yaml", "pcan", "PCAN_USBBUS1"),
+    ("bus-kvaser.yaml", "kvaser", 0), ("bus-vector.yaml", "vector", 0), ("bus-slcan.yaml", "slcan", "/dev/ttyACM0"),
+])
+def test_the_shipped_bus_configs_load_on_the_default(name, interface, channel):
+    cfg = load_config(REPO / "config" / name)
+    assert (cfg.bus.interface, cfg.bus.channel, cfg.sim.emulate) == (interface, channel, False)
+    assert cfg.course == load_config().course and cfg.rate_hz == 120  # the rest from default.yaml
+    assert interface in ADAPTERS
+
+
+def test_hgs_interfaces_lists_python_cans_interfaces_and_what_each_adapter_needs(capsys):
+    assert hgs(["interfaces", "--json"]) == 0
+    found = json.loads(capsys.readouterr().out)
+    assert {"socketcan", "pcan", "kvaser", "vector", "slcan", "virtual"} <= set(found["interfaces"])
+    by_name = {a["interface"]: a for a in found["adapters"]}
+    assert set(by_name) == set(ADAPTERS)
+    assert "PCAN-Basic" in by_name["pcan"]["install"] and "pyserial" in by_name["slcan"]["install"]
+    assert hgs(["interfaces"]) == 0
+    captured = capsys.readouterr()
+    assert "needs: Kvaser CANlib" in captured.out and "Traceback" not in captured.err
+    assert "canlib is unavailable" not in captured.err  # python-can's import warnings are not loose lines
+
+
+# ---------------------------------------------------------------------------
+# the console: log lines above a status line that stays in place
+
+
+class Tty:
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_log_lines_print_above_the_status_line_which_is_redrawn_below_them():
+    tty = Tty()
+    console = Console(tty)
+    console.show_status("t=1.00s ACTIVE")
+    console.write("event one")  # structlog prints the line, then its newline
+    assert tty.text == CLEAR_LINE + "t=1.00s ACTIVE"  # nothing yet: a partial line waits
+    console.write("\n")
+    assert tty.text == CLEAR_LINE + "t=1.00s ACTIVE" + CLEAR_LINE + "event one\n" + "t=1.00s ACTIVE"
+    console.end_status()
+    console.write("after\n")
+    assert tty.text.endswith("t=1.00s ACTIVE\nafter\n")
+
+
+def _read_pty(fd: int, proc: subprocess.Popen, timeout: float) -> str:
+    out = b""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ready, _, _ = select.select([fd], [], [], 0.2)
+        if ready:
+            try:
+                chunk = os.read(fd, 65536)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            out += chunk
+        elif proc.poll() is not None:
+            break
+    return out.decode("utf-8", "replace")
+
+
+def test_on_a_terminal_no_log_line_is_written_onto_the_status_line(tmp_path):
+    master, slave = pty.openpty()
+    env = {**os.environ, "COLUMNS": "200"}
+    proc = subprocess.Popen(HGS + ["run", "--duration", "1.5", "--no-record", "--set", _channel()], cwd=REPO,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave, env=env)
+    os.close(slave)
+    try:
+        text = _read_pty(master, proc, 60.0)
+        proc.wait(timeout=60)
+    finally:
+        os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text
+    status_draws = text.count(CLEAR_LINE + "t=")
+    assert status_draws >= 5  # refreshed in place, every 12 cycles
+    logs = [i for i in range(len(text)) if text.startswith("[info", i)]
+    assert logs
+    for line in text.replace("\r\n", "\n").split("\n"):
+        visible = line.rsplit(CLEAR_LINE, 1)[-1]  # what the terminal shows of the line
+        if "[info" in visible:
+            assert "late=" not in visible, line  # never a status text with a log line on its end
+
+
+def test_off_a_terminal_there_is_no_status_line(capsys):
+    assert hgs(["run", "--duration", "0.5", "--no-record", "--set", _channel()]) == 0
+    err = capsys.readouterr().err
+    assert CLEAR_LINE not in err and "late=" not in err
+
+
+# ---------------------------------------------------------------------------
+# the end of a run: event order, events.jsonl, the exit status of a run ended in FAULT
+
+
+def test_events_keep_their_order_and_the_trial_folder_keeps_them(tmp_path, capsys):
+    trial = tmp_path / "trial"
+    assert hgs(["run", "--duration", "1", "--out", str(trial), "--log-format", "json", "--set", _channel()]) == 0
+    err = capsys.readouterr().err
+    logged = [json.loads(ln)["event"] for ln in err.splitlines() if ln.startswith("{")]
+    kept = [json.loads(ln) for ln in (trial / "events.jsonl").read_text().splitlines()]
+    names = [e["event"] for e in kept]
+    assert names == [n for n in logged if n in names]  # the same events, in the same order
+    for name in ("run_started", "loop_started", "state_changed", "shutdown_requested", "final_zero_frame_sent",
+                 "loop_stopped"):
+        assert name in names
+    assert names.index("shutdown_requested") < names.index("final_zero_frame_sent") < names.index("loop_stopped")
+    changes = [e for e in kept if e["event"] == "state_changed"]
+    assert changes[0]["to"] == "RAMP_IN" and changes[0]["cycle"] == 0 and "timestamp" in changes[0]
+    manifest = json.loads((trial / "manifest.json").read_text())
+    assert manifest["events_file"] == "events.jsonl" and manifest["events_logged"] == len(kept)
+
+
+def test_a_run_that_ends_in_fault_exits_3_with_the_first_fault_in_the_last_line(capsys):
+    # the emulated unit reports its ready state 1 or 2; called a fault state here, it faults at once
+    rc = hgs(["run", "--duration", "1", "--no-record", "--json", "--set", _channel(),
+              "--set", "protocol.unit_state_fault=[1, 2]"])
+    captured = capsys.readouterr()
+    assert rc == 3
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert summary["final_state"] == "FAULT"
+    assert summary["first_fault"] == {"fault": "STEERING_UNIT_FAULT", "cycle": 0, "t_s": 0.0}
+    assert _stderr_lines(captured.err)[-1] == ("hgs: the run ended in FAULT; first fault STEERING_UNIT_FAULT "
+                                               "at cycle 0 (t = 0.000 s)")
+
+
+def test_a_run_without_a_fault_exits_0_and_says_so(capsys):
+    assert hgs(["run", "--duration", "0.5", "--no-record", "--json", "--set", _channel()]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["first_fault"] is None and summary["final_state"] != "FAULT"
+
+
+# ---------------------------------------------------------------------------
+# real-time scheduling: used where permitted, one line where not
+
+
+def test_refused_real_time_scheduling_is_said_in_one_line_and_not_asked_again(monkeypatch, capsys):
+    import structlog
+
+    structlog.configure(processors=[structlog.processors.KeyValueRenderer(key_order=["event"])],
+                        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr))
+    try:
+        monkeypatch.setattr(session, "fifo_refused", lambda priority: "[Errno 1] Operation not permitted")
+        cfg = load_config()
+        settings = session.realtime_settings(cfg.live)
+    finally:
+        structlog.reset_defaults()
+    err = capsys.readouterr().err
+    assert settings.sched_fifo_priority is None and cfg.live.sched_fifo_priority == 40
+    lines = _stderr_lines(err)
+    assert len(lines) == 1 and lines[0].startswith("event='realtime_not_permitted'")
+    assert "Operation not permitted" in lines[0]
+
+
+def test_fifo_is_tried_and_undone():
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    assert live.fifo_refused(None) is None
+    live.fifo_refused(40)  # permitted or not: nothing changed afterwards
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before
+
+
+def test_the_interfaces_module_keeps_python_can_out_of_the_command_lines_start():
+    code = "import sys, hgs_runtime.interfaces, hgs_runtime.cli; print('can' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert out.stdout.strip() == "False"
+    assert interfaces.valid_interfaces()  # and python-can's list is there when asked for
