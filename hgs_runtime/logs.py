@@ -11,6 +11,7 @@ recorder keeps them as ``events.jsonl``).
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import threading
 from typing import Callable
@@ -56,8 +57,16 @@ class Console:
     def flush(self) -> None:
         self.stream.flush()
 
+    def columns(self) -> int:
+        try:
+            return os.get_terminal_size(self.stream.fileno()).columns
+        except (AttributeError, OSError, ValueError):
+            return 80
+
     def show_status(self, text: str) -> None:
-        """Draw (or redraw) the status line in place."""
+        """Draw (or redraw) the status line in place, cut to the terminal's width (a line that
+        wrapped could not be redrawn in place)."""
+        text = text[:max(1, self.columns() - 1)]
         with self._lock:
             self._status = text
             self.stream.write(CLEAR_LINE + text)

@@ -8,12 +8,15 @@ are certain (a SocketCAN channel that does not exist), and python-can's exceptio
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import os
 import pty
 import select
+import struct
 import subprocess
 import sys
+import termios
 import time
 import uuid
 from pathlib import Path
@@ -159,6 +162,16 @@ def test_log_lines_print_above_the_status_line_which_is_redrawn_below_them():
     assert tty.text.endswith("t=1.00s ACTIVE\nafter\n")
 
 
+def test_the_status_line_is_cut_to_the_terminals_width():
+    class Narrow(Tty):
+        def fileno(self):
+            raise OSError("not a real terminal")  # the width falls back to 80 columns
+
+    tty = Narrow()
+    Console(tty).show_status("x" * 200)
+    assert tty.text == CLEAR_LINE + "x" * 79
+
+
 def _read_pty(fd: int, proc: subprocess.Popen, timeout: float) -> str:
     out = b""
     end = time.monotonic() + timeout
@@ -179,7 +192,8 @@ def _read_pty(fd: int, proc: subprocess.Popen, timeout: float) -> str:
 
 def test_on_a_terminal_no_log_line_is_written_onto_the_status_line(tmp_path):
     master, slave = pty.openpty()
-    env = {**os.environ, "COLUMNS": "200"}
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 200, 0, 0))  # 200 columns
+    env = dict(os.environ)
     proc = subprocess.Popen(HGS + ["run", "--duration", "1.5", "--no-record", "--set", _channel()], cwd=REPO,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave, env=env)
     os.close(slave)

@@ -91,9 +91,10 @@ def test_limiter_property(lim, steps, fading):
 
 
 @pytest.mark.slow
-@settings(max_examples=100_000, deadline=None, suppress_health_check=list(HealthCheck))
+@pytest.mark.parametrize("part", range(100))  # 100 × 1000 examples: a dot (a name with -v) every few seconds
+@settings(max_examples=1_000, deadline=None, suppress_health_check=list(HealthCheck))
 @given(limits_st(), st.lists(step_st, min_size=1, max_size=80), st.lists(fading_st, max_size=80))
-def test_limiter_property_1e5(lim, steps, fading):
+def test_limiter_property_1e5(part, lim, steps, fading):
     _run_limiter_property(lim, steps, fading)
 
 

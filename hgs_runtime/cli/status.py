@@ -41,7 +41,7 @@ def status_text(rec, out, timing) -> str:
 # figures kept in seconds (SI) and printed in milliseconds, with the label saying so
 _MS_FIGURES = ("lateness", "compute", "input_age")
 # a key's last word -> the unit its value is printed with
-_UNITS = {"s": "s", "ms": "ms", "m": "m", "nm": "N·m", "hz": "Hz", "mps": "m/s"}
+_UNITS = {"s": "s", "ms": "ms", "m": "m", "nm": "N·m", "hz": "Hz", "mps": "m/s", "deg": "°"}
 
 
 def summary_line(key: str, value, width: int = 32) -> str:
@@ -74,6 +74,6 @@ def print_summary(summary: dict, as_json: bool = False, width: int = 32) -> None
 
 
 def print_fields(summary: dict, width: int = 36) -> None:
-    """One ``key value`` line per entry, floats to four decimals."""
+    """One line per entry (see :func:`summary_line`)."""
     for k, v in summary.items():
-        print(f"{k:<{width}} {v:.4f}" if isinstance(v, float) else f"{k:<{width}} {v}")
+        print(summary_line(k, v, width))
