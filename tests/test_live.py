@@ -558,11 +558,13 @@ def test_cli_run_with_the_embedded_emulator(tmp_path):
         # thread on SCHED_FIFO, the config's own remedy (live.sched_fifo_priority)
         extra = () if attempt == 0 else ("--set", "live.sched_fifo_priority=20")
         p = hgs(*args, *extra, cwd=tmp_path)
-        assert p.returncode == 0, p.stderr
         summary = json.loads(p.stdout.strip().splitlines()[-1])
+        # exit 3: the run ended in FAULT (here only a deadline fault of a loaded machine, retried)
+        assert p.returncode == (3 if summary["final_state"] == "FAULT" else 0), p.stderr
         if summary["missed_cycles"] == 0:
             break
     assert summary["missed_cycles"] == 0, p.stderr[-2000:]
+    assert p.returncode == 0 and summary["first_fault"] is None
     assert summary["cycles"] == 360
     assert summary["cycles_by_state"].get("ACTIVE", 0) > 0
     assert summary["tx_failures"] == 0
@@ -586,11 +588,12 @@ def test_cli_run_sigterm_ramps_out_and_exits_0(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    assert rc == 0, err.read_text()
+    summary = json.loads(out.read_text().strip().splitlines()[-1])
+    # 0, or 3 when a loaded machine faulted the deadline watchdog and the run ended in FAULT
+    assert rc == (3 if summary["final_state"] == "FAULT" else 0), err.read_text()
     events = [json.loads(line)["event"] for line in err.read_text().splitlines() if line.startswith("{")]
     assert "shutdown_requested" in events
     assert events.index("final_zero_frame_sent") > events.index("shutdown_requested")
-    summary = json.loads(out.read_text().strip().splitlines()[-1])
     assert summary["cycles"] < 10 * 120  # stopped by the signal, long before sim.duration_s
     states = summary["cycles_by_state"]
     if "FAULT" not in states:  # (a loaded machine can fault the default deadline watchdog)

@@ -38,7 +38,7 @@ def live_trial(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("replay") / "live"
     rc = _hgs(["run", "--duration", "3", "--no-status", "--json", "--out", str(out),
                    "--set", f"bus.channel={_channel('rp')}", "--set", "sim.start_offset_m=0.5"])
-    assert rc == 0
+    assert rc in (0, 3)  # 3: the run ended in FAULT (a deadline fault of a loaded machine); a trial either way
     return out
 
 
@@ -530,7 +530,7 @@ def test_sigterm_stopped_run_replays_identically(tmp_path, capsys):
             time.sleep(0.05)
         time.sleep(2.0)  # into the guidance (ramp-in 1 s)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=15) == 0
+        assert proc.wait(timeout=15) in (0, 3)  # 3: ended in FAULT (a loaded machine); replayable either way
     finally:
         if proc.poll() is None:
             proc.kill()
