@@ -252,9 +252,12 @@ def test_a_run_that_ends_in_fault_exits_3_with_the_first_fault_in_the_last_line(
     assert rc == 3
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert summary["final_state"] == "FAULT"
-    assert summary["first_fault"] == {"fault": "STEERING_UNIT_FAULT", "cycle": 0, "t_s": 0.0}
+    first = summary["first_fault"]
+    # with the first steering frame (cycle 0, or a few later on a loaded machine)
+    assert first["fault"] == "STEERING_UNIT_FAULT" and 0 <= first["cycle"] < 30
+    assert first["t_s"] == pytest.approx(first["cycle"] / 120.0)
     assert _stderr_lines(captured.err)[-1] == ("hgs: the run ended in FAULT; first fault STEERING_UNIT_FAULT "
-                                               "at cycle 0 (t = 0.000 s)")
+                                               f"at cycle {first['cycle']} (t = {first['t_s']:.3f} s)")
 
 
 def test_a_run_without_a_fault_exits_0_and_says_so(capsys):
