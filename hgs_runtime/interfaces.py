@@ -196,9 +196,20 @@ def _pcan_library() -> list[str]:
     return []
 
 
-def survey() -> dict:
-    """What ``hgs interfaces`` prints: python-can's version and interface list, and per common
-    adapter whether it is usable here, the channels detected and what to install."""
+def detect_all() -> list[dict]:
+    """``can.detect_available_configs()`` over every interface python-can knows (slow: some
+    interfaces wait for replies from the network), without the in-process virtual bus."""
+    with collected_can_warnings():
+        import can
+
+        configs = can.detect_available_configs()
+    return [{k: str(v) for k, v in c.items()} for c in configs if c.get("interface") != "virtual"]
+
+
+def survey(all_interfaces: bool = False) -> dict:
+    """What ``hgs interfaces`` prints: python-can's version and interface list, per common
+    adapter whether it is usable here, the channels detected and what to install, and with
+    ``all_interfaces`` what every interface python-can knows detects."""
     import can
 
     adapters = []
@@ -216,4 +227,7 @@ def survey() -> dict:
             "channels": [str(c.get("channel")) for c in configs],
             "notes": sorted({w for w in warnings if not w.startswith(_IRRELEVANT)}),
         })
-    return {"python_can": can.__version__, "interfaces": valid_interfaces(), "adapters": adapters}
+    found = {"python_can": can.__version__, "interfaces": valid_interfaces(), "adapters": adapters}
+    if all_interfaces:
+        found["detected"] = detect_all()
+    return found

@@ -131,6 +131,27 @@ def test_hgs_interfaces_lists_python_cans_interfaces_and_what_each_adapter_needs
     assert "canlib is unavailable" not in captured.err  # python-can's import warnings are not loose lines
 
 
+def test_hgs_interfaces_all_asks_every_interface(monkeypatch, capsys):
+    import can
+
+    seen = []
+
+    def detect(interfaces=None):
+        seen.append(interfaces)
+        if interfaces is not None:  # the common adapters, one by one
+            return [{"interface": "kvaser", "channel": 0}] if interfaces == ["kvaser"] else []
+        return [{"interface": "virtual", "channel": "channel-1"}, {"interface": "kvaser", "channel": 0},
+                {"interface": "udp_multicast", "channel": "239.74.163.2"}]
+
+    monkeypatch.setattr(can, "detect_available_configs", detect)
+    assert hgs(["interfaces", "--all"]) == 0
+    out = capsys.readouterr().out
+    assert None in seen  # every interface asked once
+    assert "here: channels found: 0" in out
+    assert "  kvaser: channel 0" in out and "  udp_multicast: channel 239.74.163.2" in out
+    assert "channel-1" not in out  # the in-process virtual bus is not a finding
+
+
 # ---------------------------------------------------------------------------
 # the console: log lines above a status line that stays in place
 

@@ -170,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_analyze_parser(sub)
     p = sub.add_parser("interfaces", help="the CAN interfaces python-can can use here, and what the others need")
     p.add_argument("--json", action="store_true", help="print the survey as one JSON object")
+    p.add_argument("--all", action="store_true",
+                   help="also ask every interface python-can knows (slow: some wait for network replies)")
     return ap
 
 

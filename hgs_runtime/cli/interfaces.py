@@ -8,7 +8,7 @@ from ..interfaces import survey
 
 
 def run_cli(args) -> int:
-    found = survey()
+    found = survey(all_interfaces=args.all)
     if args.json:
         print(json.dumps(found))
         return 0
@@ -28,6 +28,14 @@ def run_cli(args) -> int:
             print(f"{'':<10} note: {note}")
         print(f"{'':<10} needs: {a['install']}")
         print(f"{'':<10} config: bus: {{interface: {name}, channel: {a['example_channel']}}}")
+        print()
+    if args.all:
+        detected = found["detected"]
+        print("detected by every interface python-can knows:")
+        for c in detected:
+            print(f"  {c.get('interface')}: channel {c.get('channel')}")
+        if not detected:
+            print("  nothing")
         print()
     print("Example configs: config/bus-can0.yaml, bus-pcan.yaml, bus-kvaser.yaml, bus-vector.yaml, bus-slcan.yaml")
     return 0
