@@ -128,9 +128,9 @@ def explain(interface: str, channel: Any, e: BaseException, warnings: list[str])
     return BusOpenError(interface, channel, cause, check)
 
 
-def link_is_down(channel: Any) -> bool:
+def link_is_down(channel: Any, sysfs: Path = Path("/sys/class/net")) -> bool:
     """A SocketCAN network interface that exists and is not up (IFF_UP clear in sysfs)."""
-    flags = Path("/sys/class/net") / str(channel) / "flags"
+    flags = sysfs / str(channel) / "flags"
     try:
         return not int(flags.read_text(), 16) & 0x1
     except (OSError, ValueError):

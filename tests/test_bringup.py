@@ -102,7 +102,19 @@ def test_open_bus_turns_the_interface_modules_exceptions_into_bus_open_errors(mo
     assert "Kvaser canlib is unavailable" in info.value.cause  # what python-can logged, kept, not printed
 
 
-def test_a_channel_may_be_a_number_and_the_interface_must_be_python_cans():
+def test_a_socketcan_interface_that_is_down_is_refused_before_opening(tmp_path, monkeypatch):
+    for name, flags in (("can0", "0x1002"), ("can1", "0x1003")):  # IFF_UP is bit 0
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "flags").write_text(flags + "\n")
+    assert interfaces.link_is_down("can0", tmp_path) and not interfaces.link_is_down("can1", tmp_path)
+    assert not interfaces.link_is_down("can9", tmp_path)  # absent: opening it says so
+    monkeypatch.setattr(interfaces, "link_is_down", lambda channel: channel == "can0")
+    with pytest.raises(BusOpenError) as info:
+        interfaces.open_can_bus("socketcan", "can0")
+    assert info.value.cause == "interface 'can0' is down" and "ip link set can0 up" in info.value.check
+
+
+def test_a_channel_may_be_a_number_or_a_name():
     assert load_config(None, None, ["bus.channel=0"]).bus.channel == 0
     assert load_config(None, None, ["bus.channel='0'"]).bus.channel == "0"
 
