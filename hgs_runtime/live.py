@@ -33,7 +33,8 @@ import can
 
 from .interfaces import open_can_bus
 from .logs import get_logger
-from .command import encode_command
+from .command import encode_command, encode_extras
+from .frames import is_fd_payload
 from .step import CycleInputs, StepParams, initial_state, step
 from .supervisor import State
 
@@ -221,6 +222,7 @@ class LiveLoop:
         proto = params.protocol
         cmd = proto.command
         self._cmd_id, self._cmd_ext = cmd.frame_id, cmd.is_extended
+        self._extra_ids = tuple((c.frame_id, c.is_extended) for c in proto.command_extra)
         st = proto.status
         self._status_id = (st.frame_id, st.is_extended) if st is not None else None
         self._steer_id = proto.steering.frame_id
@@ -239,7 +241,8 @@ class LiveLoop:
 
     # -- the loop ----------------------------------------------------------
     def _send(self, arb_id: int, ext: bool, payload: bytes, sent: list | None = None) -> bool:
-        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload,
+        fd = is_fd_payload(payload)
+        msg = can.Message(arbitration_id=arb_id, is_extended_id=ext, data=payload, is_fd=fd, bitrate_switch=fd,
                           timestamp=time.time(), is_rx=False)
         try:
             self.bus.send(msg, timeout=0)
@@ -267,6 +270,9 @@ class LiveLoop:
         stats = self.stats
         max_cycles = None if duration_s is None else int(round(duration_s / period))
         shutdown_cycles = int(math.ceil(self.cfg.shutdown_ramp_s / period))
+        lc = p.config.lifecycle
+        if lc is not None:  # a unit with a lifecycle is switched off after the ramp-out: that long at most
+            shutdown_cycles += int(math.ceil(lc.shutdown_bound_s() / period))
         shutdown_left = None
         tx_failed = 0
         state = self.state
@@ -299,7 +305,8 @@ class LiveLoop:
                 k += 1
                 if shutdown_left is not None:
                     shutdown_left -= 1
-                    if (out.torque == 0.0 and not out.enable and rec.state != State.RAMP_OUT) or shutdown_left <= 0:
+                    ramped_out = out.torque == 0.0 and rec.state != State.RAMP_OUT and (not out.enable or lc is not None)
+                    if (ramped_out and out.unit_off) or shutdown_left <= 0:
                         break
                 if max_cycles is not None and k >= max_cycles:
                     break
@@ -373,6 +380,9 @@ class LiveLoop:
         """Send the command frame and, when due, the status frame: ``(tx_failed bits, sent)``."""
         sent: list = []
         tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
+        for (fid, ext), payload in zip(self._extra_ids, out.extra):  # the unit's further command messages
+            if not self._send(fid, ext, payload, sent):
+                tx_failed |= 1
         if out.status is not None and self._status_id is not None:
             if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
                 tx_failed |= 2
@@ -403,9 +413,12 @@ class LiveLoop:
         if tx_failed & 1 and layout.modulus > 0:
             counter = (counter - 1) % layout.modulus
         payload = encode_command(layout, 0.0, False, counter)
+        extras = encode_extras(layout, False, counter)
         sent: list = []
         for _ in range(attempts):
             if self._send(self._cmd_id, self._cmd_ext, payload, sent):
+                for (fid, ext), data in zip(self._extra_ids, extras):
+                    self._send(fid, ext, data, sent)
                 self._event("final_zero_frame_sent", {})
                 break
             time.sleep(0.001)

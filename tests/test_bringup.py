@@ -277,10 +277,22 @@ def test_events_keep_their_order_and_the_trial_folder_keeps_them(tmp_path, capsy
     assert manifest["events_file"] == "events.jsonl" and manifest["events_logged"] == len(kept)
 
 
-def test_a_run_that_ends_in_fault_exits_3_with_the_first_fault_in_the_last_line(capsys):
+def _reference_unit_faulting_in(states: list[int], folder: Path) -> Path:
+    """The reference unit profile with ``states`` called fault states (its DBC where it is)."""
+    import yaml
+
+    profile = yaml.safe_load((REPO / "config" / "units" / "reference.yaml").read_text())
+    profile["dbc"] = str(REPO / "dbc" / "hgs_eps.dbc")
+    profile["unit_state"]["fault"] = states
+    path = folder / "faulting.yaml"
+    path.write_text(yaml.safe_dump(profile))
+    return path
+
+
+def test_a_run_that_ends_in_fault_exits_3_with_the_first_fault_in_the_last_line(tmp_path, capsys):
     # the emulated unit reports its ready state 1 or 2; called a fault state here, it faults at once
-    rc = hgs(["run", "--duration", "1", "--no-record", "--json", "--set", _channel(),
-              "--set", "protocol.unit_state_fault=[1, 2]"])
+    unit = _reference_unit_faulting_in([1, 2], tmp_path)
+    rc = hgs(["run", "--duration", "1", "--no-record", "--json", "--set", _channel(), "--set", f"unit={unit}"])
     captured = capsys.readouterr()
     assert rc == 3
     summary = json.loads(captured.out.strip().splitlines()[-1])

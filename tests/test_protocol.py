@@ -105,8 +105,14 @@ def db():
 
 @pytest.fixture(scope="module")
 def mapping():
+    """default.yaml's protocol section with the reference profile's steering unit mapped inline
+    (the form a config without a profile has)."""
     cfg = yaml.safe_load(DEFAULT_YAML.read_text(encoding="utf-8"))
-    return cfg["protocol"]
+    unit = yaml.safe_load((REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8"))
+    protocol = dict(cfg["protocol"])
+    protocol["signals"] = {**protocol["signals"], **unit["signals"]}
+    protocol["messages"] = {**unit["messages"], **protocol["messages"]}
+    return protocol
 
 
 @pytest.fixture(scope="module")
@@ -700,10 +706,12 @@ BUILD_ERRORS = [
     ("crc not 8 bits", _set(["messages", "EPS_Status", "crc"], "Counter"), "protocol.messages.EPS_Status.crc"),
     ("integrity signal missing", _set(["messages", "EPS_Status", "counter"], "Cnt"),
      "protocol.messages.EPS_Status.counter"),
-    ("unknown integrity role", _set(["messages", "EPS_Status", "checksum"], "CRC"),
+    ("unknown integrity role", _set(["messages", "EPS_Status", "crc16"], "CRC"),
+     "protocol.messages.EPS_Status.crc16"),
+    ("checksum not a scheme", _set(["messages", "EPS_Status", "checksum"], "CRC"),
      "protocol.messages.EPS_Status.checksum"),
-    ("command over two messages", _set(["signals", "command", "enable"], "HGS_Control.EnableRequest"),
-     "protocol.signals.command"),
+    ("command shares the control message", _set(["signals", "command", "enable"], "HGS_Control.EnableRequest"),
+     "protocol.signals.control"),
     ("status shares the steering message", _set(["signals", "status"], {"state": "EPS_Status.UnitState"}),
      "protocol.signals.status"),
     ("control shares the command message", _set(["signals", "control"], {"enable_request": "HGS_TorqueCommand.Enable"}),
@@ -760,8 +768,11 @@ BUILD_ERROR_MESSAGES = {
                                       "spans 2 messages), got nothing",
     "crc not 8 bits": "an 8-bit CRC signal, got Counter, a 4-bit signal",
     "integrity signal missing": f"a signal of message EPS_Status in {{dbc}} (one of {_EPS_SIGNALS}), got 'Cnt'",
-    "unknown integrity role": "an integrity role (one of 'counter', 'crc', 'sequence'), got 'checksum'",
-    "command over two messages": "all command signals in one message, got 2 messages (HGS_TorqueCommand, HGS_Control)",
+    "unknown integrity role": "a message key (one of 'counter', 'crc', 'sequence', 'checksum', 'constants', "
+                              "'period_s'), got 'crc16'",
+    "checksum not a scheme": "'none' or a mapping with 'signal' and 'scheme', got 'CRC'",
+    "command shares the control message": "the control signals in a message of their own, got HGS_Control, "
+                                          "which the command signals use too",
     "status shares the steering message": "the status signals in a message of their own, got EPS_Status, which the "
                                           "steering signals use too",
     "control shares the command message": "the control signals in a message of their own, got HGS_TorqueCommand, "
@@ -861,15 +872,19 @@ def test_float_and_multiplexed_signals_are_refused(tmp_path, torque, got):
     assert ei.value.message == f"an integer signal that is not multiplexed, got {got}"
 
 
-def test_config_error_of_a_mapping_says_expected_once():
+def test_config_error_of_a_mapping_says_expected_once(tmp_path):
     """Through the config loader a mapping error reads "<file>: <key>: expected <what>, got <what>"."""
     from hgs_runtime.config import ConfigError, load_config
     from hgs_runtime.runtime import load_protocol
 
-    cfg = load_config(overrides=["protocol.signals.steering.driver_torque=EPS_Status.WheelAngle"])
+    profile = tmp_path / "unit.yaml"
+    text = (REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8")
+    profile.write_text(text.replace("EPS_Status.DriverTorque", "EPS_Status.WheelAngle")
+                       .replace("../../dbc/hgs_eps.dbc", str(DBC_PATH)), encoding="utf-8")
+    cfg = load_config(overrides=[f"unit={profile}"])
     with pytest.raises(ConfigError) as ei:
         load_protocol(cfg)
-    assert str(ei.value) == (f"{cfg.source}: protocol.signals.steering.driver_torque: expected a torque unit "
+    assert str(ei.value) == (f"{profile}: signals.steering.driver_torque: expected a torque unit "
                              f"(one of {_TORQUE_UNITS}; or set protocol.unit_overrides.steering.driver_torque), "
                              "got EPS_Status.WheelAngle in 'deg'")
     assert str(ei.value).count("expected") == 1

@@ -58,8 +58,11 @@ def log_report(lay: ReplayLayout, log: LogData, cyc: Cycles) -> dict:
     absent = [name for name, fid, ext in lay.inputs if ids.get((fid, ext), 0) == 0]
     warnings.extend(_frame_warnings(log, cyc, unknown, absent))
     mapped = sum(n for (i, e), n in ids.items() if lay.is_input(i, e))
+    summary = log.summary()
+    for entry in summary["skipped_objects"]:
+        entry["name"] = object_name(entry["type"])
     return {
-        "log": log.summary(),
+        "log": summary,
         "cycles": cycles_summary(cyc),
         "timestamps": timestamps,
         "ids": {"unknown_frames": sum(unknown.values()), "unknown": unknown, "absent_inputs": absent,
@@ -77,7 +80,21 @@ def damage_warnings(log: LogData) -> list[str]:
                    f"({log.bytes_read} of {log.file_size} bytes, last time stamp {last})")
     elif log.format == "blf":
         out.extend(log.notes)
+    if log.skipped_objects:
+        out.append(skipped_objects_warning(log.skipped_objects))
     return out
+
+
+def object_name(object_type: int) -> str:
+    from .blf import OBJECT_NAMES
+
+    return OBJECT_NAMES.get(object_type, "unknown")
+
+
+def skipped_objects_warning(skipped: dict[int, int]) -> str:
+    """The log's objects that are not CAN frames, by type: named, never skipped silently."""
+    kinds = ", ".join(f"type {t} ({object_name(t)}): {n}" for t, n in sorted(skipped.items()))
+    return f"{sum(skipped.values())} objects of the log are not CAN frames and were not read ({kinds})"
 
 
 def timestamp_report(log: LogData, warnings: list[str]) -> dict:
@@ -174,6 +191,27 @@ def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault
             f"{rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
             "does the config (DBC, integrity signals) match the log?")
     report["config"]["rejected_frames"] = rejected
+
+
+def add_integrity_report(report: dict, protocol, cycle_frames, rejections: Counter) -> None:
+    """Per input message (steering, vehicle, control): the frames the step was given, those it
+    accepted, and those it rejected by reason (CRC, COUNTER, REPEATED, DLC, RANGE), as its
+    drain judged them (live and sim judge them in the same place)."""
+    inputs = [m for m in protocol.messages() if m.group in ("steering", "vehicle", "control")]
+    wanted = {(m.frame_id, m.is_extended): m.name for m in inputs}
+    fed: Counter = Counter()
+    for frames in cycle_frames:
+        for f in frames:
+            key = (f[0], bool(f[3]))
+            if key in wanted and not f[4]:
+                fed[wanted[key]] += 1
+    out = {}
+    for m in inputs:
+        by_reason = {reason: n for (name, reason), n in sorted(rejections.items()) if name == m.name}
+        rejected = sum(by_reason.values())
+        out[m.name] = {"group": m.group, "id": _id_name(m.frame_id, m.is_extended), "frames": fed[m.name],
+                       "accepted": fed[m.name] - rejected, "rejected": rejected, "rejected_by_reason": by_reason}
+    report["integrity"] = out
 
 
 def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) -> dict:

@@ -20,6 +20,7 @@ import time
 
 import can
 
+from ..frames import is_fd_payload
 from ..logs import get_logger
 from .node import PlantNode, build_node
 
@@ -60,7 +61,7 @@ class Emulator:
                                       os.sched_param(self.fifo_priority))
             except (OSError, AttributeError) as e:
                 log.warning("emulator_sched_fifo_refused", error=str(e))
-        cmd_id = node.protocol.command.frame_id
+        cmd_ids = {c.frame_id for c in (node.protocol.command, *node.protocol.command_extra)}
         t0 = self.clock()
         if self.phase is not None:
             t0 = (math.floor(t0 / T) + 1 + self.phase) * T
@@ -82,12 +83,13 @@ class Emulator:
                 m = bus.recv(timeout=0)
                 if m is None:
                     break
-                if m.arbitration_id == cmd_id and not m.is_error_frame:
+                if m.arbitration_id in cmd_ids and not m.is_error_frame:
                     node.receive(m.arbitration_id, m.data, m.dlc, t, m.is_extended_id)
             delay = node._active("delay", t)
             for f in node.frames(t):
+                fd = is_fd_payload(f.data)
                 msg = can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                                  data=f.data[:f.dlc], dlc=f.dlc)
+                                  data=f.data[:f.dlc], dlc=f.dlc, is_fd=fd, bitrate_switch=fd)
                 if delay:
                     self._seq += 1
                     heapq.heappush(self._held, (now + (delay.value or 0.1), self._seq, msg))
