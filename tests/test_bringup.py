@@ -277,6 +277,31 @@ def test_events_keep_their_order_and_the_trial_folder_keeps_them(tmp_path, capsy
     assert manifest["events_file"] == "events.jsonl" and manifest["events_logged"] == len(kept)
 
 
+@pytest.mark.slow
+def test_a_unit_with_a_lifecycle_is_switched_off_between_the_shutdown_and_the_final_frame(tmp_path, capsys):
+    # the loop cycles on after the ramp-out until the unit is off; those events keep their place too
+    trial = tmp_path / "trial"
+    rc = hgs(["run", "--duration", "3", "--out", str(trial), "--log-format", "json", "--set", _channel(),
+              "--set", "unit=sensodrive"])
+    assert rc in (0, 3)  # 3: a loaded machine can fault the deadline watchdog (the unit is then released at once)
+    err = capsys.readouterr().err
+    logged = [json.loads(ln)["event"] for ln in err.splitlines() if ln.startswith("{")]
+    kept = [json.loads(ln) for ln in (trial / "events.jsonl").read_text().splitlines()]
+    names = [e["event"] for e in kept]
+    assert names == [n for n in logged if n in names]
+    assert names.count("final_zero_frame_sent") == 1 and names[-1] == "loop_stopped"
+    final = names.index("final_zero_frame_sent")
+    assert "unit_switching_on" in names[:final] and "unit_off" in names[:final]
+    assert all(i < final for i, n in enumerate(names) if n.startswith("unit_"))
+    if rc == 0:  # the unit stayed on until the shutdown, which switched it off
+        shutdown = names.index("shutdown_requested")
+        by_shutdown = [(e["event"], e.get("reason")) for e in kept[shutdown:final] if e["event"].startswith("unit_")]
+        assert ("unit_switching_off", "shutdown") in by_shutdown and ("unit_off", "shutdown") in by_shutdown
+        assert "unit_off" not in names[:shutdown]
+    manifest = json.loads((trial / "manifest.json").read_text())
+    assert manifest["events_logged"] == len(kept)
+
+
 def _reference_unit_faulting_in(states: list[int], folder: Path) -> Path:
     """The reference unit profile with ``states`` called fault states (its DBC where it is)."""
     import yaml
