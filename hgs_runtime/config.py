@@ -149,11 +149,23 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class UdpConfig:
+    bind_address: str = fld("127.0.0.1", doc="the address the feed's sockets bind to; another than a loopback "
+                            "address takes datagrams from allowed_senders only")
+    vehicle_port: int = fld(47810, lo=1, hi=65535, doc="the vehicle-state datagrams (vehicle_feed: udp)")
+    control_port: int | None = fld(None, lo=1, hi=65535, doc="the experiment host's control datagrams "
+                                   "(instead of the control CAN message); null: control stays on CAN")
+    allowed_senders: list[str] = fld([], doc="sender IP addresses taken when bound to a non-loopback address")
+    emulator_address: str = fld("127.0.0.1", doc="where the emulated simulator sends its datagrams")
+
+
+@dataclass(frozen=True)
 class Config:
     base: str | None = fld(None, doc="a config file this one is merged over (relative to this file)")
     rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
     course: str = fld("chapter4", doc="a name from config/courses/ or a path to a YAML/CSV course")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
+    vehicle_feed: Literal["can", "udp"] = fld("can", doc="the simulator's vehicle state as CAN frames or UDP datagrams")
     bus: BusConfig = field(default_factory=BusConfig)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     lane_errors: LaneErrorConfig = field(default_factory=LaneErrorConfig)
@@ -163,6 +175,7 @@ class Config:
     control: ControlConfig = field(default_factory=ControlConfig)
     live: LiveConfig = field(default_factory=LiveConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    udp: UdpConfig = field(default_factory=UdpConfig)
 
     # filled by the loader, not from YAML
     source: str = field(default="<built-in>", metadata={"internal": True})
@@ -524,12 +537,39 @@ def validate(cfg: Config, file) -> None:
             f"a value <= deadline_miss_window_cycles ({wd.deadline_miss_window_cycles})",
             wd.deadline_misses_to_fault,
         )
+    validate_udp(cfg, file)
     dbc = Path(cfg.protocol.dbc)
     if not dbc.exists():
         raise ConfigError(file, "protocol.dbc", "an existing DBC file", str(dbc))
     course = resolve_course_path(cfg)
     if not course.exists():
         raise ConfigError(file, "course", "an existing course file (YAML or CSV)", str(course))
+
+
+def _ip_address(text: str, file, key: str):
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(text)
+    except ValueError:
+        raise ConfigError(file, key, "an IP address (e.g. 127.0.0.1)", text) from None
+
+
+def validate_udp(cfg: Config, file) -> None:
+    """The network feed's addresses and ports (see :mod:`hgs_runtime.udpsource`)."""
+    u = cfg.udp
+    bind = _ip_address(u.bind_address, file, "udp.bind_address")
+    for i, a in enumerate(u.allowed_senders):
+        _ip_address(a, file, f"udp.allowed_senders[{i}]")
+    _ip_address(u.emulator_address, file, "udp.emulator_address")
+    uses_udp = cfg.vehicle_feed == "udp" or u.control_port is not None
+    if uses_udp and not bind.is_loopback and not u.allowed_senders:
+        raise ConfigError(file, "udp.allowed_senders",
+                          f"at least one sender address when udp.bind_address ({u.bind_address}) is not a "
+                          "loopback address", [])
+    if cfg.vehicle_feed == "udp" and u.control_port == u.vehicle_port:
+        raise ConfigError(file, "udp.control_port", f"a port other than udp.vehicle_port ({u.vehicle_port})",
+                          u.control_port)
 
 
 def to_yaml(cfg: Config) -> str:

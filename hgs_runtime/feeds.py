@@ -20,6 +20,13 @@ sample of each feed is kept. Rules, each written once below:
   (a simulator repeating the same frames is not fresh: it goes stale). It is combined
   as soon as an instant is complete, so a drain that ends between the parts of the next
   instant still yields the complete one it holds.
+* **Network feed** (``vehicle_feed: udp``, ``udp.control_port``): a datagram reaches the
+  drain as a frame on a reserved identifier (:mod:`hgs_runtime.udpfeed`), judged by its
+  record's checks (size, magic, version, CRC-32, finite values, range) and by its 32-bit
+  sequence number (:func:`track_sequence`): a repeated or older number is rejected, a
+  jump is accepted and counted; after a silence longer than the resynchronisation gap
+  (the staleness limit; the control timeout for control) any number is taken. The
+  CAN messages of a feed taken over by the network are not routed (counted unknown).
 """
 
 from __future__ import annotations
@@ -29,10 +36,13 @@ from typing import Any, Callable, Final
 
 from .frames import frame_fields, frame_key
 from .protocol import MessageCodec, Protocol, RejectReason
+from .udpfeed import CONTROL_NAME, UDP_CONTROL_ID, UDP_VEHICLE_ID, VEHICLE_NAME, check_control, check_vehicle
 
 OK: Final = RejectReason.NONE
 R_REPEATED: Final = RejectReason.REPEATED
 R_COUNTER: Final = RejectReason.COUNTER
+R_REVERSED: Final = RejectReason.REVERSED
+SEQUENCE_MODULUS: Final = 1 << 32
 INF: Final = math.inf
 NAN: Final = math.nan
 
@@ -42,6 +52,8 @@ FEED_VEHICLE: Final = 1
 FEED_COMMAND: Final = 2  # the runtime's own command id, received: a foreign controller
 FEED_STATUS: Final = 3
 FEED_CONTROL: Final = 4
+FEED_UDP_VEHICLE: Final = 5  # the vehicle-state datagram (udpfeed)
+FEED_UDP_CONTROL: Final = 6  # the control datagram
 FEED_OF_GROUP: Final = {"steering": FEED_STEERING, "vehicle": FEED_VEHICLE, "command": FEED_COMMAND,
                         "status": FEED_STATUS, "control": FEED_CONTROL}
 
@@ -54,11 +66,15 @@ class FeedConfig:
     """The drain's tunables (from the config's watchdog section and the rate)."""
 
     def __init__(self, *, stale_after: float, pair_window: float, invalid_window: int,
-                 max_counter_step: int) -> None:
+                 max_counter_step: int, udp_vehicle: bool = False, udp_control: bool = False,
+                 control_resync: float = INF) -> None:
         self.stale_after: Final = stale_after  # s; also the counter's resynchronisation gap
         self.pair_window: Final = pair_window  # s; the parts of one vehicle instant arrive within this
         self.history_mask: Final = (1 << invalid_window) - 1
         self.max_counter_step: Final = max_counter_step
+        self.udp_vehicle: Final = udp_vehicle  # the vehicle state comes as datagrams, not CAN frames
+        self.udp_control: Final = udp_control  # the host's control likewise
+        self.control_resync: Final = control_resync  # s; the control datagrams' resynchronisation gap
 
 
 class Route:
@@ -97,20 +113,32 @@ def _index(logical: tuple[str, ...], name: str) -> int:
 
 
 class FeedTables:
-    """What the drain derives from the protocol: routes by frame key and sample layouts."""
+    """What the drain derives from the protocol and the feeds' sources: routes by frame key
+    and sample layouts."""
 
-    def __init__(self, protocol: Protocol) -> None:
+    def __init__(self, protocol: Protocol, cfg: FeedConfig | None = None) -> None:
+        udp_vehicle = cfg is not None and cfg.udp_vehicle
+        udp_control = cfg is not None and cfg.udp_control
         vehicle_part = {m.name: i for i, m in enumerate(protocol.vehicle)}
         routes: dict[int, Route] = {}
         for codec in protocol.by_id().values():
+            if (udp_vehicle and codec.group == "vehicle") or (udp_control and codec.group == "control"):
+                continue  # that feed comes over the network
             routes[frame_key(codec.frame_id, codec.is_extended)] = Route(
                 name=codec.name, feed=FEED_OF_GROUP[codec.group], part=vehicle_part.get(codec.name, -1),
                 check=codec.check, modulus=codec.modulus if codec.counter is not None else -1)
+        if udp_vehicle:
+            routes[frame_key(UDP_VEHICLE_ID, True)] = Route(name=VEHICLE_NAME, feed=FEED_UDP_VEHICLE, part=-1,
+                                                            check=check_vehicle, modulus=-1)
+        if udp_control:
+            routes[frame_key(UDP_CONTROL_ID, True)] = Route(name=CONTROL_NAME, feed=FEED_UDP_CONTROL, part=-1,
+                                                            check=check_control, modulus=-1)
         self.routes: Final = routes
         self.steering: Final = SteeringLayout(protocol.steering.logical)
         self.control: Final = ControlLayout(protocol.control.logical if protocol.control is not None else ())
         self.vehicle: Final = VehicleLayout(protocol.vehicle)
         self.vehicle_parts: Final = len(protocol.vehicle)
+        self.sideslip_mapped: Final = udp_vehicle or self.vehicle.sideslip >= 0
 
 
 class VehicleLayout:
@@ -164,10 +192,12 @@ class VehicleSample:
 class ControlSample:
     """The experiment host's newest valid request (None: not mapped)."""
 
-    def __init__(self, *, enable_request: bool | None, fault_reset: bool | None, preset: int | None) -> None:
+    def __init__(self, *, enable_request: bool | None, fault_reset: bool | None, preset: int | None,
+                 mark: int = 0) -> None:
         self.enable_request: Final = enable_request
         self.fault_reset: Final = fault_reset
         self.preset: Final = preset  # index into the config's control.presets
+        self.mark: Final = mark  # the host's trial mark (control datagrams; 0: none)
 
 
 class CounterTrack:
@@ -204,12 +234,13 @@ class VehicleFeed:
     """The vehicle feed: its newest complete instant and the parts of the next one."""
 
     def __init__(self, *, parts: tuple, tracks: tuple, sample: VehicleSample | None = None,
-                 t: float | None = None, history: int = 0) -> None:
+                 t: float | None = None, history: int = 0, stream: CounterTrack = CounterTrack()) -> None:
         self.parts: Final = parts  # one VehiclePart per vehicle message
         self.tracks: Final = tracks  # one CounterTrack per vehicle message
         self.sample: Final = sample
         self.t: Final = t  # s, when the last instant was complete
         self.history: Final = history
+        self.stream: Final = stream  # the datagrams' sequence tracking (network feed)
 
 
 class Feeds:
@@ -237,6 +268,8 @@ class Drained:
         self.foreign = False  # a frame with the runtime's own command id
         self.bus_error = False  # an error frame
         self.new_vehicle_sample = False
+        self.reasons: Any = None  # the rejections' reasons (RejectReason values), a list once there is one
+        self.jumps = 0  # datagram sequence numbers that skipped ahead (accepted)
 
 
 # ---------------------------------------------------------------------------
@@ -265,6 +298,36 @@ def track_counter(reason: RejectReason, counter: int, track: CounterTrack, t: fl
     if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
         reason = counter_step_ok(track.last, counter, modulus, max_step + track.lost)
     return reason, CounterTrack(last=counter, lost=0, seen=t)
+
+
+def sequence_step(previous: int, current: int) -> tuple[RejectReason, bool]:
+    """Judge a 32-bit sequence number against the newest accepted one: the reason, and
+    whether it skipped ahead (a jump: accepted, counted). Half the number space ahead
+    counts as ahead, the other half as older (reversed)."""
+    step = (current - previous) % SEQUENCE_MODULUS
+    if step == 0:
+        return R_REPEATED, False
+    if step >= SEQUENCE_MODULUS // 2:
+        return R_REVERSED, False
+    return OK, step > 1
+
+
+def track_sequence(reason: RejectReason, sequence: int, track: CounterTrack, t: float, resync_after: float,
+                   drained: Drained) -> tuple[RejectReason, CounterTrack]:
+    """Judge a datagram's sequence number (``sequence`` -1: the record failed its checks,
+    its number is not trusted) and update the stream's tracking: ``last`` the newest
+    accepted number, ``seen`` when a readable datagram last came (a frozen sender keeps
+    it fresh, so it never resynchronises)."""
+    if sequence < 0:
+        return reason, track
+    seen = track.seen
+    if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
+        reason, jump = sequence_step(track.last, sequence)
+        if jump:
+            drained.jumps += 1
+    if reason is OK:
+        return reason, CounterTrack(last=sequence, lost=0, seen=t)
+    return reason, CounterTrack(last=track.last, lost=0, seen=t)
 
 
 def _history(history: int, ok: bool, mask: int) -> int:
@@ -336,10 +399,11 @@ class _VehicleWork:
         self.sample = feed.sample
         self.t = feed.t
         self.history = feed.history
+        self.stream = feed.stream
 
     def feed(self) -> VehicleFeed:
         return VehicleFeed(parts=tuple(self.parts), tracks=tuple(self.tracks), sample=self.sample, t=self.t,
-                           history=self.history)
+                           history=self.history, stream=self.stream)
 
 
 def _take_vehicle(cfg: FeedConfig, tables: FeedTables, work: _VehicleWork, route: Route, judged: tuple,
@@ -363,6 +427,43 @@ def _take_vehicle(cfg: FeedConfig, tables: FeedTables, work: _VehicleWork, route
             drained.new_vehicle_sample = True
             work.parts = [_used(p) for p in parts]
     return reason
+
+
+def _take_datagram(cfg: FeedConfig, work: _VehicleWork, judged: tuple, t: float, drained: Drained) -> RejectReason:
+    """A vehicle-state datagram judged and taken into the working copy: its reason."""
+    reason, work.stream = track_sequence(judged[0], judged[3], work.stream, t, cfg.stale_after, drained)
+    work.history = _history(work.history, reason is OK, cfg.history_mask)
+    if reason is OK:
+        v: tuple = judged[1]
+        work.sample = VehicleSample(x=v[0], y=v[1], yaw=v[2], speed=v[3], yaw_rate=v[4], sideslip=v[5],
+                                    turn_signal=v[6], sequence=judged[3])
+        work.t = t
+        drained.new_vehicle_sample = True
+    return reason
+
+
+def _take_control_datagram(cfg: FeedConfig, control: Feed, judged: tuple, t: float, drained: Drained,
+                           events: list) -> tuple[RejectReason, Feed]:
+    """A control datagram judged: its reason and the control feed after it (a new trial
+    mark is a ``trial_mark`` event)."""
+    reason, track = track_sequence(judged[0], judged[3], control.track, t, cfg.control_resync, drained)
+    history = _history(control.history, reason is OK, cfg.history_mask)
+    if reason is not OK:
+        return reason, Feed(sample=control.sample, t=control.t, track=track, history=history)
+    v: tuple = judged[1]
+    mark: int = v[3]
+    before = control.sample
+    if mark != 0 and (before is None or before.mark != mark):
+        events.append(("trial_mark", {"mark": mark}))
+    sample = ControlSample(enable_request=v[0], fault_reset=v[1], preset=v[2] if v[2] >= 0 else None, mark=mark)
+    return reason, Feed(sample=sample, t=t, track=track, history=history)
+
+
+def _rejected(drained: Drained, reason: RejectReason) -> None:
+    drained.rejected += 1
+    if drained.reasons is None:
+        drained.reasons = []
+    drained.reasons.append(int(reason))
 
 
 def _used(part: VehiclePart) -> VehiclePart:
@@ -405,6 +506,14 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
                 vehicle = _VehicleWork(feeds.vehicle)
             clean = vehicle.history == 0
             reason = _take_vehicle(cfg, tables, vehicle, route, judged, t, drained)
+        elif feed == FEED_UDP_VEHICLE:
+            if vehicle is None:
+                vehicle = _VehicleWork(feeds.vehicle)
+            clean = vehicle.history == 0
+            reason = _take_datagram(cfg, vehicle, judged, t, drained)
+        elif feed == FEED_UDP_CONTROL:
+            clean = False
+            reason, control = _take_control_datagram(cfg, control, judged, t, drained, events)
         else:
             clean = False  # (control rejections are not reported one by one)
             reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
@@ -413,7 +522,7 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             else:
                 control = Feed(sample=control.sample, t=control.t, track=track, history=history)
         if reason is not OK:
-            drained.rejected += 1
+            _rejected(drained, reason)
             if clean:
                 events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
     return Feeds(steering=steering, vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,

@@ -12,7 +12,9 @@ Notifier thread on the control path), runs the step, and sends the command and
 status frames with a plain ``send`` — never the kernel's periodic broadcast
 manager, which would keep repeating a stale torque if this loop stalled. A
 failed send (e.g. ENOBUFS, a full transmit queue) is counted and reported to the
-next step, which faults; it is never retried in a burst.
+next step, which faults; it is never retried in a burst. With the network feed
+(``udp``: a :class:`hgs_runtime.udpsource.UdpSource`) the same drain then reads every
+pending datagram from its non-blocking sockets, as frames after the CAN ones.
 """
 
 from __future__ import annotations
@@ -185,8 +187,10 @@ class LiveLoop:
         late_threshold_s: float,
         on_cycle: Callable | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        udp=None,
     ):
         self.p = params
+        self.udp = udp  # the network feed's sockets (udpsource.UdpSource), drained after the bus
         self.bus = bus
         self.cfg = live_cfg
         self.late_threshold = late_threshold_s
@@ -332,6 +336,8 @@ class LiveLoop:
                 newest_steer_ts = m.timestamp
             if len(frames) >= 4096:
                 break
+        if self.udp is not None:
+            self.udp.drain(frames)
         self.stats.frames += len(frames)
         return frames, newest_steer_ts
 

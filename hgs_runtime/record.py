@@ -48,6 +48,7 @@ import yaml
 
 from . import __version__
 from .step import RECORD_FIELDS, CycleRecord
+from .udpfeed import UDP_IDS, UDP_LOG_CHANNEL
 
 CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
 LIVE_COLUMNS = RECORD_FIELDS + ("lateness_s", "compute_s")
@@ -529,7 +530,9 @@ class TrialRecorder:
         for msgs, rx in ((received, True), (sent, False)):
             for m in msgs:
                 m.is_rx = rx
-                m.channel = None  # one bus: the writer's default channel (names like "vcan0" vary)
+                # one bus: the writer's default channel (names like "vcan0" vary); the network
+                # feed's records on a channel of their own
+                m.channel = UDP_LOG_CHANNEL if m.is_extended_id and m.arbitration_id in UDP_IDS else None
                 try:
                     w(m)
                 except (struct.error, ValueError, TypeError, OverflowError) as e:
@@ -628,7 +631,8 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     write = rec._writer.on_message_received
     for f in result.frames:
         write(Message(timestamp=t0 + f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                      data=f.data, dlc=f.dlc, is_rx=f.is_rx))
+                      data=f.data, dlc=f.dlc, is_rx=f.is_rx, is_fd=f.dlc > 8,
+                      channel=UDP_LOG_CHANNEL if f.is_extended_id and f.arbitration_id in UDP_IDS else None))
     rec.frames = len(result.frames)
     offs = result.true_offsets
     for i, r in enumerate(result.records):

@@ -103,8 +103,13 @@ def _check_course_offset(cfg: Config, course) -> None:
 
 
 def _check_distinct_ids(cfg: Config, protocol) -> None:
+    from .udpfeed import UDP_IDS
+
     seen: set[int] = set()
     for fid, _ext in protocol.by_id():
+        if fid in UDP_IDS:
+            raise ConfigError(cfg.source, "protocol.signals", "ids other than those reserved for the network "
+                              "feed's datagrams in the log (0x1F5D0001, 0x1F5D0002)", hex(fid))
         if fid in seen:
             raise ConfigError(cfg.source, "protocol.signals",
                               "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
@@ -119,7 +124,9 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
     return StepConfig(
         period=period,
         feeds=FeedConfig(stale_after=stale_after, pair_window=2 * period + 1e-9,
-                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step),
+                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step,
+                         udp_vehicle=cfg.vehicle_feed == "udp", udp_control=cfg.udp.control_port is not None,
+                         control_resync=wd.control_timeout_s if wd.control_timeout_s is not None else math.inf),
         lane=LaneConfig(t_near=le.near_time_s, t_far=le.far_time_s,
                         use_sideslip=le.movement_direction == "yaw+sideslip",
                         diff_tau=cfg.guidance.derivative_time_constant_s,

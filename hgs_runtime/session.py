@@ -19,6 +19,7 @@ from .live import LiveLoop, apply_realtime, open_bus, undo_realtime
 from .logs import get_logger
 from .record import Recording, TrialRecorder
 from .sim.emulator import start_embedded_emulator
+from .udpsource import open_udp_source
 from .supervisor import State
 
 log = get_logger("hgs.run")
@@ -104,6 +105,14 @@ def all_of(*hooks: Callable) -> Callable:
     return on_cycle
 
 
+def input_counts(counts) -> dict:
+    """The step's rejected input frames by reason, and the datagrams' sequence jumps."""
+    from .protocol import RejectReason
+
+    return {"rejected_by_reason": {RejectReason(i).name: n for i, n in enumerate(counts.by_reason) if n},
+            "sequence_jumps": counts.jumps}
+
+
 def live_duration(cfg, requested_s: float | None) -> float | None:
     """The run's duration: the requested one, else ``live.duration_s``, else (emulated) ``sim.duration_s``."""
     if requested_s is not None:
@@ -140,12 +149,13 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     """
     check_emulation(cfg)
     duration = live_duration(cfg, duration_s)
+    udp = open_udp_source(cfg)  # first: a port in use stops the run before anything started
     emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
     recorder = start_recorder(cfg, recording) if recording is not None else None
     bus = open_bus(cfg.bus, params.protocol)
     metrics = RunMetrics()
     hooks = (metrics.update,) if on_cycle is None else (metrics.update, on_cycle)
-    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
+    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, udp=udp)
     relay = None
     if recorder is not None:
         relay = ShutdownRelay(loop)
@@ -167,6 +177,10 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
             emulator.stop()
         bus.shutdown()
         summary.update(metrics.summary())
+        summary.update(input_counts(loop.state.counts))
+        if udp is not None:
+            udp.close()
+            summary.update(udp.summary())
         if emulator is not None:
             summary.update(emulator.summary())
         if recorder is not None:

@@ -93,11 +93,11 @@ def _picker(indices: list[int]) -> Callable[[tuple], tuple]:
 class StepTables:
     """What the phases derive from the protocol and the course, built in one place."""
 
-    def __init__(self, protocol: Protocol, course: Course) -> None:
-        self.feeds: Final = FeedTables(protocol)
+    def __init__(self, protocol: Protocol, course: Course, feeds: FeedConfig | None = None) -> None:
+        self.feeds: Final = FeedTables(protocol, feeds)
         self.command: Final = CommandLayout(protocol.command)
         self.status: Final = StatusLayout(protocol) if protocol.status is not None else None
-        self.sideslip_mapped: Final = self.feeds.vehicle.sideslip >= 0
+        self.sideslip_mapped: Final = self.feeds.sideslip_mapped
         self.lane_half_width: Final = course.lane_width / 2.0  # m
 
 
@@ -110,7 +110,7 @@ class StepParams:
         self.config: Final = config
         self.protocol: Final = protocol
         self.course: Final = course
-        self.tables: Final = StepTables(protocol, course)
+        self.tables: Final = StepTables(protocol, course, config.feeds)
 
     @property
     def period(self) -> float:
@@ -125,12 +125,25 @@ class Counts:
     """Running counts of the trial (the status frame's and the shells')."""
 
     def __init__(self, *, late: int = 0, missed: int = 0, rejected: int = 0, unknown: int = 0,
-                 status_counter: int = 0) -> None:
+                 status_counter: int = 0, by_reason: tuple = (), jumps: int = 0) -> None:
         self.late: Final = late  # late cycles
         self.missed: Final = missed  # missed cycles
         self.rejected: Final = rejected  # mapped input frames rejected
         self.unknown: Final = unknown  # frames of unmapped ids
         self.status_counter: Final = status_counter  # the next status frame's counter
+        self.by_reason: Final = by_reason  # rejected frames by RejectReason value (index), () before the first
+        self.jumps: Final = jumps  # datagram sequence numbers that skipped ahead
+
+
+def add_reasons(by_reason: tuple, reasons: list) -> tuple:
+    """``by_reason`` with this cycle's rejection ``reasons`` (RejectReason values) counted in."""
+    counts = list(by_reason)
+    for r in reasons:
+        i: int = r
+        while len(counts) <= i:
+            counts.append(0)
+        counts[i] += 1
+    return tuple(counts)
 
 
 class StepState:
@@ -312,8 +325,11 @@ def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, 
     late, missed = before.late + (1 if inputs.late else 0), before.missed + inputs.missed
     status, status_counter = _status_frame(params.tables.status, params.config.status_every, inputs.cycle, sup,
                                            lane.errors, late, missed, before.status_counter)
+    reasons = drained.reasons
     counts = Counts(late=late, missed=missed, rejected=before.rejected + drained.rejected,
-                    unknown=before.unknown + drained.unknown, status_counter=status_counter)
+                    unknown=before.unknown + drained.unknown, status_counter=status_counter,
+                    by_reason=before.by_reason if reasons is None else add_reasons(before.by_reason, reasons),
+                    jumps=before.jumps + drained.jumps)
     new_state = StepState(feeds=feeds, preset=host.preset, lane=lane, sup=sup, command=command_state,
                           misses=misses, counts=counts)
     outputs = CycleOutputs(command=cmd.payload, status=status, torque=cmd.torque, enable=cmd.enable,

@@ -17,10 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_VEHICLE
+from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
 from ..frames import frame_key
+from ..udpfeed import UDP_VEHICLE_ID, VEHICLE_NAME
 
-STEP_INPUT_FEEDS = (FEED_STEERING, FEED_VEHICLE, FEED_CONTROL)
+STEP_INPUT_FEEDS = (FEED_STEERING, FEED_VEHICLE, FEED_CONTROL, FEED_UDP_VEHICLE, FEED_UDP_CONTROL)
 
 
 @dataclass(frozen=True)
@@ -77,9 +78,16 @@ def layout_of(params: Any) -> ReplayLayout:
         late_index=_index(st, "late_cycles"),
         missed_field=_bit_field(st, "missed_cycles"),
         late_field=_bit_field(st, "late_cycles"),
-        inputs=tuple((m.name, m.frame_id, m.is_extended) for m in (proto.steering, *proto.vehicle)),
+        inputs=((proto.steering.name, proto.steering.frame_id, proto.steering.is_extended), *_vehicle_inputs(params)),
         mapped={key: route.feed in STEP_INPUT_FEEDS for key, route in params.tables.feeds.routes.items()},
     )
+
+
+def _vehicle_inputs(params: Any) -> tuple[tuple[str, int, bool], ...]:
+    """The vehicle messages, or the network feed's vehicle record (``vehicle_feed: udp``)."""
+    if params.config.feeds.udp_vehicle:
+        return ((VEHICLE_NAME, UDP_VEHICLE_ID, True),)
+    return tuple((m.name, m.frame_id, m.is_extended) for m in params.protocol.vehicle)
 
 
 def _index(codec, logical: str) -> int:

@@ -158,7 +158,7 @@ def cycles_summary(cyc: Cycles) -> dict:
 
 
 def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault_first: dict,
-                    rejected: int) -> None:
+                    rejected: int, by_reason: tuple = (), jumps: int = 0) -> None:
     """The comparison, the faults the step raised and its rejected frames (with warnings)."""
     report["compare"] = comparison
     report["faults"] = {fault_name(f): {"cycles": int(c), "first_cycle": fault_first.get(f, (None,))[0],
@@ -174,6 +174,18 @@ def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault
             f"{rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
             "does the config (DBC, integrity signals) match the log?")
     report["config"]["rejected_frames"] = rejected
+    report["config"]["rejected_by_reason"] = reason_counts(by_reason)
+    report["config"]["sequence_jumps"] = jumps
+    if by_reason:
+        names = ", ".join(f"{k}: {v}" for k, v in report["config"]["rejected_by_reason"].items())
+        report["warnings"].append(f"{rejected} input frames rejected ({names})")
+
+
+def reason_counts(by_reason: tuple) -> dict[str, int]:
+    """``{reason name: count}`` of the step's rejection counts (``Counts.by_reason``)."""
+    from ..protocol import RejectReason
+
+    return {RejectReason(i).name: int(n) for i, n in enumerate(by_reason) if n}
 
 
 def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) -> dict:

@@ -147,5 +147,7 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         tr = cmp_.differs(j, k, rc, out, rec)
         if keep_records:
             tq_a(tr)
-    add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, state.counts.rejected)
+    counts = state.counts
+    add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, counts.rejected,
+                    by_reason=counts.by_reason, jumps=counts.jumps)
     return ReplayResult(records, commands, rec_torque, report)

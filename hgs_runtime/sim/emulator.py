@@ -8,6 +8,11 @@ purpose (``--inject``) so the runtime's watchdog can be tested on a real bus.
 ``hgs emulate`` runs it as its own process (e.g. on ``vcan0`` beside ``hgs run``);
 ``hgs run`` with ``sim.emulate: true`` starts it in a thread on python-can's
 virtual bus (the built-in default that needs no hardware).
+
+With ``vehicle_feed: udp`` the node makes the vehicle state as the network feed's record
+(:mod:`hgs_runtime.udpfeed`) and the emulator sends it as a UDP datagram to
+``udp.emulator_address`` and ``udp.vehicle_port`` instead of CAN frames (the injections
+act on it alike: ``drop-vehicle``, ``vehicle-crc``, ``delay``, ``stall``).
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ import time
 import can
 
 from ..logs import get_logger
+from ..udpfeed import UDP_IDS
+from ..udpsource import UdpSender
 from .node import PlantNode, build_node
 
 log = get_logger("hgs.emulate")
@@ -33,8 +40,9 @@ PHASE_EMBEDDED = 0.5
 
 class Emulator:
     def __init__(self, node: PlantNode, bus: can.BusABC, period: float, clock=time.perf_counter,
-                 fifo_priority: int | None = None, phase: float | None = None):
+                 fifo_priority: int | None = None, phase: float | None = None, udp: UdpSender | None = None):
         self.node = node
+        self.udp = udp  # the vehicle-state datagrams' sender (vehicle_feed: udp)
         # None: the schedule starts now; a fraction of a period: cycles at (n + phase)·T of the clock
         self.phase = phase
         self.fifo_priority = fifo_priority  # SCHED_FIFO for this thread (embedded use beside a FIFO loop)
@@ -87,7 +95,7 @@ class Emulator:
             delay = node._active("delay", t)
             for f in node.frames(t):
                 msg = can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                                  data=f.data[:f.dlc], dlc=f.dlc)
+                                  data=f.data[:f.dlc], dlc=f.dlc, is_fd=f.dlc > 8)
                 if delay:
                     self._seq += 1
                     heapq.heappush(self._held, (now + (delay.value or 0.1), self._seq, msg))
@@ -100,6 +108,10 @@ class Emulator:
             k += 1
 
     def _send(self, msg: can.Message) -> None:
+        if self.udp is not None and msg.is_extended_id and msg.arbitration_id in UDP_IDS:
+            if not self.udp.send(bytes(msg.data)):
+                self.send_errors += 1
+            return
         try:
             self.bus.send(msg, timeout=0)
         except (can.CanError, OSError):
@@ -131,6 +143,8 @@ class EmbeddedEmulator:
         self.emulator.stop()
         self.thread.join(timeout=2.0)
         self.emulator.bus.shutdown()
+        if self.emulator.udp is not None:
+            self.emulator.udp.close()
 
     def summary(self) -> dict:
         return self.emulator.summary()
@@ -141,5 +155,12 @@ def start_embedded_emulator(cfg, params, injections=None, condition=None) -> Emb
     node = build_node(cfg, params, condition=condition, injections=injections)
     prio = cfg.live.sched_fifo_priority
     return EmbeddedEmulator(Emulator(node, bus, params.period, fifo_priority=max(1, prio - 1) if prio else None,
-                                     phase=PHASE_EMBEDDED)).start()
+                                     phase=PHASE_EMBEDDED, udp=udp_sender(cfg))).start()
+
+
+def udp_sender(cfg) -> UdpSender | None:
+    """The emulated simulator's datagram sender (None: the vehicle state goes on CAN)."""
+    if cfg.vehicle_feed != "udp":
+        return None
+    return UdpSender(cfg.udp.emulator_address, cfg.udp.vehicle_port)
 

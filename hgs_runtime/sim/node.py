@@ -34,6 +34,7 @@ from ..feeds import CounterTrack, track_counter
 from ..frames import Frame, make_frame
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
+from ..udpfeed import UDP_VEHICLE_ID, encode_vehicle
 
 FAULT_KINDS: Final = (
     "drop-steering",  # steering-unit frames not sent
@@ -106,7 +107,8 @@ class PlantNode:
 
     def __init__(self, protocol: Protocol, course: Course, plant: Plant, driver: Driver, period: float,
                  driver_t_near: float = 0.3, driver_t_far: float = 1.0, command_timeout_s: float = 0.05,
-                 injections: list[Injection] | None = None, counters: NodeCounters | None = None) -> None:
+                 injections: list[Injection] | None = None, counters: NodeCounters | None = None,
+                 udp_vehicle: bool = False) -> None:
         self.protocol = protocol
         self.course = course
         self.plant = plant
@@ -118,6 +120,8 @@ class PlantNode:
         self.injections: list[Injection] = list(injections) if injections else []
         self.counters: NodeCounters = counters if counters is not None else NodeCounters()
         self.t = 0.0
+        self.udp_vehicle = udp_vehicle  # the vehicle state as the network feed's record (udpfeed), not CAN frames
+        self.udp_sequence = 0
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
@@ -210,7 +214,10 @@ class PlantNode:
         if not (act and "drop-steering" in act):
             out.append(self._steering_frame(t, act))
         if not (act and "drop-vehicle" in act):
-            self._vehicle_frames(t, act, out)
+            if self.udp_vehicle:
+                out.append(self._vehicle_record(t, act))
+            else:
+                self._vehicle_frames(t, act, out)
         if act:
             self._injected_frames(t, act, out)
         self.counters.frames_sent += len(out)
@@ -250,6 +257,18 @@ class PlantNode:
                     payload = _flip_crc(vc, payload)
             out.append(make_frame(fid, payload, length, ext, t))
         self.seq = (seq + 1) % self._seq_modulus
+
+    def _vehicle_record(self, t: float, act: dict[str, Injection]) -> Frame:
+        """The simulator's vehicle state as one network-feed record, on its reserved id (the
+        emulator sends it as a UDP datagram; the lock-step simulation steps it as a frame)."""
+        st = self.plant.state
+        record = encode_vehicle(sequence=self.udp_sequence, sim_time=t, x=st.x, y=st.y, yaw=wrap_angle(st.yaw),
+                                speed=st.speed, yaw_rate=st.yaw_rate, sideslip=st.beta,
+                                turn_signal=2 if act and "turn-signal" in act else 0)
+        self.udp_sequence = (self.udp_sequence + 1) % 4294967296
+        if act and "vehicle-crc" in act:
+            record = record[:-1] + bytes([record[-1] ^ 0x55])
+        return make_frame(UDP_VEHICLE_ID, record, len(record), True, t)
 
     def _injected_frames(self, t: float, act: dict[str, Injection], out: list[Frame]) -> None:
         """Frames of a second controller and a flood, when injected."""
@@ -320,4 +339,4 @@ def build_node(cfg, params, condition: str | None = None, pulse: bool | None = N
                      driver_t_near=driver.near_lookahead,
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
                      command_timeout_s=cfg.sim.unit_command_timeout_s,
-                     injections=list(injections or []))
+                     injections=list(injections or []), udp_vehicle=cfg.vehicle_feed == "udp")

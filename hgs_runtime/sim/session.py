@@ -17,7 +17,7 @@ from pathlib import Path
 from ..live import open_bus
 from ..logs import get_logger
 from ..record import Recording, record_sim
-from .emulator import Emulator
+from .emulator import Emulator, udp_sender
 from .lockstep import simulate, summarize
 from .node import Injection, build_node
 
@@ -61,7 +61,8 @@ def run_emulator(cfg, params, *, injections: list[Injection] | None = None, cond
     injections = list(injections or ())
     node = build_node(cfg, params, condition=condition, injections=injections)
     bus = open_bus(cfg.bus)
-    emu = Emulator(node, bus, params.period)
+    udp = udp_sender(cfg)
+    emu = Emulator(node, bus, params.period, udp=udp)
     signal.signal(signal.SIGTERM, lambda *_: emu.stop())
     signal.signal(signal.SIGINT, lambda *_: emu.stop())
     log.info("emulator_started", channel=cfg.bus.channel, interface=cfg.bus.interface,
@@ -70,4 +71,6 @@ def run_emulator(cfg, params, *, injections: list[Injection] | None = None, cond
         emu.run(duration_s)
     finally:
         bus.shutdown()
+        if udp is not None:
+            udp.close()
     return emu.summary()
