@@ -211,8 +211,8 @@ def record_of(datagram: bytes, control: bool = False) -> bytes:
     """What the step gets (and the log keeps) for a received datagram: a binary datagram
     as it is; a JSON one (its first byte ``{``) converted into the record; one that does not
     fit a CAN FD frame (over 64 bytes, not JSON) as an empty record (rejected as SIZE).
-    A JSON text that is not a complete state is kept as its first 64 bytes, so the step
-    rejects it as MAGIC and the log shows what came."""
+    A JSON text that is not a complete state is kept as its first 64 bytes (padded with
+    zeros to 64), so the step rejects it as MAGIC and the log shows what came."""
     if datagram[:1] == b"{":
         try:
             d = json.loads(datagram)
@@ -220,5 +220,5 @@ def record_of(datagram: bytes, control: bool = False) -> bytes:
                 raise ValueError("not an object")
             return control_from_json(d) if control else vehicle_from_json(d)
         except (ValueError, KeyError, TypeError, OverflowError, struct.error, UnicodeDecodeError):
-            return datagram[:MAX_FRAME_DATA]
+            return datagram[:MAX_FRAME_DATA].ljust(MAX_FRAME_DATA, b"\x00")
     return datagram if len(datagram) <= MAX_FRAME_DATA else b""

@@ -28,6 +28,7 @@ from .config import ConfigError
 from .udpfeed import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID, record_of
 
 RECV_BYTES = 4096  # a longer datagram is cut (and then rejected: not a record)
+RECV_BUFFER = 1 << 20  # bytes asked for the receive buffer
 MAX_PER_DRAIN = 1024  # datagrams per port and drain: a flood leaves the rest to the next cycle
 
 
@@ -37,8 +38,12 @@ def _bind(address: str, port: int, file, key: str) -> socket.socket:
         sock.bind((address, port))
     except OSError as e:
         sock.close()
-        raise ConfigError(file, key, f"a free UDP port on {address}", f"{port} ({e.strerror or e})") from None
+        raise ConfigError(file, key, f"a free UDP port on {address} ({e.strerror or e})", port) from None
     sock.setblocking(False)
+    try:  # room for a burst or a flood between two drains (the kernel caps it at net.core.rmem_max)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER)
+    except OSError:
+        pass
     return sock
 
 

@@ -80,15 +80,39 @@ def damage_warnings(log: LogData) -> list[str]:
     return out
 
 
+def _backwards(ts, udp) -> tuple:
+    """``(earlier, later)``: index pairs of consecutive frames of which the later one is dated
+    before the earlier. The network feed's records (``udp``: a mask of them) are dated when the
+    drain took them and the CAN frames by their senders' clock, so each is judged against the
+    frames of its own kind (in a drain the records follow the CAN frames)."""
+    import numpy as np
+
+    if not udp.any():
+        i = np.flatnonzero(np.diff(ts) < -BACKWARDS_TOL_S)
+        return i, i + 1
+    pairs = []
+    for mask in (udp, ~udp):
+        idx = np.flatnonzero(mask)
+        bad = np.flatnonzero(np.diff(ts[idx]) < -BACKWARDS_TOL_S)
+        pairs.append((idx[bad], idx[bad + 1]))
+    earlier = np.concatenate([p[0] for p in pairs])
+    order = np.argsort(earlier, kind="stable")
+    return earlier[order], np.concatenate([p[1] for p in pairs])[order]
+
+
 def timestamp_report(log: LogData, warnings: list[str]) -> dict:
     """Time stamps going backwards or jumping by more than ``JUMP_S`` (warnings appended)."""
     import numpy as np
 
+    from ..udpfeed import UDP_IDS
+
     ts = np.frombuffer(log.ts, dtype=float) if len(log.ts) else np.zeros(0)
     d = np.diff(ts)
-    back = np.flatnonzero(d < -BACKWARDS_TOL_S)
+    ida, exa, _erra = frame_columns(log) if len(ts) == len(log.frames) else (np.zeros(len(ts), dtype=np.int64),
+                                                                             np.zeros(len(ts), dtype=bool), None)
+    back, back_next = _backwards(ts, np.isin(ida, UDP_IDS) & exa)
     jump = np.flatnonzero(d > JUMP_S)
-    fb = ({"frame": int(back[0]) + 1, "t_s": float(ts[back[0] + 1]), "previous_t_s": float(ts[back[0]])}
+    fb = ({"frame": int(back_next[0]), "t_s": float(ts[back_next[0]]), "previous_t_s": float(ts[back[0]])}
           if back.size else None)
     fj = {"frame": int(jump[0]) + 1, "t_s": float(ts[jump[0] + 1]), "gap_s": float(d[jump[0]])} if jump.size else None
     if fb:

@@ -1,0 +1,76 @@
+"""Test helpers for the network feed: a step rig fed by datagram records, and loopback sockets.
+
+``UdpRig`` is :class:`stepkit.Rig` with ``vehicle_feed=udp`` and ``udp.control_port`` set: each
+cycle it sends the steering-unit frame and one vehicle-state record (a frame on the reserved
+identifier, as the live shell hands it on) and, when ``rig.control`` is set, one control
+record. ``datagram(...)`` builds a vehicle record with the rig's placement, ``record_frame``
+turns any bytes into the frame the shell would make of them.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+
+from stepkit import ControlValues, Rig
+
+from hgs_runtime.frames import Frame
+from hgs_runtime.udpfeed import UDP_CONTROL_ID, UDP_VEHICLE_ID, encode_control, encode_vehicle, record_of
+
+UDP_OVERRIDES = ("vehicle_feed=udp", "udp.control_port=47811")
+
+
+def record_frame(data: bytes, control: bool = False) -> Frame:
+    """The frame the live shell makes of a received datagram."""
+    record = record_of(data, control)
+    return Frame(UDP_CONTROL_ID if control else UDP_VEHICLE_ID, record, len(record), True)
+
+
+class UdpRig(Rig):
+    def __init__(self, overrides=(), params=None):
+        super().__init__(overrides=(*UDP_OVERRIDES, *overrides), params=params)
+        self.udp_seq = 0
+        self.ctrl_seq = 0
+        self.mark = 0
+
+    def datagram(self, *, seq: int | None = None, advance: bool = True, **values) -> bytes:
+        """A vehicle record of the rig's vehicle (``values`` override x, y, yaw, speed, yaw_rate,
+        sideslip, turn_signal, sim_time)."""
+        x, y, yaw = self.vehicle_xy()
+        v = self.vehicle
+        vals = {"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "speed": v.speed, "yaw_rate": v.yaw_rate,
+                "sideslip": None, "turn_signal": v.turn_signal, "sim_time": self.t}
+        unknown = set(values) - set(vals)
+        assert not unknown, f"unknown vehicle values {unknown}"
+        vals.update(values)
+        s = self.udp_seq if seq is None else seq
+        if advance and seq is None:
+            self.udp_seq += 1
+        return encode_vehicle(sequence=s, **vals)
+
+    def vehicle_frames(self, **values) -> list[Frame]:
+        return [record_frame(self.datagram(**values))]
+
+    def control_datagram(self, *, seq: int | None = None, advance: bool = True, **values) -> bytes:
+        vals = (self.control or ControlValues()).as_dict()
+        vals["mark"] = self.mark
+        vals.update(values)
+        s = self.ctrl_seq if seq is None else seq
+        if advance and seq is None:
+            self.ctrl_seq += 1
+        preset = vals["preset"]
+        return encode_control(sequence=s, enable_request=bool(vals["enable_request"]),
+                              fault_reset=bool(vals["fault_reset"]), preset=None if preset is None else int(preset),
+                              mark=int(vals["mark"]))
+
+    def control_frame(self, **values) -> Frame:
+        return record_frame(self.control_datagram(**values), control=True)
+
+
+def free_udp_port(address: str = "127.0.0.1") -> int:
+    """A port nobody is bound to right now (the kernel's choice)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind((address, 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
