@@ -467,4 +467,4 @@ def test_rejected_records_are_in_the_replay_report(tmp_path):
     assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == 600
     assert rep["config"]["rejected_by_reason"] == {"CRC": 3}
     assert any("rejected (CRC: 3)" in w for w in rep["warnings"])
-    assert rep["ids"]["counts"]["0x1F5D0001x"] == 597 and not rep["ids"]["unknown"]
+    assert rep["ids"]["counts"]["0x1F5D0001x"] == 600 and not rep["ids"]["unknown"]  # rejected ones logged too

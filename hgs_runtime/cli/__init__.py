@@ -8,6 +8,7 @@ and returns the exit status:
 ``run``            :mod:`.run` (the live loop, :func:`hgs_runtime.session.run_live`)
 ``sim``            :mod:`.sim` (lock-step simulation)
 ``emulate``        :mod:`.emulate` (the emulator node on a bus)
+``feed``           :mod:`.feed` (a CSV of vehicle states as UDP datagrams)
 ``replay``         :mod:`.replay` (a recorded log through the step, or onto a bus)
 ``analyze``        :mod:`.analyze` (metrics and plots of trials)
 ``check-config``   :mod:`.config`
@@ -69,6 +70,12 @@ def emulate_command(args) -> int:
     return run_cli(args)
 
 
+def feed_command(args) -> int:
+    from .feed import run_cli
+
+    return run_cli(args)
+
+
 def replay_command(args) -> int:
     from .replay import run_cli
 
@@ -87,6 +94,7 @@ COMMANDS = {
     "dbc": dbc_command,
     "sim": sim_command,
     "emulate": emulate_command,
+    "feed": feed_command,
     "replay": replay_command,
     "analyze": analyze_command,
 }
@@ -146,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_parsers(sub)
     add_sim_parser(sub)
     add_emulate_parser(sub)
+    add_feed_parser(sub)
     add_replay_parser(sub)
     add_analyze_parser(sub)
     return ap
@@ -214,6 +223,15 @@ def add_emulate_parser(sub) -> None:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
                    help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
                         "second-controller@4, wrong-dlc@5, counter@5, delay@5:1 (repeatable)")
+
+
+def add_feed_parser(sub) -> None:
+    p = sub.add_parser("feed", help="send a CSV of vehicle states as UDP datagrams at its own timing")
+    p.add_argument("csv", help="CSV with a time column (t) and x, y, yaw, speed (SI; see hgs_runtime.feedcsv)")
+    add_config_options(p)
+    p.add_argument("--address", default=None, help="destination address (default: udp.emulator_address)")
+    p.add_argument("--port", type=int, default=None, help="destination port (default: udp.vehicle_port)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="time scale (default 1: the file's timing)")
 
 
 def add_replay_parser(sub) -> None:
