@@ -6,6 +6,7 @@
 rate_hz: 120
 course: chapter4                 # a name from config/courses/, or a path to a YAML/CSV course
 preset: hg-normal                # merged from config/presets/<name>.yaml
+vehicle_feed: can                # the simulator's state: can (SIM_Vehicle* frames) or udp (datagrams, README "Network feed")
 
 bus:
   interface: virtual             # python-can interface; socketcan for vcan0/can0, pcan, kvaser, ...
@@ -109,3 +110,10 @@ sim:
   duration_s: 60.0
   start_offset_m: 0.0
   unit_command_timeout_s: 0.05   # the emulated unit applies 0 N·m when no valid command came for this long
+
+udp:                             # the network feed (vehicle_feed: udp, and control when control_port is set)
+  bind_address: 127.0.0.1        # another address takes datagrams from allowed_senders only
+  vehicle_port: 47810
+  control_port: null             # a port: the experiment host's control as datagrams instead of HGS_Control
+  allowed_senders: []            # sender IP addresses (required when bind_address is not a loopback address)
+  emulator_address: 127.0.0.1    # where the emulated simulator sends its datagrams

@@ -468,3 +468,25 @@ def test_rejected_records_are_in_the_replay_report(tmp_path):
     assert rep["config"]["rejected_by_reason"] == {"CRC": 3}
     assert any("rejected (CRC: 3)" in w for w in rep["warnings"])
     assert rep["ids"]["counts"]["0x1F5D0001x"] == 600 and not rep["ids"]["unknown"]  # rejected ones logged too
+
+
+def test_the_readme_sender_example_makes_valid_records():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = text[text.index("**Sender example**"):]
+    start = section.index("```python\n") + len("```python\n")
+    code = section[start:section.index("\n```", start)]
+    assert len(code.strip().splitlines()) <= 20
+    ns: dict = {}
+    exec(compile(code, "README sender example", "exec"), ns)
+    sent: list = []
+    ns["sock"].close()
+    ns["sock"] = type("Capture", (), {"sendto": lambda self, data, addr: sent.append((data, addr))})()
+    ns["send_state"](5, 2.5, 10.0, -1.0, 0.25, 15.0, 0.5, turn_signal=1)
+    ns["send_state"](6, 2.51, 10.2, -1.0, 0.25, 15.0, 0.5, sideslip=0.03125)
+    assert [addr for _, addr in sent] == [("127.0.0.1", 47810)] * 2
+    assert check_vehicle(sent[0][0]) == (R.NONE, (10.0, -1.0, 0.25, 15.0, 0.5, 0.0, 1, 2.5), -1, 5)
+    assert check_vehicle(sent[1][0])[1][5] == 0.03125 and sent[0][0] == encode_vehicle(
+        sequence=5, sim_time=2.5, x=10.0, y=-1.0, yaw=0.25, speed=15.0, yaw_rate=0.5, turn_signal=1)
+    assert load_config().udp.vehicle_port == 47810  # the port the README names
