@@ -102,6 +102,7 @@ DISPATCH = [
     (["check-config", "x.yaml"], "hgs_runtime.cli.config", "check_config_cli"),
     (["dbc"], "hgs_runtime.cli.config", "dbc_cli"),
     (["replay", "trial"], "hgs_runtime.cli.replay", "run_cli"),
+    (["feed", "states.csv"], "hgs_runtime.cli.feed", "run_cli"),
 ]
 
 

@@ -490,3 +490,21 @@ def test_the_readme_sender_example_makes_valid_records():
     assert check_vehicle(sent[1][0])[1][5] == 0.03125 and sent[0][0] == encode_vehicle(
         sequence=5, sim_time=2.5, x=10.0, y=-1.0, yaw=0.25, speed=15.0, yaw_rate=0.5, turn_signal=1)
     assert load_config().udp.vehicle_port == 47810  # the port the README names
+
+
+def test_realtime_playback_sends_the_records_as_datagrams():
+    from array import array
+
+    from hgs_runtime.frames import Frame
+    from hgs_runtime.replay.logdata import LogData
+    from hgs_runtime.replay.play import play
+
+    rec = vehicle()
+    frames = [Frame(0x110, bytes(8), 8, False, False, 10.0, True), Frame(UDP_VEHICLE_ID, rec, 64, True, False, 10.001),
+              Frame(0x110, bytes(8), 8, False, False, 10.008, True)]
+    log = LogData("x.blf", "blf", frames, bytearray([1, 1, 1]), array("d", [f.timestamp for f in frames]))
+    sent_can, sent_udp = [], []
+    bus = type("Bus", (), {"send": lambda self, m, timeout=None: sent_can.append(m.arbitration_id)})()
+    stats = play(log, bus, speed=10.0, datagrams=lambda fid, data: sent_udp.append((fid, data)) or True)
+    assert sent_can == [0x110, 0x110] and sent_udp == [(UDP_VEHICLE_ID, rec)] and stats["frames_sent"] == 3
+    assert play(log, bus, speed=10.0)["records_skipped"] == 1  # no network feed configured

@@ -112,6 +112,20 @@ def _print_comparison(cmp_: dict) -> None:
         print("first divergence         (no recorded commands to compare)")
 
 
+def _record_senders(cfg) -> dict:
+    """The network feed's records played as datagrams to the config's ports (its
+    ``udp.emulator_address``: where a simulator would send them), by reserved identifier."""
+    from ..udpfeed import UDP_CONTROL_ID, UDP_VEHICLE_ID
+    from ..udpsource import UdpSender
+
+    u, out = cfg.udp, {}
+    if cfg.vehicle_feed == "udp":
+        out[UDP_VEHICLE_ID] = UdpSender(u.emulator_address, u.vehicle_port)
+    if u.control_port is not None:
+        out[UDP_CONTROL_ID] = UdpSender(u.emulator_address, u.control_port)
+    return out
+
+
 def _run_realtime(args, cfg, src: ReplaySource) -> int:
     from ..live import open_bus
 
@@ -128,10 +142,15 @@ def _run_realtime(args, cfg, src: ReplaySource) -> int:
     bus = open_bus(bus_cfg)
     prog = Progress(float(len(frames_to_play(log, args.all_frames))), f"play x{args.speed:g}",
                     enabled=False if args.no_progress or args.json else None)
+    senders = _record_senders(cfg)
     try:
-        stats = play(log, bus, speed=args.speed, all_frames=args.all_frames, progress=prog)
+        stats = play(log, bus, speed=args.speed, all_frames=args.all_frames, progress=prog,
+                     datagrams=(lambda fid, data: senders[fid].send(bytes(data)) if fid in senders else False)
+                     if senders else None)
     finally:
         bus.shutdown()
+        for s in senders.values():
+            s.close()
     if args.json:
         print(json.dumps(stats))
     else:

@@ -9,7 +9,7 @@ from .logdata import LogData
 
 
 def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clock=time.perf_counter,
-         progress=None, stop=None, lead_s: float = 0.05, spin_s: float = 0.001) -> dict:
+         progress=None, stop=None, lead_s: float = 0.05, spin_s: float = 0.001, datagrams=None) -> dict:
     """Send the log's frames onto ``bus`` on an absolute schedule ``t_wall0 + (ts − ts0)/speed``.
 
     Every frame's send time is computed from the first frame's, never from the previous
@@ -17,8 +17,14 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
     By default only the frames the runtime received (``is_rx``) are played, so a live
     runtime on the bus can consume them; ``all_frames`` plays the runtime's too. Frames
     whose time stamp goes backwards are sent at once. Error frames are not sent.
+
+    The network feed's records (frames on its reserved identifiers) are datagrams, not CAN
+    frames: ``datagrams(arbitration_id, data) -> bool`` sends them (None: they are skipped,
+    counted in ``records_skipped``).
     """
     import can
+
+    from ..udpfeed import UDP_IDS
 
     if not speed > 0:
         raise ValueError(f"speed: expected a number > 0, got {speed!r}")
@@ -32,6 +38,7 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
     sleep = time.sleep
     late = array("d")
     errors = 0
+    records_skipped = 0
     t_wall0 = clock() + lead_s
     every = max(1, len(idx) // 200)
     for n, i in enumerate(idx):
@@ -44,6 +51,14 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
         while clock() < target:
             sleep(0)
         f = frames[i]
+        if f[3] and f[0] in UDP_IDS:
+            if datagrams is None:
+                records_skipped += 1
+                continue
+            late.append(clock() - target)
+            if not datagrams(f[0], f[1]):
+                errors += 1
+            continue
         msg = can.Message(arbitration_id=f[0], is_extended_id=f[3], data=f[1], dlc=f[2], timestamp=time.time())
         late.append(clock() - target)
         try:
@@ -58,6 +73,7 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
         "frames_sent": len(late) - errors,
         "send_errors": errors,
         "error_frames_skipped": skipped_err,
+        "records_skipped": records_skipped,
         "speed": speed,
         "log_duration_s": ts[idx[-1]] - ts0,
         "wall_duration_s": clock() - t_wall0,
