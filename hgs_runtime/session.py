@@ -150,9 +150,14 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     check_emulation(cfg)
     duration = live_duration(cfg, duration_s)
     udp = open_udp_source(cfg)  # first: a port in use stops the run before anything started
-    emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
-    recorder = start_recorder(cfg, recording) if recording is not None else None
-    bus = open_bus(cfg.bus, params.protocol)
+    try:
+        emulator = start_embedded_emulator(cfg, params) if cfg.sim.emulate else None
+        recorder = start_recorder(cfg, recording) if recording is not None else None
+        bus = open_bus(cfg.bus, params.protocol)
+    except BaseException:
+        if udp is not None:
+            udp.close()
+        raise
     metrics = RunMetrics()
     hooks = (metrics.update,) if on_cycle is None else (metrics.update, on_cycle)
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, udp=udp)

@@ -146,3 +146,37 @@ def test_hgs_feed_sends_a_csv_at_its_timing(tmp_path):
     assert yaw == pytest.approx(1.5707963267948966) and speed == pytest.approx(16.0)
     span = got[-1][0] - got[0][0]
     assert 0.35 < span < 0.9  # 0.45 s of states, sent at their own timing (not in a burst)
+
+
+def test_control_over_udp_withdraws_the_request_and_marks_the_trial():
+    from hgs_runtime.udpfeed import encode_control
+
+    control_port = free_udp_port()
+    cfg = udp_config(f"udp.control_port={control_port}")
+    params = build_params(cfg)
+    seen: list = []
+    stop = threading.Event()
+
+    def host():
+        s = UdpSender("127.0.0.1", control_port)
+        t0, seq = time.monotonic(), 0
+        while not stop.is_set():
+            el = time.monotonic() - t0
+            s.send(encode_control(sequence=seq, enable_request=el < 2.0, preset=1, mark=7 if el > 0.5 else 0))
+            seq += 1
+            time.sleep(0.05)
+        s.close()
+
+    th = threading.Thread(target=host, daemon=True)
+    th.start()
+    try:
+        summary = run_live(cfg, params, 3.5, on_cycle=lambda rec, out, *_: seen.append((rec, out.events)))
+    finally:
+        stop.set()
+        th.join(2.0)
+    requested = [rec.requested for rec, _ in seen]
+    assert any(requested[:200]) and not any(requested[-60:])  # the host withdrew its request
+    assert summary["cycles_by_state"].get("ACTIVE", 0) > 50
+    marks = [fields for _, events in seen for name, fields in events if name == "trial_mark"]
+    assert marks == [{"mark": 7}]
+    assert all(rec.guidance_torque_nm == 0.0 and rec.state != State.ACTIVE for rec, _ in seen[-30:])
