@@ -53,6 +53,38 @@ def test_udp_fed_demo_guides_and_its_trial_replays_bit_identically(tmp_path):
     assert rep["compare"]["identical"] and rep["compare"]["compared_commands"] == summary["cycles"]
     assert rep["ids"]["counts"]["0x1F5D0001x"] == summary["udp_datagrams"]
     assert "SIM_VehiclePose" not in json.dumps(rep["ids"])  # no vehicle state on CAN
+    import can
+
+    with can.BLFReader(str(tmp_path / "trial" / "frames.blf")) as reader:
+        records = [m for m in reader if m.arbitration_id == 0x1F5D0001]
+    assert {(m.is_extended_id, m.is_fd, m.is_rx, m.channel, len(m.data)) for m in records} == {(True, True, True, 1, 64)}
+
+
+def test_hgs_emulate_sends_the_vehicle_state_as_datagrams():
+    import subprocess
+    import sys
+
+    cfg = udp_config()
+    udp = open_udp_source(cfg)
+    proc = subprocess.Popen([sys.executable, "-m", "hgs_runtime.cli", "emulate", "--set", "vehicle_feed=udp",
+                             "--set", f"udp.vehicle_port={cfg.udp.vehicle_port}", "--set", f"bus.channel={new_channel()}",
+                             "--duration", "1.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    frames: list = []
+    try:
+        while proc.poll() is None:
+            udp.drain(frames)
+            time.sleep(0.005)
+        udp.drain(frames)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        udp.close()
+    assert proc.returncode == 0, err
+    judged = [check_vehicle(bytes(f.data)) for f in frames]
+    assert len(judged) >= 150 and all(j[0] == 0 for j in judged)
+    assert [j[3] for j in judged] == list(range(len(judged)))  # every frame, in order
+    assert json.loads(out.strip().splitlines()[-1])["emulator_send_errors"] == 0
 
 
 def flood(port: int, stop: threading.Event, sent: list) -> None:
