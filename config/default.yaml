@@ -116,4 +116,4 @@ udp:                             # the network feed (vehicle_feed: udp, and cont
   vehicle_port: 47810
   control_port: null             # a port: the experiment host's control as datagrams instead of HGS_Control
   allowed_senders: []            # sender IP addresses (required when bind_address is not a loopback address)
-  emulator_address: 127.0.0.1    # where the emulated simulator sends its datagrams
+  emulator_address: 127.0.0.1    # where the emulator, hgs feed and hgs replay --realtime send datagrams

@@ -156,7 +156,8 @@ class UdpConfig:
     control_port: int | None = fld(None, lo=1, hi=65535, doc="the experiment host's control datagrams "
                                    "(instead of the control CAN message); null: control stays on CAN")
     allowed_senders: list[str] = fld([], doc="sender IP addresses taken when bound to a non-loopback address")
-    emulator_address: str = fld("127.0.0.1", doc="where the emulated simulator sends its datagrams")
+    emulator_address: str = fld("127.0.0.1", doc="where the emulated simulator, hgs feed and hgs replay "
+                                "--realtime send their datagrams")
 
 
 @dataclass(frozen=True)
