@@ -508,3 +508,55 @@ def test_realtime_playback_sends_the_records_as_datagrams():
     stats = play(log, bus, speed=10.0, datagrams=lambda fid, data: sent_udp.append((fid, data)) or True)
     assert sent_can == [0x110, 0x110] and sent_udp == [(UDP_VEHICLE_ID, rec)] and stats["frames_sent"] == 3
     assert play(log, bus, speed=10.0)["records_skipped"] == 1  # no network feed configured
+
+
+# ---------------------------------------------------------------------------
+# hgs feed: the CSV of states
+
+
+def test_feed_csv_reads_si_and_edge_units_and_keeps_its_timing(tmp_path):
+    from hgs_runtime.feedcsv import play as play_states, read_states
+
+    p = tmp_path / "s.csv"
+    p.write_text("t,x,y,yaw_deg,speed_kmh,turn_signal\n0,0,0,90,36,0\n0.5,5,0,90,36,1\n1.0,10,0,,36,0\n")
+    states = read_states(p)
+    assert len(states) == 2  # the row with an empty yaw is not a state
+    assert states[1].yaw == pytest.approx(math.pi / 2) and states[1].speed == pytest.approx(10.0)
+    assert states[1].turn_signal == 1 and states[0].sideslip is None
+    clock = [100.0]
+    slept: list = []
+    sent: list = []
+
+    def sleep(dt):
+        slept.append(dt)
+        clock[0] += dt
+
+    out = play_states(states, lambda d: sent.append(d) or True, speed=2.0, clock=lambda: clock[0], sleep=sleep)
+    assert slept == [pytest.approx(0.25)] and out["sent"] == 2 and out["duration_s"] == 0.25
+    assert [check_vehicle(d)[3] for d in sent] == [0, 1] and check_vehicle(sent[1])[1][7] == 0.5
+
+
+def test_feed_csv_takes_a_trials_cycles_csv(tmp_path):
+    from hgs_runtime.feedcsv import read_states
+
+    p = tmp_path / "cycles.csv"
+    p.write_text("cycle,t_s,x_m,y_m,yaw_rad,speed_mps,yaw_rate_radps,turn_signal\n0,0.0,,,,,,0\n"
+                 "1,0.0083,1.0,2.0,0.1,16.0,0.01,0\n")
+    (s,) = read_states(p)
+    assert (s.t, s.x, s.y, s.yaw, s.speed, s.yaw_rate) == (0.0083, 1.0, 2.0, 0.1, 16.0, 0.01)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("t,x,y\n0,1,2\n", "header"),
+    ("t,x,y,yaw,speed\n0,1,2,3,fast\n", "speed"),
+    ("t,x,y,yaw,speed\n1,1,2,3,4\n0.5,1,2,3,4\n", "t"),
+    ("t,x,y,yaw,speed\n0,1,nan,3,4\n", "y"),
+])
+def test_feed_csv_errors_name_file_line_and_column(tmp_path, text, key):
+    from hgs_runtime.feedcsv import read_states
+
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        read_states(p)
+    assert e.value.key == key and e.value.file == str(p)
