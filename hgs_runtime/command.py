@@ -37,17 +37,40 @@ class CommandConfig:
         self.period: Final = period  # s: the first command's dt
 
 
-class CommandLayout:
-    """The command message as the phase writes and reads it (from the protocol)."""
+class ExtraLayout:
+    """A further command message (sent after the torque's each cycle), e.g. a mode request."""
 
     def __init__(self, codec: MessageCodec) -> None:
         logical = codec.logical
+        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1
+        self.mode_i: Final = logical.index("mode_request") if "mode_request" in logical else -1
+        self.fields: Final = len(logical)
+        self.encode: Final = codec.encode
+        self.check: Final = codec.check
+        self.modulus: Final = codec.modulus if codec.counter is not None else 0
+
+
+class CommandLayout:
+    """The command messages as the phase writes and reads them (from the protocol): the one
+    with the torque request, then the ``extras``."""
+
+    def __init__(self, codec: MessageCodec, extra: tuple = (), *, mode_on: int = -1, mode_idle: int = 0) -> None:
+        logical = codec.logical
         self.torque_i: Final = logical.index("torque_request")
-        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1  # -1: torque != 0 enables
+        self.enable_i: Final = logical.index("enable") if "enable" in logical else -1  # -1: see enable_part
+        self.mode_i: Final = logical.index("mode_request") if "mode_request" in logical else -1
+        # a unit with a lifecycle: its mode request is the enable, read back (the request meaning on)
+        self.mode_on: Final = mode_on
+        self.mode_idle: Final = mode_idle  # the request of a unit switched off (the final frame's)
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode  # (values, counter) -> payload
         self.check: Final = codec.check  # payload, dlc -> (reason, values, counter, sequence)
         self.modulus: Final = codec.modulus if codec.counter is not None else 0  # 0: no counter
+        extras = tuple([ExtraLayout(c) for c in extra])
+        self.extras: Final = extras
+        # the extra message carrying the enable (-1: the torque's, or none: torque != 0 enables)
+        self.enable_part: Final = next((j for j, x in enumerate(extras) if x.enable_i >= 0), -1)
+        self.mode_part: Final = next((j for j, x in enumerate(extras) if x.mode_i >= 0), -1)
 
 
 class CommandState:
@@ -66,8 +89,9 @@ class Command:
     """One cycle's command frame and what went into it."""
 
     def __init__(self, *, payload: bytes, torque: float, enable: bool, target: float, violation: Violation,
-                 supervision: Supervision) -> None:
+                 supervision: Supervision, extras: tuple = ()) -> None:
         self.payload: Final = payload  # the command frame's payload (always sent)
+        self.extras: Final = extras  # the further command messages' payloads, in the layout's order
         self.torque: Final = torque  # N·m, as a receiver decodes it from the payload
         self.enable: Final = enable  # as a receiver decodes it
         self.target: Final = target  # N·m: the limiter's target (clamped, ramped)
@@ -75,38 +99,73 @@ class Command:
         self.supervision: Final = supervision  # the cycle's supervision (FAULT after a refusal)
 
 
-def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: int) -> bytes:
-    """The command payload of ``torque`` (N·m) and ``enable``."""
+def encode_command(layout: CommandLayout, torque: float, enable: bool, counter: int, request: int = -1) -> bytes:
+    """The command payload of ``torque`` (N·m) and ``enable`` (and a lifecycle's mode ``request``,
+    -1: the idle one)."""
     e = 1.0 if enable else 0.0
     values = [0.0] * layout.fields
     values[layout.torque_i] = torque
     if layout.enable_i >= 0:
         values[layout.enable_i] = e
+    if layout.mode_i >= 0:
+        values[layout.mode_i] = float(request if request >= 0 else layout.mode_idle)
     return layout.encode(values, counter)
 
 
-def read_back(layout: CommandLayout, payload: bytes) -> tuple[float, bool]:
-    """Torque and enable as a receiver decodes them from the command payload (NaN: unreadable)."""
+def encode_extras(layout: CommandLayout, enable: bool, counter: int, request: int = -1) -> tuple:
+    """The further command messages' payloads (each with ``enable``, or the mode ``request``,
+    where it carries it)."""
+    out = []
+    for x in layout.extras:
+        extra: ExtraLayout = x
+        values = [0.0] * extra.fields
+        if extra.enable_i >= 0:
+            values[extra.enable_i] = 1.0 if enable else 0.0
+        if extra.mode_i >= 0:
+            values[extra.mode_i] = float(request if request >= 0 else layout.mode_idle)
+        out.append(extra.encode(values, counter % extra.modulus if extra.modulus > 0 else 0))
+    return tuple(out)
+
+
+def read_back(layout: CommandLayout, payload: bytes, extras: tuple = ()) -> tuple[float, bool]:
+    """Torque and enable as a receiver decodes them from the command payloads (NaN: unreadable)."""
     judged = layout.check(payload, len(payload))
     reason: RejectReason = judged[0]
     if reason is not OK:
         return math.nan, False
     values: tuple = judged[1]
     torque: float = values[layout.torque_i]
-    enable = bool(values[layout.enable_i]) if layout.enable_i >= 0 else torque != 0.0
-    return torque, enable
+    if layout.enable_i >= 0:
+        return torque, bool(values[layout.enable_i])
+    if layout.mode_i >= 0:
+        return torque, int(values[layout.mode_i]) == layout.mode_on
+    j = layout.enable_part if layout.enable_part >= 0 else layout.mode_part
+    if j < 0:
+        return torque, torque != 0.0
+    extra: ExtraLayout = layout.extras[j]
+    data: bytes = extras[j]
+    ej = extra.check(data, len(data))
+    ereason: RejectReason = ej[0]
+    if ereason is not OK:
+        return math.nan, False
+    evalues: tuple = ej[1]
+    if extra.enable_i >= 0:
+        return torque, bool(evalues[extra.enable_i])
+    return torque, int(evalues[extra.mode_i]) == layout.mode_on
 
 
-def zero_frame_reads_back(codec: MessageCodec) -> bool:
+def zero_frame_reads_back(codec: MessageCodec, extra: tuple = (), mode_on: int = -1, mode_idle: int = 0) -> bool:
     """Does a zero, disabled command of this layout decode back as exactly that?"""
-    layout = CommandLayout(codec)
-    torque, enable = read_back(layout, encode_command(layout, 0.0, False, 0))
+    layout = CommandLayout(codec, extra, mode_on=mode_on, mode_idle=mode_idle)
+    torque, enable = read_back(layout, encode_command(layout, 0.0, False, 0), encode_extras(layout, False, 0))
     return torque == 0.0 and not enable
 
 
 def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw: float, sv: Supervision,
-            sv_prev: Supervision, tx_failed: int, t: float, dt: float, events: list) -> tuple[CommandState, Command]:
-    """The command phase (see the module text); ``dt`` is :func:`dt_since_command`."""
+            sv_prev: Supervision, tx_failed: int, t: float, dt: float, events: list,
+            request: int = -1) -> tuple[CommandState, Command]:
+    """The command phase (see the module text); ``dt`` is :func:`dt_since_command`; ``request``:
+    the lifecycle's mode request (-1: no lifecycle)."""
     lim = cfg.limits
     if sv.mode is M_FAULT:
         target, exact, torque = 0.0, 0.0, 0.0
@@ -117,22 +176,24 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     counter = state.counter
     if tx_failed & 1 and layout.modulus > 0:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
-    payload = encode_command(layout, torque, enable, counter)
-    sent_torque, sent_enable = read_back(layout, payload)
+    payload = encode_command(layout, torque, enable, counter, request)
+    extras = encode_extras(layout, enable, counter, request) if layout.extras else ()
+    sent_torque, sent_enable = read_back(layout, payload, extras)
     violation = check_command(sent_torque, sent_enable, state.sent, dt, lim)
     violations = state.violations
     if violation is not V_OK:
         violations += 1
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": state.sent}))
-        payload = encode_command(layout, 0.0, False, counter)
+        payload = encode_command(layout, 0.0, False, counter, request)
+        extras = encode_extras(layout, False, counter, request) if layout.extras else ()
         sent_torque, sent_enable, exact = 0.0, False, 0.0
         sv = faulted(sv, Fault.OUTPUT_CHECK)
     if layout.modulus > 0:
         counter = (counter + 1) % layout.modulus
     return (CommandState(sent=sent_torque, exact=exact, sent_t=t, counter=counter, violations=violations),
             Command(payload=payload, torque=sent_torque, enable=sent_enable, target=target, violation=violation,
-                    supervision=sv))
+                    supervision=sv, extras=extras))
 
 
 def dt_since_command(cfg: CommandConfig, state: CommandState, t: float) -> float:

@@ -78,7 +78,8 @@ def layout_of(params: Any) -> ReplayLayout:
         late_index=_index(st, "late_cycles"),
         missed_field=_bit_field(st, "missed_cycles"),
         late_field=_bit_field(st, "late_cycles"),
-        inputs=((proto.steering.name, proto.steering.frame_id, proto.steering.is_extended), *_vehicle_inputs(params)),
+        inputs=(*((m.name, m.frame_id, m.is_extended) for m in (proto.steering_parts or (proto.steering,))),
+                *_vehicle_inputs(params)),
         mapped={key: route.feed in STEP_INPUT_FEEDS for key, route in params.tables.feeds.routes.items()},
     )
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from collections import Counter
 
+from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
+from ..frames import EXTENDED_KEY_BIT, frame_key
 from .cycles import INDEX_FROM_STATUS, Cycles, frame_columns
 from .layout import ReplayLayout
 from .logdata import LogData
@@ -58,8 +60,11 @@ def log_report(lay: ReplayLayout, log: LogData, cyc: Cycles) -> dict:
     absent = [name for name, fid, ext in lay.inputs if ids.get((fid, ext), 0) == 0]
     warnings.extend(_frame_warnings(log, cyc, unknown, absent))
     mapped = sum(n for (i, e), n in ids.items() if lay.is_input(i, e))
+    summary = log.summary()
+    for entry in summary["skipped_objects"]:
+        entry["name"] = object_name(entry["type"])
     return {
-        "log": log.summary(),
+        "log": summary,
         "cycles": cycles_summary(cyc),
         "timestamps": timestamps,
         "ids": {"unknown_frames": sum(unknown.values()), "unknown": unknown, "absent_inputs": absent,
@@ -77,6 +82,8 @@ def damage_warnings(log: LogData) -> list[str]:
                    f"({log.bytes_read} of {log.file_size} bytes, last time stamp {last})")
     elif log.format == "blf":
         out.extend(log.notes)
+    if log.skipped_objects:
+        out.append(skipped_objects_warning(log.skipped_objects))
     return out
 
 
@@ -98,6 +105,18 @@ def _backwards(ts, udp) -> tuple:
     earlier = np.concatenate([p[0] for p in pairs])
     order = np.argsort(earlier, kind="stable")
     return earlier[order], np.concatenate([p[1] for p in pairs])[order]
+
+
+def object_name(object_type: int) -> str:
+    from .blf import OBJECT_NAMES
+
+    return OBJECT_NAMES.get(object_type, "unknown")
+
+
+def skipped_objects_warning(skipped: dict[int, int]) -> str:
+    """The log's objects that are not CAN frames, by type: named, never skipped silently."""
+    kinds = ", ".join(f"type {t} ({object_name(t)}): {n}" for t, n in sorted(skipped.items()))
+    return f"{sum(skipped.values())} objects of the log are not CAN frames and were not read ({kinds})"
 
 
 def timestamp_report(log: LogData, warnings: list[str]) -> dict:
@@ -182,8 +201,9 @@ def cycles_summary(cyc: Cycles) -> dict:
 
 
 def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault_first: dict,
-                    rejected: int, by_reason: tuple = (), jumps: int = 0) -> None:
-    """The comparison, the faults the step raised and its rejected frames (with warnings)."""
+                    rejected: int, rejections: Counter | None = None, jumps: int = 0) -> None:
+    """The comparison, the faults the step raised and its rejected frames (with warnings):
+    ``rejections`` the drain's, by (message, reason), as for :func:`add_integrity_report`."""
     report["compare"] = comparison
     report["faults"] = {fault_name(f): {"cycles": int(c), "first_cycle": fault_first.get(f, (None,))[0],
                                         "first_t_s": fault_first.get(f, (None, None))[1]}
@@ -198,18 +218,47 @@ def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault
             f"{rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
             "does the config (DBC, integrity signals) match the log?")
     report["config"]["rejected_frames"] = rejected
-    report["config"]["rejected_by_reason"] = reason_counts(by_reason)
+    report["config"]["rejected_by_reason"] = by_reason = reason_counts(rejections or Counter())
     report["config"]["sequence_jumps"] = jumps
     if by_reason:
         names = ", ".join(f"{k}: {v}" for k, v in report["config"]["rejected_by_reason"].items())
         report["warnings"].append(f"{rejected} input frames rejected ({names})")
 
 
-def reason_counts(by_reason: tuple) -> dict[str, int]:
-    """``{reason name: count}`` of the step's rejection counts (``Counts.by_reason``)."""
-    from ..protocol import RejectReason
+def reason_counts(rejections: Counter) -> dict[str, int]:
+    """``{reason name: count}`` over every message of the drain's ``rejections`` by (message, reason)."""
+    totals: Counter = Counter()
+    for (_message, reason), n in rejections.items():
+        totals[reason] += n
+    return {reason: int(n) for reason, n in sorted(totals.items())}
 
-    return {RejectReason(i).name: int(n) for i, n in enumerate(by_reason) if n}
+
+INPUT_GROUPS = {FEED_STEERING: "steering", FEED_VEHICLE: "vehicle", FEED_CONTROL: "control",
+                FEED_UDP_VEHICLE: "vehicle", FEED_UDP_CONTROL: "control"}
+
+
+def add_integrity_report(report: dict, tables, cycle_frames, rejections: Counter) -> None:
+    """Per input message the drain judges (``tables``: its :class:`~hgs_runtime.feeds.FeedTables`;
+    steering, vehicle and control CAN messages, and the network feed's records as messages of
+    their own): the frames the step was given, those it accepted, and those it rejected by
+    reason (CRC, COUNTER, REPEATED, DLC, RANGE, SIZE, MAGIC, …), as its drain judged them
+    (live and sim judge them in the same place)."""
+    wanted = {key: route for key, route in tables.routes.items() if route.feed in INPUT_GROUPS}
+    fed: Counter = Counter()
+    for frames in cycle_frames:
+        for f in frames:
+            key = frame_key(f[0], bool(f[3]))
+            if key in wanted and not f[4]:
+                fed[key] += 1
+    out = {}
+    for key, route in wanted.items():
+        by_reason = {reason: n for (name, reason), n in sorted(rejections.items()) if name == route.name}
+        rejected = sum(by_reason.values())
+        extended = bool(key & EXTENDED_KEY_BIT)
+        out[route.name] = {"group": INPUT_GROUPS[route.feed], "id": _id_name(key & ~EXTENDED_KEY_BIT, extended),
+                           "frames": fed[key], "accepted": fed[key] - rejected, "rejected": rejected,
+                           "rejected_by_reason": by_reason}
+    report["integrity"] = out
 
 
 def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) -> dict:
