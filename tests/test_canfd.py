@@ -170,3 +170,19 @@ def test_the_replay_report_names_unknown_objects(sim_trial, tmp_path):
     assert "1 objects of the log are not CAN frames and were not read (type 777 (unknown): 1)" in rep["warnings"]
     # the frames around the object replay as recorded
     assert rep["compare"]["identical"] and rep["compare"]["differing_commands"] == 0
+
+
+def test_a_logged_frames_channel_and_fd_flag_come_from_one_rule():
+    """The network feed's records go on their own channel as FD frames whatever their length;
+    every other frame on the bus's channel, FD only when its payload is over 8 bytes."""
+    from hgs_runtime.record import log_flags, mark_for_log
+    from hgs_runtime.udpfeed import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID
+
+    assert log_flags(UDP_VEHICLE_ID, True, bytes(64)) == (UDP_LOG_CHANNEL, True)
+    assert log_flags(UDP_CONTROL_ID, True, bytes(3)) == (UDP_LOG_CHANNEL, True)  # a short datagram, kept as it came
+    assert log_flags(UDP_VEHICLE_ID, False, bytes(8)) == (None, False)  # only the 29-bit ids are reserved
+    assert log_flags(UDP_VEHICLE_ID + 2, True, bytes(8)) == (None, False)
+    assert log_flags(0x123, False, bytes(12)) == (None, True)
+    msg = can.Message(arbitration_id=0x123, is_extended_id=False, data=bytes(24), channel="vcan0")
+    mark_for_log(msg)
+    assert (msg.channel, msg.is_fd, msg.bitrate_switch) == (None, True, True)

@@ -199,6 +199,37 @@ def test_each_rejection_is_counted_named_and_reported(reason, damage):
     assert c.events_named("frame_rejected") == [{"message": "UDP_VehicleState", "reason": reason.name}]
 
 
+
+def test_records_are_input_messages_of_their_own_in_the_integrity_report():
+    """The drain names each rejected record once, by its message and reason: the step's totals
+    by reason and the replay's integrity section per message count the same rejections."""
+    from collections import Counter
+
+    from hgs_runtime.replay.report import add_integrity_report, reason_counts
+
+    rig, _ = active_udp_rig(control=True)
+    before = dict(counts(rig))
+    bad_vehicle = rig.datagram()[:-4]
+    good_control = rig.control_datagram()
+    bad_control = good_control[:-1] + bytes([good_control[-1] ^ 0x80])
+    cycles = [rig.run(vehicle=False, control=False,
+                      extra=[record_frame(bad_vehicle), record_frame(bad_control, control=True)]),
+              rig.run(control=False, extra=[record_frame(rig.control_datagram(), control=True)])]
+    assert cycles[0].outputs.rejections == (("UDP_VehicleState", "SIZE"), ("UDP_Control", "CRC"))
+    rejections = Counter(r for c in cycles for r in c.outputs.rejections)
+    report: dict = {}
+    add_integrity_report(report, rig.params.tables.feeds, [c.inputs.frames for c in cycles], rejections)
+    integrity = report["integrity"]
+    assert integrity["UDP_VehicleState"] == {"group": "vehicle", "id": "0x1F5D0001x", "frames": 2, "accepted": 1,
+                                             "rejected": 1, "rejected_by_reason": {"SIZE": 1}}
+    assert integrity["UDP_Control"] == {"group": "control", "id": "0x1F5D0002x", "frames": 2, "accepted": 1,
+                                        "rejected": 1, "rejected_by_reason": {"CRC": 1}}
+    assert rig.protocol.control.name not in integrity and rig.protocol.steering.name in integrity
+    assert not any(m.name in integrity for m in rig.protocol.vehicle)  # not routed with the network feed
+    assert reason_counts(rejections) == {"CRC": 1, "SIZE": 1}
+    assert {k: counts(rig).get(k, 0) - before.get(k, 0) for k in ("CRC", "SIZE")} == {"CRC": 1, "SIZE": 1}
+
+
 @pytest.mark.parametrize("field, value, reason", [
     ("x", math.nan, R.NON_FINITE), ("yaw", math.nan, R.NON_FINITE), ("speed", math.inf, R.NON_FINITE),
     ("yaw_rate", math.nan, R.NON_FINITE), ("speed", -50.0, R.RANGE), ("x", 5e6, R.RANGE),
@@ -468,6 +499,11 @@ def test_rejected_records_are_in_the_replay_report(tmp_path):
     assert rep["config"]["rejected_by_reason"] == {"CRC": 3}
     assert any("rejected (CRC: 3)" in w for w in rep["warnings"])
     assert rep["ids"]["counts"]["0x1F5D0001x"] == 600 and not rep["ids"]["unknown"]  # rejected ones logged too
+    integrity = rep["integrity"]  # the records are an input message of their own; the CAN vehicle messages are not
+    assert integrity["UDP_VehicleState"] == {"group": "vehicle", "id": "0x1F5D0001x", "frames": 600, "accepted": 597,
+                                             "rejected": 3, "rejected_by_reason": {"CRC": 3}}
+    assert not any(m.name in integrity for m in params.protocol.vehicle)
+    assert sum(m["rejected"] for m in integrity.values()) == rep["config"]["rejected_frames"]
 
 
 def test_the_readme_sender_example_makes_valid_records():
