@@ -515,6 +515,34 @@ def _combined_steering(cfg: FeedConfig, layout: SteeringLayout, parts: list) -> 
     return Feed(sample=_steering_sample(layout, values), t=oldest)
 
 
+def _take_steering(cfg: FeedConfig, tables: FeedTables, steering: Feed, route: Route, judged: tuple,
+                   t: float) -> tuple[RejectReason, Feed]:
+    """A frame of the one steering message judged: its reason and the steering feed after it."""
+    reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
+    if reason is OK:
+        return reason, Feed(sample=_steering_sample(tables.steering, judged[1]), t=t, track=track, history=history)
+    return reason, Feed(sample=steering.sample, t=steering.t, track=track, history=history)
+
+
+def _take_control(cfg: FeedConfig, tables: FeedTables, control: Feed, route: Route, judged: tuple,
+                  t: float) -> tuple[RejectReason, Feed]:
+    """A control frame judged: its reason and the control feed after it."""
+    reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
+    if reason is OK:
+        return reason, Feed(sample=_control_sample(tables.control, judged[1]), t=t, track=track, history=history)
+    return reason, Feed(sample=control.sample, t=control.t, track=track, history=history)
+
+
+def _feeds_after(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, steering: Feed, parts: list | None,
+                 vehicle: _VehicleWork | None, control: Feed) -> Feeds:
+    """The feeds after a drain (``parts``, ``vehicle``: None when no frame of theirs came)."""
+    vehicle_feed = vehicle.feed() if vehicle is not None else feeds.vehicle
+    if parts is not None:
+        return Feeds(steering=_combined_steering(cfg, tables.steering, parts), control=control, vehicle=vehicle_feed,
+                     steering_parts=tuple(parts))
+    return Feeds(steering=steering, vehicle=vehicle_feed, control=control, steering_parts=feeds.steering_parts)
+
+
 def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: float,
           events: list) -> tuple[Feeds, Drained]:
     """Take a cycle's received frames (oldest first) into the feeds."""
@@ -547,12 +575,7 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             reason = _take_steering_part(cfg, parts, route, judged, t)
         elif feed == FEED_STEERING:
             clean = steering.history == 0
-            reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
-            if reason is OK:
-                steering = Feed(sample=_steering_sample(tables.steering, judged[1]), t=t, track=track,
-                                history=history)
-            else:
-                steering = Feed(sample=steering.sample, t=steering.t, track=track, history=history)
+            reason, steering = _take_steering(cfg, tables, steering, route, judged, t)
         elif feed == FEED_VEHICLE:
             if vehicle is None:
                 vehicle = _VehicleWork(feeds.vehicle)
@@ -568,18 +591,9 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             reason, control = _take_control_datagram(cfg, control, judged, t, drained, events)
         else:
             clean = False  # (control rejections are not reported one by one)
-            reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
-            if reason is OK:
-                control = Feed(sample=_control_sample(tables.control, judged[1]), t=t, track=track, history=history)
-            else:
-                control = Feed(sample=control.sample, t=control.t, track=track, history=history)
+            reason, control = _take_control(cfg, tables, control, route, judged, t)
         if reason is not OK:
             _rejected(drained, route.name, reason)
             if clean:
                 events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
-    if parts is not None:
-        return Feeds(steering=_combined_steering(cfg, tables.steering, parts), control=control,
-                     vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
-                     steering_parts=tuple(parts)), drained
-    return Feeds(steering=steering, vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
-                 control=control, steering_parts=feeds.steering_parts), drained
+    return _feeds_after(cfg, tables, feeds, steering, parts, vehicle, control), drained
