@@ -26,6 +26,13 @@ sample of each feed is kept. Rules, each written once below:
   (a simulator repeating the same frames is not fresh: it goes stale). It is combined
   as soon as an instant is complete, so a drain that ends between the parts of the next
   instant still yields the complete one it holds.
+* **Network feed** (``vehicle_feed: udp``, ``udp.control_port``): a datagram reaches the
+  drain as a frame on a reserved identifier (:mod:`hgs_runtime.udpfeed`), judged by its
+  record's checks (size, magic, version, CRC-32, finite values, range) and by its 32-bit
+  sequence number (:func:`track_sequence`): a repeated or older number is rejected, a
+  jump is accepted and counted; after a silence longer than the resynchronisation gap
+  (the staleness limit; the control timeout for control) any number is taken. The
+  CAN messages of a feed taken over by the network are not routed (counted unknown).
 """
 
 from __future__ import annotations
@@ -35,10 +42,13 @@ from typing import Any, Callable, Final
 
 from .frames import frame_fields, frame_key
 from .protocol import MessageCodec, Protocol, RejectReason
+from .udpfeed import CONTROL_NAME, UDP_CONTROL_ID, UDP_VEHICLE_ID, VEHICLE_NAME, check_control, check_vehicle
 
 OK: Final = RejectReason.NONE
 R_REPEATED: Final = RejectReason.REPEATED
 R_COUNTER: Final = RejectReason.COUNTER
+R_REVERSED: Final = RejectReason.REVERSED
+SEQUENCE_MODULUS: Final = 1 << 32
 INF: Final = math.inf
 NAN: Final = math.nan
 
@@ -48,6 +58,8 @@ FEED_VEHICLE: Final = 1
 FEED_COMMAND: Final = 2  # the runtime's own command id, received: a foreign controller
 FEED_STATUS: Final = 3
 FEED_CONTROL: Final = 4
+FEED_UDP_VEHICLE: Final = 5  # the vehicle-state datagram (udpfeed)
+FEED_UDP_CONTROL: Final = 6  # the control datagram
 FEED_OF_GROUP: Final = {"steering": FEED_STEERING, "vehicle": FEED_VEHICLE, "command": FEED_COMMAND,
                         "status": FEED_STATUS, "control": FEED_CONTROL}
 
@@ -60,11 +72,15 @@ class FeedConfig:
     """The drain's tunables (from the config's watchdog section and the rate)."""
 
     def __init__(self, *, stale_after: float, pair_window: float, invalid_window: int,
-                 max_counter_step: int, steering_slack: tuple = ()) -> None:
+                 max_counter_step: int, steering_slack: tuple = (), udp_vehicle: bool = False,
+                 udp_control: bool = False, control_resync: float = INF) -> None:
         self.stale_after: Final = stale_after  # s; also the counter's resynchronisation gap
         self.pair_window: Final = pair_window  # s; the parts of one vehicle instant arrive within this
         self.history_mask: Final = (1 << invalid_window) - 1
         self.max_counter_step: Final = max_counter_step
+        self.udp_vehicle: Final = udp_vehicle  # the vehicle state comes as datagrams, not CAN frames
+        self.udp_control: Final = udp_control  # the host's control likewise
+        self.control_resync: Final = control_resync  # s; the control datagrams' resynchronisation gap
         self.steering_slack: Final = steering_slack  # s per steering message beyond stale_after (several only)
 
 
@@ -104,17 +120,28 @@ def _index(logical: tuple[str, ...], name: str) -> int:
 
 
 class FeedTables:
-    """What the drain derives from the protocol: routes by frame key and sample layouts."""
+    """What the drain derives from the protocol and the feeds' sources: routes by frame key
+    and sample layouts."""
 
-    def __init__(self, protocol: Protocol) -> None:
+    def __init__(self, protocol: Protocol, cfg: FeedConfig | None = None) -> None:
+        udp_vehicle = cfg is not None and cfg.udp_vehicle
+        udp_control = cfg is not None and cfg.udp_control
         steering = protocol.steering_parts or (protocol.steering,)
         part_of = {m.name: i for i, m in enumerate(protocol.vehicle)}
         part_of.update({m.name: i for i, m in enumerate(steering)})
         routes: dict[int, Route] = {}
         for codec in protocol.by_id().values():
+            if (udp_vehicle and codec.group == "vehicle") or (udp_control and codec.group == "control"):
+                continue  # that feed comes over the network
             routes[frame_key(codec.frame_id, codec.is_extended)] = Route(
                 name=codec.name, feed=FEED_OF_GROUP[codec.group], part=part_of.get(codec.name, -1),
                 check=codec.check, modulus=codec.modulus if codec.counter is not None else -1)
+        if udp_vehicle:
+            routes[frame_key(UDP_VEHICLE_ID, True)] = Route(name=VEHICLE_NAME, feed=FEED_UDP_VEHICLE, part=-1,
+                                                            check=check_vehicle, modulus=-1)
+        if udp_control:
+            routes[frame_key(UDP_CONTROL_ID, True)] = Route(name=CONTROL_NAME, feed=FEED_UDP_CONTROL, part=-1,
+                                                            check=check_control, modulus=-1)
         self.routes: Final = routes
         names: tuple[str, ...] = ()
         for m in steering:
@@ -124,6 +151,7 @@ class FeedTables:
         self.control: Final = ControlLayout(protocol.control.logical if protocol.control is not None else ())
         self.vehicle: Final = VehicleLayout(protocol.vehicle)
         self.vehicle_parts: Final = len(protocol.vehicle)
+        self.sideslip_mapped: Final = udp_vehicle or self.vehicle.sideslip >= 0
 
 
 class VehicleLayout:
@@ -177,10 +205,12 @@ class VehicleSample:
 class ControlSample:
     """The experiment host's newest valid request (None: not mapped)."""
 
-    def __init__(self, *, enable_request: bool | None, fault_reset: bool | None, preset: int | None) -> None:
+    def __init__(self, *, enable_request: bool | None, fault_reset: bool | None, preset: int | None,
+                 mark: int = 0) -> None:
         self.enable_request: Final = enable_request
         self.fault_reset: Final = fault_reset
         self.preset: Final = preset  # index into the config's control.presets
+        self.mark: Final = mark  # the host's trial mark (control datagrams; 0: none)
 
 
 class CounterTrack:
@@ -217,12 +247,13 @@ class VehicleFeed:
     """The vehicle feed: its newest complete instant and the parts of the next one."""
 
     def __init__(self, *, parts: tuple, tracks: tuple, sample: VehicleSample | None = None,
-                 t: float | None = None, history: int = 0) -> None:
+                 t: float | None = None, history: int = 0, stream: CounterTrack = CounterTrack()) -> None:
         self.parts: Final = parts  # one VehiclePart per vehicle message
         self.tracks: Final = tracks  # one CounterTrack per vehicle message
         self.sample: Final = sample
         self.t: Final = t  # s, when the last instant was complete
         self.history: Final = history
+        self.stream: Final = stream  # the datagrams' sequence tracking (network feed)
 
 
 class Feeds:
@@ -254,7 +285,8 @@ class Drained:
         self.foreign = False  # a frame with the runtime's own command id
         self.bus_error = False  # an error frame
         self.new_vehicle_sample = False
-        self.rejections: list = []  # (message, reason name) of each rejected frame
+        self.rejections: list = []  # (message, reason name) of each rejected frame or datagram
+        self.jumps = 0  # datagram sequence numbers that skipped ahead (accepted)
 
 
 # ---------------------------------------------------------------------------
@@ -283,6 +315,36 @@ def track_counter(reason: RejectReason, counter: int, track: CounterTrack, t: fl
     if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
         reason = counter_step_ok(track.last, counter, modulus, max_step + track.lost)
     return reason, CounterTrack(last=counter, lost=0, seen=t)
+
+
+def sequence_step(previous: int, current: int) -> tuple[RejectReason, bool]:
+    """Judge a 32-bit sequence number against the newest accepted one: the reason, and
+    whether it skipped ahead (a jump: accepted, counted). Half the number space ahead
+    counts as ahead, the other half as older (reversed)."""
+    step = (current - previous) % SEQUENCE_MODULUS
+    if step == 0:
+        return R_REPEATED, False
+    if step >= SEQUENCE_MODULUS // 2:
+        return R_REVERSED, False
+    return OK, step > 1
+
+
+def track_sequence(reason: RejectReason, sequence: int, track: CounterTrack, t: float, resync_after: float,
+                   drained: Drained) -> tuple[RejectReason, CounterTrack]:
+    """Judge a datagram's sequence number (``sequence`` -1: the record failed its checks,
+    its number is not trusted) and update the stream's tracking: ``last`` the newest
+    accepted number, ``seen`` when a readable datagram last came (a frozen sender keeps
+    it fresh, so it never resynchronises)."""
+    if sequence < 0:
+        return reason, track
+    seen = track.seen
+    if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
+        reason, jump = sequence_step(track.last, sequence)
+        if jump:
+            drained.jumps += 1
+    if reason is OK:
+        return reason, CounterTrack(last=sequence, lost=0, seen=t)
+    return reason, CounterTrack(last=track.last, lost=0, seen=t)
 
 
 def _history(history: int, ok: bool, mask: int) -> int:
@@ -354,10 +416,11 @@ class _VehicleWork:
         self.sample = feed.sample
         self.t = feed.t
         self.history = feed.history
+        self.stream = feed.stream
 
     def feed(self) -> VehicleFeed:
         return VehicleFeed(parts=tuple(self.parts), tracks=tuple(self.tracks), sample=self.sample, t=self.t,
-                           history=self.history)
+                           history=self.history, stream=self.stream)
 
 
 def _take_vehicle(cfg: FeedConfig, tables: FeedTables, work: _VehicleWork, route: Route, judged: tuple,
@@ -381,6 +444,42 @@ def _take_vehicle(cfg: FeedConfig, tables: FeedTables, work: _VehicleWork, route
             drained.new_vehicle_sample = True
             work.parts = [_used(p) for p in parts]
     return reason
+
+
+def _take_datagram(cfg: FeedConfig, work: _VehicleWork, judged: tuple, t: float, drained: Drained) -> RejectReason:
+    """A vehicle-state datagram judged and taken into the working copy: its reason."""
+    reason, work.stream = track_sequence(judged[0], judged[3], work.stream, t, cfg.stale_after, drained)
+    work.history = _history(work.history, reason is OK, cfg.history_mask)
+    if reason is OK:
+        v: tuple = judged[1]
+        work.sample = VehicleSample(x=v[0], y=v[1], yaw=v[2], speed=v[3], yaw_rate=v[4], sideslip=v[5],
+                                    turn_signal=v[6], sequence=judged[3])
+        work.t = t
+        drained.new_vehicle_sample = True
+    return reason
+
+
+def _take_control_datagram(cfg: FeedConfig, control: Feed, judged: tuple, t: float, drained: Drained,
+                           events: list) -> tuple[RejectReason, Feed]:
+    """A control datagram judged: its reason and the control feed after it (a new trial
+    mark is a ``trial_mark`` event)."""
+    reason, track = track_sequence(judged[0], judged[3], control.track, t, cfg.control_resync, drained)
+    history = _history(control.history, reason is OK, cfg.history_mask)
+    if reason is not OK:
+        return reason, Feed(sample=control.sample, t=control.t, track=track, history=history)
+    v: tuple = judged[1]
+    mark: int = v[3]
+    before = control.sample
+    if mark != 0 and (before is None or before.mark != mark):
+        events.append(("trial_mark", {"mark": mark}))
+    sample = ControlSample(enable_request=v[0], fault_reset=v[1], preset=v[2] if v[2] >= 0 else None, mark=mark)
+    return reason, Feed(sample=sample, t=t, track=track, history=history)
+
+
+def _rejected(drained: Drained, message: str, reason: RejectReason) -> None:
+    """The one counting rule of a rejection: counted, and named by its message and reason."""
+    drained.rejected += 1
+    drained.rejections.append((message, reason.name))
 
 
 def _used(part: VehiclePart) -> VehiclePart:
@@ -416,6 +515,34 @@ def _combined_steering(cfg: FeedConfig, layout: SteeringLayout, parts: list) -> 
     return Feed(sample=_steering_sample(layout, values), t=oldest)
 
 
+def _take_steering(cfg: FeedConfig, tables: FeedTables, steering: Feed, route: Route, judged: tuple,
+                   t: float) -> tuple[RejectReason, Feed]:
+    """A frame of the one steering message judged: its reason and the steering feed after it."""
+    reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
+    if reason is OK:
+        return reason, Feed(sample=_steering_sample(tables.steering, judged[1]), t=t, track=track, history=history)
+    return reason, Feed(sample=steering.sample, t=steering.t, track=track, history=history)
+
+
+def _take_control(cfg: FeedConfig, tables: FeedTables, control: Feed, route: Route, judged: tuple,
+                  t: float) -> tuple[RejectReason, Feed]:
+    """A control frame judged: its reason and the control feed after it."""
+    reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
+    if reason is OK:
+        return reason, Feed(sample=_control_sample(tables.control, judged[1]), t=t, track=track, history=history)
+    return reason, Feed(sample=control.sample, t=control.t, track=track, history=history)
+
+
+def _feeds_after(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, steering: Feed, parts: list | None,
+                 vehicle: _VehicleWork | None, control: Feed) -> Feeds:
+    """The feeds after a drain (``parts``, ``vehicle``: None when no frame of theirs came)."""
+    vehicle_feed = vehicle.feed() if vehicle is not None else feeds.vehicle
+    if parts is not None:
+        return Feeds(steering=_combined_steering(cfg, tables.steering, parts), control=control, vehicle=vehicle_feed,
+                     steering_parts=tuple(parts))
+    return Feeds(steering=steering, vehicle=vehicle_feed, control=control, steering_parts=feeds.steering_parts)
+
+
 def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: float,
           events: list) -> tuple[Feeds, Drained]:
     """Take a cycle's received frames (oldest first) into the feeds."""
@@ -448,32 +575,25 @@ def drain(cfg: FeedConfig, tables: FeedTables, feeds: Feeds, frames: Any, t: flo
             reason = _take_steering_part(cfg, parts, route, judged, t)
         elif feed == FEED_STEERING:
             clean = steering.history == 0
-            reason, track, history = _judge(cfg, steering, route, judged, t, cfg.stale_after)
-            if reason is OK:
-                steering = Feed(sample=_steering_sample(tables.steering, judged[1]), t=t, track=track,
-                                history=history)
-            else:
-                steering = Feed(sample=steering.sample, t=steering.t, track=track, history=history)
+            reason, steering = _take_steering(cfg, tables, steering, route, judged, t)
         elif feed == FEED_VEHICLE:
             if vehicle is None:
                 vehicle = _VehicleWork(feeds.vehicle)
             clean = vehicle.history == 0
             reason = _take_vehicle(cfg, tables, vehicle, route, judged, t, drained)
+        elif feed == FEED_UDP_VEHICLE:
+            if vehicle is None:
+                vehicle = _VehicleWork(feeds.vehicle)
+            clean = vehicle.history == 0
+            reason = _take_datagram(cfg, vehicle, judged, t, drained)
+        elif feed == FEED_UDP_CONTROL:
+            clean = False
+            reason, control = _take_control_datagram(cfg, control, judged, t, drained, events)
         else:
             clean = False  # (control rejections are not reported one by one)
-            reason, track, history = _judge(cfg, control, route, judged, t, INF)  # the host's stream never goes stale
-            if reason is OK:
-                control = Feed(sample=_control_sample(tables.control, judged[1]), t=t, track=track, history=history)
-            else:
-                control = Feed(sample=control.sample, t=control.t, track=track, history=history)
+            reason, control = _take_control(cfg, tables, control, route, judged, t)
         if reason is not OK:
-            drained.rejected += 1
-            drained.rejections.append((route.name, reason.name))
+            _rejected(drained, route.name, reason)
             if clean:
                 events.append(("frame_rejected", {"message": route.name, "reason": reason.name}))
-    if parts is not None:
-        return Feeds(steering=_combined_steering(cfg, tables.steering, parts), control=control,
-                     vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
-                     steering_parts=tuple(parts)), drained
-    return Feeds(steering=steering, vehicle=vehicle.feed() if vehicle is not None else feeds.vehicle,
-                 control=control, steering_parts=feeds.steering_parts), drained
+    return _feeds_after(cfg, tables, feeds, steering, parts, vehicle, control), drained

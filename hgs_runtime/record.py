@@ -53,6 +53,7 @@ from . import __version__
 from .frames import is_fd_payload
 from .logs import add_sink, remove_sink
 from .step import RECORD_FIELDS, CycleRecord
+from .udpfeed import UDP_IDS, UDP_LOG_CHANNEL
 
 CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
 LIVE_COLUMNS = RECORD_FIELDS + ("lateness_s", "compute_s")
@@ -338,11 +339,24 @@ def load_cycles(folder: str | Path, regenerate: bool = True) -> tuple[dict, str]
 # CAN log writers
 
 
-def mark_fd(msg: can.Message) -> None:
-    """``msg`` marked as a CAN FD frame (with the bit-rate switch) when its payload says it is one
-    (:func:`~hgs_runtime.frames.is_fd_payload`), so BLF and ASC keep every byte (a classic frame
-    object holds 8); a frame the bus marked FD keeps its own flags."""
-    if not msg.is_fd and is_fd_payload(msg.data):
+def log_flags(arbitration_id: int, is_extended_id: bool, data: bytes) -> tuple[int | None, bool]:
+    """A frame's channel and CAN FD flag in the CAN log, decided here once: the network feed's
+    records (:data:`~hgs_runtime.udpfeed.UDP_IDS`) on a channel of their own and always as FD
+    frames (a record is up to 64 bytes); any other frame on the one bus, the writer's default
+    channel (names like "vcan0" vary), and FD when its payload says it is one
+    (:func:`~hgs_runtime.frames.is_fd_payload`), so BLF and ASC keep every byte (a classic
+    frame object holds 8)."""
+    if is_extended_id and arbitration_id in UDP_IDS:
+        return UDP_LOG_CHANNEL, True
+    return None, is_fd_payload(data)
+
+
+def mark_for_log(msg: can.Message) -> None:
+    """``msg`` given its channel and FD flags in the log (:func:`log_flags`), with the bit-rate
+    switch when it is marked FD here; a frame the bus marked FD keeps its own flags."""
+    channel, fd = log_flags(msg.arbitration_id, msg.is_extended_id, msg.data)
+    msg.channel = channel
+    if fd and not msg.is_fd:
         msg.is_fd = msg.bitrate_switch = True
 
 
@@ -557,8 +571,7 @@ class TrialRecorder:
         for msgs, rx in ((received, True), (sent, False)):
             for m in msgs:
                 m.is_rx = rx
-                m.channel = None  # one bus: the writer's default channel (names like "vcan0" vary)
-                mark_fd(m)
+                mark_for_log(m)
                 try:
                     w(m)
                 except (struct.error, ValueError, TypeError, OverflowError) as e:
@@ -578,7 +591,7 @@ class TrialRecorder:
             self._rows.clear()
 
     def write_message(self, msg: can.Message) -> None:
-        mark_fd(msg)
+        mark_for_log(msg)
         self._writer.on_message_received(msg)
         self.frames += 1
 
@@ -663,9 +676,9 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     Message = can.Message
     write = rec._writer.on_message_received
     for f in result.frames:
-        fd = is_fd_payload(f.data)
+        channel, fd = log_flags(f.arbitration_id, f.is_extended_id, f.data)
         write(Message(timestamp=t0 + f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                      data=f.data, dlc=f.dlc, is_rx=f.is_rx, is_fd=fd, bitrate_switch=fd))
+                      data=f.data, dlc=f.dlc, is_rx=f.is_rx, is_fd=fd, bitrate_switch=fd, channel=channel))
     rec.frames = len(result.frames)
     offs = result.true_offsets
     for i, r in enumerate(result.records):

@@ -184,10 +184,15 @@ def _check_course_offset(cfg: Config, course) -> None:
 
 
 def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
+    from .udpfeed import UDP_IDS
+
     seen: dict[int, str] = {}
     for m in protocol.messages():
+        file, key = (profile.path, "runtime_dbc") if profile is not None else (cfg.source, "protocol.signals")
+        if m.frame_id in UDP_IDS:
+            raise ConfigError(file, key, "ids other than those reserved for the network feed's datagrams in the "
+                              "log (0x1F5D0001, 0x1F5D0002)", Description(f"{hex(m.frame_id)} for {m.name}"))
         if m.frame_id in seen:
-            file, key = (profile.path, "runtime_dbc") if profile is not None else (cfg.source, "protocol.signals")
             raise ConfigError(file, key, "distinct arbitration ids for the mapped messages (11- and 29-bit alike)",
                               Description(f"{hex(m.frame_id)} for {seen[m.frame_id]} and {m.name}"))
         seen[m.frame_id] = m.name
@@ -211,7 +216,9 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
         period=period,
         feeds=FeedConfig(stale_after=stale_after, pair_window=2 * period + 1e-9,
                          invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step,
-                         steering_slack=steering_slack(protocol, wd.stale_periods, period)),
+                         steering_slack=steering_slack(protocol, wd.stale_periods, period),
+                         udp_vehicle=cfg.vehicle_feed == "udp", udp_control=cfg.udp.control_port is not None,
+                         control_resync=wd.control_timeout_s if wd.control_timeout_s is not None else math.inf),
         lane=LaneConfig(t_near=le.near_time_s, t_far=le.far_time_s,
                         use_sideslip=le.movement_direction == "yaw+sideslip",
                         diff_tau=cfg.guidance.derivative_time_constant_s,

@@ -22,6 +22,7 @@ from .logs import get_logger
 from .record import Recording, TrialRecorder
 from .sim.emulator import start_embedded_emulator
 from .supervisor import Fault, State
+from .udpsource import open_udp_source
 
 log = get_logger("hgs.run")
 
@@ -114,6 +115,14 @@ def all_of(*hooks: Callable) -> Callable:
     return on_cycle
 
 
+def input_counts(counts) -> dict:
+    """The step's rejected input frames by reason, and the datagrams' sequence jumps."""
+    from .protocol import RejectReason
+
+    return {"rejected_by_reason": {RejectReason(i).name: n for i, n in enumerate(counts.by_reason) if n},
+            "sequence_jumps": counts.jumps}
+
+
 def live_duration(cfg, requested_s: float | None) -> float | None:
     """The run's duration: the requested one, else ``live.duration_s``, else (emulated) ``sim.duration_s``."""
     if requested_s is not None:
@@ -165,14 +174,20 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     if uncommissioned is not None:
         log.warning("unit_not_commissioned", **uncommissioned)
     duration = live_duration(cfg, duration_s)
-    bus = open_bus(cfg.bus, params.protocol)  # first: a bus that does not open leaves no trial folder
-    live_cfg = realtime_settings(cfg.live)
-    emulator = (start_embedded_emulator(dataclasses.replace(cfg, live=live_cfg), params)
-                if cfg.sim.emulate else None)
-    recorder = start_recorder(cfg, recording) if recording is not None else None
+    udp = open_udp_source(cfg)  # first: a port in use stops the run before anything started
+    try:
+        bus = open_bus(cfg.bus, params.protocol)  # a bus that does not open leaves no trial folder
+        live_cfg = realtime_settings(cfg.live)
+        emulator = (start_embedded_emulator(dataclasses.replace(cfg, live=live_cfg), params)
+                    if cfg.sim.emulate else None)
+        recorder = start_recorder(cfg, recording) if recording is not None else None
+    except BaseException:
+        if udp is not None:
+            udp.close()
+        raise
     metrics = RunMetrics()
     hooks = (metrics.update,) if on_cycle is None else (metrics.update, on_cycle)
-    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
+    loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, udp=udp)
     relay = None
     if recorder is not None:
         relay = ShutdownRelay(loop)
@@ -194,6 +209,10 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
             emulator.stop()
         bus.shutdown()
         summary.update(metrics.summary())
+        summary.update(input_counts(loop.state.counts))
+        if udp is not None:
+            udp.close()
+            summary.update(udp.summary())
         if emulator is not None:
             summary.update(emulator.summary())
         if recorder is not None:

@@ -40,7 +40,7 @@ from .guidance import GuidanceTerms, guidance_terms
 from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
 from .lifecycle import LifecycleState, lifecycle
-from .protocol import LOGICAL_SIGNALS, Protocol
+from .protocol import LOGICAL_SIGNALS, Protocol, RejectReason
 from .supervisor import Inhibit, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
 
@@ -96,15 +96,16 @@ def _picker(indices: list[int]) -> Callable[[tuple], tuple]:
 class StepTables:
     """What the phases derive from the protocol and the course, built in one place."""
 
-    def __init__(self, protocol: Protocol, course: Course, lifecycle: Any = None) -> None:
-        self.feeds: Final = FeedTables(protocol)
+    def __init__(self, protocol: Protocol, course: Course, lifecycle: Any = None,
+                 feeds: FeedConfig | None = None) -> None:
+        self.feeds: Final = FeedTables(protocol, feeds)
         # with a lifecycle, the mode request is the enable: on is its last switch-on request
         self.command: Final = CommandLayout(
             protocol.command, protocol.command_extra,
             mode_on=lifecycle.switch_on[-1].request if lifecycle is not None else -1,
             mode_idle=lifecycle.idle if lifecycle is not None else 0)
         self.status: Final = StatusLayout(protocol) if protocol.status is not None else None
-        self.sideslip_mapped: Final = self.feeds.vehicle.sideslip >= 0
+        self.sideslip_mapped: Final = self.feeds.sideslip_mapped
         self.lane_half_width: Final = course.lane_width / 2.0  # m
 
 
@@ -117,7 +118,7 @@ class StepParams:
         self.config: Final = config
         self.protocol: Final = protocol
         self.course: Final = course
-        self.tables: Final = StepTables(protocol, course, config.lifecycle)
+        self.tables: Final = StepTables(protocol, course, config.lifecycle, config.feeds)
 
     @property
     def period(self) -> float:
@@ -132,12 +133,26 @@ class Counts:
     """Running counts of the trial (the status frame's and the shells')."""
 
     def __init__(self, *, late: int = 0, missed: int = 0, rejected: int = 0, unknown: int = 0,
-                 status_counter: int = 0) -> None:
+                 status_counter: int = 0, by_reason: tuple = (), jumps: int = 0) -> None:
         self.late: Final = late  # late cycles
         self.missed: Final = missed  # missed cycles
         self.rejected: Final = rejected  # mapped input frames rejected
         self.unknown: Final = unknown  # frames of unmapped ids
         self.status_counter: Final = status_counter  # the next status frame's counter
+        self.by_reason: Final = by_reason  # rejected frames by RejectReason value (index), () before the first
+        self.jumps: Final = jumps  # datagram sequence numbers that skipped ahead
+
+
+def add_reasons(by_reason: tuple, rejections: list) -> tuple:
+    """``by_reason`` with this cycle's ``rejections`` (the drain's (message, reason name)
+    pairs) counted in by reason."""
+    counts = list(by_reason)
+    for _, name in rejections:
+        i: int = int(RejectReason[name])
+        while len(counts) <= i:
+            counts.append(0)
+        counts[i] += 1
+    return tuple(counts)
 
 
 class StepState:
@@ -351,13 +366,16 @@ def report(params: StepParams, state: StepState, inputs: CycleInputs, t: float, 
     late, missed = before.late + (1 if inputs.late else 0), before.missed + inputs.missed
     status, status_counter = _status_frame(params.tables.status, params.config.status_every, inputs.cycle, sup,
                                            lane.errors, late, missed, before.status_counter)
+    rejections = drained.rejections
     counts = Counts(late=late, missed=missed, rejected=before.rejected + drained.rejected,
-                    unknown=before.unknown + drained.unknown, status_counter=status_counter)
+                    unknown=before.unknown + drained.unknown, status_counter=status_counter,
+                    by_reason=add_reasons(before.by_reason, rejections) if rejections else before.by_reason,
+                    jumps=before.jumps + drained.jumps)
     new_state = StepState(feeds=feeds, preset=host.preset, lane=lane, sup=sup, command=command_state,
                           misses=misses, counts=counts, unit=unit)
     outputs = CycleOutputs(command=cmd.payload, status=status, torque=cmd.torque, enable=cmd.enable,
                            events=tuple(events) if events else (), extra=cmd.extras,
-                           rejections=tuple(drained.rejections) if drained.rejections else (), unit_off=unit_off)
+                           rejections=tuple(rejections) if rejections else (), unit_off=unit_off)
     record = _record(inputs, t, feeds, drained, lane, host, terms, conditions, cmd)
     return new_state, outputs, record
 

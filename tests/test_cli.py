@@ -104,6 +104,7 @@ DISPATCH = [
     (["replay", "trial"], "hgs_runtime.cli.replay", "run_cli"),
     (["commission", "--yes"], "hgs_runtime.cli.commission", "run_cli"),
     (["interfaces"], "hgs_runtime.cli.interfaces", "run_cli"),
+    (["feed", "states.csv"], "hgs_runtime.cli.feed", "run_cli"),
 ]
 
 

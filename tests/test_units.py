@@ -430,7 +430,7 @@ def test_replay_integrity_counts_the_drains_rejections_per_message():
         rejections.update(out.rejections)
         cycles.append(frames)
     report: dict = {}
-    add_integrity_report(report, params.protocol, cycles, rejections)
+    add_integrity_report(report, params.tables.feeds, cycles, rejections)
     assert report["integrity"]["LH_EPS_03"] == {
         "group": "steering", "id": "0x9F", "frames": 8, "accepted": 5, "rejected": 3,
         "rejected_by_reason": {"COUNTER": 1, "CRC": 1, "REPEATED": 1}}

@@ -9,6 +9,7 @@ and returns the exit status:
 ``sim``            :mod:`.sim` (lock-step simulation)
 ``emulate``        :mod:`.emulate` (the emulator node on a bus)
 ``commission``     :mod:`.commission` (the commissioning routine of a newly wired unit)
+``feed``           :mod:`.feed` (a CSV of vehicle states as UDP datagrams)
 ``replay``         :mod:`.replay` (a recorded log through the step, or onto a bus)
 ``analyze``        :mod:`.analyze` (metrics and plots of trials)
 ``check-config``   :mod:`.config`
@@ -79,6 +80,8 @@ def emulate_command(args) -> int:
 
 def commission_command(args) -> int:
     from .commission import run_cli
+def feed_command(args) -> int:
+    from .feed import run_cli
 
     return run_cli(args)
 
@@ -108,6 +111,7 @@ COMMANDS = {
     "sim": sim_command,
     "emulate": emulate_command,
     "commission": commission_command,
+    "feed": feed_command,
     "replay": replay_command,
     "analyze": analyze_command,
     "interfaces": interfaces_command,
@@ -175,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_parser(sub)
     add_emulate_parser(sub)
     add_commission_parser(sub)
+    add_feed_parser(sub)
     add_replay_parser(sub)
     add_analyze_parser(sub)
     p = sub.add_parser("interfaces", help="the CAN interfaces python-can can use here, and what the others need")
@@ -262,6 +267,15 @@ def add_commission_parser(sub) -> None:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION[:VALUE]]]",
                    help="emulated unit only: a fault injection, e.g. motor-reversed, torque-scale@0::0.5, "
                         "command-latency@0::0.04 (repeatable)")
+
+
+def add_feed_parser(sub) -> None:
+    p = sub.add_parser("feed", help="send a CSV of vehicle states as UDP datagrams at its own timing")
+    p.add_argument("csv", help="CSV with a time column (t) and x, y, yaw, speed (SI; see hgs_runtime.feedcsv)")
+    add_config_options(p)
+    p.add_argument("--address", default=None, help="destination address (default: udp.emulator_address)")
+    p.add_argument("--port", type=int, default=None, help="destination port (default: udp.vehicle_port)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="time scale (default 1: the file's timing)")
 
 
 def add_replay_parser(sub) -> None:

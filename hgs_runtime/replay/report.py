@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from collections import Counter
 
+from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
+from ..frames import EXTENDED_KEY_BIT, frame_key
 from .cycles import INDEX_FROM_STATUS, Cycles, frame_columns
 from .layout import ReplayLayout
 from .logdata import LogData
@@ -85,6 +87,26 @@ def damage_warnings(log: LogData) -> list[str]:
     return out
 
 
+def _backwards(ts, udp) -> tuple:
+    """``(earlier, later)``: index pairs of consecutive frames of which the later one is dated
+    before the earlier. The network feed's records (``udp``: a mask of them) are dated when the
+    drain took them and the CAN frames by their senders' clock, so each is judged against the
+    frames of its own kind (in a drain the records follow the CAN frames)."""
+    import numpy as np
+
+    if not udp.any():
+        i = np.flatnonzero(np.diff(ts) < -BACKWARDS_TOL_S)
+        return i, i + 1
+    pairs = []
+    for mask in (udp, ~udp):
+        idx = np.flatnonzero(mask)
+        bad = np.flatnonzero(np.diff(ts[idx]) < -BACKWARDS_TOL_S)
+        pairs.append((idx[bad], idx[bad + 1]))
+    earlier = np.concatenate([p[0] for p in pairs])
+    order = np.argsort(earlier, kind="stable")
+    return earlier[order], np.concatenate([p[1] for p in pairs])[order]
+
+
 def object_name(object_type: int) -> str:
     from .blf import OBJECT_NAMES
 
@@ -101,11 +123,15 @@ def timestamp_report(log: LogData, warnings: list[str]) -> dict:
     """Time stamps going backwards or jumping by more than ``JUMP_S`` (warnings appended)."""
     import numpy as np
 
+    from ..udpfeed import UDP_IDS
+
     ts = np.frombuffer(log.ts, dtype=float) if len(log.ts) else np.zeros(0)
     d = np.diff(ts)
-    back = np.flatnonzero(d < -BACKWARDS_TOL_S)
+    ida, exa, _erra = frame_columns(log) if len(ts) == len(log.frames) else (np.zeros(len(ts), dtype=np.int64),
+                                                                             np.zeros(len(ts), dtype=bool), None)
+    back, back_next = _backwards(ts, np.isin(ida, UDP_IDS) & exa)
     jump = np.flatnonzero(d > JUMP_S)
-    fb = ({"frame": int(back[0]) + 1, "t_s": float(ts[back[0] + 1]), "previous_t_s": float(ts[back[0]])}
+    fb = ({"frame": int(back_next[0]), "t_s": float(ts[back_next[0]]), "previous_t_s": float(ts[back[0]])}
           if back.size else None)
     fj = {"frame": int(jump[0]) + 1, "t_s": float(ts[jump[0] + 1]), "gap_s": float(d[jump[0]])} if jump.size else None
     if fb:
@@ -175,8 +201,9 @@ def cycles_summary(cyc: Cycles) -> dict:
 
 
 def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault_first: dict,
-                    rejected: int) -> None:
-    """The comparison, the faults the step raised and its rejected frames (with warnings)."""
+                    rejected: int, rejections: Counter | None = None, jumps: int = 0) -> None:
+    """The comparison, the faults the step raised and its rejected frames (with warnings):
+    ``rejections`` the drain's, by (message, reason), as for :func:`add_integrity_report`."""
     report["compare"] = comparison
     report["faults"] = {fault_name(f): {"cycles": int(c), "first_cycle": fault_first.get(f, (None,))[0],
                                         "first_t_s": fault_first.get(f, (None, None))[1]}
@@ -191,26 +218,46 @@ def add_step_report(report: dict, comparison: dict, fault_cycles: Counter, fault
             f"{rejected} of {inputs} mapped input frames were rejected (CRC, DLC, counter or range): "
             "does the config (DBC, integrity signals) match the log?")
     report["config"]["rejected_frames"] = rejected
+    report["config"]["rejected_by_reason"] = by_reason = reason_counts(rejections or Counter())
+    report["config"]["sequence_jumps"] = jumps
+    if by_reason:
+        names = ", ".join(f"{k}: {v}" for k, v in report["config"]["rejected_by_reason"].items())
+        report["warnings"].append(f"{rejected} input frames rejected ({names})")
 
 
-def add_integrity_report(report: dict, protocol, cycle_frames, rejections: Counter) -> None:
-    """Per input message (steering, vehicle, control): the frames the step was given, those it
-    accepted, and those it rejected by reason (CRC, COUNTER, REPEATED, DLC, RANGE), as its
-    drain judged them (live and sim judge them in the same place)."""
-    inputs = [m for m in protocol.messages() if m.group in ("steering", "vehicle", "control")]
-    wanted = {(m.frame_id, m.is_extended): m.name for m in inputs}
+def reason_counts(rejections: Counter) -> dict[str, int]:
+    """``{reason name: count}`` over every message of the drain's ``rejections`` by (message, reason)."""
+    totals: Counter = Counter()
+    for (_message, reason), n in rejections.items():
+        totals[reason] += n
+    return {reason: int(n) for reason, n in sorted(totals.items())}
+
+
+INPUT_GROUPS = {FEED_STEERING: "steering", FEED_VEHICLE: "vehicle", FEED_CONTROL: "control",
+                FEED_UDP_VEHICLE: "vehicle", FEED_UDP_CONTROL: "control"}
+
+
+def add_integrity_report(report: dict, tables, cycle_frames, rejections: Counter) -> None:
+    """Per input message the drain judges (``tables``: its :class:`~hgs_runtime.feeds.FeedTables`;
+    steering, vehicle and control CAN messages, and the network feed's records as messages of
+    their own): the frames the step was given, those it accepted, and those it rejected by
+    reason (CRC, COUNTER, REPEATED, DLC, RANGE, SIZE, MAGIC, …), as its drain judged them
+    (live and sim judge them in the same place)."""
+    wanted = {key: route for key, route in tables.routes.items() if route.feed in INPUT_GROUPS}
     fed: Counter = Counter()
     for frames in cycle_frames:
         for f in frames:
-            key = (f[0], bool(f[3]))
+            key = frame_key(f[0], bool(f[3]))
             if key in wanted and not f[4]:
-                fed[wanted[key]] += 1
+                fed[key] += 1
     out = {}
-    for m in inputs:
-        by_reason = {reason: n for (name, reason), n in sorted(rejections.items()) if name == m.name}
+    for key, route in wanted.items():
+        by_reason = {reason: n for (name, reason), n in sorted(rejections.items()) if name == route.name}
         rejected = sum(by_reason.values())
-        out[m.name] = {"group": m.group, "id": _id_name(m.frame_id, m.is_extended), "frames": fed[m.name],
-                       "accepted": fed[m.name] - rejected, "rejected": rejected, "rejected_by_reason": by_reason}
+        extended = bool(key & EXTENDED_KEY_BIT)
+        out[route.name] = {"group": INPUT_GROUPS[route.feed], "id": _id_name(key & ~EXTENDED_KEY_BIT, extended),
+                           "frames": fed[key], "accepted": fed[key] - rejected, "rejected": rejected,
+                           "rejected_by_reason": by_reason}
     report["integrity"] = out
 
 

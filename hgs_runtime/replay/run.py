@@ -150,6 +150,8 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         tr = cmp_.differs(j, k, rc, out, rec)
         if keep_records:
             tq_a(tr)
-    add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, state.counts.rejected)
-    add_integrity_report(report, params.protocol, cyc_frames, rejections)
+    counts = state.counts
+    add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, counts.rejected, rejections,
+                    jumps=counts.jumps)
+    add_integrity_report(report, params.tables.feeds, cyc_frames, rejections)
     return ReplayResult(records, commands, rec_torque, report)
