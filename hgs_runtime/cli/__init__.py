@@ -80,6 +80,10 @@ def emulate_command(args) -> int:
 
 def commission_command(args) -> int:
     from .commission import run_cli
+
+    return run_cli(args)
+
+
 def feed_command(args) -> int:
     from .feed import run_cli
 
