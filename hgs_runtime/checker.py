@@ -1,18 +1,31 @@
 """Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Independent output checker: the last gate before a command frame goes out.
 
-It re-reads the command *from the encoded frame* and judges it against the shared
-:class:`~hgs_runtime.limits.Limits`, with its own code (it does not call the
-limiter). A command that fails is replaced by 0 and disabled by the caller,
-counted and logged: it is never sent.
+It re-reads the command *from the encoded frame* and judges it against the steering
+unit's safe :class:`Envelope` — not against the experiment config's limits, which the
+limiter uses and which may only tighten the envelope (``config.check_within_envelope``) —
+with its own code (it does not call the limiter). A command that fails is replaced by 0
+and disabled by the caller, counted and logged: it is never sent.
+
+Rules, in the order they are judged (the first that fails names the violation):
+
+* ``NON_FINITE``        the torque reads back as NaN or infinite (or unreadable);
+* ``FAULT_TORQUE``      a torque other than 0 in a fault cycle;
+* ``ENABLED_WHEN_OFF``  a zero torque still enabled in a fault cycle, or while the
+                        supervisor grants no guidance (ramp gain 0: a disabled state);
+* ``DISABLED_NONZERO``  a torque other than 0 with Enable = 0;
+* ``OVER_BOUND``        ``|torque|`` above the envelope's ``max_torque``;
+* ``RATE``              faster than the envelope's rates from the previous *sent*
+                        command (the rate rule of :mod:`hgs_runtime.limits`, with one
+                        command resolution step of slack); a cut to 0 is always allowed.
 """
 
 from __future__ import annotations
 
-from typing import Final
+from typing import Any, Final, Mapping
 from enum import IntEnum
 
 from .conventions import is_finite
-from .limits import Limits
+from .yamlfile import ConfigError, check_keys, join_key, number
 
 
 class Violation(IntEnum):
@@ -21,28 +34,79 @@ class Violation(IntEnum):
     OVER_BOUND = 2
     RATE = 3
     DISABLED_NONZERO = 4
+    FAULT_TORQUE = 5
+    ENABLED_WHEN_OFF = 6
 
 
 _EPS: Final = 1e-9
 
+ENVELOPE_KEYS: Final = ("max_torque_nm", "max_rate_up_nm_per_s", "max_rate_down_nm_per_s", "min_ramp_in_s",
+                        "min_ramp_out_s")
 
-def check_command(torque: float, enabled: bool, prev_sent: float, dt: float, lim: Limits) -> Violation:
-    """Judge one outgoing command against the previous *sent* command."""
+
+class Envelope:
+    """A steering unit's safe envelope: what the checker lets out, whatever the config says."""
+
+    def __init__(self, *, max_torque: float, rate_up: float, rate_down: float, min_ramp_in_s: float,
+                 min_ramp_out_s: float, resolution: float = 0.0) -> None:
+        self.max_torque: Final = max_torque  # N·m, |command| never exceeds this
+        self.rate_up: Final = rate_up  # N·m/s, the fastest growth of |command|
+        self.rate_down: Final = rate_down  # N·m/s, the fastest decay of |command| (a cut to 0 always allowed)
+        self.min_ramp_in_s: Final = min_ramp_in_s  # s, the shortest ramp-in a config may set
+        self.min_ramp_out_s: Final = min_ramp_out_s  # s, the shortest ramp-out a config may set
+        self.resolution: Final = resolution  # N·m, the command signal's least step: the checker's rounding slack
+
+    @classmethod
+    def from_mapping(cls, mapping: Any, key: str = "envelope", file: Any = None) -> "Envelope":
+        """The envelope of a unit profile's ``envelope:`` section (every key required, all > 0)."""
+        if not isinstance(mapping, Mapping):
+            raise ConfigError(file, key, "a mapping of " + ", ".join(ENVELOPE_KEYS), mapping)
+        check_keys(mapping, ENVELOPE_KEYS, file, key)
+        values: list[float] = []
+        for name in ENVELOPE_KEYS:
+            if name not in mapping:
+                raise ConfigError(file, join_key(key, name), "a positive number (the envelope names all of "
+                                  + ", ".join(ENVELOPE_KEYS) + ")", "nothing")
+            values.append(number(mapping[name], file, join_key(key, name), lo=0.0, lo_open=True))
+        return cls(max_torque=values[0], rate_up=values[1], rate_down=values[2], min_ramp_in_s=values[3],
+                   min_ramp_out_s=values[4])
+
+    def for_signal(self, resolution: float) -> "Envelope":
+        """The same envelope with the command signal's resolution as the rounding slack."""
+        return Envelope(max_torque=self.max_torque, rate_up=self.rate_up, rate_down=self.rate_down,
+                        min_ramp_in_s=self.min_ramp_in_s, min_ramp_out_s=self.min_ramp_out_s,
+                        resolution=abs(resolution))
+
+    def describe(self) -> str:
+        return (f"max_torque_nm {self.max_torque:g}, max_rate_up_nm_per_s {self.rate_up:g}, "
+                f"max_rate_down_nm_per_s {self.rate_down:g}, min_ramp_in_s {self.min_ramp_in_s:g}, "
+                f"min_ramp_out_s {self.min_ramp_out_s:g}")
+
+
+def check_command(torque: float, enabled: bool, prev_sent: float, dt: float, env: Envelope,
+                  fault: bool = False, engaged: bool = True) -> Violation:
+    """Judge one outgoing command against the previous *sent* command (rules: module text).
+
+    ``fault``: the cycle is in a fault state; ``engaged``: the supervisor grants guidance
+    (ramp gain above 0). A log of another controller, whose states are unknown, is judged
+    with the defaults."""
     if not is_finite(torque):
         return Violation.NON_FINITE
     if torque == 0.0:
-        return Violation.OK
+        return Violation.ENABLED_WHEN_OFF if enabled and (fault or not engaged) else Violation.OK
+    if fault:
+        return Violation.FAULT_TORQUE
     if not enabled:
         return Violation.DISABLED_NONZERO
-    if abs(torque) > lim.max_torque + _EPS:
+    if abs(torque) > env.max_torque + _EPS:
         return Violation.OVER_BOUND
-    slack = lim.resolution + _EPS
+    slack = env.resolution + _EPS
     a_new, a_old = abs(torque), abs(prev_sent)
     if prev_sent == 0.0 or (prev_sent > 0.0) == (torque > 0.0):
         if a_new >= a_old:
-            need = (a_new - a_old - slack) / lim.rate_up
+            need = (a_new - a_old - slack) / env.rate_up
         else:
-            need = (a_old - a_new - slack) / lim.rate_down
+            need = (a_old - a_new - slack) / env.rate_down
     else:
-        need = max(0.0, a_old - slack) / lim.rate_down + max(0.0, a_new - slack) / lim.rate_up
+        need = max(0.0, a_old - slack) / env.rate_down + max(0.0, a_new - slack) / env.rate_up
     return Violation.OK if need <= dt * (1.0 + 1e-9) else Violation.RATE

@@ -10,7 +10,9 @@ into the command frame, and holds that frame to the safety rules:
    that a command that never reached the bus (a failed send) gives its counter to the
    next one, so the receiver sees an unbroken sequence.
 4. **Independent check** (:mod:`hgs_runtime.checker`): the frame is decoded back from
-   its bytes and judged against the previous *sent* command. A failing frame is replaced
+   its bytes and judged against the steering unit's envelope (not the config's limits),
+   the previous *sent* command and the cycle's state (a fault, or no guidance granted:
+   0 N·m and disabled). A failing frame is replaced
    by a zero, disabled one, counted, reported (``output_check_failed``) and latches the
    fault OUTPUT_CHECK: it is never sent.
 """
@@ -20,7 +22,7 @@ from __future__ import annotations
 import math
 from typing import Final
 
-from .checker import Violation, check_command
+from .checker import Envelope, Violation, check_command
 from .limits import Limits, limit
 from .protocol import MessageCodec, RejectReason
 from .supervisor import M_FAULT, Fault, Supervision, faulted
@@ -32,8 +34,9 @@ V_OK: Final = Violation.OK
 class CommandConfig:
     """The command phase's tunables."""
 
-    def __init__(self, *, limits: Limits, period: float) -> None:
-        self.limits: Final = limits
+    def __init__(self, *, limits: Limits, envelope: Envelope, period: float) -> None:
+        self.limits: Final = limits  # the limiter's (the experiment config's)
+        self.envelope: Final = envelope  # the checker's (the steering unit's, with the command resolution)
         self.period: Final = period  # s: the first command's dt
 
 
@@ -119,7 +122,8 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
     payload = encode_command(layout, torque, enable, counter)
     sent_torque, sent_enable = read_back(layout, payload)
-    violation = check_command(sent_torque, sent_enable, state.sent, dt, lim)
+    violation = check_command(sent_torque, sent_enable, state.sent, dt, cfg.envelope, sv.mode is M_FAULT,
+                              sv.gain > 0.0)
     violations = state.violations
     if violation is not V_OK:
         violations += 1

@@ -23,6 +23,7 @@ from typing import Any, Literal, Mapping
 
 import yaml  # type: ignore[import-untyped]
 
+from .checker import Envelope
 from .yamlfile import (ConfigError, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
                        string)
 
@@ -112,6 +113,8 @@ class WatchdogConfig:
     control_timeout_s: float | None = fld(1.0, gt=0.0, doc="a control message silent this long withdraws the "
                                           "enable request (ramp-out); null: never")
     foreign_command_faults: bool = fld(True)
+    acknowledge_off: list[str] = fld([], doc="the safety switches of this section (foreign_command_faults, "
+                                     "turn_signal_inhibits) knowingly set to false; warned about at every start")
 
 
 @dataclass(frozen=True)
@@ -484,6 +487,70 @@ def resolve_sim_path(cfg: Config, rel: str) -> Path:
     return cand if cand.exists() else config_dir() / p
 
 
+# ---------------------------------------------------------------------------
+# The steering unit's safe envelope and the safety switches
+
+# watchdog keys that switch a safety reaction off when false -> what is lost
+SAFETY_SWITCHES = {
+    "foreign_command_faults": "the FOREIGN_COMMAND fault (a second controller on the bus)",
+    "turn_signal_inhibits": "the LANE_CHANGE reaction to the turn signal",
+}
+
+
+def reference_envelope_path() -> Path:
+    """The reference steering unit's envelope, shipped beside its DBC (``dbc/hgs_eps.envelope.yaml``)."""
+    return config_dir().parent / "dbc" / "hgs_eps.envelope.yaml"
+
+
+def unit_envelope(cfg: Config) -> tuple[Envelope, Path]:
+    """The safe envelope of the config's steering unit and the file it comes from.
+
+    Until units have profiles of their own, every config is held to the reference unit's envelope."""
+    path = reference_envelope_path()
+    data = read_mapping(path)
+    check_keys(data, ("envelope",), path)
+    return Envelope.from_mapping(data.get("envelope"), "envelope", path), path
+
+
+def check_within_envelope(cfg: Config, env: Envelope, env_file: Path, file) -> None:
+    """The experiment config's limits may only tighten the unit's envelope (the checker enforces the envelope)."""
+    lim = cfg.limits
+    where = f"the steering unit's envelope ({env.describe()}; {env_file})"
+    checks = (
+        ("max_torque_nm", lim.max_torque_nm, env.max_torque, "at most", "N·m"),
+        ("rate_up_nm_per_s", lim.rate_up_nm_per_s, env.rate_up, "at most", "N·m/s"),
+        ("rate_down_nm_per_s", lim.rate_down_nm_per_s, env.rate_down, "at most", "N·m/s"),
+        ("ramp_in_s", lim.ramp_in_s, env.min_ramp_in_s, "at least", "s"),
+        ("ramp_out_s", lim.ramp_out_s, env.min_ramp_out_s, "at least", "s"),
+    )
+    for name, value, bound, relation, unit in checks:
+        inside = value <= bound if relation == "at most" else value >= bound
+        if not inside:
+            raise ConfigError(file, f"limits.{name}", f"{relation} {bound:g} {unit}, from {where}", value)
+
+
+def check_safety_switches(cfg: Config, file) -> None:
+    """A safety switch set to false needs its name in ``watchdog.acknowledge_off`` (and the reverse)."""
+    wd = cfg.watchdog
+    for i, name in enumerate(wd.acknowledge_off):
+        if name not in SAFETY_SWITCHES:
+            raise ConfigError(file, f"watchdog.acknowledge_off[{i}]",
+                              f"the name of a safety switch (one of: {', '.join(SAFETY_SWITCHES)})", name)
+        if getattr(wd, name):
+            raise ConfigError(file, f"watchdog.acknowledge_off[{i}]",
+                              f"a switch that is set to false (watchdog.{name} is true)", name)
+    for name, lost in SAFETY_SWITCHES.items():
+        if not getattr(wd, name) and name not in wd.acknowledge_off:
+            raise ConfigError(file, f"watchdog.{name}",
+                              f"true, or false with '{name}' listed in watchdog.acknowledge_off "
+                              f"(false switches off {lost})", False)
+
+
+def safety_switches_off(cfg: Config) -> list[tuple[str, str]]:
+    """The acknowledged safety switches that are off, with what each one switches off."""
+    return [(name, lost) for name, lost in SAFETY_SWITCHES.items() if not getattr(cfg.watchdog, name)]
+
+
 def validate(cfg: Config, file) -> None:
     """Cross-field checks that a single key cannot express."""
     lim = cfg.limits
@@ -530,6 +597,9 @@ def validate(cfg: Config, file) -> None:
     course = resolve_course_path(cfg)
     if not course.exists():
         raise ConfigError(file, "course", "an existing course file (YAML or CSV)", str(course))
+    check_safety_switches(cfg, file)
+    env, env_file = unit_envelope(cfg)
+    check_within_envelope(cfg, env, env_file, file)
 
 
 def to_yaml(cfg: Config) -> str:

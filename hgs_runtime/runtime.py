@@ -8,7 +8,9 @@ from pathlib import Path
 from dataclasses import asdict
 
 from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
-                     read_yaml, resolve_course_path)
+                     read_yaml, resolve_course_path, safety_switches_off, unit_envelope)
+from .checker import Envelope
+from .logs import get_logger
 from .guidance import Gains
 from .limits import Limits
 from .command import CommandConfig, zero_frame_reads_back
@@ -19,6 +21,9 @@ from .protocol import ProtocolError, build_protocol, load_dbc
 from .step import StepConfig, StepParams
 from .supervisor import Ramps
 from .watchdog import WatchdogConfig
+
+
+log = get_logger("hgs.config")
 
 
 def load_protocol(cfg: Config):
@@ -112,7 +117,8 @@ def _check_distinct_ids(cfg: Config, protocol) -> None:
 
 
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
-                preset_names: tuple[str, ...], initial_preset: int, limits: Limits) -> StepConfig:
+                preset_names: tuple[str, ...], initial_preset: int, limits: Limits,
+                envelope: Envelope) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
     wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
     stale_after = wd.stale_periods * period + 1e-9
@@ -136,7 +142,7 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
             lane_change_margin=wd.lane_change_margin_m, turn_signal_inhibits=wd.turn_signal_inhibits,
             turn_signal_active=frozenset(protocol.turn_signal_active)),
         ramps=Ramps(ramp_in_s=limits.ramp_in_s, ramp_out_s=limits.ramp_out_s, rearm_s=wd.lane_change_rearm_s),
-        command=CommandConfig(limits=limits, period=period),
+        command=CommandConfig(limits=limits, envelope=envelope, period=period),
         status_every=cfg.live.status_every,
         initial_preset=initial_preset,
     )
@@ -156,5 +162,9 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     check_command_signal(cfg, cmd, torque_field, limits)
     _check_distinct_ids(cfg, protocol)
     _check_course_offset(cfg, course)
-    config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits)
+    envelope = unit_envelope(cfg)[0].for_signal(torque_field.factor)
+    for name, lost in safety_switches_off(cfg):
+        log.warning("safety_switch_off", key=f"watchdog.{name}", switches_off=lost, acknowledged=True)
+    config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits,
+                         envelope)
     return StepParams(config, protocol, course)

@@ -329,12 +329,12 @@ def test_rate_down_cross_field_boundary(base, tmp_path):
     base["limits"]["rate_down_nm_per_s"] = 9.99
     with pytest.raises(ConfigError):
         load_config(write_cfg(tmp_path, base))
-    # a zero ramp-out (an immediate cut) still leaves the stop's ramp (live.shutdown_ramp_s) to the rule
+    # a zero ramp-out (an immediate cut) is outside the steering unit's envelope (min_ramp_out_s)
     base["limits"]["ramp_out_s"] = 0.0
-    with pytest.raises(ConfigError):
-        load_config(write_cfg(tmp_path, base))
     base["limits"]["rate_down_nm_per_s"] = 10.0
-    assert load_config(write_cfg(tmp_path, base)).limits.ramp_out_s == 0.0
+    with pytest.raises(ConfigError) as ei:
+        load_config(write_cfg(tmp_path, base))
+    assert ei.value.key == "limits.ramp_out_s" and "min_ramp_out_s 0.5" in str(ei.value)
 
 
 def test_missing_file_names_are_reported(base, tmp_path):
