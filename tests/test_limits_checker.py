@@ -11,7 +11,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.checker import Violation, check_command
+from hgs_runtime.checker import Envelope, Violation, check_command
 from hgs_runtime.limits import Limits, clamp, limit, quantise, rate_limit
 from hgs_runtime.protocol import build_protocol
 
@@ -20,6 +20,15 @@ DT = 1.0 / 120.0
 NAN, INF = math.nan, math.inf
 
 DEFAULT = Limits(max_torque=5.0, rate_up=5.0, rate_down=20.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
+
+
+def env_of(lim: Limits) -> Envelope:
+    """An envelope equal to the limiter's limits: the checker then passes exactly what the limiter makes."""
+    return Envelope(max_torque=lim.max_torque, rate_up=lim.rate_up, rate_down=lim.rate_down,
+                    min_ramp_in_s=lim.ramp_in_s, min_ramp_out_s=lim.ramp_out_s, resolution=lim.resolution)
+
+
+ENV = env_of(DEFAULT)
 
 
 def limited(*args, **kwargs) -> tuple[float, float, float]:
@@ -72,7 +81,7 @@ def _run_limiter_property(lim: Limits, steps, fading=()) -> None:
         assert math.isfinite(target) and abs(target) <= lim.max_torque
         # within the bound, exactly
         assert abs(cmd) <= lim.max_torque
-        assert check_command(cmd, True, prev, dt, lim) == Violation.OK, (prev, cmd, dt, lim)
+        assert check_command(cmd, True, prev, dt, env_of(lim)) == Violation.OK, (prev, cmd, dt, lim)
         # never overshoots: the command lies between the previous command and the target
         # (up to one resolution step of quantisation)
         lo, hi = min(prev, target), max(prev, target)
@@ -110,10 +119,10 @@ def test_limiter_cut_to_zero_always_accepted(lim, steps, prev_any, dt):
     for raw, gain, d in steps:
         _, _, prev = limited(prev, raw, gain, d, lim)
         # whatever came before, an immediate 0 passes the checker, enabled or not
-        assert check_command(0.0, True, prev, d, lim) == Violation.OK
-        assert check_command(0.0, False, prev, d, lim) == Violation.OK
-    assert check_command(0.0, True, prev_any, dt, lim) == Violation.OK
-    assert check_command(-0.0, False, prev_any, 0.0, lim) == Violation.OK
+        assert check_command(0.0, True, prev, d, env_of(lim)) == Violation.OK
+        assert check_command(0.0, False, prev, d, env_of(lim)) == Violation.OK
+    assert check_command(0.0, True, prev_any, dt, env_of(lim)) == Violation.OK
+    assert check_command(-0.0, False, prev_any, 0.0, env_of(lim)) == Violation.OK
 
 
 @settings(max_examples=100, deadline=None)
@@ -153,7 +162,7 @@ def test_limiter_through_the_command_frame():
             assert reason == 0
             sent = decoded[i_t]
             assert abs(sent - cmd) < 1e-9
-            assert check_command(sent, True, prev_sent, dt, lim) == Violation.OK
+            assert check_command(sent, True, prev_sent, dt, env_of(lim)) == Violation.OK
             prev_sent, prev_cmd = sent, cmd
 
     run()
@@ -248,7 +257,7 @@ def test_fading_ramp_out_with_the_gain_reaches_zero_in_ramp_out_s():
         gain = max(0.0, gain - DT / DEFAULT.ramp_out_s)
         _, _, new = limited(prev, 5.0, gain, DT, DEFAULT, fading=True)
         assert abs(new) <= abs(prev)
-        assert check_command(new, True, prev, DT, DEFAULT) == Violation.OK
+        assert check_command(new, True, prev, DT, ENV) == Violation.OK
         prev = new
         n += 1
     assert n <= round(DEFAULT.ramp_out_s / DT) + 1
@@ -323,61 +332,61 @@ def test_limiter_never_exceeds_bound_exactly():
 
 
 def test_checker_accepts_within_rules():
-    assert check_command(0.041, True, 0.0, DT, DEFAULT) == Violation.OK
-    assert check_command(5.0, True, 5.0, DT, DEFAULT) == Violation.OK
-    assert check_command(-5.0, True, -4.96, DT, DEFAULT) == Violation.OK
-    assert check_command(3.834, True, 4.0, DT, DEFAULT) == Violation.OK
-    assert check_command(-0.001, True, 0.05, DT, DEFAULT) == Violation.OK
+    assert check_command(0.041, True, 0.0, DT, ENV) == Violation.OK
+    assert check_command(5.0, True, 5.0, DT, ENV) == Violation.OK
+    assert check_command(-5.0, True, -4.96, DT, ENV) == Violation.OK
+    assert check_command(3.834, True, 4.0, DT, ENV) == Violation.OK
+    assert check_command(-0.001, True, 0.05, DT, ENV) == Violation.OK
 
 
 @pytest.mark.parametrize("torque", [5.002, -5.002, 6.0, -20.0])
 def test_checker_over_bound(torque):
-    assert check_command(torque, True, torque, DT, DEFAULT) == Violation.OVER_BOUND
+    assert check_command(torque, True, torque, DT, ENV) == Violation.OVER_BOUND
 
 
 def test_checker_too_fast_up():
     # allowed: 5 N·m/s * 1/120 s = 0.04167, plus one resolution step of slack
-    assert check_command(0.042, True, 0.0, DT, DEFAULT) == Violation.OK
-    assert check_command(0.043, True, 0.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(-0.043, True, 0.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(2.1, True, 2.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(5.0, True, 0.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(0.042, True, 0.0, DT, ENV) == Violation.OK
+    assert check_command(0.043, True, 0.0, DT, ENV) == Violation.RATE
+    assert check_command(-0.043, True, 0.0, DT, ENV) == Violation.RATE
+    assert check_command(2.1, True, 2.0, DT, ENV) == Violation.RATE
+    assert check_command(5.0, True, 0.0, DT, ENV) == Violation.RATE
 
 
 def test_checker_too_fast_down():
     # allowed: 20 N·m/s * 1/120 s = 0.1667, plus slack
-    assert check_command(3.8, True, 4.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(-3.8, True, -4.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(0.001, True, 5.0, DT, DEFAULT) == Violation.RATE
+    assert check_command(3.8, True, 4.0, DT, ENV) == Violation.RATE
+    assert check_command(-3.8, True, -4.0, DT, ENV) == Violation.RATE
+    assert check_command(0.001, True, 5.0, DT, ENV) == Violation.RATE
 
 
 def test_checker_sign_reversal_too_fast():
-    assert check_command(-0.1, True, 0.1, DT, DEFAULT) == Violation.RATE
-    assert check_command(0.1, True, -0.1, DT, DEFAULT) == Violation.RATE
+    assert check_command(-0.1, True, 0.1, DT, ENV) == Violation.RATE
+    assert check_command(0.1, True, -0.1, DT, ENV) == Violation.RATE
     # 0.1 down at 20 N·m/s takes 0.005 s; 0.016 up at 5 N·m/s takes 0.0032 s: 0.0082 < 1/120
-    assert check_command(-0.017, True, 0.1, DT, DEFAULT) == Violation.OK
-    assert check_command(-0.03, True, 0.1, DT, DEFAULT) == Violation.RATE
+    assert check_command(-0.017, True, 0.1, DT, ENV) == Violation.OK
+    assert check_command(-0.03, True, 0.1, DT, ENV) == Violation.RATE
     # a reversal that each half alone would fit, but not both
-    assert check_command(-0.04, True, 0.16, DT, DEFAULT) == Violation.RATE
+    assert check_command(-0.04, True, 0.16, DT, ENV) == Violation.RATE
 
 
 def test_checker_missed_cycles_allow_more():
-    assert check_command(0.125, True, 0.0, DT, DEFAULT) == Violation.RATE
-    assert check_command(0.125, True, 0.0, 3 * DT, DEFAULT) == Violation.OK
-    assert check_command(0.084, True, 0.0, 2 * DT, DEFAULT) == Violation.OK
-    assert check_command(0.086, True, 0.0, 2 * DT, DEFAULT) == Violation.RATE
+    assert check_command(0.125, True, 0.0, DT, ENV) == Violation.RATE
+    assert check_command(0.125, True, 0.0, 3 * DT, ENV) == Violation.OK
+    assert check_command(0.084, True, 0.0, 2 * DT, ENV) == Violation.OK
+    assert check_command(0.086, True, 0.0, 2 * DT, ENV) == Violation.RATE
 
 
 @pytest.mark.parametrize("torque", [NAN, INF, -INF])
 @pytest.mark.parametrize("enabled", [True, False])
 def test_checker_non_finite(torque, enabled):
-    assert check_command(torque, enabled, 0.0, DT, DEFAULT) == Violation.NON_FINITE
+    assert check_command(torque, enabled, 0.0, DT, ENV) == Violation.NON_FINITE
 
 
 def test_checker_nonzero_while_disabled():
-    assert check_command(0.01, False, 0.0, DT, DEFAULT) == Violation.DISABLED_NONZERO
-    assert check_command(-0.001, False, -0.001, DT, DEFAULT) == Violation.DISABLED_NONZERO
-    assert check_command(0.0, False, 3.0, DT, DEFAULT) == Violation.OK
+    assert check_command(0.01, False, 0.0, DT, ENV) == Violation.DISABLED_NONZERO
+    assert check_command(-0.001, False, -0.001, DT, ENV) == Violation.DISABLED_NONZERO
+    assert check_command(0.0, False, 3.0, DT, ENV) == Violation.OK
 
 
 def _time_needed(prev: float, cmd: float, lim: Limits) -> float:
@@ -393,7 +402,7 @@ def _time_needed(prev: float, cmd: float, lim: Limits) -> float:
 @given(limits_st(), st.floats(-25, 25), st.floats(-25, 25), dt_st)
 def test_checker_matches_the_rate_rule(lim, prev, cmd, dt):
     prev = max(-lim.max_torque, min(lim.max_torque, prev))
-    v = check_command(cmd, True, prev, dt, lim)
+    v = check_command(cmd, True, prev, dt, env_of(lim))
     if cmd == 0.0:
         assert v == Violation.OK
         return
@@ -411,9 +420,9 @@ def test_checker_matches_the_rate_rule(lim, prev, cmd, dt):
 
 def test_checker_reversal_to_tiny_opposite_command():
     # the same-sign equivalent is rejected ...
-    assert check_command(-1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
+    assert check_command(-1e-6, True, -0.17, DT, ENV) == Violation.RATE
     # ... so crossing zero on top of it must be too
-    assert check_command(1e-6, True, -0.17, DT, DEFAULT) == Violation.RATE
+    assert check_command(1e-6, True, -0.17, DT, ENV) == Violation.RATE
 
 
 def _quantise_by_steps(value, res, bound):

@@ -1,0 +1,177 @@
+"""The checker the config cannot loosen: the steering unit's safe envelope, the experiment
+config that may only tighten it, the safety switches that need an acknowledgement, and the
+checker's rule "a fault or disabled cycle sends 0 N·m and Enable = 0"."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import pytest
+import structlog
+
+from hgs_runtime import logs
+from hgs_runtime.checker import Envelope, Violation, check_command
+from hgs_runtime.command import CommandConfig, CommandLayout, CommandState, command
+from hgs_runtime.config import ConfigError, load_config, reference_envelope_path, unit_envelope
+from hgs_runtime.limits import Limits
+from hgs_runtime.runtime import build_params
+from hgs_runtime.supervisor import Fault, Mode, State, Supervision, faulted
+
+from clikit import hgs
+
+DT = 1.0 / 120.0
+REFERENCE = {"max_torque_nm": 5.0, "max_rate_up_nm_per_s": 5.0, "max_rate_down_nm_per_s": 20.0,
+             "min_ramp_in_s": 1.0, "min_ramp_out_s": 0.5}
+
+
+def test_the_reference_envelope_is_the_thesis_bound_and_the_shipped_limits():
+    env, path = unit_envelope(load_config())
+    assert path == reference_envelope_path() and path.is_file()
+    assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s) == (
+        5.0, 5.0, 20.0, 1.0, 0.5)
+
+
+def test_envelope_from_mapping_reads_every_key():
+    env = Envelope.from_mapping(dict(REFERENCE, max_torque_nm=3), "envelope", "unit.yaml")
+    assert env.max_torque == 3.0 and env.rate_down == 20.0 and env.resolution == 0.0
+    assert env.for_signal(-0.001).resolution == 0.001 and env.for_signal(0.001).max_torque == 3.0
+
+
+@pytest.mark.parametrize("mapping, key, expected", [
+    ({k: v for k, v in REFERENCE.items() if k != "min_ramp_in_s"}, "envelope.min_ramp_in_s", "names all of"),
+    (dict(REFERENCE, min_ramp_out_s=0.0), "envelope.min_ramp_out_s", "positive number"),
+    (dict(REFERENCE, max_torque_nm=math.inf), "envelope.max_torque_nm", "finite"),
+    (dict(REFERENCE, max_rate_up_nm_per_s="fast"), "envelope.max_rate_up_nm_per_s", "positive number"),
+    (dict(REFERENCE, max_torque=5.0), "envelope.max_torque", "a known key"),
+    ([1, 2], "envelope", "a mapping"),
+])
+def test_a_bad_envelope_is_refused_with_its_key(mapping, key, expected):
+    with pytest.raises(ConfigError) as ei:
+        Envelope.from_mapping(mapping, "envelope", "unit.yaml")
+    assert ei.value.key == key and expected in str(ei.value) and "unit.yaml" in str(ei.value)
+
+
+@pytest.mark.parametrize("override, key, expected", [
+    ("limits.max_torque_nm=10", "limits.max_torque_nm", "at most 5 N·m"),
+    ("limits.rate_up_nm_per_s=1000000000", "limits.rate_up_nm_per_s", "at most 5 N·m/s"),
+    ("limits.rate_down_nm_per_s=1000", "limits.rate_down_nm_per_s", "at most 20 N·m/s"),
+    ("limits.ramp_in_s=0", "limits.ramp_in_s", "at least 1 s"),
+    ("limits.ramp_in_s=0.5", "limits.ramp_in_s", "at least 1 s"),
+    ("limits.ramp_out_s=0.25", "limits.ramp_out_s", "at least 0.5 s"),
+])
+def test_a_config_cannot_loosen_the_envelope(override, key, expected):
+    """Rule "output check (bound, rate)": the config's limits may only tighten the unit's envelope."""
+    with pytest.raises(ConfigError) as ei:
+        load_config(overrides=[override])
+    text = str(ei.value)
+    assert ei.value.key == key and expected in text
+    assert "max_torque_nm 5, max_rate_up_nm_per_s 5" in text and "hgs_eps.envelope.yaml" in text  # the envelope
+
+
+def test_a_config_outside_the_envelope_exits_2(capsys):
+    assert hgs(["check-config", "--set", "limits.rate_up_nm_per_s=1000000000"]) == 2
+    err = capsys.readouterr().err
+    assert "limits.rate_up_nm_per_s: expected at most 5 N·m/s" in err and "got 1000000000" in err
+
+
+def test_a_tighter_config_is_accepted_and_the_checker_keeps_the_envelope():
+    params = build_params(load_config(overrides=["limits.max_torque_nm=4", "limits.rate_up_nm_per_s=2"]))
+    cmd = params.config.command
+    assert cmd.limits.max_torque == 4.0 and cmd.limits.rate_up == 2.0
+    assert cmd.envelope.max_torque == 5.0 and cmd.envelope.rate_up == 5.0
+    assert cmd.envelope.resolution == pytest.approx(0.001)
+
+
+def _reference_envelope() -> Envelope:
+    return unit_envelope(load_config())[0].for_signal(0.001)
+
+
+def _active(gain: float = 1.0) -> Supervision:
+    return Supervision(mode=Mode.NORMAL, state=State.ACTIVE, fault=Fault.NONE, gain=gain, requested_prev=True)
+
+
+def test_a_loosened_limiter_is_caught_by_the_envelope():
+    """The issue's case: a limiter allowed 1e9 N·m/s jumps 0 → -5 N·m in one cycle (a preset
+    switch to automated); the checker, on the envelope's 5 N·m/s, refuses it (rule "output check")."""
+    params = build_params(load_config())
+    layout = CommandLayout(params.protocol.command)
+    loose = Limits(max_torque=5.0, rate_up=1e9, rate_down=1e9, ramp_in_s=0.0, ramp_out_s=0.0, resolution=0.001)
+    cfg = CommandConfig(limits=loose, envelope=_reference_envelope(), period=DT)
+    events: list = []
+    sv = _active()
+    state, out = command(cfg, layout, CommandState(sent_t=0.0), -5.0, sv, sv, 0, DT, DT, events)
+    assert out.violation is Violation.RATE and out.torque == 0.0 and not out.enable
+    assert out.supervision.fault is Fault.OUTPUT_CHECK and state.violations == 1
+    assert events[0][0] == "output_check_failed"
+
+
+def test_the_checker_bound_is_the_envelope_not_the_limits():
+    env = _reference_envelope()
+    assert check_command(5.0, True, 5.0, DT, env) is Violation.OK
+    assert check_command(5.002, True, 5.0, DT, env) is Violation.OVER_BOUND
+    tight = Envelope.from_mapping(dict(REFERENCE, max_torque_nm=2.0)).for_signal(0.001)
+    assert check_command(2.5, True, 2.5, DT, tight) is Violation.OVER_BOUND
+
+
+@pytest.mark.parametrize("fault, engaged", [(True, False), (True, True), (False, False)])
+def test_zero_torque_still_enabled_in_a_fault_or_disabled_cycle_is_refused(fault, engaged):
+    """Rule "faults cut the torque to 0": 0 N·m *and* Enable = 0 in a fault or with no guidance granted."""
+    env = _reference_envelope()
+    assert check_command(0.0, True, 1.0, DT, env, fault, engaged) is Violation.ENABLED_WHEN_OFF
+    assert check_command(0.0, False, 1.0, DT, env, fault, engaged) is Violation.OK
+
+
+def test_zero_torque_enabled_while_guidance_is_granted_is_allowed():
+    assert check_command(0.0, True, 0.5, DT, _reference_envelope(), False, True) is Violation.OK
+
+
+def test_torque_in_a_fault_cycle_is_refused_even_within_the_rate():
+    env = _reference_envelope()
+    assert check_command(1.0, True, 1.0, DT, env, True, False) is Violation.FAULT_TORQUE
+    assert check_command(1.0, True, 1.0, DT, env, False, True) is Violation.OK
+
+
+def test_the_command_phase_sends_zero_disabled_in_fault():
+    params = build_params(load_config())
+    layout = CommandLayout(params.protocol.command)
+    sv = faulted(_active(), Fault.STEERING_STALE)
+    state, out = command(params.config.command, layout, CommandState(sent=1.0, exact=1.0, sent_t=0.0), 3.0, sv,
+                         _active(), 0, DT, DT, [])
+    assert out.violation is Violation.OK and out.torque == 0.0 and not out.enable
+
+
+# ---------------------------------------------------------------------------
+# safety switches
+
+
+@pytest.mark.parametrize("switch", ["foreign_command_faults", "turn_signal_inhibits"])
+def test_switching_a_safety_reaction_off_needs_an_acknowledgement(switch):
+    with pytest.raises(ConfigError) as ei:
+        load_config(overrides=[f"watchdog.{switch}=false"])
+    assert ei.value.key == f"watchdog.{switch}" and "watchdog.acknowledge_off" in str(ei.value)
+    cfg = load_config(overrides=[f"watchdog.{switch}=false", f"watchdog.acknowledge_off=[{switch}]"])
+    assert getattr(cfg.watchdog, switch) is False
+
+
+@pytest.mark.parametrize("listed, expected", [("[bogus]", "the name of a safety switch"),
+                                              ("[foreign_command_faults]", "set to false")])
+def test_an_acknowledgement_must_name_a_switch_that_is_off(listed, expected):
+    with pytest.raises(ConfigError) as ei:
+        load_config(overrides=[f"watchdog.acknowledge_off={listed}"])
+    assert ei.value.key == "watchdog.acknowledge_off[0]" and expected in str(ei.value)
+
+
+def test_an_acknowledged_switch_is_warned_about_at_every_start():
+    cfg = load_config(overrides=["watchdog.foreign_command_faults=false",
+                                 "watchdog.acknowledge_off=[foreign_command_faults]"])
+    out = io.StringIO()
+    logs.configure(stream=out)
+    try:
+        build_params(cfg)
+        build_params(cfg)
+    finally:
+        structlog.reset_defaults()
+    lines = [x for x in out.getvalue().splitlines() if "safety_switch_off" in x]
+    assert len(lines) == 2 and all("warning" in x and "watchdog.foreign_command_faults" in x for x in lines)
+    assert build_params(cfg).config.watchdog.foreign_command_faults is False
