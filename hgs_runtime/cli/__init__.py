@@ -226,6 +226,9 @@ def add_replay_parser(sub) -> None:
                    help="what-if override, e.g. --set guidance.gains.k1=0.5 (repeatable)")
     p.add_argument("--compare", action="store_true",
                    help="report max torque difference and the first diverging cycle")
+    p.add_argument("--check", action="store_true",
+                   help="safety audit instead of a replay: the output checker's rules over every recorded "
+                        "command frame (exit 3 on a violation)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--out", default=None,
                    help="folder for the recomputed cycles.csv and replay.json (default: replays/<name>-<time>)")

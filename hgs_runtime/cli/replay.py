@@ -3,7 +3,8 @@
 Only the command line: the arguments go to :mod:`hgs_runtime.replay` (source, config,
 reading, replay, report, outputs, playback) and its results are printed. Exit status: 0
 replayed (also a damaged but readable log: read the warnings), 1 log unreadable, 2 config
-error or a config that does not fit the log at all.
+error or a config that does not fit the log at all; with ``--check`` (the safety audit,
+:mod:`hgs_runtime.replay.audit`) 3 when a recorded command frame breaks a checker rule.
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ import sys
 from pathlib import Path
 
 from ..progress import Progress
-from ..replay import (ConfigMismatch, LogError, ReplaySource, add_config_report, frames_to_play, load_replay_config,
+from ..replay import (Audit, ConfigMismatch, audit, LogError, ReplaySource, add_config_report, frames_to_play, load_replay_config,
                       play, read_log, replay, report_json, resolve_source, write_outputs)
 from ..runtime import build_params
 
 EXIT_UNREADABLE = 1
 EXIT_MISMATCH = 2
+EXIT_VIOLATION = 3
 
 
 def run_cli(args) -> int:
@@ -37,6 +39,8 @@ def run_cli(args) -> int:
         log = _read(src, show)
     except LogError as e:
         return _error(e, EXIT_UNREADABLE)
+    if args.check:
+        return _run_check(args, params, log)
     try:
         res = replay(params, log, shutdown_after_cycle=src.shutdown_after_cycle,
                      progress=Progress(1.0, "replay", enabled=None if show else False))
@@ -52,6 +56,34 @@ def run_cli(args) -> int:
     for w in rep["warnings"]:
         _warn(w)
     return 0
+
+
+def _run_check(args, params, log) -> int:
+    result: Audit = audit(params, log)
+    if args.json:
+        print(json.dumps({"log": log.summary(), "check": result.as_dict()}))
+    else:
+        _print_check(result)
+    if log.damage:
+        _warn(f"damaged log: {log.damage}; checked the {len(log.frames)} frames read")
+    if result.foreign_commands:
+        _warn(f"{result.foreign_commands} received frames with the command id (another controller's) not checked")
+    return EXIT_VIOLATION if result.findings else 0
+
+
+def _print_check(result: Audit) -> None:
+    env = result.envelope
+    print(f"envelope                 {env['max_torque_nm']:g} N·m, {env['max_rate_up_nm_per_s']:g} N·m/s up, "
+          f"{env['max_rate_down_nm_per_s']:g} N·m/s down")
+    print(f"command frames checked   {result.frames_checked} (cycles from the {result.index_source})")
+    print(f"violations               {len(result.findings)}"
+          + "".join(f", {rule} {n}" for rule, n in result.by_rule().items()))
+    for f in result.findings:
+        torque = "unreadable" if f.torque_nm is None else f"{f.torque_nm:+.3f} N·m"
+        state = f", state {f.state}" if f.state else ""
+        detail = f" ({f.detail})" if f.detail else ""
+        print(f"  cycle {f.cycle} t={f.t_s:.3f} s: {f.rule}{detail}: {torque}, enable {f.enable}, "
+              f"previous {f.previous_nm:+.3f} N·m{state}")
 
 
 def _warn(msg: str) -> None:

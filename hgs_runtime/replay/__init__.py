@@ -9,6 +9,7 @@ One module per job:
 ``layout``      what the replay reads from the step's parameters, in one place
 ``cycles``      the frames cut into control cycles (:func:`reconstruct`, :class:`Cycles`)
 ``run``         :func:`replay`: the cycles through the step, compared with the recording
+``audit``       the checker's rules over the recorded command frames (``--check``)
 ``report``      the report (log damage, time stamps, IDs, faults, config), as JSON too
 ``output``      the recomputed ``cycles.csv`` and ``replay.json``
 ``play``        :func:`play`: the log onto a bus on its own schedule
@@ -20,6 +21,7 @@ One module per job:
 
 from __future__ import annotations
 
+from .audit import Audit, audit
 from .blf import read_blf
 from .cycles import Cycles, reconstruct
 from .logdata import LogData, LogError
@@ -31,7 +33,7 @@ from .run import ReplayResult, replay
 from .source import ReplaySource, hash_warnings, load_replay_config, load_trial_config, resolve_source
 
 __all__ = [
-    "BACKWARDS_TOL_S", "JUMP_S", "LOG_KINDS", "ConfigMismatch", "Cycles", "LogData", "LogError", "ReplayResult",
+    "Audit", "audit", "BACKWARDS_TOL_S", "JUMP_S", "LOG_KINDS", "ConfigMismatch", "Cycles", "LogData", "LogError", "ReplayResult",
     "ReplaySource", "add_config_report", "frames_to_play", "hash_warnings", "load_replay_config",
     "load_trial_config", "play", "read_blf", "read_log", "reconstruct", "replay", "report_json",
     "resolve_source", "write_outputs", "write_records_csv",
