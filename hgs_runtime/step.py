@@ -62,7 +62,7 @@ class StepConfig:
         self.host: Final = host
         self.watchdog: Final = watchdog
         self.ramps: Final = ramps
-        self.command: Final = command  # the limits of the limiter and the checker
+        self.command: Final = command  # the limiter's limits and the checker's envelope
         self.status_every: Final = status_every  # send the status frame every N cycles
         self.initial_preset: Final = initial_preset  # -1: the config's own gains
 
