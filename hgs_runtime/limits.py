@@ -93,7 +93,7 @@ def rate_limit(prev: float, target: float, dt: float, lim: Limits) -> float:
     down = lim.rate_down * dt
     if prev == 0.0 or (prev > 0.0) == (target > 0.0):
         ap, at = abs(prev), abs(target)
-        s = 1.0 if (target > 0.0 or (target == 0.0 and prev > 0.0)) else -1.0
+        s = 1.0 if target > 0.0 else -1.0  # (target 0 here: prev < 0, or the early return above)
         if at >= ap:
             mag = at if at - ap <= up else ap + up
         else:

@@ -10,7 +10,7 @@ from hgs_runtime.feeds import CounterTrack, counter_step_ok, track_counter
 from hgs_runtime.guidance import Gains
 from hgs_runtime.host import HostConfig, gains_in_force, read_host
 from hgs_runtime.feeds import ControlSample, Feed
-from hgs_runtime.limits import Limits, quantise, rate_limit
+from hgs_runtime.limits import Limits, limit, quantise, rate_limit
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.step import Frame
 from hgs_runtime.supervisor import Fault, Inhibit, State
@@ -233,3 +233,30 @@ def test_sign_reversal_that_reaches_zero_within_the_cycle_grows_with_the_time_le
     assert rate_limit(-small, 1.0, DT, LIM) == pytest.approx(5.0 * DT / 2)
     assert check_command(-5.0 * DT / 2, True, small, DT, ENV) is Violation.OK
     assert check_command(-5.0 * DT, True, small, DT, ENV) is Violation.RATE
+
+
+def test_a_withdrawn_target_decays_at_the_decay_rate():
+    """Rule "rate limit (decay ≤ 20 N·m/s, a cut to 0 always allowed)": the limiter itself ramps down."""
+    assert rate_limit(1.0, 0.0, DT, LIM) == pytest.approx(1.0 - 20.0 * DT)
+    assert rate_limit(-1.0, 0.0, DT, LIM) == pytest.approx(-1.0 + 20.0 * DT)
+    assert rate_limit(0.1, 0.0, DT, LIM) == 0.0
+    assert rate_limit(0.0, 0.0, DT, LIM) == 0.0
+
+
+def test_a_target_within_reach_is_taken_exactly():
+    """Rule "rate limit": a target reachable within the cycle is the result itself (no float drift
+    from prev + step), up to and including a step of exactly the rate."""
+    up = Limits(max_torque=5.0, rate_up=1.0, rate_down=1.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
+    assert 0.03 + (0.29 - 0.03) != 0.29  # (why these values: the float sum differs)
+    assert rate_limit(0.03, 0.29, 0.29 - 0.03, up) == 0.29
+    assert 0.03 - (0.03 - 0.01) != 0.01
+    assert rate_limit(0.03, 0.01, 0.03 - 0.01, up) == 0.01
+
+
+def test_a_fading_command_follows_a_smaller_target_of_the_same_sign():
+    """Rule "ramp gain (out in 0.5 s on disable)": while fading, a smaller target of the same
+    sign is followed, not dropped to 0."""
+    out = limit(0.5, 0.8, 0.5, DT, LIM, fading=True)
+    assert out.target == pytest.approx(0.4) and out.exact == pytest.approx(0.4)
+    assert limit(0.5, -0.8, 0.5, DT, LIM, fading=True).target == 0.0  # reversing: withdrawn
+    assert limit(0.5, 2.0, 0.5, DT, LIM, fading=True).target == 0.5  # growing: held
