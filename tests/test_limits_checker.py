@@ -435,7 +435,7 @@ def _quantise_by_steps(value, res, bound):
     return q
 
 
-@settings(max_examples=500)
+@settings(max_examples=500, deadline=None)  # the reference walks up to 4·10⁵ steps: no time limit per example
 @given(st.floats(0.0, 50.0), st.floats(-200.0, 200.0), st.sampled_from([0.0005, 0.001, 0.003, 0.005, 0.1, 0.7]))
 def test_quantise_equals_stepping_toward_zero(bound, value, res):
     """Far past the bound as well (a computed step count, not a walk of thousands of steps)."""
