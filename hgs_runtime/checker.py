@@ -25,7 +25,7 @@ from typing import Any, Final, Mapping
 from enum import IntEnum
 
 from .conventions import is_finite
-from .yamlfile import ConfigError, check_keys, join_key, number
+from .yamlfile import ConfigError, Description, check_keys, join_key, number
 
 
 class Violation(IntEnum):
@@ -66,7 +66,7 @@ class Envelope:
         for name in ENVELOPE_KEYS:
             if name not in mapping:
                 raise ConfigError(file, join_key(key, name), "a positive number (the envelope names all of "
-                                  + ", ".join(ENVELOPE_KEYS) + ")", "nothing")
+                                  + ", ".join(ENVELOPE_KEYS) + ")", Description("nothing"))
             values.append(number(mapping[name], file, join_key(key, name), lo=0.0, lo_open=True))
         return cls(max_torque=values[0], rate_up=values[1], rate_down=values[2], min_ramp_in_s=values[3],
                    min_ramp_out_s=values[4])

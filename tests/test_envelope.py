@@ -38,6 +38,30 @@ def test_envelope_from_mapping_reads_every_key():
     assert env.for_signal(-0.001).resolution == 0.001 and env.for_signal(0.001).max_torque == 3.0
 
 
+KEYS = "max_torque_nm, max_rate_up_nm_per_s, max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s"
+
+
+def test_envelope_errors_read_file_key_expected_got():
+    with pytest.raises(ConfigError) as ei:
+        Envelope.from_mapping([1, 2], file="unit.yaml")
+    assert str(ei.value) == f"unit.yaml: envelope: expected a mapping of {KEYS}, got [1, 2]"
+    with pytest.raises(ConfigError) as ei:
+        Envelope.from_mapping({"max_torque_nm": 5}, file="unit.yaml")
+    assert str(ei.value) == (f"unit.yaml: envelope.max_rate_up_nm_per_s: expected a positive number (the envelope "
+                             f"names all of {KEYS}), got nothing")
+    with pytest.raises(ConfigError) as ei:
+        Envelope.from_mapping(dict(REFERENCE, min_ramp_in_s=0), "units.x.envelope", "x.yaml")
+    assert str(ei.value) == "x.yaml: units.x.envelope.min_ramp_in_s: expected a positive number, got 0"
+
+
+def test_for_signal_keeps_every_bound():
+    env = Envelope.from_mapping(dict(REFERENCE, min_ramp_in_s=1.5, min_ramp_out_s=0.75)).for_signal(0.002)
+    assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s, env.resolution) == (
+        5.0, 5.0, 20.0, 1.5, 0.75, 0.002)
+    assert env.describe() == ("max_torque_nm 5, max_rate_up_nm_per_s 5, max_rate_down_nm_per_s 20, "
+                              "min_ramp_in_s 1.5, min_ramp_out_s 0.75")
+
+
 @pytest.mark.parametrize("mapping, key, expected", [
     ({k: v for k, v in REFERENCE.items() if k != "min_ramp_in_s"}, "envelope.min_ramp_in_s", "names all of"),
     (dict(REFERENCE, min_ramp_out_s=0.0), "envelope.min_ramp_out_s", "positive number"),
