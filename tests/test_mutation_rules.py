@@ -260,3 +260,11 @@ def test_a_fading_command_follows_a_smaller_target_of_the_same_sign():
     assert out.target == pytest.approx(0.4) and out.exact == pytest.approx(0.4)
     assert limit(0.5, -0.8, 0.5, DT, LIM, fading=True).target == 0.0  # reversing: withdrawn
     assert limit(0.5, 2.0, 0.5, DT, LIM, fading=True).target == 0.5  # growing: held
+
+
+def test_the_checker_bound_admits_exactly_its_tolerance():
+    """Rule "output check (bound)": |T| up to the envelope's bound plus 1e-9 passes, beyond it does not."""
+    at = 5.0 + 1e-9
+    assert check_command(at, True, at, DT, ENV) is Violation.OK
+    assert check_command(-at, True, -at, DT, ENV) is Violation.OK
+    assert check_command(5.0 + 3e-9, True, 5.0 + 3e-9, DT, ENV) is Violation.OVER_BOUND
