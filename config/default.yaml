@@ -85,6 +85,7 @@ watchdog:
   late_threshold_s: 0.002
   enable_on_start: true          # guidance requested from the start, until a control frame says otherwise
   foreign_command_faults: true
+  acknowledge_off: []            # a safety switch above set to false must be named here (warned at every start)
 
 control:
   presets: [manual, hg-normal, hg-strong, automated]

@@ -24,8 +24,8 @@ from typing import Any, Literal, Mapping
 import yaml  # type: ignore[import-untyped]
 
 from .checker import Envelope
-from .yamlfile import (ConfigError, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
-                       string)
+from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value,
+                       read_mapping, string)
 
 
 def _num(lo=None, hi=None, *, gt=None, doc=""):
@@ -543,7 +543,7 @@ def check_safety_switches(cfg: Config, file) -> None:
         if not getattr(wd, name) and name not in wd.acknowledge_off:
             raise ConfigError(file, f"watchdog.{name}",
                               f"true, or false with '{name}' listed in watchdog.acknowledge_off "
-                              f"(false switches off {lost})", False)
+                              f"(false switches off {lost})", Description("false"))
 
 
 def safety_switches_off(cfg: Config) -> list[tuple[str, str]]:
