@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 from ..progress import Progress
-from ..replay import (Audit, ConfigMismatch, audit, LogError, ReplaySource, add_config_report, frames_to_play, load_replay_config,
-                      play, read_log, replay, report_json, resolve_source, write_outputs)
+from ..replay import (Audit, ConfigMismatch, LogError, ReplaySource, add_config_report, audit, frames_to_play,
+                      load_replay_config, play, read_log, replay, report_json, resolve_source, write_outputs)
 from ..runtime import build_params
 
 EXIT_UNREADABLE = 1
