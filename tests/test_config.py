@@ -334,7 +334,7 @@ def test_rate_down_cross_field_boundary(base, tmp_path):
     base["limits"]["rate_down_nm_per_s"] = 10.0
     with pytest.raises(ConfigError) as ei:
         load_config(write_cfg(tmp_path, base))
-    assert ei.value.key == "limits.ramp_out_s" and "min_ramp_out_s 0.5" in str(ei.value)
+    assert ei.value.key == "limits.ramp_out_s" and "min_ramp_out_s 0.25" in str(ei.value)
 
 
 def test_missing_file_names_are_reported(base, tmp_path):

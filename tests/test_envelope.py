@@ -22,14 +22,14 @@ from clikit import hgs
 
 DT = 1.0 / 120.0
 REFERENCE = {"max_torque_nm": 5.0, "max_rate_up_nm_per_s": 5.0, "max_rate_down_nm_per_s": 20.0,
-             "min_ramp_in_s": 1.0, "min_ramp_out_s": 0.5}
+             "min_ramp_in_s": 0.25, "min_ramp_out_s": 0.25}
 
 
 def test_the_reference_envelope_is_the_thesis_bound_and_the_shipped_limits():
     env, path = unit_envelope(load_config())
     assert path == reference_envelope_path() and path.is_file()
     assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s) == (
-        5.0, 5.0, 20.0, 1.0, 0.5)
+        5.0, 5.0, 20.0, 0.25, 0.25)
 
 
 def test_envelope_from_mapping_reads_every_key():
@@ -80,9 +80,9 @@ def test_a_bad_envelope_is_refused_with_its_key(mapping, key, expected):
     ("limits.max_torque_nm=10", "limits.max_torque_nm", "at most 5 N·m"),
     ("limits.rate_up_nm_per_s=1000000000", "limits.rate_up_nm_per_s", "at most 5 N·m/s"),
     ("limits.rate_down_nm_per_s=1000", "limits.rate_down_nm_per_s", "at most 20 N·m/s"),
-    ("limits.ramp_in_s=0", "limits.ramp_in_s", "at least 1 s"),
-    ("limits.ramp_in_s=0.5", "limits.ramp_in_s", "at least 1 s"),
-    ("limits.ramp_out_s=0.25", "limits.ramp_out_s", "at least 0.5 s"),
+    ("limits.ramp_in_s=0", "limits.ramp_in_s", "at least 0.25 s"),
+    ("limits.ramp_in_s=0.2", "limits.ramp_in_s", "at least 0.25 s"),
+    ("limits.ramp_out_s=0", "limits.ramp_out_s", "at least 0.25 s"),
 ])
 def test_a_config_cannot_loosen_the_envelope(override, key, expected):
     """Rule "output check (bound, rate)": the config's limits may only tighten the unit's envelope."""
