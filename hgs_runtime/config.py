@@ -24,6 +24,7 @@ from typing import Any, Literal, Mapping
 import yaml  # type: ignore[import-untyped]
 
 from .checker import Envelope
+from .units import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
 from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value,
                        read_mapping, string)
 
@@ -52,9 +53,12 @@ class BusConfig:
     options: dict[str, Any] = fld({}, doc="further keyword arguments passed to can.Bus")
 
 
+DEFAULT_DBC = "../dbc/hgs_eps.dbc"  # the runtime's own messages, relative to config/
+
+
 @dataclass(frozen=True)
 class ProtocolConfig:
-    dbc: str = fld("../dbc/hgs_eps.dbc")
+    dbc: str = fld(DEFAULT_DBC)
     messages: dict[str, dict[str, str]] = fld({})
     signals: dict[str, dict[str, str]] = fld({})
     unit_overrides: dict[str, str] = fld({})
@@ -157,6 +161,8 @@ class Config:
     rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
     course: str = fld("chapter4", doc="a name from config/courses/ or a path to a YAML/CSV course")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
+    unit: str | None = fld(None, doc="the steering-unit profile: a name from config/units/ or a path to one "
+                                     "(none: 'reference', unless protocol.signals maps the steering unit itself)")
     bus: BusConfig = field(default_factory=BusConfig)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     lane_errors: LaneErrorConfig = field(default_factory=LaneErrorConfig)
@@ -324,7 +330,7 @@ def deep_merge(base: dict, over: Mapping) -> dict:
     return out
 
 
-_PATH_KEYS = (("course",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "driver"))
+_PATH_KEYS = (("course",), ("unit",), ("protocol", "dbc"), ("sim", "plant"), ("sim", "driver"))
 
 
 def _absolutise(data: dict, folder: Path) -> dict:
@@ -348,7 +354,10 @@ def _absolutise(data: dict, folder: Path) -> dict:
 
 
 def _is_builtin_name(keys, value: str) -> bool:
-    # a bare course name ("chapter4") refers to config/courses/NAME.yaml
+    # a bare course name ("chapter4") refers to config/courses/NAME.yaml, a bare unit name
+    # ("sensodrive") to config/units/NAME.yaml
+    if keys == ("unit",):
+        return is_profile_name(value)
     return keys == ("course",) and "/" not in value and "." not in value
 
 
@@ -467,8 +476,54 @@ def load_config(
         # left at its default: the shipped DBC, wherever the config file lives
         shipped = (config_dir() / cfg.protocol.dbc).resolve()
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, dbc=str(shipped)))
+    cfg = _limits_within_envelope(cfg, _given_limits(path, data, preset, folder, parsed))
     validate(cfg, path)
+    unit = unit_profile_path(cfg)
+    if unit is not None:  # resolved, as the course and DBC are: a recorded config names the very file
+        cfg = dataclasses.replace(cfg, unit=str(unit.resolve()))
     return cfg
+
+
+def _limit_keys(section: Any) -> set[str]:
+    return {str(k) for k in section} if isinstance(section, dict) else set()
+
+
+def _given_limits(path: Path, data: dict | None, preset: Any, folder: Path, parsed) -> set[str]:
+    """The ``limits`` keys the experiment config gives itself: in its files (the shipped
+    ``config/default.yaml`` aside), its preset, its ``--set`` overrides or the mapping given."""
+    given: set[str] = set()
+    shipped = (config_dir() / "default.yaml").resolve()
+    if data is not None:
+        given |= _limit_keys(data.get("limits"))
+    else:
+        p: Path | None = path.resolve()
+        while p is not None:  # the base chain (read_with_base has checked it)
+            raw = read_yaml(p)
+            if p != shipped:
+                given |= _limit_keys(raw.get("limits"))
+            base = raw.get("base")
+            p = None if not isinstance(base, str) else (Path(base) if Path(base).is_absolute() else p.parent / base).resolve()
+    if isinstance(preset, str) and preset:
+        given |= _limit_keys(read_yaml(find_preset(preset, folder, path)).get("limits"))
+    for keys, value in parsed:
+        if keys[0] == "limits":
+            given |= {keys[1]} if len(keys) > 1 else _limit_keys(value)
+    return given
+
+
+def _limits_within_envelope(cfg: Config, given: set[str]) -> Config:
+    """The limits the experiment config does not give itself, tightened to the steering unit's
+    envelope (the shipped 5 N·m meets a 3 N·m unit at 3 N·m); a given one is checked against
+    the envelope by :func:`validate`, never changed."""
+    env, _ = unit_envelope(cfg)
+    lim = cfg.limits
+    tight = {"max_torque_nm": min(lim.max_torque_nm, env.max_torque),
+             "rate_up_nm_per_s": min(lim.rate_up_nm_per_s, env.rate_up),
+             "rate_down_nm_per_s": min(lim.rate_down_nm_per_s, env.rate_down),
+             "ramp_in_s": max(lim.ramp_in_s, env.min_ramp_in_s),
+             "ramp_out_s": max(lim.ramp_out_s, env.min_ramp_out_s)}
+    changes = {k: v for k, v in tight.items() if k not in given and v != getattr(lim, k)}
+    return dataclasses.replace(cfg, limits=dataclasses.replace(lim, **changes)) if changes else cfg
 
 
 def resolve_course_path(cfg: Config) -> Path:
@@ -497,19 +552,13 @@ SAFETY_SWITCHES = {
 }
 
 
-def reference_envelope_path() -> Path:
-    """The reference steering unit's envelope, shipped beside its DBC (``dbc/hgs_eps.envelope.yaml``)."""
-    return config_dir().parent / "dbc" / "hgs_eps.envelope.yaml"
-
-
 def unit_envelope(cfg: Config) -> tuple[Envelope, Path]:
-    """The safe envelope of the config's steering unit and the file it comes from.
-
-    Until units have profiles of their own, every config is held to the reference unit's envelope."""
-    path = reference_envelope_path()
-    data = read_mapping(path)
-    check_keys(data, ("envelope",), path)
-    return Envelope.from_mapping(data.get("envelope"), "envelope", path), path
+    """The safe envelope of the config's steering unit (its profile's ``envelope:`` section) and
+    the profile file it comes from. A config that maps the unit inline (no profile) is held to
+    the reference unit's envelope."""
+    path = unit_profile_path(cfg) or profile_path(DEFAULT_UNIT, cfg.source, cfg.base_dir, config_dir() / "units")
+    profile = load_profile(path)
+    return Envelope.from_mapping(profile.envelope, "envelope", profile.path), Path(profile.path)
 
 
 def check_within_envelope(cfg: Config, env: Envelope, env_file: Path, file) -> None:
@@ -600,6 +649,23 @@ def validate(cfg: Config, file) -> None:
     check_safety_switches(cfg, file)
     env, env_file = unit_envelope(cfg)
     check_within_envelope(cfg, env, env_file, file)
+
+
+def inline_unit(cfg: Config) -> bool:
+    """Does the config's protocol section map the steering unit itself (the form before unit
+    profiles, e.g. a trial recorded then)? Then no profile is used."""
+    return cfg.unit is None and bool(cfg.protocol.signals.get("steering") or cfg.protocol.signals.get("command"))
+
+
+def unit_profile_path(cfg: Config) -> Path | None:
+    """The profile file of the config's ``unit`` (``reference`` when unset), None for an inline mapping."""
+    if inline_unit(cfg):
+        return None
+    if cfg.unit is not None and (cfg.protocol.signals.get("steering") or cfg.protocol.signals.get("command")):
+        raise ConfigError(cfg.source, "protocol.signals.steering",
+                          "the steering and command signals in the unit profile only (unit is set)",
+                          Description("a mapping here as well"))
+    return profile_path(cfg.unit or DEFAULT_UNIT, cfg.source, cfg.base_dir, config_dir() / "units")
 
 
 def to_yaml(cfg: Config) -> str:

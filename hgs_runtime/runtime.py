@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 from dataclasses import asdict
 
-from .config import (Config, ConfigError, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
-                     read_yaml, resolve_course_path, safety_switches_off, unit_envelope)
+from .config import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping,
+                     read_with_base, read_yaml, resolve_course_path, safety_switches_off, unit_envelope,
+                     unit_profile_path)
 from .checker import Envelope
 from .logs import get_logger
 from .guidance import Gains
@@ -20,25 +22,99 @@ from .lane import LaneConfig
 from .protocol import ProtocolError, build_protocol, load_dbc
 from .step import StepConfig, StepParams
 from .supervisor import Ramps
+from .units import UnitProfile, load_profile, merged_messages
+from .yamlfile import Description
 from .watchdog import WatchdogConfig
 
 
 log = get_logger("hgs.config")
 
 
-def load_protocol(cfg: Config):
-    pc = cfg.protocol
+class _Messages:
+    """The messages of several DBC files, as :func:`build_protocol` reads a database."""
+
+    def __init__(self, messages: list) -> None:
+        self.messages = messages
+
+
+def _read_dbc(cfg: Config, path: str, key: str, file: str):
     try:
-        db = load_dbc(pc.dbc)
+        return load_dbc(path)
     except Exception as e:  # cantools raises several types for a bad DBC
-        raise ConfigError(cfg.source, "protocol.dbc", "a readable DBC file", f"{pc.dbc}: {e}") from None
+        raise ConfigError(file, key, "a readable DBC file", f"{path}: {e}") from None
+
+
+def _profile_dbcs(profile: UnitProfile, files: list[str]) -> list:
+    """The profile's DBC files, as the vendor publishes them (:mod:`.protocol.dbcload`)."""
+    mapped = {str(ref if isinstance(ref, str) else ref.get("signal", "")).split(".")[0]
+              for g in profile.signals.values() for ref in g.values()}
     try:
-        return build_protocol(
-            db, pc.dbc, pc.signals, pc.messages, pc.unit_overrides,
-            pc.unit_state_ready, pc.unit_state_fault, pc.turn_signal_active, pc.max_counter_step,
-        )
+        from .protocol.dbcload import load_dbcs
+    except ImportError:  # (the lenient loader not there yet: each file strictly)
+        return [m for p in files for m in load_dbc(p).messages], []
+    try:
+        loaded = load_dbcs(files, sorted(mapped), "dbc")
     except ProtocolError as e:
-        raise ConfigError(cfg.source, e.key, e.message) from None
+        raise ConfigError(profile.path, e.key, e.expected, Description(e.got)) from None
+    db, warnings = loaded
+    return list(db.messages), list(warnings)
+
+
+def _unit_database(cfg: Config, profile: UnitProfile):
+    """The runtime's own DBC and the profile's, one set of messages. A profile on the shipped
+    reference DBC (the reference profile) reads the runtime's DBC instead, so a config that
+    replaces ``protocol.dbc`` replaces it for the steering unit too."""
+    own_path = profile.runtime_dbc or cfg.protocol.dbc
+    own = _read_dbc(cfg, own_path, "protocol.dbc", cfg.source) if profile.runtime_dbc is None else \
+        _read_dbc(cfg, own_path, "runtime_dbc", profile.path)
+    messages = list(own.messages)
+    names = {m.name: own_path for m in messages}
+    reference = str((config_dir() / DEFAULT_DBC).resolve())
+    vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(own_path).resolve()))]
+    vendor, warnings = _profile_dbcs(profile, vendor_files) if vendor_files else ([], [])
+    for m in vendor:
+        if m.name in names:
+            raise ConfigError(profile.path, "dbc", f"message names of their own (the runtime's DBC "
+                              f"{own_path} has {m.name} too)", m.name)
+        names[m.name] = "profile"
+        messages.append(m)
+    return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, own_path))), warnings
+
+
+def load_unit_profile(cfg: Config) -> UnitProfile | None:
+    """The config's steering-unit profile (None: the config maps the unit inline)."""
+    path = unit_profile_path(cfg)
+    return load_profile(path) if path is not None else None
+
+
+def load_protocol(cfg: Config, profile: UnitProfile | None = None):
+    """The protocol of the config and its unit profile (``profile`` given: that one)."""
+    pc = cfg.protocol
+    profile = profile or load_unit_profile(cfg)
+    if profile is None:
+        db, dbc_path, signals, messages = _read_dbc(cfg, pc.dbc, "protocol.dbc", cfg.source), pc.dbc, pc.signals, \
+            pc.messages
+        warnings = []
+        ready, fault, idle, active, step = pc.unit_state_ready, pc.unit_state_fault, None, None, pc.max_counter_step
+    else:
+        db, dbc_path, warnings = _unit_database(cfg, profile)
+        signals = {**{g: v for g, v in pc.signals.items() if g not in profile.signals}, **profile.signals}
+        messages = merged_messages(profile, pc.messages)
+        # the states in which the unit takes torque: with a lifecycle, only when it is on
+        ready = profile.active if profile.lifecycle is not None else (*profile.ready, *profile.active)
+        fault = profile.fault
+        idle = profile.ready[0] if profile.ready else (profile.active[0] if profile.active else None)
+        active = profile.active[0] if profile.active else idle
+        step = profile.max_counter_step
+    try:
+        protocol = build_protocol(
+            db, dbc_path, signals, messages, pc.unit_overrides, ready, fault, pc.turn_signal_active, step,
+            profile_groups=profile.signals if profile else (), profile_messages=profile.messages if profile else (),
+            unit_state_idle=idle, unit_state_active=active)
+    except ProtocolError as e:
+        file = profile.path if profile is not None and not e.key.startswith("protocol.") else cfg.source
+        raise ConfigError(file, e.key, e.expected, Description(e.got)) from None
+    return dataclasses.replace(protocol, load_warnings=tuple(warnings)) if warnings else protocol
 
 
 def load_course_for(cfg: Config):
@@ -77,23 +153,29 @@ def cfg_without_preset(cfg: Config) -> Config:
     return from_mapping(Config, raw, "", path)
 
 
-def check_command_signal(cfg: Config, cmd, field, limits: Limits) -> None:
+def check_command_signal(cfg: Config, cmd, field, limits: Limits, extra: tuple = (), profile=None) -> None:
     """The command signal must carry ±max_torque exactly enough, and a zero frame must read
     back as exactly 0 N·m and disabled; otherwise no frame the checker passes would mean
     what it says."""
-    key = f"protocol.signals.command.torque_request ({cmd.name}.{field.name})"
+    if profile is not None:
+        file, key = profile.path, f"signals.command.torque_request ({cmd.name}.{field.name})"
+    else:
+        file, key = cfg.source, f"protocol.signals.command.torque_request ({cmd.name}.{field.name})"
     lo_raw = -(field.mask + 1) // 2 if field.sign_bit else 0
     hi_raw = field.mask // 2 if field.sign_bit else field.mask
     ends = sorted((lo_raw * field.factor + field.offset, hi_raw * field.factor + field.offset))
     lo, hi = max(ends[0], field.minimum), min(ends[1], field.maximum)
+    if cmd.signs and cmd.signs[cmd.logical.index("torque_request")]:  # sign-magnitude: the magnitude either way
+        lo, hi = -hi, hi
     if not (lo <= -limits.max_torque and limits.max_torque <= hi):
-        raise ConfigError(cfg.source, key, f"a signal whose range covers ±limits.max_torque_nm "
-                          f"({limits.max_torque:g} N·m); it carries {lo:g}..{hi:g} N·m")
+        raise ConfigError(file, key, f"a signal whose range covers ±limits.max_torque_nm ({limits.max_torque:g} N·m)",
+                          Description(f"{lo:g}..{hi:g} N·m"))
     if abs(field.factor) > limits.max_torque / 100.0:
-        raise ConfigError(cfg.source, key, f"a resolution of at most 1 % of the bound "
-                          f"({limits.max_torque / 100.0:g} N·m); it has {abs(field.factor):g} N·m")
-    if not zero_frame_reads_back(cmd):
-        raise ConfigError(cfg.source, key, "a layout in which a zero, disabled command encodes to exactly "
+        raise ConfigError(file, key, f"a resolution of at most 1 % of the bound ({limits.max_torque / 100.0:g} N·m)",
+                          Description(f"{abs(field.factor):g} N·m"))
+    lc = profile.lifecycle if profile is not None else None
+    if not zero_frame_reads_back(cmd, extra, lc.switch_on[-1].request if lc else -1, lc.idle if lc else 0):
+        raise ConfigError(file, key, "a layout in which a zero, disabled command encodes to exactly "
                           "0 N·m and enable 0 (check the signal's offset)")
 
 
@@ -107,25 +189,36 @@ def _check_course_offset(cfg: Config, course) -> None:
                           le.max_course_offset_m)
 
 
-def _check_distinct_ids(cfg: Config, protocol) -> None:
-    seen: set[int] = set()
-    for fid, _ext in protocol.by_id():
-        if fid in seen:
-            raise ConfigError(cfg.source, "protocol.signals",
-                              "distinct arbitration ids for the mapped messages (11- and 29-bit alike)", hex(fid))
-        seen.add(fid)
+def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
+    seen: dict[int, str] = {}
+    for m in protocol.messages():
+        if m.frame_id in seen:
+            file, key = (profile.path, "runtime_dbc") if profile is not None else (cfg.source, "protocol.signals")
+            raise ConfigError(file, key, "distinct arbitration ids for the mapped messages (11- and 29-bit alike)",
+                              Description(f"{hex(m.frame_id)} for {seen[m.frame_id]} and {m.name}"))
+        seen[m.frame_id] = m.name
+
+
+def steering_slack(protocol, stale_periods: int, period: float) -> tuple:
+    """Per steering message (when there are several), how much longer than ``stale_periods``
+    loop periods it may stay silent: the same number of its own, longer, period (``period_s``)."""
+    parts = protocol.steering_parts
+    if len(parts) < 2:
+        return ()
+    return tuple(stale_periods * max(0.0, m.period - period) for m in parts)
 
 
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
-                preset_names: tuple[str, ...], initial_preset: int, limits: Limits,
-                envelope: Envelope) -> StepConfig:
+                preset_names: tuple[str, ...], initial_preset: int, limits: Limits, envelope: Envelope,
+                lifecycle=None) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
     wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
     stale_after = wd.stale_periods * period + 1e-9
     return StepConfig(
         period=period,
         feeds=FeedConfig(stale_after=stale_after, pair_window=2 * period + 1e-9,
-                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step),
+                         invalid_window=wd.invalid_window_frames, max_counter_step=protocol.max_counter_step,
+                         steering_slack=steering_slack(protocol, wd.stale_periods, period)),
         lane=LaneConfig(t_near=le.near_time_s, t_far=le.far_time_s,
                         use_sideslip=le.movement_direction == "yaw+sideslip",
                         diff_tau=cfg.guidance.derivative_time_constant_s,
@@ -145,11 +238,13 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
         command=CommandConfig(limits=limits, envelope=envelope, period=period),
         status_every=cfg.live.status_every,
         initial_preset=initial_preset,
+        lifecycle=lifecycle,
     )
 
 
 def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
-    protocol = protocol or load_protocol(cfg)
+    profile = load_unit_profile(cfg)
+    protocol = protocol or load_protocol(cfg, profile)
     course = course or load_course_for(cfg)
     names, gains = preset_gains(cfg)
     initial = names.index(cfg.preset) if cfg.preset in names else -1
@@ -159,12 +254,13 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     cmd = protocol.command
     torque_field = cmd.fields[cmd.logical.index("torque_request")]
     limits = Limits.from_config(cfg.limits, torque_field.factor)
-    check_command_signal(cfg, cmd, torque_field, limits)
-    _check_distinct_ids(cfg, protocol)
+    check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra, profile)
+    _check_distinct_ids(cfg, protocol, profile)
     _check_course_offset(cfg, course)
     envelope = unit_envelope(cfg)[0].for_signal(torque_field.factor)
     for name, lost in safety_switches_off(cfg):
         log.warning("safety_switch_off", key=f"watchdog.{name}", switches_off=lost, acknowledged=True)
+    lifecycle = profile.lifecycle if profile is not None else None
     config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits,
-                         envelope)
+                         envelope, lifecycle)
     return StepParams(config, protocol, course)

@@ -13,7 +13,7 @@ import structlog
 from hgs_runtime import logs
 from hgs_runtime.checker import Envelope, Violation, check_command
 from hgs_runtime.command import CommandConfig, CommandLayout, CommandState, command
-from hgs_runtime.config import ConfigError, load_config, reference_envelope_path, unit_envelope
+from hgs_runtime.config import ConfigError, config_dir, load_config, unit_envelope
 from hgs_runtime.limits import Limits
 from hgs_runtime.runtime import build_params
 from hgs_runtime.supervisor import Fault, Mode, State, Supervision, faulted
@@ -27,9 +27,30 @@ REFERENCE = {"max_torque_nm": 5.0, "max_rate_up_nm_per_s": 5.0, "max_rate_down_n
 
 def test_the_reference_envelope_is_the_thesis_bound_and_the_shipped_limits():
     env, path = unit_envelope(load_config())
-    assert path == reference_envelope_path() and path.is_file()
+    assert path == (config_dir() / "units" / "reference.yaml").resolve() and path.is_file()  # the unit's profile
     assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s) == (
         5.0, 5.0, 20.0, 0.25, 0.25)
+
+
+@pytest.mark.parametrize("unit, torque", [("reference", 5.0), ("sensodrive", 5.0), ("toyota-lka", 3.0),
+                                         ("honda-lkas", 3.0), ("vw-hca", 3.0)])
+def test_each_unit_is_held_to_its_profiles_envelope(unit, torque):
+    env, path = unit_envelope(load_config(overrides=[f"unit={unit}"]))
+    assert path == (config_dir() / "units" / f"{unit}.yaml").resolve() and env.max_torque == torque
+
+
+def test_limits_not_given_follow_a_tighter_envelope_and_given_ones_are_refused():
+    """The shipped 5 N·m meets a 3 N·m unit at 3 N·m; a value the config gives itself is never changed."""
+    cfg = load_config(overrides=["unit=vw-hca"])
+    assert cfg.limits.max_torque_nm == 3.0 and cfg.limits.ramp_in_s == 1.0 and cfg.limits.rate_up_nm_per_s == 5.0
+    assert load_config(overrides=["unit=vw-hca", "limits.max_torque_nm=2.5"]).limits.max_torque_nm == 2.5
+    assert load_config().limits.max_torque_nm == 5.0
+    with pytest.raises(ConfigError) as ei:
+        load_config(overrides=["unit=vw-hca", "limits.max_torque_nm=5"])
+    assert ei.value.key == "limits.max_torque_nm" and "at most 3 N·m" in str(ei.value) and "vw-hca.yaml" in str(ei.value)
+    with pytest.raises(ConfigError) as ei:
+        load_config(data={"unit": "toyota-lka", "limits": {"max_torque_nm": 4.0}})
+    assert ei.value.key == "limits.max_torque_nm"
 
 
 def test_envelope_from_mapping_reads_every_key():
@@ -90,7 +111,7 @@ def test_a_config_cannot_loosen_the_envelope(override, key, expected):
         load_config(overrides=[override])
     text = str(ei.value)
     assert ei.value.key == key and expected in text
-    assert "max_torque_nm 5, max_rate_up_nm_per_s 5" in text and "hgs_eps.envelope.yaml" in text  # the envelope
+    assert "max_torque_nm 5, max_rate_up_nm_per_s 5" in text and "units/reference.yaml" in text  # the envelope
 
 
 def test_a_config_outside_the_envelope_exits_2(capsys):
