@@ -322,7 +322,16 @@ def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | Non
     """One cycle of switching on, off or clearing: the request answered, timed out, or held."""
     seq = _sequence(cfg, st.mode)
     s = seq[st.step]
+    last = len(seq) - 1
+    if st.mode is M_SWITCHING_ON and not want_on and st.step == last:
+        # withdrawn (a fault, say) while the on request is held: off at once, so a cycle
+        # without guidance never sends the on request (the output checker's ENABLED_WHEN_OFF)
+        events.append(("unit_switching_off", {"reason": "released"}))
+        return _go(st, M_SWITCHING_OFF, t)
     if answered(cfg, s, unit_state, st.since, t):
+        if st.mode is M_SWITCHING_ON and not want_on and st.step + 1 == last:
+            events.append(("unit_switching_off", {"reason": "released"}))
+            return _go(st, M_SWITCHING_OFF, t)
         if st.step + 1 < len(seq):
             return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
                          confirmed=st.confirmed)

@@ -41,7 +41,7 @@ from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
 from .lifecycle import LifecycleState, lifecycle
 from .protocol import LOGICAL_SIGNALS, Protocol
-from .supervisor import Inhibit, Ramps, Supervision, SupervisorInputs, supervise
+from .supervisor import M_FAULT, Inhibit, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
 
 __all__ = ["Frame", "StepConfig", "StepTables", "StepParams", "StepState", "CycleInputs", "CycleOutputs",
@@ -290,7 +290,8 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs,
     sup = supervise(state.sup, SupervisorInputs(
         fault=conditions.fault, requested=host.requested, reset=host.reset, lane_change=conditions.lane_change,
         inhibit=conditions.inhibit, shutdown=inputs.shutdown), t, dt, cfg.ramps)
-    unit, request, unit_off = switch_unit(cfg, state, feeds, host.requested, host.reset, inputs.shutdown, t, events)
+    unit, request, unit_off = switch_unit(cfg, state, feeds, host.requested, host.reset, inputs.shutdown, t, events,
+                                          sup.mode is M_FAULT)
     command_state, cmd = command(cfg.command, tables.command, state.command, terms.total, sup, state.sup,
                                  inputs.tx_failed, t, dt, events, request)
     return report(params, state, inputs, t, events, feeds=feeds, drained=drained, lane=lane, host=host,
@@ -299,10 +300,11 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs,
 
 
 def switch_unit(cfg: StepConfig, state: StepState, feeds: Feeds, requested: bool, reset: bool, shutdown: bool,
-                t: float, events: list) -> tuple[Any, int, bool]:
+                t: float, events: list, fault: bool = False) -> tuple[Any, int, bool]:
     """The lifecycle phase, for a unit that has one (:mod:`hgs_runtime.lifecycle`): (its new
     state, the mode request to send, whether a shutdown has switched it off). The unit is
-    wanted on while guidance is requested or a torque is still being sent, and is switched
+    wanted on while guidance is requested or a torque is still being sent, never in a fault
+    cycle (whose frame must be disabled: the output checker's ENABLED_WHEN_OFF), and is switched
     off once a shutdown has ramped the torque out; its state feedback counts while the
     steering feed is fresh. Without a lifecycle: (None, -1, True)."""
     lc = cfg.lifecycle
@@ -313,7 +315,7 @@ def switch_unit(cfg: StepConfig, state: StepState, feeds: Feeds, requested: bool
     fresh = sample is not None and seen is not None and t - seen <= cfg.feeds.stale_after
     unit_state = sample.unit_state if fresh and sample.unit_state >= 0 else None
     sent = state.command.sent
-    new, out = lifecycle(lc, state.unit, unit_state=unit_state, want_on=requested or sent != 0.0,
+    new, out = lifecycle(lc, state.unit, unit_state=unit_state, want_on=not fault and (requested or sent != 0.0),
                          shutdown=shutdown and sent == 0.0 and state.sup.gain == 0.0, t=t, reset=reset)
     if out.events:
         events.extend(out.events)

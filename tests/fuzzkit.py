@@ -1,6 +1,7 @@
 """A seeded adversarial driver of the control step, the way the live loop drives it, and the
 invariants of every command frame that goes out, judged on its bytes decoded with cantools
-(independently of the runtime's codecs).
+from the unit profile's DBC files and its checksum worked out here (:func:`checksum_right`),
+independently of the runtime's codecs; it runs for every shipped unit profile.
 
 The driver (:class:`Fuzzer`) sends, cycle by cycle, the steering-unit, vehicle-state and
 control frames of a vehicle that drifts about the course, and mixes in: random bytes on every
@@ -10,11 +11,14 @@ mapped id as a 29-bit id, stale gaps of either feed, random enable / fault-reset
 (0–15) toggling, missed and late cycles, error frames and bus errors, failed sends, operator
 resets. :func:`run_fuzz` steps it and checks each cycle's command frame:
 
-* a command frame every cycle, 8 bytes (the message's length), its CRC right;
+* a command frame every cycle, of the message's length, with each further command message of
+  the profile, every checksum right (the profile's scheme);
 * ``|torque|`` within the config's bound (which is within the unit's envelope);
 * between consecutive frames that reached the bus, the rate rule of the limits (one command
   resolution step of slack for the rounding); a cut to 0 always allowed;
-* torque 0 and Enable = 0 in every cycle whose state is FAULT, and no torque with Enable = 0;
+* torque 0 and Enable = 0 in every cycle whose state is FAULT, and no torque with Enable = 0
+  (with a unit lifecycle the enable is the mode request "on"; the emulated unit reports the
+  mode last requested);
 * no exception.
 """
 
@@ -26,10 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cantools
+from crccheck.crc import Crc8Autosar
 
 from hgs_runtime.config import Config, load_config
 from hgs_runtime.frames import Frame
-from hgs_runtime.runtime import build_params
+from hgs_runtime.runtime import build_params, load_unit_profile
 from hgs_runtime.step import CycleInputs, initial_state, step
 from hgs_runtime.supervisor import State
 
@@ -53,34 +58,105 @@ def profile_config(name: str) -> Config:
     return load_config()
 
 
+def _nibbles(value: int, count: int) -> int:
+    return sum((value >> (4 * i)) & 0xF for i in range(count))
+
+
+def checksum_right(spec: dict, message, frame_id: int, payload: bytes, raw: dict) -> bool:
+    """Is the frame's checksum the one the profile's ``messages:`` entry names? Worked out here
+    from each scheme's definition (CRC-8 SAE J1850 and the byte sum and nibble sum by hand,
+    AUTOSAR's CRC-8H2F by crccheck), not by the runtime's integrity code."""
+    if "crc" in spec:  # the reference unit's: CRC-8 SAE J1850 over the 11-bit id (LE) and the payload, CRC byte cleared
+        pos = message.get_signal_by_name(spec["crc"]).start // 8
+        cleared = bytearray(payload)
+        cleared[pos] = 0
+        return raw[spec["crc"]] == crc8_sae_j1850(frame_id.to_bytes(2, "little") + bytes(cleared))
+    chk = spec.get("checksum", "none")
+    if chk == "none" or chk is None:
+        return True
+    sig, scheme = chk["signal"], chk["scheme"]
+    pos = message.get_signal_by_name(sig).start // 8
+    if scheme == "sum8":  # the low byte of the id's bytes, the length and every other data byte
+        total = sum(b for i, b in enumerate(payload) if i != pos)
+        if chk.get("include_id"):
+            total += (frame_id & 0xFF) + (frame_id >> 8 & 0xFF) + (frame_id >> 16 & 0xFF) + (frame_id >> 24)
+        if chk.get("include_length"):
+            total += len(payload)
+        return raw[sig] == total & 0xFF
+    if scheme == "nibble4":  # (base - the id's nibbles - every data nibble but the checksum's) mod 16
+        total = _nibbles(frame_id, 8) + sum(_nibbles(b, 2) for b in payload) - raw[sig]
+        return raw[sig] == (int(chk.get("base", 0)) - total) % 16
+    if scheme == "crc8":
+        assert (chk["poly"], chk["init"], chk["xor_out"]) == (0x2F, 0xFF, 0xFF), f"no independent CRC for {chk}"
+        lo, hi = chk.get("bytes", [0, -1])
+        covered = payload[lo:(hi + 1) or None]
+        data_id = chk["data_id"]
+        if isinstance(data_id, list):
+            data_id = data_id[raw[spec["counter"]] % len(data_id)]
+        return raw[sig] == Crc8Autosar.calc(bytes(covered) + bytes([data_id]))
+    raise AssertionError(f"no independent check of the checksum scheme {scheme!r}")
+
+
 class CommandDecoder:
-    """The command message decoded by cantools from the config's DBC."""
+    """Every command message decoded by cantools from the unit profile's DBC files (the
+    profile's scaling and sign signals applied here), its checksum checked by
+    :func:`checksum_right`: the runtime's codecs decide nothing here."""
 
     def __init__(self, cfg: Config, params) -> None:
-        cmd = params.protocol.command
-        self.message = cantools.database.load_file(cfg.protocol.dbc).get_message_by_name(cmd.name)
-        self.torque = cmd.fields[cmd.logical.index("torque_request")].name
-        self.enable = cmd.fields[cmd.logical.index("enable")].name if "enable" in cmd.logical else None
-        # the reference protocol's CRC-8 J1850 over the 11-bit id (LE) and the payload, CRC byte cleared
-        self.crc = (cmd.crc.name if cmd.crc is not None and Path(cfg.protocol.dbc).name == "hgs_eps.dbc" else None)
+        proto = params.protocol
+        profile = load_unit_profile(cfg)
+        db = cantools.database.Database()
+        for path in (profile.dbc if profile is not None else (cfg.protocol.dbc,)):
+            db.add_dbc_file(path)
+        specs = {**(dict(cfg.protocol.messages) if cfg.protocol.messages else {}),
+                 **(profile.messages if profile is not None else {})}
+        self.codecs = (proto.command, *proto.command_extra)
+        self.messages = [db.get_message_by_frame_id(c.frame_id) for c in self.codecs]
+        self.specs = [dict(specs.get(c.name) or {}) for c in self.codecs]
+        lc = profile.lifecycle if profile is not None else None
+        self.mode_on = lc.switch_on[-1].request if lc is not None else None
+        cmd = proto.command
+        i = cmd.logical.index("torque_request")
+        f = cmd.fields[i]
+        self.torque, self.factor, self.offset = f.name, f.factor, f.offset
+        self.sign = (cmd.signs[i] or None) if cmd.signs else None
         self.frame_id = cmd.frame_id
         self.length = cmd.length
-        self._seen: dict[bytes, tuple[float, bool, bool]] = {}
+        self._seen: dict[tuple, tuple[float, bool, bool, int | None]] = {}
 
-    def decode(self, payload: bytes) -> tuple[float, bool, bool]:
-        """(torque N·m, enable, CRC right) — each distinct payload decoded once."""
-        hit = self._seen.get(payload)
+    def _enable(self, raws: list[dict]) -> tuple[bool | None, int | None]:
+        mode = None
+        for codec, raw in zip(self.codecs, raws):
+            for lname in ("enable", "mode_request"):
+                if lname not in codec.logical:
+                    continue
+                i = codec.logical.index(lname)
+                value = raw[codec.fields[i].name]
+                if lname == "mode_request":
+                    mode = int(value)
+                    return int(value) == self.mode_on, mode
+                vm = codec.value_maps[i] if codec.value_maps else None
+                return (value == vm[1] if vm is not None else bool(value)), mode
+        return None, mode
+
+    def decode(self, payload: bytes, extra: tuple = ()) -> tuple[float, bool, bool, int | None]:
+        """(torque N·m, enable, every checksum right, the mode request) — each distinct set of
+        payloads decoded once."""
+        key = (payload, *extra)
+        hit = self._seen.get(key)
         if hit is None:
-            v = self.message.decode(payload, decode_choices=False)
-            torque = float(v[self.torque])
-            enable = bool(v[self.enable]) if self.enable is not None else torque != 0.0
-            crc_ok = True
-            if self.crc is not None:
-                cleared = bytearray(payload)
-                cleared[7] = 0
-                crc_ok = v[self.crc] == crc8_sae_j1850(self.frame_id.to_bytes(2, "little") + bytes(cleared))
-            hit = (torque, enable, crc_ok)
-            self._seen[payload] = hit
+            frames = (payload, *extra)
+            assert len(frames) == len(self.codecs), f"{len(frames)} command frames, not {len(self.codecs)}"
+            raws = [m.decode(p, decode_choices=False, scaling=False) for m, p in zip(self.messages, frames)]
+            crc_ok = all(checksum_right(spec, m, c.frame_id, p, raw)
+                         for spec, m, c, p, raw in zip(self.specs, self.messages, self.codecs, frames, raws))
+            torque = raws[0][self.torque] * self.factor + self.offset
+            if self.sign is not None and raws[0][self.sign]:
+                torque = -torque
+            torque = float(torque) + 0.0
+            enable, mode = self._enable(raws)
+            hit = (torque, enable if enable is not None else torque != 0.0, crc_ok, mode)
+            self._seen[key] = hit
         return hit
 
 
@@ -101,11 +177,19 @@ class Fuzzer:
         self.p = params
         self.rng = random.Random(seed)
         proto = params.protocol
-        self.steering, self.vehicle, self.control = proto.steering, proto.vehicle, proto.control
-        self.known = [(c.frame_id, c.is_extended, c.length)
-                      for c in (proto.steering, *proto.vehicle, proto.control, proto.command, proto.status)
-                      if c is not None]
-        self.counters = {c.frame_id: 0 for c in (proto.steering, *proto.vehicle, proto.control) if c is not None}
+        self.steering, self.vehicle, self.control = proto.steering_parts or (proto.steering,), proto.vehicle, \
+            proto.control
+        inputs = [c for c in (*self.steering, *proto.vehicle, proto.control) if c is not None]
+        self.inputs_known = [(c.frame_id, c.is_extended, c.length) for c in inputs]
+        self.known = self.inputs_known + [(c.frame_id, c.is_extended, c.length)
+                                          for c in (proto.command, *proto.command_extra, proto.status)]
+        self.counters = {c.frame_id: 0 for c in inputs}
+        # the unit's state: a unit with a lifecycle reports the mode last requested (as the
+        # emulated unit does), any other one of its ready states
+        self.ready = sorted(proto.unit_state_ready)
+        self.states = sorted({*proto.unit_state_ready, *proto.unit_state_fault})
+        self.reported = self.ready[0]
+        self.follows = params.config.lifecycle is not None
         self.seq = 0
         self.station, self.offset, self.speed = 50.0, 0.0, 15.0
         self.enable, self.reset, self.preset = 1, 0, 1
@@ -134,14 +218,18 @@ class Fuzzer:
         self.counters[codec.frame_id] = (c + step_) % mod
         return c
 
-    def _steering(self) -> Frame:
+    def _steering(self) -> list[Frame]:
         rng = self.rng
         vals = {"driver_torque": rng.uniform(-8.0, 8.0), "wheel_angle": rng.uniform(-3.0, 3.0),
                 "wheel_rate": rng.uniform(-10.0, 10.0), "motor_torque": rng.uniform(-6.0, 6.0),
-                "unit_state": 1 if not self.storm or rng.random() < 0.97 else rng.randint(0, 3)}
-        sc = self.steering
-        return Frame(sc.frame_id, sc.encode([vals[n] for n in sc.logical], self._counter(sc)), sc.length,
-                     sc.is_extended)
+                "unit_state": self.reported if not self.storm or rng.random() < 0.97 else rng.choice(self.states)}
+        return [Frame(sc.frame_id, sc.encode([vals[n] for n in sc.logical], self._counter(sc)), sc.length,
+                      sc.is_extended) for sc in self.steering]
+
+    def answer(self, mode: int | None) -> None:
+        """The unit's answer to the cycle's mode request (with a lifecycle)."""
+        if self.follows and mode is not None:
+            self.reported = mode
 
     def _vehicle(self) -> list[Frame]:
         rng = self.rng
@@ -196,7 +284,7 @@ class Fuzzer:
     def _extreme(self) -> Frame:
         """Extreme raw values (all ones, all zeros, sign bits) on an input id, with a right CRC."""
         rng = self.rng
-        fid, ext, length = rng.choice(self.known[:-2])
+        fid, ext, length = rng.choice(self.inputs_known)
         data = bytearray(rng.choice((b"\xff" * 8, b"\x00" * 8, b"\x7f" * 8, b"\x80" * 8,
                                      bytes(rng.getrandbits(8) for _ in range(8))))[:length])
         if length == 8 and not ext:
@@ -222,7 +310,7 @@ class Fuzzer:
             elif rng.random() < 0.003:
                 self.gap[feed] = rng.randint(1, 12)
         if self.gap["steering"] == 0:
-            frames.append(self._steering())
+            frames.extend(self._steering())
         if self.gap["vehicle"] == 0:
             frames.extend(self._vehicle())
         else:
@@ -249,7 +337,7 @@ class Fuzzer:
 
     def _calm(self) -> tuple[CycleInputs, float]:
         """A cycle of well-formed frames (the host still toggles enable, reset and preset)."""
-        frames = [self._steering(), *self._vehicle()]
+        frames = [*self._steering(), *self._vehicle()]
         control = self._control()
         if control is not None:
             frames.append(control)
@@ -274,7 +362,7 @@ def run_fuzz(cfg: Config, seed: int, cycles: int, params=None) -> FuzzStats:
     dec = CommandDecoder(cfg, params)
     lim = cfg.limits
     bound, rate_up, rate_down = lim.max_torque_nm, lim.rate_up_nm_per_s, lim.rate_down_nm_per_s
-    slack = abs(dec.message.get_signal_by_name(dec.torque).scale) + 1e-9
+    slack = abs(dec.factor) + 1e-9
     fz = Fuzzer(params, seed)
     state = initial_state(params)
     stats = FuzzStats()
@@ -286,7 +374,9 @@ def run_fuzz(cfg: Config, seed: int, cycles: int, params=None) -> FuzzStats:
         payload = out.command
         where = f"seed {seed}, cycle {inputs.cycle}, t={t:.4f} s, command {payload.hex() if payload else payload}"
         assert payload is not None and len(payload) == dec.length, f"no command frame: {where}"
-        torque, enable, crc_ok = dec.decode(payload)
+        where += "".join(f" + {x.hex()}" for x in out.extra)
+        torque, enable, crc_ok, mode = dec.decode(payload, out.extra)
+        fz.answer(mode)
         assert crc_ok, f"wrong CRC: {where}"
         assert abs(torque) <= bound + 1e-9, f"|torque| {torque} over {bound} N·m: {where}"
         assert enable or torque == 0.0, f"torque {torque} with Enable 0: {where}"

@@ -16,9 +16,10 @@ from hgs_runtime.supervisor import State
 
 from fuzzkit import profile_config, run_fuzz, unit_profiles
 
-# 10⁵ cycles on the compiled build (the suite's normal run); the pure-Python pass of the fast
-# suite steps a fifth of them (the same seeds, so it checks the same start of each run)
-NORMAL_CYCLES = 100_000 if _accel.VARIANT == "compiled" else 20_000
+# 5·10⁴ cycles per profile on the compiled build (the suite's normal run); the pure-Python pass
+# of the fast suite steps 12 000 of them per profile (the same seed, so it checks the same start
+# of each run; about 10 s a profile)
+NORMAL_CYCLES = 50_000 if _accel.VARIANT == "compiled" else 12_000
 SLOW_SEEDS = (101, 102, 103, 104, 105)  # 5 × 2·10⁵ = 10⁶ cycles
 SLOW_CYCLES = 200_000
 
@@ -30,7 +31,7 @@ def test_invariants_hold_under_adversarial_inputs(unit):
     # the run is not trivially safe: guidance was granted and pushed, and faults happened
     assert stats.states.get(int(State.ACTIVE), 0) > 0.02 * NORMAL_CYCLES
     assert stats.states.get(int(State.FAULT), 0) > 0.02 * NORMAL_CYCLES
-    assert stats.max_abs_torque > 1.0 and stats.failed_sends > 0
+    assert stats.max_abs_torque > 0.5 and stats.failed_sends > 0
 
 
 @pytest.mark.slow

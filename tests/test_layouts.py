@@ -43,7 +43,13 @@ def _motion_counter(dbc: str) -> str:
 
 
 def _minimal(raw: dict) -> None:
+    """The unit mapped inline (no profile: the config's own protocol section), a torque-only command."""
+    raw["unit"] = None
     sig, msg = raw["protocol"]["signals"], raw["protocol"]["messages"]
+    sig["steering"] = {"driver_torque": "EPS_Status.DriverTorque", "wheel_angle": "EPS_Status.WheelAngle",
+                       "wheel_rate": "EPS_Status.WheelRate", "motor_torque": "EPS_Status.MotorTorque",
+                       "unit_state": "EPS_Status.UnitState"}
+    msg["EPS_Status"] = {"counter": "Counter", "crc": "CRC"}
     sig["command"] = {"torque_request": "HGS_TorqueCommand.TorqueRequest"}
     msg["HGS_TorqueCommand"] = {}
     sig["status"] = {"state": "HGS_Status.State"}

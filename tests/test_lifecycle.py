@@ -170,17 +170,28 @@ def test_a_switch_on_only_from_a_ready_state():
     assert rig.state.mode is LifecycleMode.OFF and set(rig.requests()) == {READY}
 
 
-def test_a_sequence_once_begun_is_sent_to_its_end_then_want_on_is_followed():
+def test_a_switch_on_withdrawn_before_its_on_request_goes_off_without_sending_it():
+    """Withdrawn while switching on (a fault, say): the transition request is held to its end,
+    then the unit is switched off; the on request itself is never sent while not wanted."""
     rig = Rig()
     rig.run(1 + HOLD + 2)  # switching on, at the transition request
     assert rig.state.mode is LifecycleMode.SWITCHING_ON and rig.state.step == 1
+    start = len(rig.outs)
     k = rig.until(lambda o: rig.state.mode is LifecycleMode.OFF, want_on=False)
     modes = runs(rig.modes)
     assert [m for m, _ in modes] == [LifecycleMode.OFF, LifecycleMode.SWITCHING_ON, LifecycleMode.SWITCHING_OFF, LifecycleMode.OFF]
     assert [e for _, e, _ in rig.events() if e.startswith("unit_") and e not in ("unit_state", "unit_request")] == \
-        ["unit_switching_on", "unit_on", "unit_switching_off", "unit_off"]
-    assert not any(o.on for o in rig.outs)  # never on while not wanted
-    assert k == 1 + 3 * HOLD + 2 * HOLD
+        ["unit_switching_on", "unit_switching_off", "unit_off"]
+    assert 0x14 not in rig.requests(start) and not any(o.on for o in rig.outs)
+    assert k == 1 + 2 * HOLD + 2 * HOLD
+
+
+def test_withdrawn_while_the_on_request_is_held_the_unit_is_switched_off_at_once():
+    rig = Rig()
+    rig.until(lambda o: rig.state.mode is LifecycleMode.SWITCHING_ON and rig.state.step == 2)
+    start = len(rig.outs)
+    rig.run(1, want_on=False)
+    assert rig.state.mode is LifecycleMode.SWITCHING_OFF and rig.requests(start) == [0x12]
 
 
 def test_a_unit_found_on_is_switched_off():
