@@ -336,10 +336,7 @@ def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | Non
             return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
                          confirmed=st.confirmed)
         if st.mode is M_SWITCHING_ON:
-            events.append(("unit_on", {}))
-            if not want_on:  # withdrawn while switching on: off again at once, never on meanwhile
-                events.append(("unit_switching_off", {"reason": "released"}))
-                return _go(st, M_SWITCHING_OFF, t)
+            events.append(("unit_on", {}))  # (want_on withdrawn: already switched off above)
             return _go(st, M_ON, t)
         events.append(("unit_cleared", {}) if st.mode is M_CLEARING else ("unit_off", {"confirmed": True,
                                                                                        "reason": "released"}))
