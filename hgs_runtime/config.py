@@ -23,9 +23,10 @@ from typing import Any, Literal, Mapping
 
 import yaml  # type: ignore[import-untyped]
 
-from .units import DEFAULT_UNIT, is_profile_name, profile_path
-from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value, read_mapping,
-                       string)
+from .checker import Envelope
+from .units import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
+from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value,
+                       read_mapping, string)
 
 
 def _num(lo=None, hi=None, *, gt=None, doc=""):
@@ -118,6 +119,8 @@ class WatchdogConfig:
     control_timeout_s: float | None = fld(1.0, gt=0.0, doc="a control message silent this long withdraws the "
                                           "enable request (ramp-out); null: never")
     foreign_command_faults: bool = fld(True)
+    acknowledge_off: list[str] = fld([], doc="the safety switches of this section (foreign_command_faults, "
+                                     "turn_signal_inhibits) knowingly set to false; warned about at every start")
 
 
 @dataclass(frozen=True)
@@ -501,11 +504,54 @@ def load_config(
         # left at its default: the shipped DBC, wherever the config file lives
         shipped = (config_dir() / cfg.protocol.dbc).resolve()
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, dbc=str(shipped)))
+    cfg = _limits_within_envelope(cfg, _given_limits(path, data, preset, folder, parsed))
     validate(cfg, path)
     unit = unit_profile_path(cfg)
     if unit is not None:  # resolved, as the course and DBC are: a recorded config names the very file
         cfg = dataclasses.replace(cfg, unit=str(unit.resolve()))
     return cfg
+
+
+def _limit_keys(section: Any) -> set[str]:
+    return {str(k) for k in section} if isinstance(section, dict) else set()
+
+
+def _given_limits(path: Path, data: dict | None, preset: Any, folder: Path, parsed) -> set[str]:
+    """The ``limits`` keys the experiment config gives itself: in its files (the shipped
+    ``config/default.yaml`` aside), its preset, its ``--set`` overrides or the mapping given."""
+    given: set[str] = set()
+    shipped = (config_dir() / "default.yaml").resolve()
+    if data is not None:
+        given |= _limit_keys(data.get("limits"))
+    else:
+        p: Path | None = path.resolve()
+        while p is not None:  # the base chain (read_with_base has checked it)
+            raw = read_yaml(p)
+            if p != shipped:
+                given |= _limit_keys(raw.get("limits"))
+            base = raw.get("base")
+            p = None if not isinstance(base, str) else (Path(base) if Path(base).is_absolute() else p.parent / base).resolve()
+    if isinstance(preset, str) and preset:
+        given |= _limit_keys(read_yaml(find_preset(preset, folder, path)).get("limits"))
+    for keys, value in parsed:
+        if keys[0] == "limits":
+            given |= {keys[1]} if len(keys) > 1 else _limit_keys(value)
+    return given
+
+
+def _limits_within_envelope(cfg: Config, given: set[str]) -> Config:
+    """The limits the experiment config does not give itself, tightened to the steering unit's
+    envelope (the shipped 5 N·m meets a 3 N·m unit at 3 N·m); a given one is checked against
+    the envelope by :func:`validate`, never changed."""
+    env, _ = unit_envelope(cfg)
+    lim = cfg.limits
+    tight = {"max_torque_nm": min(lim.max_torque_nm, env.max_torque),
+             "rate_up_nm_per_s": min(lim.rate_up_nm_per_s, env.rate_up),
+             "rate_down_nm_per_s": min(lim.rate_down_nm_per_s, env.rate_down),
+             "ramp_in_s": max(lim.ramp_in_s, env.min_ramp_in_s),
+             "ramp_out_s": max(lim.ramp_out_s, env.min_ramp_out_s)}
+    changes = {k: v for k, v in tight.items() if k not in given and v != getattr(lim, k)}
+    return dataclasses.replace(cfg, limits=dataclasses.replace(lim, **changes)) if changes else cfg
 
 
 def resolve_course_path(cfg: Config) -> Path:
@@ -532,6 +578,64 @@ def check_interface(cfg: Config, file) -> None:
     if cfg.bus.interface not in known:
         raise ConfigError(file, "bus.interface", f"a python-can interface (one of: {', '.join(known)})",
                           cfg.bus.interface)
+
+
+# ---------------------------------------------------------------------------
+# The steering unit's safe envelope and the safety switches
+
+# watchdog keys that switch a safety reaction off when false -> what is lost
+SAFETY_SWITCHES = {
+    "foreign_command_faults": "the FOREIGN_COMMAND fault (a second controller on the bus)",
+    "turn_signal_inhibits": "the LANE_CHANGE reaction to the turn signal",
+}
+
+
+def unit_envelope(cfg: Config) -> tuple[Envelope, Path]:
+    """The safe envelope of the config's steering unit (its profile's ``envelope:`` section) and
+    the profile file it comes from. A config that maps the unit inline (no profile) is held to
+    the reference unit's envelope."""
+    path = unit_profile_path(cfg) or profile_path(DEFAULT_UNIT, cfg.source, cfg.base_dir, config_dir() / "units")
+    profile = load_profile(path)
+    return Envelope.from_mapping(profile.envelope, "envelope", profile.path), Path(profile.path)
+
+
+def check_within_envelope(cfg: Config, env: Envelope, env_file: Path, file) -> None:
+    """The experiment config's limits may only tighten the unit's envelope (the checker enforces the envelope)."""
+    lim = cfg.limits
+    where = f"the steering unit's envelope ({env.describe()}; {env_file})"
+    checks = (
+        ("max_torque_nm", lim.max_torque_nm, env.max_torque, "at most", "N·m"),
+        ("rate_up_nm_per_s", lim.rate_up_nm_per_s, env.rate_up, "at most", "N·m/s"),
+        ("rate_down_nm_per_s", lim.rate_down_nm_per_s, env.rate_down, "at most", "N·m/s"),
+        ("ramp_in_s", lim.ramp_in_s, env.min_ramp_in_s, "at least", "s"),
+        ("ramp_out_s", lim.ramp_out_s, env.min_ramp_out_s, "at least", "s"),
+    )
+    for name, value, bound, relation, unit in checks:
+        inside = value <= bound if relation == "at most" else value >= bound
+        if not inside:
+            raise ConfigError(file, f"limits.{name}", f"{relation} {bound:g} {unit}, from {where}", value)
+
+
+def check_safety_switches(cfg: Config, file) -> None:
+    """A safety switch set to false needs its name in ``watchdog.acknowledge_off`` (and the reverse)."""
+    wd = cfg.watchdog
+    for i, name in enumerate(wd.acknowledge_off):
+        if name not in SAFETY_SWITCHES:
+            raise ConfigError(file, f"watchdog.acknowledge_off[{i}]",
+                              f"the name of a safety switch (one of: {', '.join(SAFETY_SWITCHES)})", name)
+        if getattr(wd, name):
+            raise ConfigError(file, f"watchdog.acknowledge_off[{i}]",
+                              f"a switch that is set to false (watchdog.{name} is true)", name)
+    for name, lost in SAFETY_SWITCHES.items():
+        if not getattr(wd, name) and name not in wd.acknowledge_off:
+            raise ConfigError(file, f"watchdog.{name}",
+                              f"true, or false with '{name}' listed in watchdog.acknowledge_off "
+                              f"(false switches off {lost})", Description("false"))
+
+
+def safety_switches_off(cfg: Config) -> list[tuple[str, str]]:
+    """The acknowledged safety switches that are off, with what each one switches off."""
+    return [(name, lost) for name, lost in SAFETY_SWITCHES.items() if not getattr(cfg.watchdog, name)]
 
 
 def validate(cfg: Config, file) -> None:
@@ -582,7 +686,9 @@ def validate(cfg: Config, file) -> None:
     course = resolve_course_path(cfg)
     if not course.exists():
         raise ConfigError(file, "course", "an existing course file (YAML or CSV)", str(course))
-    unit_profile_path(cfg)
+    check_safety_switches(cfg, file)
+    env, env_file = unit_envelope(cfg)
+    check_within_envelope(cfg, env, env_file, file)
 
 
 def inline_unit(cfg: Config) -> bool:

@@ -8,8 +8,11 @@ from pathlib import Path
 
 from dataclasses import asdict
 
-from .config import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping, read_with_base,
-                     read_yaml, resolve_course_path, unit_profile_path)
+from .config import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping,
+                     read_with_base, read_yaml, resolve_course_path, safety_switches_off, unit_envelope,
+                     unit_profile_path)
+from .checker import Envelope
+from .logs import get_logger
 from .guidance import Gains
 from .limits import Limits
 from .command import CommandConfig, zero_frame_reads_back
@@ -22,6 +25,9 @@ from .supervisor import Ramps
 from .units import UnitProfile, load_profile, merged_messages
 from .yamlfile import Description
 from .watchdog import WatchdogConfig
+
+
+log = get_logger("hgs.config")
 
 
 class _Messages:
@@ -208,7 +214,8 @@ def steering_slack(protocol, stale_periods: int, period: float) -> tuple:
 
 
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
-                preset_names: tuple[str, ...], initial_preset: int, limits: Limits, lifecycle=None) -> StepConfig:
+                preset_names: tuple[str, ...], initial_preset: int, limits: Limits, envelope: Envelope,
+                lifecycle=None) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
     wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
     stale_after = wd.stale_periods * period + 1e-9
@@ -235,7 +242,7 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
             lane_change_margin=wd.lane_change_margin_m, turn_signal_inhibits=wd.turn_signal_inhibits,
             turn_signal_active=frozenset(protocol.turn_signal_active)),
         ramps=Ramps(ramp_in_s=limits.ramp_in_s, ramp_out_s=limits.ramp_out_s, rearm_s=wd.lane_change_rearm_s),
-        command=CommandConfig(limits=limits, period=period),
+        command=CommandConfig(limits=limits, envelope=envelope, period=period),
         status_every=cfg.live.status_every,
         initial_preset=initial_preset,
         lifecycle=lifecycle,
@@ -257,7 +264,10 @@ def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
     check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra, profile)
     _check_distinct_ids(cfg, protocol, profile)
     _check_course_offset(cfg, course)
+    envelope = unit_envelope(cfg)[0].for_signal(torque_field.factor)
+    for name, lost in safety_switches_off(cfg):
+        log.warning("safety_switch_off", key=f"watchdog.{name}", switches_off=lost, acknowledged=True)
     lifecycle = profile.lifecycle if profile is not None else None
     config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits,
-                         lifecycle)
+                         envelope, lifecycle)
     return StepParams(config, protocol, course)

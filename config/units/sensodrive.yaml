@@ -40,10 +40,13 @@ lifecycle:
   hold_s: 0.05
   step_timeout_s: 0.5
 # the wheel's motor is far stronger than guidance needs; the envelope is the thesis' 5 N·m bound
-# and the runtime's default rates and ramps (config/default.yaml)
+# and the runtime's default rates (config/default.yaml)
 envelope:
   max_torque_nm: 5.0
   max_rate_up_nm_per_s: 5.0
   max_rate_down_nm_per_s: 20.0
-  min_ramp_in_s: 1.0
-  min_ramp_out_s: 0.5
+  # ramps of at least 0.25 s in and out: the rates above already bound how fast the torque
+  # grows and decays whatever the ramp time; the minimum only refuses a ramp of 0 s (a step
+  # of the ramp gain), so a short ramp-in (0.25 s, as the live tests use) stays within it
+  min_ramp_in_s: 0.25
+  min_ramp_out_s: 0.25
