@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..config import load_config, to_yaml
 from ..protocol import MESSAGE_HEADER, describe, describe_messages
-from ..runtime import build_params, load_protocol, load_unit_profile
+from ..runtime import build_params, load_unit_profile
 from ..units import profile_warnings
 
 DBC_HEADER = ("group", "message", "id", "logical", "signal", "bits", "SI/raw", "integrity")
