@@ -152,3 +152,25 @@ def test_sensodrive_reads_its_enable_back_from_the_mode_request_message():
     assert read_back(layout, payload, encode_extras(layout, False, 0)) == (1.5, False)
     extra = p.command_extra[0]
     assert extra.check(encode_extras(layout, False, 0)[0], 8)[1][extra.logical.index("mode_request")] == 0x10
+
+
+def test_a_steering_feed_of_two_messages_has_no_sample_until_both_have_sent():
+    """Feeds, several steering messages: the combined sample is None until every message has sent
+    one (honda-lkas without STEERING_SENSORS: never a steering sample, the feed goes stale)."""
+    from test_units import _step_frames, build_node
+    cfg, params = build_params_of("honda-lkas")
+    node = build_node(cfg, params)
+    sensors = params.protocol.steering_parts[1].frame_id
+
+    def frames(k):
+        return [f for f in node.frames(k * params.period) if f.arbitration_id != sensors]
+
+    _, outs = _step_frames(params, frames, cycles=3)
+    assert all(not math.isfinite(rec.steering_age_s) for _, rec in outs)  # no sample: no age
+    _, full = _step_frames(params, lambda k: node.frames(k * params.period), cycles=3)
+    assert math.isfinite(full[-1][1].steering_age_s)  # both messages sent: a sample, dated
+
+
+def build_params_of(unit: str):
+    cfg = load_config(overrides=[f"unit={unit}"])
+    return cfg, build_params(cfg)
