@@ -35,7 +35,7 @@ from hgs_runtime.commission.checks import (
 from hgs_runtime.commission.link import Bounds, CommandRow, Link, MessageStats, Program, SteeringRow, pulse_train
 from hgs_runtime.commission.operator import ConsoleOperator
 from hgs_runtime.commission.report import write_report
-from hgs_runtime.commission.routine import commission_limits, run_commission
+from hgs_runtime.commission.routine import commission_envelope, commission_limits, run_commission
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.emulator import start_embedded_emulator
@@ -257,6 +257,7 @@ def emulated():
     emu = start_embedded_emulator(cfg, params, condition="hands-off")
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
+                envelope=commission_envelope(params),
                 stale_after=params.config.feeds.stale_after,
                 bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
     try:
@@ -280,12 +281,12 @@ def test_a_program_asking_too_much_is_limited_and_checked(emulated):
     played = link.play(Program(name="too much", duration_s=0.6, target=lambda t: 3.0 if t < 0.4 else -3.0))
     assert played.aborted is None
     sent = [c for c in link.commands if played.start_t <= c.t <= played.end_t]
-    lim = commission_limits(params)
-    assert lim.max_torque == 0.5
+    lim, env = commission_limits(params), commission_envelope(params)
+    assert lim.max_torque == 0.5 and env.max_torque == 0.5
     assert max(abs(c.torque) for c in sent) == pytest.approx(0.5)
     assert min(c.torque for c in sent) == pytest.approx(-0.5)
     for a, b in zip(sent, sent[1:]):  # the independent checker's own rule between consecutive frames
-        assert check_command(b.torque, b.enable, a.torque, b.t - a.t, lim) is Violation.OK
+        assert check_command(b.torque, b.enable, a.torque, b.t - a.t, env) is Violation.OK
     assert link.violations == 0
     time.sleep(0.1)
     assert link.commands[-1].torque == 0.0 and not link.commands[-1].enable  # after the program: zero, disabled
@@ -310,6 +311,7 @@ def test_an_echo_beyond_the_pulse_aborts():
                                   condition="hands-off")
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
+                envelope=commission_envelope(params),
                 stale_after=params.config.feeds.stale_after,
                 bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
     try:
@@ -350,7 +352,8 @@ def test_the_key_names_the_unit_profile_and_covers_its_files(tmp_path):
     text = Path(reference.unit).read_text().replace("../../dbc/", str(Path(reference.unit).parents[2] / "dbc") + "/")
     same, edited = tmp_path / "same.yaml", tmp_path / "edited.yaml"
     same.write_text(text)
-    edited.write_text(text.replace("min_ramp_out_s: 0.5", "min_ramp_out_s: 0.6"))
+    assert "max_torque_nm: 5.0" in text
+    edited.write_text(text.replace("max_torque_nm: 5.0", "max_torque_nm: 4.5"))
     assert unit_name(make_config("a", f"unit={same}")) == "reference"
     assert config_hash(make_config("a", f"unit={same}")) != config_hash(make_config("a", f"unit={edited}"))
 

@@ -35,7 +35,7 @@ from typing import Callable
 
 import can
 
-from ..checker import Violation
+from ..checker import Envelope, Violation
 from ..command import Command, CommandConfig, CommandLayout, CommandState, command, dt_since_command, \
     encode_command, encode_extras
 from ..frames import is_fd_payload
@@ -47,9 +47,13 @@ from ..supervisor import Mode, Supervision
 
 INPUT_GROUPS = ("steering", "vehicle", "control")
 STEERING_SIGNALS = ("motor_torque", "wheel_angle", "driver_torque", "unit_state")
-# the supervision the command phase is given: a program playing (full gain), or none (torque 0 at once)
+# the supervision the command phase is given: a program playing (full gain), or none (torque 0 at once);
+# a unit with a lifecycle stays switched on between the programs, which the checker allows in a
+# standby (gain 0: the torque falls to 0 at the rate limit, within 25 ms from 0.5 N·m) but never
+# in a fault (an enabled frame in a fault is refused)
 PLAYING = Supervision(mode=Mode.NORMAL, gain=1.0)
 IDLE = Supervision(mode=Mode.FAULT, gain=0.0)
+IDLE_ON = Supervision(mode=Mode.NORMAL, gain=0.0)
 
 
 class MessageStats:
@@ -205,8 +209,8 @@ class _Judge:
 class Link:
     """The commissioning loop on ``bus`` (see the module text)."""
 
-    def __init__(self, *, bus: can.BusABC, protocol: Protocol, period: float, limits: Limits, stale_after: float,
-                 bounds: Bounds, clock: Callable[[], float] = time.perf_counter, layout: CommandLayout | None = None,
+    def __init__(self, *, bus: can.BusABC, protocol: Protocol, period: float, limits: Limits, envelope: Envelope,
+                 stale_after: float, bounds: Bounds, clock: Callable[[], float] = time.perf_counter, layout: CommandLayout | None = None,
                  lifecycle: LifecycleConfig | None = None, steering_slack: tuple = ()) -> None:
         self.bus = bus
         self.protocol = protocol
@@ -237,7 +241,7 @@ class Link:
         self._aborted: str | None = None
         self._done = threading.Event()
         self._stop = threading.Event()
-        self._cmd_cfg = CommandConfig(limits=limits, period=period)
+        self._cmd_cfg = CommandConfig(limits=limits, envelope=envelope, period=period)
         self._cmd_state = CommandState()
         self._tx_failed = 0
         self._unit = LifecycleState() if lifecycle is not None else None
@@ -420,7 +424,7 @@ class Link:
         bytes) with the lifecycle's request, then the send."""
         request = self._unit_request(now)
         dt = dt_since_command(self._cmd_cfg, self._cmd_state, now)
-        sv = PLAYING if playing else IDLE
+        sv = PLAYING if playing else IDLE_ON if request >= 0 else IDLE
         self._cmd_state, cmd = command(self._cmd_cfg, self.layout, self._cmd_state, target, sv, sv, self._tx_failed,
                                        now, dt, [], request)
         if cmd.violation is not Violation.OK:

@@ -24,6 +24,7 @@ import math
 import time
 from datetime import datetime, timezone
 
+from ..checker import Envelope
 from ..config import resolve_sim_path
 from ..live import open_bus
 from ..session import check_emulation
@@ -81,6 +82,15 @@ def commission_limits(params):
     return lim._replace(max_torque=min(MAX_PULSE_NM, lim.max_torque))
 
 
+def commission_envelope(params) -> Envelope:
+    """The steering unit's envelope (what the step's checker holds), tightened to :data:`MAX_PULSE_NM`:
+    the checker refuses any commissioning frame beyond the pulse bound, whatever the limiter did."""
+    env = params.config.command.envelope
+    return Envelope(max_torque=min(MAX_PULSE_NM, env.max_torque), rate_up=env.rate_up, rate_down=env.rate_down,
+                    min_ramp_in_s=env.min_ramp_in_s, min_ramp_out_s=env.min_ramp_out_s,
+                    resolution=env.resolution)
+
+
 def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[Injection] | None = None,
                    root=DEFAULT_ROOT, thresholds: Thresholds | None = None) -> Outcome:
     """Run the routine on the config's bus (starting the emulated unit when the config asks)."""
@@ -98,6 +108,7 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
         bus = open_bus(cfg.bus, params.protocol)
         try:
             link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
+                        envelope=commission_envelope(params),
                         stale_after=params.config.feeds.stale_after,
                         bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM,
                                       max_wheel_rad=math.radians(MAX_WHEEL_DEG),
