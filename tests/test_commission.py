@@ -13,6 +13,7 @@ import io
 import json
 import math
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import can
@@ -32,10 +33,10 @@ from hgs_runtime.commission.checks import (
     check_zero_offset,
     step_latencies,
 )
-from hgs_runtime.commission.link import Bounds, CommandRow, Link, MessageStats, Program, SteeringRow, pulse_train
+from hgs_runtime.commission.link import CommandRow, MessageStats, Program, SteeringRow, pulse_train
 from hgs_runtime.commission.operator import ConsoleOperator
 from hgs_runtime.commission.report import write_report
-from hgs_runtime.commission.routine import commission_envelope, commission_limits, run_commission
+from hgs_runtime.commission.routine import commission_envelope, commission_limits, commission_link, run_commission
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.emulator import start_embedded_emulator
@@ -250,16 +251,14 @@ def test_wheel_sign_wants_a_turn_to_the_left():
 # the link: whatever a program asks for, the frames stay within 0.5 N·m and the rates
 
 
-@pytest.fixture
-def emulated():
+@contextmanager
+def emulated_link(injections=()):
+    """The routine's link, started, against the embedded emulator with the hands-off driver."""
     cfg = make_config(new_channel(), "sim.condition=hands-off")
     params = build_params(cfg)
-    emu = start_embedded_emulator(cfg, params, condition="hands-off")
+    emu = start_embedded_emulator(cfg, params, injections=list(injections), condition="hands-off")
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
-    link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
-                envelope=commission_envelope(params),
-                stale_after=params.config.feeds.stale_after,
-                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
+    link = commission_link(bus, params).start()
     try:
         assert_wait(lambda: len(link.steering) > 5)
         yield link, params
@@ -267,6 +266,12 @@ def emulated():
         link.stop()
         bus.shutdown()
         emu.stop()
+
+
+@pytest.fixture
+def emulated():
+    with emulated_link() as link_params:
+        yield link_params
 
 
 def assert_wait(pred, timeout=5.0):
@@ -305,22 +310,8 @@ def test_a_key_press_aborts_the_program_and_cuts_the_torque(emulated):
 
 
 def test_an_echo_beyond_the_pulse_aborts():
-    cfg = make_config(new_channel(), "sim.condition=hands-off")
-    params = build_params(cfg)
-    emu = start_embedded_emulator(cfg, params, injections=[Injection("torque-scale", 0.0, value=3.0)],
-                                  condition="hands-off")
-    bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
-    link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
-                envelope=commission_envelope(params),
-                stale_after=params.config.feeds.stale_after,
-                bounds=Bounds(max_echo_nm=0.75, max_wheel_rad=30 * DEG, max_silence_s=0.05)).start()
-    try:
-        assert_wait(lambda: len(link.steering) > 5)
+    with emulated_link([Injection("torque-scale", 0.0, value=3.0)]) as (link, _):
         played = link.play(Program(name="pulses", duration_s=2.0, target=pulse_train(0.5, 1, 1.0, 1.0)))
-    finally:
-        link.stop()
-        bus.shutdown()
-        emu.stop()
     assert played.aborted is not None and "the unit applied +" in played.aborted
     assert "more than 0.75 N·m" in played.aborted
 

@@ -8,18 +8,16 @@ import sys
 from ..config import ConfigError, load_config
 from ..runtime import build_params
 from ..sim.node import Injection
+from .emulate import parse_injections
 
 EXIT_FAILED = 1
 
 
-def parse_injections(texts, emulated: bool) -> list[Injection]:
-    """The ``--inject`` values (only for the emulated unit); a malformed one is a usage error."""
+def emulated_injections(texts, emulated: bool) -> list[Injection]:
+    """The ``--inject`` values, which only the emulated unit takes; a malformed one is a usage error."""
     if texts and not emulated:
         raise ConfigError("--inject", "inject", problem="fault injections need the emulated unit (sim.emulate: true)")
-    try:
-        return [Injection.parse(s) for s in texts]
-    except ValueError as e:
-        raise ConfigError("--inject", "inject", problem=str(e)) from None
+    return parse_injections(texts)
 
 
 def run_cli(args) -> int:
@@ -28,7 +26,7 @@ def run_cli(args) -> int:
 
     cfg = load_config(args.config, args.preset, args.overrides)
     params = build_params(cfg)
-    injections = parse_injections(args.inject, cfg.sim.emulate)
+    injections = emulated_injections(args.inject, cfg.sim.emulate)
     console = ConsoleOperator(yes=args.yes)
     outcome = run_commission(cfg, params, console, injections=injections, root=args.dir)
     report = outcome.report

@@ -11,7 +11,8 @@ from ..sim.session import run_emulator
 
 
 def parse_injections(texts) -> list[Injection]:
-    """The ``--inject`` values; a malformed one is a config error naming it."""
+    """The ``--inject`` values; a malformed one is a config error naming it (``hgs emulate``,
+    and ``hgs commission`` on the emulated unit)."""
     try:
         return [Injection.parse(s) for s in texts]
     except ValueError as e:

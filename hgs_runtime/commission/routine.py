@@ -91,6 +91,18 @@ def commission_envelope(params) -> Envelope:
                     resolution=env.resolution)
 
 
+def commission_link(bus, params) -> Link:
+    """The commissioning link on ``bus`` (not started): the pulse-bound limits and envelope, the
+    step's command layout and the unit's lifecycle, the feeds' staleness limits, and the
+    routine's bounds on the echo, the wheel and the unit's silence."""
+    feeds = params.config.feeds
+    return Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
+                envelope=commission_envelope(params), stale_after=feeds.stale_after,
+                bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM, max_wheel_rad=math.radians(MAX_WHEEL_DEG),
+                              max_silence_s=SILENCE_FACTOR * feeds.stale_after),
+                layout=params.tables.command, lifecycle=params.config.lifecycle, steering_slack=feeds.steering_slack)
+
+
 def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[Injection] | None = None,
                    root=DEFAULT_ROOT, thresholds: Thresholds | None = None) -> Outcome:
     """Run the routine on the config's bus (starting the emulated unit when the config asks)."""
@@ -107,14 +119,7 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
     try:
         bus = open_bus(cfg.bus, params.protocol)
         try:
-            link = Link(bus=bus, protocol=params.protocol, period=params.period, limits=commission_limits(params),
-                        envelope=commission_envelope(params),
-                        stale_after=params.config.feeds.stale_after,
-                        bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM,
-                                      max_wheel_rad=math.radians(MAX_WHEEL_DEG),
-                                      max_silence_s=SILENCE_FACTOR * params.config.feeds.stale_after),
-                        layout=params.tables.command, lifecycle=params.config.lifecycle,
-                        steering_slack=params.config.feeds.steering_slack).start()
+            link = commission_link(bus, params).start()
             checks, stopped, expected = _steps(link, operator, cfg, params, th)
         finally:
             if link is not None:
