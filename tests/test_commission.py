@@ -31,6 +31,7 @@ from hgs_runtime.commission.checks import (
     check_response,
     check_wheel_sign,
     check_zero_offset,
+    longest_fresh_gap,
     step_latencies,
 )
 from hgs_runtime.commission.link import CommandRow, MessageStats, Program, SteeringRow, pulse_train
@@ -41,8 +42,10 @@ from hgs_runtime.protocol import RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.node import Injection, build_node
+from hgs_runtime.supervisor import Fault
 
 from clikit import hgs
+from stepkit import Rig
 from livekit import PERIOD, make_config, new_channel
 
 TH = Thresholds()
@@ -175,6 +178,42 @@ def test_feeds_each_message_against_its_own_rate_and_staleness_limit():
     assert "Angle: a gap of 80 ms (the runtime faults a feed older than 25 ms)" in check.message
     slow.expected_hz = None
     assert "Angle: 48.5 Hz, expected 120 Hz" in check_feeds({"Angle": slow}, 120.0, 0.025, TH).message
+
+
+def test_a_gap_is_measured_between_valid_frames():
+    st = MessageStats(name="EPS_Status", group="steering")
+    reasons = [RejectReason.NONE] * 10 + [RejectReason.CRC] * 3 + [RejectReason.NONE] * 10
+    for i, reason in enumerate(reasons):
+        st.count(i / 120.0, reason)
+    assert st.max_gap_s == pytest.approx(4 / 120.0)  # three rejected frames: four periods without a valid one
+    check = check_feeds({"EPS_Status": st}, 120.0, 2.5 / 120.0 + 1e-9, Thresholds(max_rejected_share=0.2))
+    assert not check.passed and "EPS_Status: a gap of 33 ms (the runtime faults a feed older than 21 ms)" in check.message
+
+
+def test_the_longest_fresh_gap_in_whole_periods():
+    T = 1.0 / 120.0
+    assert longest_fresh_gap(3 * T + 1e-9, T) == pytest.approx(4 * T)  # a whole number of periods: plus one
+    assert longest_fresh_gap(3 * T - 1e-12, T) == pytest.approx(4 * T)
+    assert longest_fresh_gap(2.5 * T, T) == pytest.approx(3 * T)  # else less than the limit plus a period
+    assert longest_fresh_gap(0.06, T) == pytest.approx(8 * T)  # 3 periods of a 50 Hz message: 7.2 loop periods
+    # that slow message: a gap of 67.5 ms (under 60 ms + a period) leaves the feed 8 periods, 66.7 ms, old
+    slow = MessageStats(name="Angle", group="steering", expected_hz=50.0, stale_s=0.06)
+    for i in range(100):
+        slow.count(i / 50.0 + (0.0475 if i >= 50 else 0.0), RejectReason.NONE)
+    assert not check_feeds({"Angle": slow}, 120.0, 0.025, TH).passed
+
+
+@pytest.mark.parametrize("stale_periods", ["3", "2.5"])
+def test_the_longest_fresh_gap_is_the_longest_the_step_never_sees_stale(stale_periods):
+    rig = Rig(overrides=[f"watchdog.stale_periods={stale_periods}"])
+    rig.settle(0.2)
+    period = rig.params.period
+    m = round(longest_fresh_gap(rig.params.config.feeds.stale_after, period) / period)
+    for _ in range(3):  # steering frames m cycles apart: never stale
+        cycles = rig.run_n(m - 1, steering=False) + [rig.run()]
+        assert all(c.fault == Fault.NONE for c in cycles), [c.fault for c in cycles]
+    cycles = rig.run_n(m, steering=False)  # m + 1 apart: stale in the cycle before the next frame
+    assert [c.fault for c in cycles] == [Fault.NONE] * (m - 1) + [Fault.STEERING_STALE]
 
 
 def test_a_latency_taken_from_the_wheel_response_is_judged_as_an_echoed_one():

@@ -60,6 +60,11 @@ class Check:
         return {"name": self.name, "passed": self.passed, "message": self.message, "figures": self.figures}
 
 
+def verdict(name: str, figures: dict, problem: str | None, found: str) -> Check:
+    """A check that fails with ``problem``, or passes (``problem`` None) saying ``found``."""
+    return Check(name=name, passed=problem is None, message=found if problem is None else problem, figures=figures)
+
+
 # ---------------------------------------------------------------------------
 # feeds and zero offset
 
@@ -71,9 +76,8 @@ def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: flo
     (``MessageStats.expected_hz``, ``stale_s``: a steering message of a profile slower than the
     loop), else ``rate_hz`` and ``stale_after``.
 
-    A gap fails when it is longer than the staleness limit plus the loop's period: the
-    runtime, which judges a feed's age once a period, then sees it stale in at least one
-    cycle whatever its phase."""
+    A gap between valid frames fails when the runtime can see the feed stale in it
+    (:func:`longest_fresh_gap`)."""
     problems: list[str] = []
     notes: list[str] = []
     figures = {}
@@ -91,7 +95,7 @@ def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: flo
         if bad > th.max_rejected_share * st.frames:
             reasons = ", ".join(f"{r} {n}" for r, n in sorted(st.rejected.items()))
             problems.append(f"{name}: {bad} of {st.frames} frames rejected ({reasons})")
-        if st.max_gap_s > stale + 1.0 / rate_hz:  # a gap this long is a stale feed in some cycle
+        if st.max_gap_s > longest_fresh_gap(stale, 1.0 / rate_hz):
             problems.append(f"{name}: a gap of {st.max_gap_s * 1e3:.0f} ms (the runtime faults a feed older "
                             f"than {stale * 1e3:.0f} ms)")
     if problems:
@@ -104,6 +108,19 @@ def check_feeds(stats: dict[str, MessageStats], rate_hz: float, stale_after: flo
     return Check(name="feeds", passed=not problems, message=message, figures=figures)
 
 
+def longest_fresh_gap(stale_s: float, period: float) -> float:
+    """The longest pause between two valid frames of a message that the runtime never sees stale.
+
+    The runtime takes a frame at the first cycle after it arrived and judges the feed's age at
+    its cycles, a whole number of periods: it faults a feed older than ``stale_s``. A pause of at
+    most ``m = floor(stale_s / period) + 1`` periods leaves the feed at most ``m - 1`` periods old
+    (not more than ``stale_s``) whatever the frames' phase against the cycles; a longer one leaves
+    it ``m`` periods old, stale, in a cycle when the frames fall badly. This is the staleness limit
+    plus a period when the limit is a whole number of periods, less otherwise (a steering
+    message slower than the loop, a fractional ``watchdog.stale_periods``)."""
+    return (math.floor(stale_s / period + 1e-6) + 1) * period
+
+
 def check_zero_offset(rows: Sequence[SteeringRow], th: Thresholds) -> Check:
     """The driver-torque sensor's zero with hands off: its mean over ``rows``."""
     values = [r.driver_torque for r in rows if not math.isnan(r.driver_torque)]
@@ -113,12 +130,10 @@ def check_zero_offset(rows: Sequence[SteeringRow], th: Thresholds) -> Check:
     mean = sum(values) / len(values)
     spread = math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
     figures = {"offset_nm": mean, "std_nm": spread, "frames": len(values)}
-    if abs(mean) > th.max_offset_nm:
-        return Check(name="zero_offset", passed=False, figures=figures,
-                     message=f"torque-sensor zero offset {mean:+.3f} N·m exceeds ±{th.max_offset_nm:.2f} N·m "
-                             f"(hands off, mean of {len(values)} frames)")
-    return Check(name="zero_offset", passed=True, figures=figures,
-                 message=f"torque-sensor zero offset {mean:+.3f} N·m (within ±{th.max_offset_nm:.2f} N·m)")
+    problem = (f"torque-sensor zero offset {mean:+.3f} N·m exceeds ±{th.max_offset_nm:.2f} N·m "
+               f"(hands off, mean of {len(values)} frames)" if abs(mean) > th.max_offset_nm else None)
+    return verdict("zero_offset", figures, problem,
+                   f"torque-sensor zero offset {mean:+.3f} N·m (within ±{th.max_offset_nm:.2f} N·m)")
 
 
 # ---------------------------------------------------------------------------
@@ -163,13 +178,12 @@ def check_latency(commands: Sequence[CommandRow], steering: Sequence[SteeringRow
                      message="command latency: the unit's echoed motor torque did not follow the command steps")
     median = lat[len(lat) // 2] if len(lat) % 2 else 0.5 * (lat[len(lat) // 2 - 1] + lat[len(lat) // 2])
     figures = {"median_s": median, "min_s": lat[0], "max_s": lat[-1], "steps": len(lat)}
-    if median > th.max_latency_s:
-        return Check(name="latency", passed=False, figures=figures,
-                     message=f"command latency {median * 1e3:.0f} ms exceeds {th.max_latency_s * 1e3:.0f} ms "
-                             f"(command to the unit's echoed motor torque, median of {len(lat)} steps)")
-    return Check(name="latency", passed=True, figures=figures,
-                 message=f"command latency {median * 1e3:.0f} ms (median of {len(lat)} steps, "
-                         f"{lat[0] * 1e3:.0f}–{lat[-1] * 1e3:.0f} ms; limit {th.max_latency_s * 1e3:.0f} ms)")
+    problem = (f"command latency {median * 1e3:.0f} ms exceeds {th.max_latency_s * 1e3:.0f} ms "
+               f"(command to the unit's echoed motor torque, median of {len(lat)} steps)"
+               if median > th.max_latency_s else None)
+    return verdict("latency", figures, problem,
+                   f"command latency {median * 1e3:.0f} ms (median of {len(lat)} steps, "
+                   f"{lat[0] * 1e3:.0f}–{lat[-1] * 1e3:.0f} ms; limit {th.max_latency_s * 1e3:.0f} ms)")
 
 
 def check_response_latency(dead_time_s: float, motor_time_constant_s: float, period: float,
@@ -181,11 +195,8 @@ def check_response_latency(dead_time_s: float, motor_time_constant_s: float, per
     figures = {"median_s": latency, "dead_time_s": dead_time_s, "resolution_s": period, "from": "wheel response"}
     said = (f"command latency {latency * 1e3:.0f} ms (from the wheel's response, ±{period * 1e3:.0f} ms: "
             f"the unit echoes no motor torque)")
-    if latency > th.max_latency_s:
-        return Check(name="latency", passed=False, figures=figures,
-                     message=f"{said} exceeds {th.max_latency_s * 1e3:.0f} ms")
-    return Check(name="latency", passed=True, figures=figures,
-                 message=f"{said}; limit {th.max_latency_s * 1e3:.0f} ms")
+    problem = f"{said} exceeds {th.max_latency_s * 1e3:.0f} ms" if latency > th.max_latency_s else None
+    return verdict("latency", figures, problem, f"{said}; limit {th.max_latency_s * 1e3:.0f} ms")
 
 
 # ---------------------------------------------------------------------------
@@ -285,20 +296,17 @@ def check_response(resp: Response, amplitude: float, echo_gain: float, th: Thres
     said = f"{meas / DEG:+.1f}° where the plant expects {exp / DEG:+.1f}°, to the {side[exp > 0.0]}"
     if math.isfinite(echo_gain):  # (a unit may echo no motor torque)
         said += f"; echoed motor torque {echo_gain:+.2f}× the command"
+    problem: str | None = None
     if not math.isfinite(gain):
-        return Check(name="response", passed=False, figures=figures,
-                     message="torque response: the plant model expects no wheel movement (no pulse was sent)")
-    if gain < -th.min_gain / 2.0:
-        return Check(name="response", passed=False, figures=figures,
-                     message=f"torque sign reversed: {amplitude:+.1f} N·m turned the wheel {side[meas > 0.0]} "
-                             f"({said})")
-    if not th.min_gain <= gain <= th.max_gain:
-        return Check(name="response", passed=False, figures=figures,
-                     message=f"torque scale {gain:.2f}× of expected (accepted {th.min_gain:.2f}–{th.max_gain:.2f}×): "
-                             f"{amplitude:+.1f} N·m turned the wheel {said}")
-    return Check(name="response", passed=True, figures=figures,
-                 message=f"torque sign and scale as the plant expects ({gain:.2f}×): {amplitude:+.1f} N·m turned "
-                         f"the wheel {said}")
+        problem = "torque response: the plant model expects no wheel movement (no pulse was sent)"
+    elif gain < -th.min_gain / 2.0:
+        problem = f"torque sign reversed: {amplitude:+.1f} N·m turned the wheel {side[meas > 0.0]} ({said})"
+    elif not th.min_gain <= gain <= th.max_gain:
+        problem = (f"torque scale {gain:.2f}× of expected (accepted {th.min_gain:.2f}–{th.max_gain:.2f}×): "
+                   f"{amplitude:+.1f} N·m turned the wheel {said}")
+    return verdict("response", figures, problem,
+                   f"torque sign and scale as the plant expects ({gain:.2f}×): {amplitude:+.1f} N·m turned "
+                   f"the wheel {said}")
 
 
 def echo_gain(commands: Sequence[CommandRow], steering: Sequence[SteeringRow], settle_s: float) -> float:
@@ -329,16 +337,13 @@ def check_wheel_sign(rows: Sequence[SteeringRow], th: Thresholds) -> Check:
     torques = [r.driver_torque for r in rows if not math.isnan(r.driver_torque)]
     td = max(torques, key=abs) if torques else math.nan
     figures = {"turned_deg": turned / DEG, "driver_torque_peak_nm": td, "frames": len(rows)}
+    problem: str | None = None
     if abs(turned) < th.min_turn_rad:
-        return Check(name="wheel_sign", passed=False, figures=figures,
-                     message=f"wheel-angle sign: the wheel turned only {turned / DEG:+.1f}° "
-                             f"(at least {th.min_turn_rad / DEG:.0f}° to the left was asked for)")
-    if turned < 0.0:
-        return Check(name="wheel_sign", passed=False, figures=figures,
-                     message=f"wheel-angle sign reversed: turning the wheel left read {turned / DEG:+.1f}° "
-                             f"(+ is left)")
-    if td < -0.2:
-        return Check(name="wheel_sign", passed=False, figures=figures,
-                     message=f"driver-torque sign reversed: turning the wheel left read {td:+.2f} N·m (+ is left)")
-    return Check(name="wheel_sign", passed=True, figures=figures,
-                 message=f"wheel-angle sign: turning left read {turned / DEG:+.1f}° (driver torque {td:+.2f} N·m)")
+        problem = (f"wheel-angle sign: the wheel turned only {turned / DEG:+.1f}° "
+                   f"(at least {th.min_turn_rad / DEG:.0f}° to the left was asked for)")
+    elif turned < 0.0:
+        problem = f"wheel-angle sign reversed: turning the wheel left read {turned / DEG:+.1f}° (+ is left)"
+    elif td < -0.2:
+        problem = f"driver-torque sign reversed: turning the wheel left read {td:+.2f} N·m (+ is left)"
+    return verdict("wheel_sign", figures, problem,
+                   f"wheel-angle sign: turning left read {turned / DEG:+.1f}° (driver torque {td:+.2f} N·m)")

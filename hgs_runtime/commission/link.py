@@ -6,7 +6,7 @@
    vehicle state, experiment-host control) with the message's codec (DLC, CRC, range)
    and the runtime's counter rule (:func:`hgs_runtime.feeds.track_counter`; a repeated
    vehicle sequence value is a frozen simulator), counting frames, rejections by reason
-   and the longest gap per message (:class:`MessageStats`);
+   and the longest gap between valid frames per message (:class:`MessageStats`);
 2. keeps every valid steering frame as a :class:`SteeringRow` (its time, echoed motor
    torque, wheel angle, driver torque) and the newest vehicle speed;
 3. sends the cycle's command messages, made by the step's own command phase
@@ -69,14 +69,18 @@ class MessageStats:
         self.rejected: dict[str, int] = {}  # reason name -> count
         self.first_t: float | None = None
         self.last_t: float | None = None
-        self.max_gap_s = 0.0  # longest pause between two frames
+        self.last_valid_t: float | None = None
+        # longest pause between two valid frames: only a valid frame keeps the runtime's feed fresh
+        self.max_gap_s = 0.0
 
     def count(self, t: float, reason: RejectReason) -> None:
         self.frames += 1
         if reason is not RejectReason.NONE:
             self.rejected[reason.name] = self.rejected.get(reason.name, 0) + 1
-        if self.last_t is not None:
-            self.max_gap_s = max(self.max_gap_s, t - self.last_t)
+        else:
+            if self.last_valid_t is not None:
+                self.max_gap_s = max(self.max_gap_s, t - self.last_valid_t)
+            self.last_valid_t = t
         if self.first_t is None:
             self.first_t = t
         self.last_t = t
