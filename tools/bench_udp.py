@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import argparse
 import gc
+import sys
 import time
 import uuid
+from pathlib import Path
 
 import can
 
@@ -37,20 +39,13 @@ from hgs_runtime.sim.node import build_node
 from hgs_runtime.step import CycleInputs, initial_state, step
 from hgs_runtime.udpsource import UdpSender, open_udp_source
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' loopback helper
+from udpkit import free_udp_port  # noqa: E402
+
 
 def pct(values, q):
     s = sorted(values)
     return s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))] if s else float("nan")
-
-
-def free_port() -> int:
-    import socket
-
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def config(feed: str, port: int, *extra: str):
@@ -63,7 +58,7 @@ class DrainRig:
 
     def __init__(self, feed: str) -> None:
         self.feed = feed
-        self.cfg = config(feed, free_port())
+        self.cfg = config(feed, free_udp_port())
         self.params = build_params(self.cfg)
         self.node = build_node(self.cfg, self.params)
         self.bus = can.Bus(interface="virtual", channel=self.cfg.bus.channel, receive_own_messages=False)
@@ -140,7 +135,7 @@ def bench_live(duration: float, rounds: int) -> dict:
     runs: dict[str, list[dict]] = {"can": [], "udp": []}
     for _ in range(rounds):
         for feed in runs:
-            cfg = config(feed, free_port())
+            cfg = config(feed, free_udp_port())
             s = run_live(cfg, build_params(cfg), duration)
             runs[feed].append(s)
     out = {}

@@ -14,13 +14,13 @@ on vcan:
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
 import pytest
 
 from hgs_runtime.supervisor import Fault, State
+from udpkit import free_udp_port
 
 from . import hilkit as hk
 
@@ -50,14 +50,6 @@ class FreezableSender:
         self.sender.close()
 
 
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def flood(port: int, stop: threading.Event) -> int:
     from hgs_runtime.udpfeed import encode_vehicle
     from hgs_runtime.udpsource import UdpSender
@@ -84,7 +76,7 @@ def test_udp_vehicle_feed_on_vcan_survives_a_foreign_flood_and_cuts_a_frozen_sim
     from .conftest import FrameRecorder
 
     course = hk.write_course(tmp_path)
-    port = free_port()
+    port = free_udp_port()
     cfg = load_config(str(hk.CONFIG), None, [f"course={course}", f"bus.channel={vcan_channel}",
                                              f"rate_hz={RATE_HZ:g}", "vehicle_feed=udp", f"udp.vehicle_port={port}",
                                              "udp.allowed_senders=[127.0.0.1]", *GUEST_SETS])
