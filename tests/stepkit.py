@@ -350,3 +350,15 @@ class Rig:
         """Active, then ``seconds`` more so the command reaches its target."""
         self.activate()
         return self.run_for(seconds)[-1]
+
+    @classmethod
+    def active(cls, offset: float = 1.0, overrides: Iterable[str] = (), control: bool = False):
+        """A rig of this class ACTIVE with the vehicle ``offset`` m left of the centreline (with
+        ``control``: the control frames sent too), and its settled torque."""
+        rig = cls(overrides=overrides)
+        if control:
+            rig.control = ControlValues()
+        rig.vehicle.offset = offset
+        c = rig.settle(0.2)
+        assert c.sup_state == State.ACTIVE and abs(c.torque) > 0.3
+        return rig, c.torque

@@ -68,17 +68,6 @@ def assert_ramps_out(cycles, monotone: bool = True) -> None:
     assert cycles[-1].enable is False
 
 
-def active_rig(offset: float = 1.0, overrides=(), control: bool = False) -> tuple[Rig, float]:
-    """A rig ACTIVE with the vehicle ``offset`` m left of the centreline, settled torque."""
-    rig = Rig(overrides=overrides)
-    if control:
-        rig.control = ControlValues()
-    rig.vehicle.offset = offset
-    c = rig.settle(0.2)
-    assert c.sup_state == State.ACTIVE and abs(c.torque) > 0.3
-    return rig, c.torque
-
-
 # ---------------------------------------------------------------------------
 # nominal
 
@@ -174,7 +163,7 @@ def test_lateral_drift_gives_rate_term():
 
 
 def test_stale_steering_cuts_in_that_cycle_and_latches():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     for k in (1, 2, 3):  # ages of 1..3 periods: still fresh enough
         c = rig.run(steering=False)
         assert c.sup_state == State.ACTIVE and c.torque == t0, k
@@ -189,7 +178,7 @@ def test_stale_steering_cuts_in_that_cycle_and_latches():
 
 
 def test_stale_vehicle_cuts_in_that_cycle_and_latches():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     for _ in range(3):
         c = rig.run(vehicle=False)
         assert c.sup_state == State.ACTIVE and c.torque == t0
@@ -204,7 +193,7 @@ def test_stale_vehicle_cuts_in_that_cycle_and_latches():
 
 
 def test_first_steering_frame_after_stale_gap_resynchronises_counter():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     rig.run_n(10, steering=False)  # stale; the unit kept counting while its frames were lost
     rig.steer_counter = (rig.steer_counter + 10) % 16
     c = rig.run()
@@ -233,7 +222,7 @@ REASON = {"crc": "CRC", "dlc": "DLC", "repeated": "REPEATED", "jump": "COUNTER"}
 
 @pytest.mark.parametrize("kind", ["crc", "dlc", "repeated", "jump"])
 def test_bad_steering_frame_ignored_and_counted(kind):
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.steer.driver_torque, rig.steer.wheel_angle = 0.5, 0.1
     c = rig.run()
     assert c.record.driver_torque_nm == pytest.approx(0.5) and c.record.rejected == 0
@@ -257,7 +246,7 @@ def test_bad_steering_frame_ignored_and_counted(kind):
 
 @pytest.mark.parametrize("kind", ["crc", "dlc"])
 def test_bad_vehicle_frame_ignored_and_counted(kind):
-    rig, t0 = active_rig(offset=1.0)
+    rig, t0 = Rig.active(offset=1.0)
     c0 = rig.run()
     x0 = c0.record.x_m
     # pose frame damaged, carrying a position 1.5 m right of centre: must not be used
@@ -273,7 +262,7 @@ def test_bad_vehicle_frame_ignored_and_counted(kind):
 
 
 def test_bad_control_frame_ignored():
-    rig, t0 = active_rig(control=True)
+    rig, t0 = Rig.active(control=True)
     frames = rig.regular_frames(control=False)
     bad = rig.control_frame(enable_request=0, preset=0, corrupt="crc", advance=False)
     c = rig.run([*frames, bad])
@@ -316,7 +305,7 @@ def test_out_of_range_value_rejected_with_narrowed_dbc(tmp_path):
 
 
 def test_steering_invalid_only_when_persistent():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     pattern = "bgggbggg"  # 2 bad of the last 10: no fault
     for ch in pattern:
         if ch == "b":
@@ -332,7 +321,7 @@ def test_steering_invalid_only_when_persistent():
 
 
 def test_isolated_bad_frames_never_fault():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     for i in range(360):
         if i % 6 == 0:  # never more than 2 bad in any 10 frames
             c = rig.run([rig.steering_frame(corrupt="crc", advance=False), *rig.vehicle_frames()])
@@ -344,7 +333,7 @@ def test_isolated_bad_frames_never_fault():
 
 
 def test_vehicle_invalid_only_when_persistent():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     for i, ch in enumerate("bgbgb"):
         frames = rig.vehicle_frames(corrupt={0: "crc"} if ch == "b" else None)
         c = rig.run([rig.steering_frame(), *frames])
@@ -359,7 +348,7 @@ def test_vehicle_invalid_only_when_persistent():
 
 
 def test_vehicle_frames_paired_by_sequence():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     c = rig.run()
     assert c.record.new_vehicle_sample
     x_prev = c.record.x_m
@@ -383,7 +372,7 @@ def test_complete_instant_used_when_the_drain_ends_between_parts_of_the_next():
     """A cycle held up for 4 periods drains the frames of several instants; the drain
     ends after the pose of the newest one, before its motion frame. The newest complete
     instant it holds is a fresh sample: no VEHICLE_STALE (its motion follows next cycle)."""
-    rig, t0 = active_rig(overrides=("watchdog.deadline_misses_to_fault=120",
+    rig, t0 = Rig.active(overrides=("watchdog.deadline_misses_to_fault=120",
                                     "watchdog.deadline_miss_window_cycles=120"))
     backlog = []
     for _ in range(4):
@@ -403,7 +392,7 @@ def test_complete_instant_used_when_the_drain_ends_between_parts_of_the_next():
 
 
 def test_vehicle_frames_never_paired_go_stale():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     for k in range(4):
         c = rig.run([rig.steering_frame(), *rig.vehicle_frames(seqs=(2 * k % 16, (2 * k + 1) % 16))])
     assert c.fault == Fault.VEHICLE_STALE
@@ -414,7 +403,7 @@ def test_vehicle_frames_never_paired_go_stale():
 
 
 def test_unit_fault_cuts_at_once():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.steer.unit_state = 3
     c = rig.run()
     assert c.fault == Fault.STEERING_UNIT_FAULT and c.sup_state == State.FAULT
@@ -423,7 +412,7 @@ def test_unit_fault_cuts_at_once():
 
 
 def test_unit_init_inhibits_with_ramp_out_and_resumes():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.steer.unit_state = 0
     cs = rig.run_n(N_OUT + 10)
     assert all(c.sup_state == State.INHIBITED and c.inhibit == Inhibit.UNIT_NOT_READY for c in cs)
@@ -449,7 +438,7 @@ CFG_LANE_HALF = params_for().course.lane_width / 2.0
 
 
 def test_lane_change_ramps_out_and_latches():
-    rig, t0 = active_rig(offset=-1.0)
+    rig, t0 = Rig.active(offset=-1.0)
     assert t0 > 0.0
     # just inside boundary + margin: no lane change
     rig.vehicle.offset = -(CFG_LANE_HALF + CFG.watchdog.lane_change_margin_m - 0.05)
@@ -467,7 +456,7 @@ def test_lane_change_ramps_out_and_latches():
 
 
 def test_lane_change_released_by_fault_reset_edge():
-    rig, _ = active_rig(offset=-1.0, control=True)
+    rig, _ = Rig.active(offset=-1.0, control=True)
     _into_next_lane(rig)
     rig.control.fault_reset = 1  # reset while still out of the lane: no release
     c = rig.run()
@@ -485,7 +474,7 @@ def test_lane_change_released_by_fault_reset_edge():
 
 
 def test_lane_change_released_by_enable_request_edge():
-    rig, _ = active_rig(offset=-1.0, control=True)
+    rig, _ = Rig.active(offset=-1.0, control=True)
     _into_next_lane(rig)
     rig.vehicle.offset = -1.0
     rig.control.enable_request = 0
@@ -499,7 +488,7 @@ def test_lane_change_released_by_enable_request_edge():
 
 
 def test_lane_change_rearm_after_configured_time():
-    rig, _ = active_rig(offset=-1.0, overrides=["watchdog.lane_change_rearm_s=2"])
+    rig, _ = Rig.active(offset=-1.0, overrides=["watchdog.lane_change_rearm_s=2"])
     _into_next_lane(rig)
     rig.vehicle.offset = -1.0
     n = int(round(2.0 / PERIOD))
@@ -511,7 +500,7 @@ def test_lane_change_rearm_after_configured_time():
 
 
 def test_lane_change_rearm_timer_restarts_when_leaving_again():
-    rig, _ = active_rig(offset=-1.0, overrides=["watchdog.lane_change_rearm_s=2"])
+    rig, _ = Rig.active(offset=-1.0, overrides=["watchdog.lane_change_rearm_s=2"])
     _into_next_lane(rig)
     rig.vehicle.offset = -1.0
     rig.run_for(1.5)
@@ -523,7 +512,7 @@ def test_lane_change_rearm_timer_restarts_when_leaving_again():
 
 @pytest.mark.parametrize("signal", [1, 2, 3])
 def test_turn_signal_is_a_lane_change(signal):
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.vehicle.turn_signal = signal
     cs = rig.run_n(N_OUT + 5)
     assert cs[0].record.turn_signal == signal and cs[0].record.lane_change
@@ -540,7 +529,7 @@ def test_turn_signal_is_a_lane_change(signal):
 
 
 def test_low_speed_inhibits_and_resumes():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.vehicle.speed = CFG.watchdog.min_speed_mps - 0.5
     cs = rig.run_n(N_OUT + 5)
     assert all(c.sup_state == State.INHIBITED and c.inhibit == Inhibit.LOW_SPEED for c in cs)
@@ -552,7 +541,7 @@ def test_low_speed_inhibits_and_resumes():
 
 
 def test_far_from_centreline_is_off_course_in_record_and_ramps_out():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.vehicle.offset = CFG.lane_errors.max_course_offset_m + 5.0
     cs = rig.run_n(N_OUT + 5)
     assert all(c.inhibit == Inhibit.OFF_COURSE and c.fault == Fault.NONE for c in cs)
@@ -560,7 +549,7 @@ def test_far_from_centreline_is_off_course_in_record_and_ramps_out():
 
 
 def test_far_from_centreline_inhibits_and_resumes_by_itself():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     rig.vehicle.offset = CFG.lane_errors.max_course_offset_m + 5.0
     cs = rig.run_n(N_OUT + 5)
     assert all(c.sup_state == State.INHIBITED for c in cs)
@@ -617,7 +606,7 @@ def test_vehicle_jump_along_course_is_tracked():
 
 
 def test_three_misses_in_window_fault():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     c = rig.run(missed=1)
     assert c.fault == Fault.NONE and c.record.missed == 1
     rig.run_n(40)
@@ -629,7 +618,7 @@ def test_three_misses_in_window_fault():
 
 
 def test_two_misses_do_not_fault():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     rig.run(missed=1)
     rig.run_n(30)
     rig.run(missed=1)
@@ -638,7 +627,7 @@ def test_two_misses_do_not_fault():
 
 
 def test_misses_spread_beyond_window_do_not_fault():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     for _ in range(5):
         c = rig.run(missed=1)
         assert c.fault == Fault.NONE
@@ -647,7 +636,7 @@ def test_misses_spread_beyond_window_do_not_fault():
 
 
 def test_burst_of_three_misses_faults_at_once():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     c = rig.run(missed=3)
     assert c.fault == Fault.DEADLINE_MISSED
     cut(c)
@@ -690,7 +679,7 @@ FAULT_CASES = {
 @pytest.mark.parametrize("name", list(FAULT_CASES))
 def test_every_fault_cuts_command_in_that_cycle(name):
     expected, inject = FAULT_CASES[name]
-    rig, t0 = active_rig(control=True)
+    rig, t0 = Rig.active(control=True)
     c = inject(rig)
     assert rig.cycles[-2].torque != 0.0  # the cycle before still commanded torque
     assert c.fault == expected and c.sup_state == State.FAULT
@@ -703,7 +692,7 @@ def test_every_fault_cuts_command_in_that_cycle(name):
 
 
 def test_unknown_frames_counted_not_rejected():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     c = rig.run(extra=[Frame(0x7F0, bytes(8)) for _ in range(40)])
     assert c.record.rejected == 0 and rig.state.counts.unknown == 40
     assert c.fault == Fault.NONE and c.torque == t0
@@ -714,7 +703,7 @@ def test_unknown_frames_counted_not_rejected():
 
 
 def test_fault_reset_only_once_cause_is_gone():
-    rig, _ = active_rig(control=True)
+    rig, _ = Rig.active(control=True)
     rig.steer.unit_state = 3
     c = rig.run()
     assert c.fault == Fault.STEERING_UNIT_FAULT
@@ -735,7 +724,7 @@ def test_fault_reset_only_once_cause_is_gone():
 
 
 def test_operator_reset_input_clears_fault():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     c = rig.run(tx_failed=True)
     assert c.fault == Fault.SEND_FAILED
     c = rig.run(reset=True)
@@ -743,7 +732,7 @@ def test_operator_reset_input_clears_fault():
 
 
 def test_first_fault_code_kept_while_latched():
-    rig, _ = active_rig()
+    rig, _ = Rig.active()
     c = rig.run([rig.steering_frame(unit_state=3), *rig.vehicle_frames()])
     assert c.fault == Fault.STEERING_UNIT_FAULT
     for kw in ({"bus_error": True}, {"tx_failed": True}, {"missed": 3}, {"steering": False}):
@@ -757,7 +746,7 @@ def test_first_fault_code_kept_while_latched():
 
 
 def test_enable_request_off_ramps_out_then_standby():
-    rig, t0 = active_rig(control=True)
+    rig, t0 = Rig.active(control=True)
     rig.control.enable_request = 0
     cs = rig.run_n(N_OUT + 5)
     assert all(not c.record.requested for c in cs)
@@ -771,7 +760,7 @@ def test_enable_request_off_ramps_out_then_standby():
 
 
 def test_preset_manual_gives_zero_torque():
-    rig, t0 = active_rig(control=True)
+    rig, t0 = Rig.active(control=True)
     rig.control.preset = 0
     cs = rig.run_for(1.0)
     assert cs[0].events_named("preset_changed") == [{"preset": "manual"}]
@@ -781,7 +770,7 @@ def test_preset_manual_gives_zero_torque():
 
 @pytest.mark.parametrize("index,factor", [(2, 2.0), (3, 4.0)])
 def test_preset_scales_torque(index, factor):
-    rig, t0 = active_rig(offset=0.8, control=True)
+    rig, t0 = Rig.active(offset=0.8, control=True)
     raw_normal = rig.cycles[-1].record.torque_raw_nm
     rig.control.preset = index
     cs = rig.run_for(1.0)
@@ -797,7 +786,7 @@ def test_preset_scales_torque(index, factor):
 
 
 def test_shutdown_ramps_out():
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
     cs = rig.run_n(N_OUT + 5, shutdown=True)
     assert_ramps_out(cs)
     assert cs[0].sup_state == State.RAMP_OUT
@@ -864,7 +853,7 @@ def test_determinism_same_inputs_same_outputs():
 
 @pure_python_only
 def test_output_checker_in_path_over_bound(monkeypatch):
-    rig, _ = active_rig(control=True)
+    rig, _ = Rig.active(control=True)
     calls = []
 
     def bad_limit(prev, raw, gain, dt, lim, **_kw):
@@ -890,7 +879,7 @@ def test_output_checker_in_path_over_bound(monkeypatch):
 
 @pure_python_only
 def test_output_checker_in_path_rate(monkeypatch):
-    rig, t0 = active_rig()
+    rig, t0 = Rig.active()
 
     def jump_limit(prev, raw, gain, dt, lim, **_kw):
         v = prev - 1.0  # 1 N·m in one cycle: far above 5 N·m/s

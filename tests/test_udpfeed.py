@@ -20,7 +20,7 @@ from hgs_runtime.udpfeed import (CONTROL_SIZE, UDP_VEHICLE_ID, VEHICLE_SIZE, che
                                  encode_control, encode_vehicle, record_of)
 from hgs_runtime.udpsource import UdpSender, UdpSource, open_udp_source
 
-from stepkit import ControlValues, Rig
+from stepkit import Rig
 from udpkit import UdpRig, free_udp_port, record_frame
 
 R = RejectReason
@@ -152,22 +152,12 @@ def test_sequence_rule():
 # the drain, through the step
 
 
-def active_udp_rig(offset: float = 1.0, control: bool = False) -> tuple[UdpRig, float]:
-    rig = UdpRig()
-    if control:
-        rig.control = ControlValues()
-    rig.vehicle.offset = offset
-    c = rig.settle(0.2)
-    assert c.sup_state == State.ACTIVE and abs(c.torque) > 0.3
-    return rig, c.torque
-
-
 def counts(rig) -> dict:
     return {R(i).name: n for i, n in enumerate(rig.state.counts.by_reason) if n}
 
 
 def test_udp_fed_step_guides_like_the_can_fed_one():
-    udp, t_udp = active_udp_rig()
+    udp, t_udp = UdpRig.active()
     can = Rig()
     can.vehicle.offset = 1.0
     t_can = can.settle(0.2).torque
@@ -176,7 +166,7 @@ def test_udp_fed_step_guides_like_the_can_fed_one():
 
 
 def test_can_vehicle_frames_are_not_taken_with_the_udp_feed():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     can = Rig()
     can.vehicle.offset = -3.0
     before = rig.state.counts.unknown
@@ -192,7 +182,7 @@ def test_can_vehicle_frames_are_not_taken_with_the_udp_feed():
     (R.CRC, lambda d: d[:-1] + bytes([d[-1] ^ 0x80])),
 ])
 def test_each_rejection_is_counted_named_and_reported(reason, damage):
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     c = rig.run(vehicle=False, extra=[record_frame(damage(rig.datagram()))])
     assert c.record.rejected == 1 and not c.record.new_vehicle_sample
     assert counts(rig) == {reason.name: 1}
@@ -207,7 +197,7 @@ def test_records_are_input_messages_of_their_own_in_the_integrity_report():
 
     from hgs_runtime.replay.report import add_integrity_report, reason_counts
 
-    rig, _ = active_udp_rig(control=True)
+    rig, _ = UdpRig.active(control=True)
     before = dict(counts(rig))
     bad_vehicle = rig.datagram()[:-4]
     good_control = rig.control_datagram()
@@ -235,7 +225,7 @@ def test_records_are_input_messages_of_their_own_in_the_integrity_report():
     ("yaw_rate", math.nan, R.NON_FINITE), ("speed", -50.0, R.RANGE), ("x", 5e6, R.RANGE),
 ])
 def test_bad_values_never_reach_the_lane_errors(field, value, reason):
-    rig, t0 = active_udp_rig()
+    rig, t0 = UdpRig.active()
     c = rig.run(vehicle=False, extra=[record_frame(rig.datagram(**{field: value}))])
     assert counts(rig) == {reason.name: 1}
     assert math.isfinite(c.record.x_m) and math.isfinite(c.record.speed_mps) and math.isfinite(c.torque)
@@ -243,14 +233,14 @@ def test_bad_values_never_reach_the_lane_errors(field, value, reason):
 
 
 def test_three_bad_datagrams_fault_the_vehicle_feed():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     for _ in range(3):
         c = rig.run(extra=[record_frame(rig.datagram(x=math.nan))])
     assert c.fault == Fault.VEHICLE_INVALID and c.torque == 0.0 and not c.enable
 
 
 def test_duplicated_datagram_is_rejected_as_repeated():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     d = rig.datagram()
     c = rig.run(vehicle=False, extra=[record_frame(d), record_frame(d)])
     assert c.record.new_vehicle_sample and c.record.rejected == 1
@@ -258,7 +248,7 @@ def test_duplicated_datagram_is_rejected_as_repeated():
 
 
 def test_reordered_datagrams_older_one_rejected_jump_counted():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     s = rig.udp_seq
     newer = rig.datagram(seq=s + 1, x=rig.vehicle_xy()[0] + 0.5)
     older = rig.datagram(seq=s)
@@ -272,7 +262,7 @@ def test_frozen_sender_is_cut_within_three_periods():
     """A simulator repeating its last datagram is not fresh: every repeat is rejected, and by
     the third (3 bad of the last 10, or the sample 3 periods old) the command is 0 in that
     very cycle."""
-    rig, t0 = active_udp_rig()
+    rig, t0 = UdpRig.active()
     frozen = rig.datagram()
     c = rig.run(vehicle=False, extra=[record_frame(frozen)])
     assert c.record.new_vehicle_sample and c.torque != 0.0
@@ -285,7 +275,7 @@ def test_frozen_sender_is_cut_within_three_periods():
 
 
 def test_silent_sender_goes_stale_after_three_periods():
-    rig, t0 = active_udp_rig()
+    rig, t0 = UdpRig.active()
     for _ in range(3):
         assert rig.run(vehicle=False).sup_state == State.ACTIVE
     c = rig.run(vehicle=False)
@@ -294,7 +284,7 @@ def test_silent_sender_goes_stale_after_three_periods():
 
 
 def test_burst_after_a_stall_takes_the_newest_and_rejects_nothing():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     rig.run_for(0.5, vehicle=False)  # the simulator stalls: VEHICLE_STALE
     assert rig.cycles[-1].fault == Fault.VEHICLE_STALE
     s = rig.udp_seq + 60  # it kept counting while stalled
@@ -310,7 +300,7 @@ def test_burst_after_a_stall_takes_the_newest_and_rejects_nothing():
 
 
 def test_restarted_simulator_resynchronises_after_a_silence():
-    rig, _ = active_udp_rig()
+    rig, _ = UdpRig.active()
     rig.run_n(5, vehicle=False)
     rig.udp_seq = 0  # a new run of the simulator
     c = rig.run()
@@ -327,7 +317,7 @@ def test_sideslip_is_read_from_the_datagram():
 
 
 def test_control_datagrams_enable_choose_the_preset_and_mark_the_trial():
-    rig, _ = active_udp_rig(control=True)
+    rig, _ = UdpRig.active(control=True)
     rig.mark = 3
     c = rig.run()
     assert c.events_named("trial_mark") == [{"mark": 3}]
@@ -342,7 +332,7 @@ def test_control_datagrams_enable_choose_the_preset_and_mark_the_trial():
 
 
 def test_control_datagram_repeats_are_rejected_and_a_reset_clears_a_fault():
-    rig, _ = active_udp_rig(control=True)
+    rig, _ = UdpRig.active(control=True)
     d = rig.control_datagram()
     c = rig.run(control=False, extra=[record_frame(d, control=True), record_frame(d, control=True)])
     assert counts(rig) == {"REPEATED": 1}
@@ -357,7 +347,7 @@ def test_control_datagram_repeats_are_rejected_and_a_reset_clears_a_fault():
 
 
 def test_can_control_frames_are_not_taken_with_udp_control():
-    rig, _ = active_udp_rig(control=True)
+    rig, _ = UdpRig.active(control=True)
     can = Rig()
     before = rig.state.counts.unknown
     c = rig.run(extra=[can.control_frame(enable_request=0)])
