@@ -35,7 +35,9 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Iterable, Sequence
 
-from hgs_runtime.config import load_config
+import pytest
+
+from hgs_runtime.config import ConfigError, load_config
 from hgs_runtime.protocol import MessageCodec, RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.step import CycleInputs, CycleOutputs, CycleRecord, Frame, StepState, initial_state, step
@@ -50,6 +52,14 @@ def _params(overrides: tuple[str, ...]):
 def params_for(overrides: Iterable[str] = ()):
     """StepParams of ``config/default.yaml`` with ``--set``-style overrides (cached)."""
     return _params(tuple(overrides))
+
+
+def config_error(overrides: Iterable[str]) -> ConfigError:
+    """The error ``load_config`` refuses ``config/default.yaml`` with under ``overrides`` (the
+    test fails when it takes them)."""
+    with pytest.raises(ConfigError) as ei:
+        load_config(overrides=list(overrides))
+    return ei.value
 
 
 # ---------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from hgs_runtime.command import CommandState
 from hgs_runtime.step import StepState
 from hgs_runtime.supervisor import State
 
-from stepkit import ControlValues, Rig
+from stepkit import ControlValues, Rig, config_error
 
 
 def test_silent_control_message_withdraws_the_request():
@@ -104,9 +104,7 @@ def test_command_signal_layouts_that_cannot_mean_what_they_say_are_refused(tmp_p
     (["watchdog.stale_periods=1"], "watchdog.stale_periods"),
 ])
 def test_inconsistent_timing_settings_are_refused(overrides, key):
-    with pytest.raises(ConfigError) as ei:
-        load_config(overrides=overrides)
-    assert ei.value.key == key
+    assert config_error(overrides).key == key
 
 
 def test_course_offset_limit_must_exceed_the_lane_change_boundary():

@@ -20,7 +20,7 @@ from hgs_runtime.udpfeed import (CONTROL_SIZE, UDP_VEHICLE_ID, VEHICLE_SIZE, che
                                  encode_control, encode_vehicle, record_of)
 from hgs_runtime.udpsource import UdpSender, UdpSource, open_udp_source
 
-from stepkit import Rig
+from stepkit import Rig, config_error
 from udpkit import UdpRig, free_udp_port, record_frame
 
 R = RejectReason
@@ -454,9 +454,7 @@ def test_port_in_use_exits_2_with_one_line(capsys):
     (["udp.vehicle_port=70000"], "udp.vehicle_port"),
 ])
 def test_udp_config_errors(overrides, key):
-    with pytest.raises(ConfigError) as e:
-        load_config(overrides=overrides)
-    assert e.value.key == key
+    assert config_error(overrides).key == key
 
 
 def test_other_bind_address_needs_and_takes_the_allowed_senders():
