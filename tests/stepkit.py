@@ -157,6 +157,13 @@ def _flip_crc(codec: MessageCodec, payload: bytes) -> bytes:
     return le.to_bytes(n, "little")
 
 
+def overridden(defaults: dict, values: dict, what: str) -> dict:
+    """``defaults`` with ``values`` in their place (each a key of ``defaults``: a misspelt one fails)."""
+    unknown = set(values) - set(defaults)
+    assert not unknown, f"unknown {what} values {unknown}"
+    return {**defaults, **values}
+
+
 class Rig:
     """Holds params and state of the step and builds its input frames."""
 
@@ -191,6 +198,18 @@ class Rig:
         mod = codec.counter_modulus() or 1
         return (attr_value if counter is None else counter) % mod
 
+    def _frame(self, codec: MessageCodec, vals: dict, own_counter: int, counter: int | None, advance: bool,
+               corrupt: str | None, *sequence: int) -> tuple[Frame, int]:
+        """A frame of ``codec`` carrying ``vals``, with ``counter`` (None: the rig's ``own_counter``
+        for the message), damaged as ``corrupt`` says; and the rig's counter for the message's next
+        frame (one on with ``advance``)."""
+        c = self._counter(codec, own_counter, counter)
+        payload = codec.encode([vals[n] for n in codec.logical], c, *sequence)
+        if advance and codec.counter is not None:
+            own_counter = (c + 1) % codec.counter_modulus()
+        payload, dlc = self._damage(codec, payload, corrupt)
+        return Frame(codec.frame_id, payload, dlc, codec.is_extended), own_counter
+
     @staticmethod
     def _damage(codec: MessageCodec, payload: bytes, corrupt: str | None) -> tuple[bytes, int]:
         if corrupt is None:
@@ -206,17 +225,10 @@ class Rig:
     def steering_frame(self, *, counter: int | None = None, corrupt: str | None = None,
                        advance: bool = True, **values) -> Frame:
         """A steering-unit frame; ``values`` (SI) override ``rig.steer`` for this frame."""
-        sc = self.protocol.steering
-        vals = self.steer.as_dict()
-        unknown = set(values) - set(vals)
-        assert not unknown, f"unknown steering values {unknown}"
-        vals.update(values)
-        c = self._counter(sc, self.steer_counter, counter)
-        payload = sc.encode([vals[n] for n in sc.logical], c)
-        if advance and sc.counter is not None:
-            self.steer_counter = (c + 1) % sc.counter_modulus()
-        payload, dlc = self._damage(sc, payload, corrupt)
-        return Frame(sc.frame_id, payload, dlc, sc.is_extended)
+        vals = overridden(self.steer.as_dict(), values, "steering")
+        frame, self.steer_counter = self._frame(self.protocol.steering, vals, self.steer_counter, counter, advance,
+                                                corrupt)
+        return frame
 
     def vehicle_xy(self) -> tuple[float, float, float]:
         v = self.vehicle
@@ -232,21 +244,16 @@ class Rig:
         ``values`` (x, y, yaw, speed, yaw_rate, sideslip, turn_signal) override."""
         x, y, yaw = self.vehicle_xy()
         v = self.vehicle
-        vals = {"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "speed": v.speed,
-                "yaw_rate": v.yaw_rate, "sideslip": v.sideslip, "turn_signal": v.turn_signal}
-        unknown = set(values) - set(vals)
-        assert not unknown, f"unknown vehicle values {unknown}"
-        vals.update(values)
+        vals = overridden({"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "speed": v.speed,
+                           "yaw_rate": v.yaw_rate, "sideslip": v.sideslip, "turn_signal": v.turn_signal},
+                          values, "vehicle")
         s = self.seq if seq is None else seq
         out = []
         for i, vc in enumerate(self.protocol.vehicle):
             si = s if seqs is None else seqs[i]
-            c = self._counter(vc, self.veh_counters[i], None)
-            payload = vc.encode([vals[n] for n in vc.logical], c, si)
-            if advance and vc.counter is not None:
-                self.veh_counters[i] = (c + 1) % vc.counter_modulus()
-            payload, dlc = self._damage(vc, payload, (corrupt or {}).get(i))
-            out.append(Frame(vc.frame_id, payload, dlc, vc.is_extended))
+            frame, self.veh_counters[i] = self._frame(vc, vals, self.veh_counters[i], None, advance,
+                                                      (corrupt or {}).get(i), si)
+            out.append(frame)
         if advance and seq is None and seqs is None:
             self.seq = (self.seq + 1) % self._seq_modulus()
         return out
@@ -260,16 +267,9 @@ class Rig:
         """A control frame; ``values`` override ``rig.control`` (or the defaults)."""
         cc = self.protocol.control
         assert cc is not None, "the protocol has no control message"
-        vals = (self.control or ControlValues()).as_dict()
-        unknown = set(values) - set(vals)
-        assert not unknown, f"unknown control values {unknown}"
-        vals.update(values)
-        c = self._counter(cc, self.ctrl_counter, counter)
-        payload = cc.encode([vals[n] for n in cc.logical], c)
-        if advance and cc.counter is not None:
-            self.ctrl_counter = (c + 1) % cc.counter_modulus()
-        payload, dlc = self._damage(cc, payload, corrupt)
-        return Frame(cc.frame_id, payload, dlc, cc.is_extended)
+        vals = overridden((self.control or ControlValues()).as_dict(), values, "control")
+        frame, self.ctrl_counter = self._frame(cc, vals, self.ctrl_counter, counter, advance, corrupt)
+        return frame
 
     def command_frame(self, torque: float = 1.0, enable: bool = True) -> Frame:
         """A torque command as another controller on the bus would send it."""

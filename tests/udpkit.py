@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import socket
 
-from stepkit import ControlValues, Rig
+from stepkit import ControlValues, Rig, overridden
 
 from hgs_runtime.frames import Frame
 from hgs_runtime.udpfeed import UDP_CONTROL_ID, UDP_VEHICLE_ID, encode_control, encode_vehicle, record_of
@@ -38,11 +38,9 @@ class UdpRig(Rig):
         sideslip, turn_signal, sim_time)."""
         x, y, yaw = self.vehicle_xy()
         v = self.vehicle
-        vals = {"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "speed": v.speed, "yaw_rate": v.yaw_rate,
-                "sideslip": None, "turn_signal": v.turn_signal, "sim_time": self.t}
-        unknown = set(values) - set(vals)
-        assert not unknown, f"unknown vehicle values {unknown}"
-        vals.update(values)
+        vals = overridden({"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "speed": v.speed,
+                           "yaw_rate": v.yaw_rate, "sideslip": None, "turn_signal": v.turn_signal, "sim_time": self.t},
+                          values, "vehicle")
         s = self.udp_seq if seq is None else seq
         if advance and seq is None:
             self.udp_seq += 1
