@@ -373,6 +373,20 @@ def test_send_failure_is_counted_and_faults_the_next_cycle(rigs, n_fail):
 # missed cycles are skipped, not caught up
 
 
+def skipped_after(rig, cycle: int, at_least: int):
+    """The record of the cycle that ran after ``cycle``: it skipped ``at_least`` deadlines and
+    says how many, and every cycle of the run either ran or was skipped and counted."""
+    st = rig.loop.stats
+    recs = rig.runner.records
+    i = next(i for i, r in enumerate(recs) if r.cycle == cycle)
+    nxt = recs[i + 1]
+    assert nxt.missed >= at_least
+    assert nxt.cycle == cycle + nxt.missed + 1
+    assert st.missed == sum(r.missed for r in recs)
+    assert recs[-1].cycle + 1 == st.cycles + st.missed
+    return nxt
+
+
 def test_missed_cycles_are_skipped_with_a_controlled_clock(rigs):
     offset = [0.0]
     jump = {}
@@ -398,17 +412,10 @@ def test_missed_cycles_are_skipped_with_a_controlled_clock(rigs):
         assert wait_until(lambda: len(rig.commands(after=jump["t"])) >= 10, 2.0)
         rig.runner.stop()
 
-        st = rig.loop.stats
-        recs = rig.runner.records
-        i = next(i for i, r in enumerate(recs) if r.cycle == jump["cycle"])
-        nxt = recs[i + 1]
         # at least the 5 jumped-over deadlines are skipped (more only if the machine
         # also delayed the thread), and every skipped cycle is counted
-        assert nxt.missed >= 5
-        assert nxt.cycle == jump["cycle"] + nxt.missed + 1
-        assert st.missed == sum(r.missed for r in recs)
-        assert recs[-1].cycle + 1 == st.cycles + st.missed
-        assert rig.loop.state.counts.missed == st.missed
+        nxt = skipped_after(rig, jump["cycle"], 5)
+        assert rig.loop.state.counts.missed == rig.loop.stats.missed
         # >= deadline_misses_to_fault misses in the window: the watchdog faults
         assert nxt.fault == Fault.DEADLINE_MISSED and not nxt.enable and nxt.guidance_torque_nm == 0.0
         # no catch-up burst: within one period after the jump, the skipped-to cycle
@@ -438,15 +445,8 @@ def test_a_stalled_cycle_is_skipped_not_caught_up(rigs):
         assert wait_until(lambda: len(rig.commands(after=stall["end"])) >= 10, 2.0)
         rig.runner.stop()
 
-        st = rig.loop.stats
-        recs = rig.runner.records
-        i = next(i for i, r in enumerate(recs) if r.cycle == stall["cycle"])
-        nxt = recs[i + 1]
         # 50 ms is 6 periods: 5 deadlines passed while stalled (more on a loaded machine)
-        assert nxt.missed >= 5
-        assert nxt.cycle == stall["cycle"] + nxt.missed + 1
-        assert st.missed == sum(r.missed for r in recs)
-        assert recs[-1].cycle + 1 == st.cycles + st.missed  # every cycle either ran or was skipped
+        nxt = skipped_after(rig, stall["cycle"], 5)
         burst = rig.commands(after=stall["end"], before=stall["end"] + PERIOD / 2)
         assert len(burst) <= 2, f"{len(burst)} command frames within half a period after the stall"
         assert nxt.fault == Fault.DEADLINE_MISSED
