@@ -36,6 +36,8 @@ from hgs_runtime.live import LiveLoop, open_bus
 from hgs_runtime.protocol import MessageCodec, RejectReason
 from hgs_runtime.runtime import build_params
 
+from stepkit import command_payload
+
 PERIOD = 1.0 / 120.0
 SPEED = 60.0 / 3.6  # m/s, the chapter-4 course speed
 
@@ -328,10 +330,7 @@ class FakeUnit:
             self._seq = (self._seq + 1) % (p.vehicle[0].sequence.mask + 1)
         if self.foreign_command:
             c = p.command
-            vals = [0.0] * len(c.logical)
-            vals[c.logical.index("torque_request")] = self.FOREIGN_TORQUE
-            vals[c.logical.index("enable")] = 1.0
-            payload = c.encode(vals, self._foreign_counter)
+            payload = command_payload(c, self.FOREIGN_TORQUE, True, self._foreign_counter)
             self._foreign_counter = (self._foreign_counter + 1) % c.counter_modulus()
             with self._lock:
                 self.foreign_payloads.add(payload)

@@ -157,6 +157,15 @@ def _flip_crc(codec: MessageCodec, payload: bytes) -> bytes:
     return le.to_bytes(n, "little")
 
 
+def command_payload(codec: MessageCodec, torque: float, enable: bool, counter: int) -> bytes:
+    """A torque command's payload as a controller encodes it with ``codec`` (its enable, where it has one)."""
+    vals = [0.0] * len(codec.logical)
+    vals[codec.logical.index("torque_request")] = torque
+    if "enable" in codec.logical:
+        vals[codec.logical.index("enable")] = 1.0 if enable else 0.0
+    return codec.encode(vals, counter)
+
+
 def overridden(defaults: dict, values: dict, what: str) -> dict:
     """``defaults`` with ``values`` in their place (each a key of ``defaults``: a misspelt one fails)."""
     unknown = set(values) - set(defaults)
@@ -274,11 +283,7 @@ class Rig:
     def command_frame(self, torque: float = 1.0, enable: bool = True) -> Frame:
         """A torque command as another controller on the bus would send it."""
         cc = self.protocol.command
-        vals = [0.0] * len(cc.logical)
-        vals[cc.logical.index("torque_request")] = torque
-        if "enable" in cc.logical:
-            vals[cc.logical.index("enable")] = 1.0 if enable else 0.0
-        payload = cc.encode(vals, self.foreign_counter)
+        payload = command_payload(cc, torque, enable, self.foreign_counter)
         if cc.counter is not None:
             self.foreign_counter = (self.foreign_counter + 1) % cc.counter_modulus()
         return Frame(cc.frame_id, payload, cc.length, cc.is_extended)

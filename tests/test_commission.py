@@ -45,18 +45,11 @@ from hgs_runtime.sim.node import Injection, build_node
 from hgs_runtime.supervisor import Fault
 
 from clikit import hgs
-from stepkit import Rig
+from stepkit import Rig, command_payload
 from livekit import PERIOD, make_config, new_channel
 
 TH = Thresholds()
 DEG = math.pi / 180.0
-
-
-def cmd_payload(codec, torque, enable, counter):
-    vals = [0.0] * len(codec.logical)
-    vals[codec.logical.index("torque_request")] = torque
-    vals[codec.logical.index("enable")] = 1.0 if enable else 0.0
-    return codec.encode(vals, counter)
 
 
 # ---------------------------------------------------------------------------
@@ -76,7 +69,7 @@ def motor_torque_after(setup, *injections, torque=1.0, cycles=60):
     for k in range(cycles):
         t = k * PERIOD
         node.frames(t)
-        node.receive(c.frame_id, cmd_payload(c, torque, True, k % 16), 8, t)
+        node.receive(c.frame_id, command_payload(c, torque, True, k % 16), 8, t)
         node.advance(PERIOD)
     return node.plant.state.motor_torque, node
 
@@ -101,10 +94,10 @@ def test_command_latency_holds_each_command_back(setup):
     cfg, params = setup
     node = build_node(cfg, params, injections=[Injection("command-latency", 0.0)])
     c = params.protocol.command
-    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 1.0, True, 0), 8, 0.0)
     assert node.applied_command(0.039) == (0.0, False)  # nothing yet: the 40 ms have not passed
     assert node.applied_command(0.040) == (1.0, True)
-    node.receive(c.frame_id, cmd_payload(c, -0.5, True, 1), 8, 0.05)
+    node.receive(c.frame_id, command_payload(c, -0.5, True, 1), 8, 0.05)
     assert node.applied_command(0.08) == (1.0, True)  # the newer command is still on its way
     assert node.applied_command(0.09) == (-0.5, True)
     # the unit's own timeout counts from when a command took effect

@@ -30,6 +30,7 @@ from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.emulator import Emulator
 from hgs_runtime.sim.node import Injection, build_node
 
+from stepkit import command_payload
 from livekit import (
     PERIOD,
     SPEED,
@@ -603,24 +604,17 @@ def make_node(setup, *injections):
     return build_node(cfg, params, injections=[Injection.parse(s) for s in injections]), params.protocol.command
 
 
-def cmd_payload(codec, torque, enable, counter):
-    vals = [0.0] * len(codec.logical)
-    vals[codec.logical.index("torque_request")] = torque
-    vals[codec.logical.index("enable")] = 1.0 if enable else 0.0
-    return codec.encode(vals, counter)
-
-
 def test_node_times_out_50_ms_after_the_last_valid_command(setup):
     node, c = make_node(setup)
     assert node.applied_command(0.0) == (0.0, False)  # nothing received yet
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     for k in range(0, 7):  # up to 6 periods = 50 ms: still applied
         assert node.applied_command(k * PERIOD) == (2.0, True), k
     assert node.applied_command(7 * PERIOD) == (0.0, False)  # 58.3 ms > 50 ms
     assert node.applied_command(8 * PERIOD) == (0.0, False)
     assert node.counters.timeouts == 1
     # a new valid command (next counter) engages again at once
-    node.receive(c.frame_id, cmd_payload(c, -1.5, True, 1), 8, 9 * PERIOD)
+    node.receive(c.frame_id, command_payload(c, -1.5, True, 1), 8, 9 * PERIOD)
     assert node.applied_command(9 * PERIOD) == (-1.5, True)
     assert node.counters.commands_ok == 2 and node.counters.commands_rejected == 0
 
@@ -630,25 +624,25 @@ def test_node_timeout_comes_from_the_config():
     params = build_params(cfg)
     node, c = build_node(cfg, params), params.protocol.command
     assert node.command_timeout_s == 0.1
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     for k in range(0, 13):  # up to 12 periods = 100 ms: still applied
         assert node.applied_command(k * PERIOD) == (2.0, True), k
     assert node.applied_command(13 * PERIOD) == (0.0, False)  # 108.3 ms > 100 ms
     assert node.counters.timeouts == 1
     # the counter rule resynchronises after the same timeout: a jump 90 ms on is still a
     # bad counter, one 110 ms on (a restarted controller) is taken at once
-    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 1), 8, 0.2)
-    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 9), 8, 0.29)
+    node.receive(c.frame_id, command_payload(c, 1.0, True, 1), 8, 0.2)
+    node.receive(c.frame_id, command_payload(c, 1.0, True, 9), 8, 0.29)
     assert node.counters.commands_rejected == 1
-    node.receive(c.frame_id, cmd_payload(c, -1.0, True, 5), 8, 0.41)
+    node.receive(c.frame_id, command_payload(c, -1.0, True, 5), 8, 0.41)
     assert node.applied_command(0.41) == (-1.0, True)
 
 
 def test_node_timeout_is_measured_from_the_last_valid_frame(setup):
     node, c = make_node(setup)
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     for k in range(1, 10):  # bad frames keep coming, but they do not refresh the timeout
-        node.receive(c.frame_id, flip_crc(c, cmd_payload(c, 2.0, True, 1)), 8, k * PERIOD)
+        node.receive(c.frame_id, flip_crc(c, command_payload(c, 2.0, True, 1)), 8, k * PERIOD)
     assert node.applied_command(6 * PERIOD) == (2.0, True)
     assert node.applied_command(7 * PERIOD) == (0.0, False)
     assert node.counters.commands_rejected == 9
@@ -656,46 +650,46 @@ def test_node_timeout_is_measured_from_the_last_valid_frame(setup):
 
 def test_node_ignore_timeout_injection_keeps_the_last_command(setup):
     node, c = make_node(setup, "ignore-timeout@0")
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     assert node.applied_command(1.0) == (2.0, True)  # a broken unit, on purpose
     assert node.counters.timeouts == 0
 
 
 def test_node_rejects_bad_command_frames(setup):
     node, c = make_node(setup)
-    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 5), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 1.0, True, 5), 8, 0.0)
     good = node.applied_command(0.0)
     bad = [
-        (flip_crc(c, cmd_payload(c, 3.0, True, 6)), 8),  # CRC
-        (cmd_payload(c, 3.0, True, 6)[:7], 7),  # DLC
-        (cmd_payload(c, 3.0, True, 5), 8),  # counter repeated
-        (cmd_payload(c, 3.0, True, 8), 8),  # counter jumped (frames lost)
+        (flip_crc(c, command_payload(c, 3.0, True, 6)), 8),  # CRC
+        (command_payload(c, 3.0, True, 6)[:7], 7),  # DLC
+        (command_payload(c, 3.0, True, 5), 8),  # counter repeated
+        (command_payload(c, 3.0, True, 8), 8),  # counter jumped (frames lost)
     ]
     for i, (data, dlc) in enumerate(bad, 1):
         node.receive(c.frame_id, data, dlc, 0.001 * i)
         assert node.applied_command(0.001 * i) == good
         assert node.counters.commands_rejected == i
-    node.receive(0x123, cmd_payload(c, 3.0, True, 9), 8, 0.01)  # another id: not a command at all
+    node.receive(0x123, command_payload(c, 3.0, True, 9), 8, 0.01)  # another id: not a command at all
     assert node.counters.commands_rejected == 4 and node.counters.commands_ok == 1
-    node.receive(c.frame_id, cmd_payload(c, 3.0, True, 9), 8, 0.01)  # in step with the last seen
+    node.receive(c.frame_id, command_payload(c, 3.0, True, 9), 8, 0.01)  # in step with the last seen
     assert node.applied_command(0.01) == (3.0, True)
 
 
 def test_node_motor_lag_clamp_and_disable(setup):
     node, c = make_node(setup)
     t = 0.0
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, t)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, t)
     node.frames(t)
     node.advance(PERIOD)
     assert node.plant.state.motor_torque == pytest.approx(2.0 * (1 - math.exp(-PERIOD / MOTOR_TAU)), rel=1e-9)
     for k in range(1, 40):  # 8 N·m asked, the unit clamps at its own 6 N·m
         t = k * PERIOD
-        node.receive(c.frame_id, cmd_payload(c, 8.0, True, k % 16), 8, t)
+        node.receive(c.frame_id, command_payload(c, 8.0, True, k % 16), 8, t)
         node.frames(t)
         node.advance(PERIOD)
     assert node.plant.state.motor_torque == pytest.approx(UNIT_LIMIT, abs=1e-6)
     t = 40 * PERIOD
-    node.receive(c.frame_id, cmd_payload(c, 8.0, False, 40 % 16), 8, t)
+    node.receive(c.frame_id, command_payload(c, 8.0, False, 40 % 16), 8, t)
     assert node.applied_command(t) == (0.0, False)
     node.frames(t)
     node.advance(PERIOD)
@@ -704,16 +698,16 @@ def test_node_motor_lag_clamp_and_disable(setup):
 
 def test_node_non_finite_torque_is_not_applied(setup):
     node, c = make_node(setup)
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 0), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     node.cmd_torque = math.nan  # as if a decoder let one through
     assert node.applied_command(0.0) == (0.0, False)
 
 
 def test_node_resynchronises_the_counter_after_a_timeout(setup):
     node, c = make_node(setup)
-    node.receive(c.frame_id, cmd_payload(c, 2.0, True, 5), 8, 0.0)
+    node.receive(c.frame_id, command_payload(c, 2.0, True, 5), 8, 0.0)
     assert node.applied_command(1.0) == (0.0, False)  # timed out
-    node.receive(c.frame_id, cmd_payload(c, 1.0, True, 0), 8, 1.0)  # a restarted controller
+    node.receive(c.frame_id, command_payload(c, 1.0, True, 0), 8, 1.0)  # a restarted controller
     assert node.applied_command(1.0) == (1.0, True)
 
 
