@@ -223,6 +223,10 @@ class PlantNode:
             delay = 0.0 if lag is None else (lag.value if lag.value is not None else 0.04)
             self._pending.append((t + delay, torque, enable))  # in order, also once the injection ends
             return
+        self._take_command(torque, enable, t)
+
+    def _take_command(self, torque: float, enable: bool | None, t: float) -> None:
+        """A valid command takes effect at ``t`` (``enable`` None: it comes from a further message)."""
         self.cmd_torque = torque
         if enable is not None:
             self.cmd_enable = enable
@@ -233,10 +237,7 @@ class PlantNode:
         pending = self._pending
         while pending and pending[0][0] <= t + 1e-9:
             due, torque, enable = pending.pop(0)
-            self.cmd_torque = torque
-            if enable is not None:
-                self.cmd_enable = enable
-            self.cmd_t = due
+            self._take_command(torque, enable, due)
 
     def _receive_extra(self, arbitration_id: int, data: "bytes | bytearray | memoryview", dlc: int,
                        is_extended: bool) -> None:
