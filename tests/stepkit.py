@@ -36,8 +36,9 @@ from functools import lru_cache
 from typing import Iterable, Sequence
 
 import pytest
+import yaml
 
-from hgs_runtime.config import ConfigError, load_config
+from hgs_runtime.config import ConfigError, config_dir, load_config
 from hgs_runtime.protocol import MessageCodec, RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.step import CycleInputs, CycleOutputs, CycleRecord, Frame, StepState, initial_state, step
@@ -52,6 +53,18 @@ def _params(overrides: tuple[str, ...]):
 def params_for(overrides: Iterable[str] = ()):
     """StepParams of ``config/default.yaml`` with ``--set``-style overrides (cached)."""
     return _params(tuple(overrides))
+
+
+def reference_steering_inline(raw: dict) -> tuple[dict, dict]:
+    """A config's data ``raw`` without a unit profile, the reference profile's steering message
+    mapped in its own protocol section instead; that section's ``signals`` and ``messages``, for
+    the test to map the rest."""
+    profile = yaml.safe_load((config_dir() / "units" / "reference.yaml").read_text())
+    raw["unit"] = None
+    sig, msg = raw["protocol"]["signals"], raw["protocol"]["messages"]
+    sig["steering"] = dict(profile["signals"]["steering"])
+    msg["EPS_Status"] = dict(profile["messages"]["EPS_Status"])
+    return sig, msg
 
 
 def config_error(overrides: Iterable[str]) -> ConfigError:

@@ -17,7 +17,7 @@ from hgs_runtime.config import config_dir, load_config
 from hgs_runtime.runtime import build_params
 from hgs_runtime.supervisor import Fault, Mode, State, Supervision
 
-from stepkit import ControlValues, Rig
+from stepkit import ControlValues, Rig, reference_steering_inline
 
 REFERENCE_DBC = config_dir().parent / "dbc" / "hgs_eps.dbc"
 MOTION_SEQ = ' SG_ TurnSignal : 48|2@1+ (1,0) [0|3] "" HGS\n'
@@ -44,12 +44,7 @@ def _motion_counter(dbc: str) -> str:
 
 def _minimal(raw: dict) -> None:
     """The unit mapped inline (no profile: the config's own protocol section), a torque-only command."""
-    raw["unit"] = None
-    sig, msg = raw["protocol"]["signals"], raw["protocol"]["messages"]
-    sig["steering"] = {"driver_torque": "EPS_Status.DriverTorque", "wheel_angle": "EPS_Status.WheelAngle",
-                       "wheel_rate": "EPS_Status.WheelRate", "motor_torque": "EPS_Status.MotorTorque",
-                       "unit_state": "EPS_Status.UnitState"}
-    msg["EPS_Status"] = {"counter": "Counter", "crc": "CRC"}
+    sig, msg = reference_steering_inline(raw)
     sig["command"] = {"torque_request": "HGS_TorqueCommand.TorqueRequest"}
     msg["HGS_TorqueCommand"] = {}
     sig["status"] = {"state": "HGS_Status.State"}

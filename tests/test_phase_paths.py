@@ -14,7 +14,7 @@ from hgs_runtime.command import CommandLayout, encode_command, encode_extras, re
 from hgs_runtime.config import config_dir, load_config
 from hgs_runtime.runtime import build_params
 
-from stepkit import ControlValues, Rig
+from stepkit import ControlValues, Rig, reference_steering_inline
 
 REFERENCE_DBC = config_dir().parent / "dbc" / "hgs_eps.dbc"
 TORQUE_CMD_ENABLE = ' SG_ Enable : 16|1@1+ (1,0) [0|1] "" EPS\n'
@@ -28,14 +28,9 @@ MODE_SIG = ' SG_ ModeRequest : 24|8@1+ (1,0) [0|255] "" EPS\n'
 def _params(tmp_path: Path, dbc_edit, command: dict, messages: dict):
     raw = yaml.safe_load((config_dir() / "default.yaml").read_text())
     (tmp_path / "eps.dbc").write_text(dbc_edit(REFERENCE_DBC.read_text()))
-    raw["unit"] = None
     raw["protocol"]["dbc"] = str(tmp_path / "eps.dbc")
-    sig, msg = raw["protocol"]["signals"], raw["protocol"]["messages"]
     # the reference unit mapped inline (as its profile maps it), the command as the test gives it
-    sig["steering"] = {"driver_torque": "EPS_Status.DriverTorque", "wheel_angle": "EPS_Status.WheelAngle",
-                       "wheel_rate": "EPS_Status.WheelRate", "motor_torque": "EPS_Status.MotorTorque",
-                       "unit_state": "EPS_Status.UnitState"}
-    msg["EPS_Status"] = {"counter": "Counter", "crc": "CRC"}
+    sig, msg = reference_steering_inline(raw)
     sig["command"] = command
     msg.update(messages)
     path = tmp_path / "layout.yaml"
