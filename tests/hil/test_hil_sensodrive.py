@@ -16,6 +16,7 @@ own DBC files (the unit's and the runtime's), not with the runtime's codecs:
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -26,10 +27,18 @@ from hgs_runtime.supervisor import Fault, State
 
 from . import hilkit as hk
 
-RATE_HZ = 20.0  # the loop, the emulated unit and the observer share this process's CPU in the guest
+# the loop, the emulated unit and the observer share this process's CPU, in the emulated guest one CPU
+RATE_HZ = 10.0 if hk.IN_GUEST else 20.0
 GUEST_SETS = ["live.spin_s=0", "watchdog.deadline_misses_to_fault=120", "watchdog.deadline_miss_window_cycles=120",
               # the unit's own command timeout: 4 periods at this rate (the protocol's 50 ms is one)
-              "sim.unit_command_timeout_s=0.2", "sim.pulse=false"]
+              f"sim.unit_command_timeout_s={min(1.0, 4 / RATE_HZ):g}", "sim.pulse=false",
+              # the lane-error differentiator restarts after gaps longer than this: at least two periods
+              f"guidance.max_derivative_dt_s={max(0.1, 2.5 / RATE_HZ):g}"]
+# The emulated unit stands for hardware of its own, which the runtime's CPU load cannot delay: its
+# thread runs SCHED_FIFO where permitted (root in the guest) and takes the GIL within this long
+# (as hgs run's embedded emulator does beside its loop).
+UNIT_PRIORITY = hk.PLANT_PRIORITY
+GIL_SWITCH_S = 0.0005
 MODE, TORQUE, STATE, MEASUREMENT = 0x200, 0x201, 0x210, 0x211
 ON, TRANSITION, OFF = 0x14, 0x12, 0x10
 
@@ -58,7 +67,8 @@ class Rig:
         self.status_id = self.runtime_db.get_message_by_name("HGS_Status").frame_id
         self.node = build_node(self.cfg, self.params)
         unit_bus = make_bus(can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (MODE, TORQUE)])
-        self.plant = Emulator(self.node, unit_bus, self.params.period, phase=PHASE_EMBEDDED)
+        self.plant = Emulator(self.node, unit_bus, self.params.period, phase=PHASE_EMBEDDED,
+                              fifo_priority=UNIT_PRIORITY)
         self.loop_bus = open_bus(self.cfg.bus, self.params.protocol)
         self.events: list[str] = []
         self.loop = LiveLoop(self.params, self.loop_bus, self.cfg.live, self.cfg.watchdog.late_threshold_s,
@@ -67,8 +77,10 @@ class Rig:
         self.tap = FrameRecorder(make_bus(), "observer", rcvbuf=1 << 22).start()
         self.loop_thread = threading.Thread(target=self.loop.run, daemon=True)
         self.plant_thread = threading.Thread(target=self.plant.run, daemon=True)
+        self.switch_interval = sys.getswitchinterval()
 
     def start(self) -> None:
+        sys.setswitchinterval(GIL_SWITCH_S)
         self.plant_thread.start()
         self.loop_thread.start()
 
@@ -82,14 +94,16 @@ class Rig:
         return self.decoded(self.status_id, self.runtime_db)
 
     def wait_active(self, seconds: float = 1.0, timeout: float = 30.0) -> None:
-        """Until the last ``seconds`` of status frames all say ACTIVE."""
+        """Until the last ``seconds`` of status frames all say ACTIVE (only those decoded: the
+        guest's one CPU is the loop's and the unit's)."""
         n = int(seconds * RATE_HZ)
         deadline = time.monotonic() + hk.scaled(timeout)
         while time.monotonic() < deadline:
-            last = [s["State"] for _, s in self.statuses()[-n:]]
+            last = [self.runtime_db.decode_message(self.status_id, bytes(m.data), decode_choices=False)["State"]
+                    for m in self.tap.frames(self.status_id)[-n:]]
             if len(last) == n and all(v == State.ACTIVE for v in last):
                 return
-            time.sleep(0.1)
+            time.sleep(0.25)
         pytest.fail(f"guidance never ACTIVE for {seconds} s; unit events {self.events}, "
                     f"modes sent {changes(m['ModeRequest'] for _, m in self.decoded(MODE))}")
 
@@ -101,6 +115,7 @@ class Rig:
                 th.join(timeout=5.0)
         self.tap.stop()
         self.loop_bus.shutdown()
+        sys.setswitchinterval(self.switch_interval)
 
 
 def changes(values) -> list:
