@@ -146,6 +146,17 @@ def _print_comparison(cmp_: dict) -> None:
         print("first divergence         none: identical commands")
     else:
         print("first divergence         (no recorded commands to compare)")
+    messages = cmp_.get("messages", {})
+    if len(messages) > 1:  # a unit with several command messages: each on its own line
+        width = max(24, *(len(name) + 9 for name in messages))
+        for name, m in messages.items():
+            line = f"{'message ' + name:<{width}} {m['id']}: {m['compared']} compared, {m['differing']} differing"
+            first = m["first_divergence"]
+            if first:
+                line += (f", first at cycle {first['cycle']} (t={first['t_s']:.3f} s): recorded "
+                         f"{first['recorded_payload']}, replayed {first['replayed_payload']} "
+                         f"(bytes {', '.join(map(str, first['differing_bytes']))})")
+            print(line)
 
 
 def _record_senders(cfg) -> dict:

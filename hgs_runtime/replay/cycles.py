@@ -4,8 +4,13 @@ The recorder logs per cycle the received frames (``is_rx=True``) and then the ru
 command and status frames (``is_rx=False``). Received frames accumulate; a *sent* frame
 with the command ID closes a cycle and the status frame after it belongs to the same cycle
 (a status without a command: that cycle's command send failed, so the next cycle gets
-``tx_failed``). The cycle index comes from the status frame's MissedCycles (cumulative,
-mod 256): ``k_j = k_{j-1} + 1 + ΔMissed``, and ΔLateCycles gives ``CycleInputs.late``.
+``tx_failed``). A unit with further command messages (``protocol.command_extra``, e.g. a mode
+request beside the torque) has them sent after the command and before the status: each such
+frame belongs to the cycle its command opened (one sent while no command is open, its command
+send having failed, to the cycle the next status opens), and ``Cycles.extra`` keeps them per
+cycle for the comparison; a cycle without one of them had that send fail, so the next cycle
+gets ``tx_failed`` too, as live. The cycle index comes from the status frame's MissedCycles
+(cumulative, mod 256): ``k_j = k_{j-1} + 1 + ΔMissed``, and ΔLateCycles gives ``CycleInputs.late``.
 Without a status frame in (nearly) every cycle the command timestamps are rounded to the
 120 Hz grid instead (late flags are then unknown and taken as false). A log without any
 sent command frames is cut into cycles on the grid of the received frames' timestamps.
@@ -15,7 +20,7 @@ Direction: a frame with the command ID is the runtime's own only when it is mark
 (``is_rx=False``); a *received* frame with the command ID is a foreign controller's and
 goes into the step's frames (which faults as live). A log without direction flags (every
 frame marked received, e.g. a plain ``candump -l``) cannot tell them apart: there, every
-frame with the command or status ID is taken as the runtime's own.
+frame with the command, a further command or the status ID is taken as the runtime's own.
 
 Error frames in the log are passed to the step (which treats them as bus errors).
 """
@@ -23,7 +28,7 @@ Error frames in the log are passed to the step (which treats them as bus errors)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from operator import itemgetter
 
 from .layout import ReplayLayout, layout_of
@@ -48,8 +53,12 @@ class Cycles:
     index_source: str = INDEX_FROM_STATUS
     final_frame: bytes | None = None
     trailing_frames: int = 0
-    own_other: int = 0  # runtime frames with neither the command nor the status ID
+    own_other: int = 0  # runtime frames with neither a command nor the status ID
     foreign_commands: int = 0
+    # per cycle, the recorded payloads of the further command messages (ReplayLayout.extra_ids), in
+    # their order (None: not in the log); empty when the protocol has none or the log no commands
+    extra: list = field(default_factory=list)
+    final_extra: tuple = ()  # the final zero frame's further command messages (None: not in the log)
 
 
 def frame_columns(log: LogData):
@@ -80,7 +89,7 @@ def cut_cycles(lay: ReplayLayout, log: LogData) -> Cycles:
     with gc_paused():
         rx, own, foreign = _directions(lay, log)
         if _alternates(lay, log, own):
-            c = _split_alternating(log.frames, own)
+            c = _split_alternating(log.frames, own, len(lay.extra_ids))
         else:
             c = _split_any(lay, log.frames, own)
         c.foreign_commands = foreign
@@ -100,42 +109,63 @@ def _directions(lay: ReplayLayout, log: LogData):
     ids, _ext, err = frame_columns(log)
     rx = np.frombuffer(bytes(log.rx), dtype=np.uint8).astype(bool) if len(log.rx) else np.zeros(0, bool)
     if not log.has_direction:
-        rx = ~(((ids == lay.command_id) | (ids == lay.status_id)) & ~err)
+        own = (ids == lay.command_id) | (ids == lay.status_id)
+        for fid in lay.extra_ids:
+            own |= ids == fid
+        rx = ~(own & ~err)
     foreign = int(np.count_nonzero(rx & (ids == lay.command_id)))
     return rx, np.flatnonzero(~rx), foreign
 
 
 def _alternates(lay: ReplayLayout, log: LogData, own) -> bool:
     """The runtime's frames are command, status, command, status, ... with each status
-    right after its command (the recorder's own layout)."""
+    right after its command (the recorder's own layout); with further command messages,
+    command, its further messages in their order, status, ... The last group may stop
+    short of its status (the final zero frame: a command and its further messages)."""
     import numpy as np
 
     if lay.status_id < 0 or own.size < 2:
         return False
     oid = frame_columns(log)[0][own]
+    pattern = (lay.command_id, *lay.extra_ids, lay.status_id)
+    s = len(pattern)
     m = int(own.size)
-    h = m // 2
-    return (bool(np.all(oid[0:2 * h:2] == lay.command_id)) and bool(np.all(oid[1:2 * h:2] == lay.status_id))
-            and bool(np.all(own[1:2 * h:2] == own[0:2 * h:2] + 1))
-            and (m % 2 == 0 or int(oid[-1]) == lay.command_id))
+    h = m // s * s
+    if not bool(np.all(own[s - 1:h:s] == own[0:h:s] + (s - 1))):  # each group's frames back to back
+        return False
+    if not all(bool(np.all(oid[i:h:s] == fid)) for i, fid in enumerate(pattern)):
+        return False
+    return all(int(oid[h + i]) == pattern[i] for i in range(m - h))
 
 
-def _split_alternating(frames: list, own) -> Cycles:
-    """Cycles of an alternating log (see :func:`_alternates`), without a Python loop per frame."""
-    cp = own[0::2].tolist()
-    sp = own[1::2].tolist()
+def _split_alternating(frames: list, own, n_extra: int = 0) -> Cycles:
+    """Cycles of an alternating log (see :func:`_alternates`), without a Python loop per frame;
+    ``n_extra`` further command messages after each command."""
+    s = 2 + n_extra
+    cp = own[0::s].tolist()
+    sp = own[s - 1::s].tolist()
     starts = [0] + [i + 1 for i in sp[: len(cp) - 1]]
     c = Cycles([frames[a:b] for a, b in zip(starts, cp)], [frames[i][1] for i in cp],
                [frames[i][1] for i in sp] + [None] * (len(cp) - len(sp)), [frames[i][5] for i in cp],
                [], [], [], [])
+    if n_extra:
+        columns = []
+        for i in range(n_extra):
+            col = [frames[p][1] for p in own[1 + i::s].tolist()]
+            columns.append(col + [None] * (len(cp) - len(col)))
+        c.extra = list(zip(*columns))
     c.trailing_frames = len(frames) - int(own[-1]) - 1
     return c
 
 
 def _split_any(lay: ReplayLayout, frames: list, own) -> Cycles:
     """Cycles of any order of runtime frames: lost commands or statuses, received frames
-    between a command and its status (they belong to the next cycle), other own frames."""
+    between a command and its status (they belong to the next cycle), other own frames;
+    further command messages to the cycle of the command before them (see the module text)."""
     c = Cycles([], [], [], [], [], [], [], [])
+    extra_at = {fid: i for i, fid in enumerate(lay.extra_ids)}
+    no_extra = (None,) * len(extra_at)
+    pending = list(no_extra)  # further command messages sent while no command was open
     last_open = False  # the last cycle has a command and still waits for its status
     carry: list = []  # received frames before a runtime frame that is neither command nor status
     start = 0  # first received frame not yet in a cycle
@@ -150,17 +180,26 @@ def _split_any(lay: ReplayLayout, frames: list, own) -> Cycles:
             c.cmd.append(f[1] if is_cmd else None)
             c.status.append(None if is_cmd else f[1])
             c.t_rec.append(f[5])
+            if extra_at:
+                if is_cmd:  # further messages of a cycle whose command and status were both lost
+                    c.own_other += len(pending) - pending.count(None)
+                c.extra.append(list(no_extra) if is_cmd else pending)
+                pending = list(no_extra)
             last_open = is_cmd
         elif fid == lay.status_id:
             c.status[-1] = f[1]
             if pos > start:  # received frames between command and status: the next cycle's
                 carry += frames[start:pos]
             last_open = False
+        elif fid in extra_at:
+            (c.extra[-1] if last_open else pending)[extra_at[fid]] = f[1]
+            carry += frames[start:pos]
         else:
             c.own_other += 1
             carry += frames[start:pos]
         start = pos + 1
     c.trailing_frames = len(carry) + len(frames) - start
+    c.extra = [tuple(e) for e in c.extra]
     return c
 
 
@@ -174,6 +213,8 @@ def _take_final_frame(lay: ReplayLayout, c: Cycles) -> None:
         c.trailing_frames += len(c.frames.pop())
         c.status.pop()
         c.t_rec.pop()
+        if c.extra:
+            c.final_extra = tuple(c.extra.pop())
 
 
 def _index_cycles(lay: ReplayLayout, c: Cycles) -> None:
@@ -187,7 +228,7 @@ def _index_cycles(lay: ReplayLayout, c: Cycles) -> None:
         c.index_source = INDEX_FROM_COMMANDS
         return
     if (with_status == n and lay.status_length == 8 and None not in c.cmd
-            and all(len(s) == 8 for s in c.status)):
+            and all(len(s) == 8 for s in c.status) and not any(None in e for e in c.extra)):
         _index_from_status_counts(lay, c)
     else:
         _index_from_status_frames(lay, c)
@@ -239,8 +280,9 @@ def _index_from_status_frames(lay: ReplayLayout, c: Cycles) -> None:
         c.missed.append(dm)
         c.late.append(lt)
         c.tx_failed.append(prev_tx_failed)
-        # CycleInputs.tx_failed bits, as live sets them: 1 command lost, 2 status lost
-        prev_tx_failed = (1 if c.cmd[j] is None else 0) | (2 if s is None else 0)
+        # CycleInputs.tx_failed bits, as live sets them: 1 command (or a further command message) lost,
+        # 2 status lost
+        prev_tx_failed = (1 if _command_lost(c, j) else 0) | (2 if s is None else 0)
         prev_k = kj
 
 
@@ -258,8 +300,13 @@ def _index_from_timestamps(lay: ReplayLayout, c: Cycles) -> None:
         c.missed.append(kj - prev_k - 1)
         c.late.append(False)
         c.tx_failed.append(prev_tx_failed)
-        prev_tx_failed = c.cmd[j] is None
+        prev_tx_failed = _command_lost(c, j)
         prev_k = kj
+
+
+def _command_lost(c: Cycles, j: int) -> bool:
+    """Cycle ``j``'s command, or one of its further command messages, is not in the log (its send failed)."""
+    return c.cmd[j] is None or (bool(c.extra) and None in c.extra[j])
 
 
 def _grid_cycles(lay: ReplayLayout, log: LogData, c: Cycles, rx) -> None:

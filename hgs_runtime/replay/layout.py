@@ -8,8 +8,9 @@ The replay steps with the parameters as they are (``step(params, ...)``,
 * ``params.tables.command.torque_i`` (where the torque is in the command's values) and
   ``params.tables.feeds.routes`` (the feed of each mapped frame key);
 * ``params.protocol``: the command and status codecs (id, ``check``, the status message's
-  length, logical signal names and the bit fields of its counts) and the steering and
-  vehicle messages (name, id, id type).
+  length, logical signal names and the bit fields of its counts), the further command
+  messages (``command_extra``: name, id) and the steering and vehicle messages (name, id,
+  id type).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class ReplayLayout:
     period: float  # s
     status_every: int  # cycles between status frames
     command_id: int
+    command_name: str
     command_check: Callable[..., tuple]  # (payload, dlc) -> (reason, values, counter, sequence)
     command_torque: int  # index of the torque request in the command's values
     status_id: int  # -1: no status message
@@ -50,6 +52,9 @@ class ReplayLayout:
     late_field: BitField | None
     inputs: tuple[tuple[str, int, bool], ...]  # (name, frame id, extended) of the steering and vehicle messages
     mapped: dict[int, bool]  # frame key (frames.frame_key) of every mapped message -> an input of the step
+    # the further command messages (protocol.command_extra), sent after the command in their order
+    extra_ids: tuple[int, ...] = ()
+    extra_names: tuple[str, ...] = ()
 
     def is_mapped(self, frame_id: int, extended: bool) -> bool:
         return frame_key(frame_id, extended) in self.mapped
@@ -68,6 +73,7 @@ def layout_of(params: Any) -> ReplayLayout:
         period=params.period,
         status_every=params.config.status_every,
         command_id=cmd.frame_id,
+        command_name=cmd.name,
         command_check=cmd.check,
         command_torque=params.tables.command.torque_i,
         status_id=st.frame_id if st is not None else -1,
@@ -81,6 +87,8 @@ def layout_of(params: Any) -> ReplayLayout:
         inputs=(*((m.name, m.frame_id, m.is_extended) for m in (proto.steering_parts or (proto.steering,))),
                 *_vehicle_inputs(params)),
         mapped={key: route.feed in STEP_INPUT_FEEDS for key, route in params.tables.feeds.routes.items()},
+        extra_ids=tuple(c.frame_id for c in proto.command_extra),
+        extra_names=tuple(c.name for c in proto.command_extra),
     )
 
 
