@@ -16,7 +16,6 @@ own DBC files (the unit's and the runtime's), not with the runtime's codecs:
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
@@ -34,11 +33,8 @@ GUEST_SETS = ["live.spin_s=0", "watchdog.deadline_misses_to_fault=120", "watchdo
               f"sim.unit_command_timeout_s={min(1.0, 4 / RATE_HZ):g}", "sim.pulse=false",
               # the lane-error differentiator restarts after gaps longer than this: at least two periods
               f"guidance.max_derivative_dt_s={max(0.1, 2.5 / RATE_HZ):g}"]
-# The emulated unit stands for hardware of its own, which the runtime's CPU load cannot delay: its
-# thread runs SCHED_FIFO where permitted (root in the guest) and takes the GIL within this long
-# (as hgs run's embedded emulator does beside its loop).
-UNIT_PRIORITY = hk.PLANT_PRIORITY
-GIL_SWITCH_S = 0.0005
+# No thread here runs SCHED_FIFO: on the guest's one CPU a real-time thread that cannot keep up would
+# starve the test's own thread and hang the run instead of failing it.
 MODE, TORQUE, STATE, MEASUREMENT = 0x200, 0x201, 0x210, 0x211
 ON, TRANSITION, OFF = 0x14, 0x12, 0x10
 
@@ -67,8 +63,7 @@ class Rig:
         self.status_id = self.runtime_db.get_message_by_name("HGS_Status").frame_id
         self.node = build_node(self.cfg, self.params)
         unit_bus = make_bus(can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (MODE, TORQUE)])
-        self.plant = Emulator(self.node, unit_bus, self.params.period, phase=PHASE_EMBEDDED,
-                              fifo_priority=UNIT_PRIORITY)
+        self.plant = Emulator(self.node, unit_bus, self.params.period, phase=PHASE_EMBEDDED)
         self.loop_bus = open_bus(self.cfg.bus, self.params.protocol)
         self.events: list[str] = []
         self.loop = LiveLoop(self.params, self.loop_bus, self.cfg.live, self.cfg.watchdog.late_threshold_s,
@@ -77,10 +72,8 @@ class Rig:
         self.tap = FrameRecorder(make_bus(), "observer", rcvbuf=1 << 22).start()
         self.loop_thread = threading.Thread(target=self.loop.run, daemon=True)
         self.plant_thread = threading.Thread(target=self.plant.run, daemon=True)
-        self.switch_interval = sys.getswitchinterval()
 
     def start(self) -> None:
-        sys.setswitchinterval(GIL_SWITCH_S)
         self.plant_thread.start()
         self.loop_thread.start()
 
@@ -115,7 +108,6 @@ class Rig:
                 th.join(timeout=5.0)
         self.tap.stop()
         self.loop_bus.shutdown()
-        sys.setswitchinterval(self.switch_interval)
 
 
 def changes(values) -> list:
