@@ -1,0 +1,269 @@
+"""The drain's rules (feeds.py, its module text; README "Where each rule lives": "counter
+judgement, bad-frame history, vehicle instants, unknown and foreign ids" and "the 32-bit sequence
+rule"), held at the drain itself where mutation testing (tools/mutation) found them untested:
+the network feed's datagrams, a steering unit of several messages, the sample layouts."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from hgs_runtime.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, drain, initial_feeds,
+                               sequence_step, track_sequence)
+from hgs_runtime.frames import Frame
+from hgs_runtime.protocol import RejectReason
+from hgs_runtime.udpfeed import encode_control, encode_vehicle
+
+from stepkit import Rig
+from udpkit import UdpRig, record_frame
+
+OK, REPEATED, REVERSED, CRC, COUNTER = (RejectReason.NONE, RejectReason.REPEATED, RejectReason.REVERSED,
+                                        RejectReason.CRC, RejectReason.COUNTER)
+P = 1.0 / 120.0
+
+
+# -- the 32-bit sequence rule -----------------------------------------------------------------
+
+def test_sequence_step_ahead_repeated_and_older():
+    assert sequence_step(10, 11) == (OK, False)
+    assert sequence_step(10, 12) == (OK, True)  # skipped one: a jump, accepted
+    assert sequence_step(10, 10) == (REPEATED, False)
+    assert sequence_step(10, 9) == (REVERSED, False)
+    assert sequence_step(0xFFFFFFFF, 0) == (OK, False)  # wraps
+    assert sequence_step(0, (1 << 31) - 1) == (OK, True)  # just under half the space ahead: ahead
+    assert sequence_step(0, 1 << 31) == (REVERSED, False)  # half the space: older
+
+
+def test_track_sequence_takes_the_newest_number_and_keeps_it_on_a_rejection():
+    d = Drained()
+    reason, track = track_sequence(OK, 7, CounterTrack(), 1.0, 0.025, d)  # the first: any number
+    assert reason is OK and (track.last, track.lost, track.seen) == (7, 0, 1.0)
+    reason, after = track_sequence(OK, 9, track, 1.01, 0.025, d)
+    assert reason is OK and (after.last, after.seen) == (9, 1.01) and d.jumps == 1
+    reason, after = track_sequence(OK, 6, track, 1.01, 0.025, d)
+    assert reason is REVERSED and (after.last, after.lost, after.seen) == (7, 0, 1.01)  # still fresh
+    reason, after = track_sequence(OK, 8, track, 1.025, 0.025, d)  # exactly the gap: judged
+    assert reason is OK and d.jumps == 1
+    reason, after = track_sequence(OK, 3, track, 1.0251, 0.025, d)  # longer: any number taken
+    assert reason is OK and after.last == 3 and d.jumps == 1
+    reason, after = track_sequence(CRC, 8, track, 1.01, 0.025, d)  # a rejected record stays rejected
+    assert reason is CRC and (after.last, after.seen) == (7, 1.01)
+    assert track_sequence(CRC, -1, track, 1.01, 0.025, d) == (CRC, track)  # its number is not trusted
+
+
+# -- the network feed at the drain ---------------------------------------------------------------
+
+def _udp():
+    rig = UdpRig()
+    return rig.params.config.feeds, rig.params.tables.feeds
+
+
+def _vehicle_frame(seq: int, crc_ok: bool = True, **kw) -> Frame:
+    values = dict(sim_time=1.0, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, sideslip=0.0625,
+                  turn_signal=2)
+    values.update(kw)
+    data = encode_vehicle(sequence=seq, **values)
+    if not crc_ok:
+        data = data[:-1] + bytes([data[-1] ^ 0xFF])
+    return record_frame(data)
+
+
+def _control_frame(seq: int, crc_ok: bool = True, **kw) -> Frame:
+    values = dict(enable_request=True, fault_reset=False, preset=2, mark=0)
+    values.update(kw)
+    data = encode_control(sequence=seq, **values)
+    if not crc_ok:
+        data = data[:-1] + bytes([data[-1] ^ 0xFF])
+    return record_frame(data, control=True)
+
+
+def test_a_vehicle_datagram_is_the_vehicle_sample():
+    cfg, tables = _udp()
+    assert tables.sideslip_mapped  # the record carries the sideslip
+    events: list = []
+    feeds, d = drain(cfg, tables, initial_feeds(tables), [_vehicle_frame(5)], 2.0, events)
+    v = feeds.vehicle.sample
+    assert (v.x, v.y, v.yaw, v.speed, v.yaw_rate, v.sideslip, v.turn_signal, v.sequence) == (
+        12.5, -3.25, 0.5, 20.0, 0.125, 0.0625, 2, 5)
+    assert feeds.vehicle.t == 2.0 and feeds.vehicle.history == 0 and d.new_vehicle_sample
+    assert (feeds.vehicle.stream.last, feeds.vehicle.stream.seen) == (5, 2.0)
+    assert (d.rejected, d.unknown, d.jumps, events) == (0, 0, 0, [])
+
+
+def test_a_rejected_vehicle_datagram_keeps_the_sample_counts_and_reports_once():
+    cfg, tables = _udp()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_vehicle_frame(5)], 2.0, [])
+    events: list = []
+    after, d = drain(cfg, tables, feeds, [_vehicle_frame(5, x=1.0), _vehicle_frame(4)], 2.01, events)
+    assert after.vehicle.sample is feeds.vehicle.sample and after.vehicle.t == 2.0 and not d.new_vehicle_sample
+    assert after.vehicle.history == 0b11 and d.rejected == 2
+    assert d.rejections == [("UDP_VehicleState", "REPEATED"), ("UDP_VehicleState", "REVERSED")]
+    assert events == [("frame_rejected", {"message": "UDP_VehicleState", "reason": "REPEATED"})]
+    after, d = drain(cfg, tables, after, [_vehicle_frame(8)], 2.02, events)  # a jump: taken, counted
+    assert after.vehicle.sample.sequence == 8 and d.jumps == 1 and after.vehicle.history == 0b110
+
+
+def test_can_vehicle_frames_are_not_routed_with_the_network_feed():
+    cfg, tables = _udp()
+    rig = Rig()
+    feeds, d = drain(cfg, tables, initial_feeds(tables), rig.vehicle_frames(), 2.0, [])
+    assert d.unknown == len(rig.protocol.vehicle) and feeds.vehicle.sample is None
+
+
+def test_a_control_datagram_is_the_hosts_sample_and_a_new_mark_is_an_event():
+    cfg, tables = _udp()
+    events: list = []
+    feeds, d = drain(cfg, tables, initial_feeds(tables), [_control_frame(1, mark=7)], 2.0, events)
+    c = feeds.control.sample
+    assert (c.enable_request, c.fault_reset, c.preset, c.mark) == (True, False, 2, 7)
+    assert feeds.control.t == 2.0 and feeds.control.history == 0 and feeds.control.track.last == 1
+    assert events == [("trial_mark", {"mark": 7})]
+    events = []
+    feeds, _ = drain(cfg, tables, feeds, [_control_frame(2, mark=7, enable_request=False, fault_reset=True,
+                                                         preset=None)], 2.01, events)
+    c = feeds.control.sample
+    assert (c.enable_request, c.fault_reset, c.preset, c.mark) == (False, True, None, 7) and events == []
+    feeds, _ = drain(cfg, tables, feeds, [_control_frame(3, mark=9)], 2.02, events)
+    assert events == [("trial_mark", {"mark": 9})]
+    events = []
+    feeds, _ = drain(cfg, tables, feeds, [_control_frame(4, mark=0)], 2.03, events)
+    assert feeds.control.sample.mark == 0 and events == []  # mark 0: none
+
+
+def test_a_rejected_control_datagram_keeps_the_hosts_sample_and_is_not_reported_one_by_one():
+    cfg, tables = _udp()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_control_frame(1)], 2.0, [])
+    events: list = []
+    after, d = drain(cfg, tables, feeds, [_control_frame(1, mark=5), _control_frame(2, crc_ok=False)], 2.5, events)
+    assert after.control.sample is feeds.control.sample and after.control.t == 2.0
+    assert after.control.history == 0b11 and after.control.track.last == 1 and after.control.track.seen == 2.5
+    assert d.rejections == [("UDP_Control", "REPEATED"), ("UDP_Control", "CRC")] and events == []
+
+
+def test_the_control_datagrams_resynchronise_after_the_control_timeout():
+    cfg, tables = _udp()
+    assert cfg.control_resync == 1.0
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_control_frame(10)], 2.0, [])
+    _, d = drain(cfg, tables, feeds, [_control_frame(3)], 3.0, [])
+    assert d.rejections == [("UDP_Control", "REVERSED")]
+    after, d = drain(cfg, tables, feeds, [_control_frame(3)], 3.001, [])
+    assert d.rejected == 0 and after.control.track.last == 3
+
+
+# -- a steering unit of several messages (honda-lkas: STEER_STATUS, STEERING_SENSORS) ---------------
+
+def _honda(slack: tuple = (0.0, 0.0)):
+    rig = Rig(overrides=["unit=honda-lkas"])
+    base = rig.params.config.feeds
+    cfg = FeedConfig(stale_after=base.stale_after, pair_window=base.pair_window, invalid_window=10,
+                     max_counter_step=1, steering_slack=slack)
+    return rig, cfg, rig.params.tables.feeds
+
+
+def _part_frame(rig: Rig, i: int, values: list, counter: int, crc_ok: bool = True) -> Frame:
+    m = rig.protocol.steering_parts[i]
+    payload = m.encode(values, counter)
+    if not crc_ok:
+        payload = payload[:-1] + bytes([payload[-1] ^ 0x0F])
+        assert m.check(payload, m.length)[0] is not OK
+    return Frame(m.frame_id, payload, m.length, m.is_extended)
+
+
+def test_several_steering_messages_make_one_sample_once_each_has_sent():
+    rig, cfg, tables = _honda()
+    feeds = initial_feeds(tables)
+    assert len(feeds.steering_parts) == 2
+    status = _part_frame(rig, 0, [1.0, 0], 1)  # driver_torque, unit_state
+    sensors = _part_frame(rig, 1, [0.25, -0.5], 1)  # wheel_angle, wheel_rate
+    feeds, _ = drain(cfg, tables, feeds, [status], 2.0, [])
+    assert feeds.steering.sample is None and feeds.steering.t is None  # STEERING_SENSORS not yet
+    assert feeds.steering_parts[0].t == 2.0 and feeds.steering_parts[1].t is None
+    feeds, _ = drain(cfg, tables, feeds, [sensors], 2.01, [])
+    s = feeds.steering.sample
+    assert s.driver_torque == pytest.approx(1.0) and s.unit_state == 0
+    assert s.wheel_angle == pytest.approx(0.25, abs=0.01) and s.wheel_rate == pytest.approx(-0.5, abs=0.01)
+    assert math.isnan(s.motor_torque)  # not mapped
+    assert feeds.steering.t == 2.0  # dated by the oldest message
+    kept, _ = drain(cfg, tables, feeds, [], 2.02, [])
+    assert kept.steering_parts is feeds.steering_parts and kept.steering is feeds.steering
+
+
+def test_each_steering_message_is_judged_on_its_own():
+    rig, cfg, tables = _honda()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables),
+                     [_part_frame(rig, 0, [1.0, 0], 1), _part_frame(rig, 1, [0.25, 0.0], 1)], 2.0, [])
+    events: list = []
+    bad = _part_frame(rig, 1, [0.5, 0.0], 2, crc_ok=False)
+    after, d = drain(cfg, tables, feeds, [_part_frame(rig, 0, [2.0, 0], 2), bad], 2.01, events)
+    assert after.steering_parts[0].history == 0 and after.steering_parts[1].history == 1
+    assert after.steering_parts[1].t == 2.0 and after.steering.sample.driver_torque == pytest.approx(2.0)
+    assert after.steering.sample.wheel_angle == pytest.approx(0.25, abs=0.01)  # its last valid value
+    assert d.rejected == 1 and events == [("frame_rejected", {"message": "STEERING_SENSORS", "reason": "CRC"})]
+    after, d = drain(cfg, tables, after, [_part_frame(rig, 1, [0.5, 0.0], 1)], 2.02, events)  # its last readable counter again
+    assert d.rejections == [("STEERING_SENSORS", "REPEATED")] and len(events) == 1  # history not clean: once
+    after, d = drain(cfg, tables, after, [_part_frame(rig, 0, [2.0, 0], 0)], 2.02, [])  # 2 -> 0: a step of 2
+    assert d.rejections == [("STEER_STATUS", "COUNTER")]
+
+
+def test_a_slower_steering_message_is_held_to_its_own_staleness_limit():
+    """Each message's limit is ``stale_after`` plus its slack: the combined feed is dated by the
+    oldest of the messages' times, each plus its slack, and its counter gap grows by the slack."""
+    rig, cfg, tables = _honda(slack=(0.0, 0.5))
+    feeds, _ = drain(cfg, tables, initial_feeds(tables),
+                     [_part_frame(rig, 0, [1.0, 0], 1), _part_frame(rig, 1, [0.25, 0.0], 1)], 2.0, [])
+    assert feeds.steering.t == 2.0  # min(2.0 + 0, 2.0 + 0.5)
+    later, _ = drain(cfg, tables, feeds, [_part_frame(rig, 0, [1.0, 0], 2)], 2.25, [])
+    assert later.steering.t == 2.25  # the status' 2.25 before the sensors' 2.0 + 0.5
+    later, _ = drain(cfg, tables, feeds, [_part_frame(rig, 0, [1.0, 0], 2)], 2.75, [])
+    assert later.steering.t == 2.5  # now the sensors' 2.0 + 0.5
+    # a sensors frame 0.4 s after its last one, counter +3: inside its own gap (0.025 + 0.5), judged
+    _, d = drain(cfg, tables, feeds, [_part_frame(rig, 1, [0.25, 0.0], 0)], 2.4, [])
+    assert d.rejections == [("STEERING_SENSORS", "COUNTER")]
+
+
+def test_the_steering_slack_of_a_message_without_one_is_zero():
+    rig, cfg, tables = _honda(slack=())
+    feeds, _ = drain(cfg, tables, initial_feeds(tables),
+                     [_part_frame(rig, 0, [1.0, 0], 1), _part_frame(rig, 1, [0.25, 0.0], 1)], 2.0, [])
+    assert feeds.steering.t == 2.0
+    _, d = drain(cfg, tables, feeds, [_part_frame(rig, 1, [0.25, 0.0], 0)], 2.4, [])
+    assert d.rejected == 0  # 0.4 s > 0.025 s: resynchronised
+
+
+# -- one steering message, the control frame, the vehicle instant ---------------------------------
+
+def test_the_steering_sample_holds_every_signal_of_its_message():
+    rig = Rig()
+    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    frame = rig.steering_frame(driver_torque=1.5, wheel_angle=-0.25, wheel_rate=0.5, motor_torque=-2.0, unit_state=2)
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [frame], 2.0, [])
+    s = feeds.steering.sample
+    assert s.driver_torque == pytest.approx(1.5) and s.wheel_angle == pytest.approx(-0.25, abs=1e-3)
+    assert s.wheel_rate == pytest.approx(0.5, abs=0.02) and s.motor_torque == pytest.approx(-2.0, abs=0.01)
+    assert s.unit_state == 2 and feeds.steering.t == 2.0 and feeds.steering.track.last == 0
+    assert feeds.steering_parts == ()
+
+
+def test_the_control_frame_is_the_hosts_sample():
+    rig = Rig()
+    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    frame = rig.control_frame(enable_request=0, preset=3, fault_reset=1)
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [frame], 2.0, [])
+    c: ControlSample = feeds.control.sample
+    assert (c.enable_request, c.fault_reset, c.preset, c.mark) == (False, True, 3, 0)
+    assert feeds.control.t == 2.0 and feeds.control.history == 0
+
+
+def test_the_vehicle_instant_holds_every_signal_of_its_parts():
+    rig = Rig()
+    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
+    feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
+    v = feeds.vehicle.sample
+    assert (v.x, v.y) == (pytest.approx(12.5), pytest.approx(-3.25))
+    assert v.yaw == pytest.approx(0.5, abs=1e-3) and v.speed == pytest.approx(20.0, abs=0.01)
+    assert v.yaw_rate == pytest.approx(0.125, abs=1e-3) and v.turn_signal == 1 and v.sequence == 3
+    assert v.sideslip == 0.0  # not mapped
+    assert feeds.vehicle.t == 2.0 and d.new_vehicle_sample
+    assert all(p.t is None for p in feeds.vehicle.parts)  # used in the instant
