@@ -267,3 +267,45 @@ def test_the_vehicle_instant_holds_every_signal_of_its_parts():
     assert v.sideslip == 0.0  # not mapped
     assert feeds.vehicle.t == 2.0 and d.new_vehicle_sample
     assert all(p.t is None for p in feeds.vehicle.parts)  # used in the instant
+
+
+def _reference(pair_window: float = 0.25):
+    rig = Rig()
+    base = rig.params.config.feeds
+    cfg = FeedConfig(stale_after=base.stale_after, pair_window=pair_window, invalid_window=10, max_counter_step=1)
+    return rig, cfg, rig.params.tables.feeds
+
+
+def test_the_parts_of_an_instant_arrive_within_the_pair_window():
+    """"Taken when every part carries the same, new sequence value and arrived within pair_window"."""
+    rig, cfg, tables = _reference(pair_window=0.25)
+    pose, motion = rig.vehicle_frames(seq=3)
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [pose], 2.0, [])
+    on_edge, d = drain(cfg, tables, feeds, [motion], 2.25, [])  # exactly the window: one instant
+    assert d.new_vehicle_sample and on_edge.vehicle.sample.sequence == 3 and on_edge.vehicle.t == 2.25
+    late, d = drain(cfg, tables, feeds, [motion], 2.375, [])  # longer: not
+    assert not d.new_vehicle_sample and late.vehicle.sample is None
+    assert late.vehicle.parts[0].t == 2.0 and late.vehicle.parts[1].t == 2.375  # both kept for the next
+
+
+def test_a_rejected_part_is_not_taken_into_the_instant():
+    rig, cfg, tables = _reference()
+    frames = rig.vehicle_frames(seq=3, corrupt={1: "crc"})
+    events: list = []
+    feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, events)
+    assert not d.new_vehicle_sample and feeds.vehicle.parts[1].t is None and feeds.vehicle.history == 0b01
+    assert d.rejections == [("SIM_VehicleMotion", "CRC")]
+    assert events == [("frame_rejected", {"message": "SIM_VehicleMotion", "reason": "CRC"})]
+    feeds, d = drain(cfg, tables, feeds, rig.vehicle_frames(seq=3)[1:], 2.01, events)  # the part again, whole
+    assert d.new_vehicle_sample and feeds.vehicle.history == 0b010 and len(events) == 1
+
+
+def test_the_drain_counts_unknown_error_and_foreign_frames_and_keeps_every_feed_it_did_not_see():
+    rig, cfg, tables = _reference()
+    start = initial_feeds(tables)
+    frames = [Frame(0x7FF, bytes(8), 8, False), Frame(0, bytes(8), 8, False, True), rig.command_frame(1.0),
+              Frame(0x123, bytes(8), 8, False), Frame(rig.protocol.status.frame_id, bytes(8), 8, False)]
+    feeds, d = drain(cfg, tables, start, frames, 2.0, [])
+    assert (d.unknown, d.bus_error, d.foreign, d.rejected, d.new_vehicle_sample) == (2, True, True, 0, False)
+    assert feeds.vehicle is start.vehicle and feeds.steering is start.steering and feeds.control is start.control
+    assert Drained().rejections == [] and Drained().jumps == 0
