@@ -309,3 +309,32 @@ def test_the_drain_counts_unknown_error_and_foreign_frames_and_keeps_every_feed_
     assert (d.unknown, d.bus_error, d.foreign, d.rejected, d.new_vehicle_sample) == (2, True, True, 0, False)
     assert feeds.vehicle is start.vehicle and feeds.steering is start.steering and feeds.control is start.control
     assert Drained().rejections == [] and Drained().jumps == 0
+
+
+def test_a_drain_that_saw_nothing_reports_nothing():
+    d = Drained()
+    assert (d.rejected, d.unknown, d.jumps, d.rejections) == (0, 0, 0, [])
+    assert d.foreign is False and d.bus_error is False and d.new_vehicle_sample is False
+
+
+def test_without_a_network_feed_configured_every_feed_comes_as_can_frames():
+    from hgs_runtime.feeds import FEED_CONTROL, FEED_VEHICLE, FeedTables
+    rig = Rig()
+    plain = FeedConfig(stale_after=0.025, pair_window=0.017, invalid_window=10, max_counter_step=1)
+    assert (plain.udp_vehicle, plain.udp_control, plain.control_resync, plain.steering_slack) == (
+        False, False, math.inf, ())
+    for cfg in (None, plain):
+        tables = FeedTables(rig.protocol, cfg)
+        feeds = sorted(r.feed for r in tables.routes.values())
+        assert feeds.count(FEED_VEHICLE) == len(rig.protocol.vehicle) and feeds.count(FEED_CONTROL) == 1
+        assert len(tables.routes) == len(rig.protocol.by_id()) and not tables.sideslip_mapped
+
+
+def test_the_bad_frame_history_holds_the_last_invalid_window_frames():
+    rig, cfg, tables = _reference()
+    feeds = initial_feeds(tables)
+    for k in range(12):
+        feeds, _ = drain(cfg, tables, feeds, [rig.steering_frame(corrupt="crc")], 2.0 + k * P, [])
+    assert feeds.steering.history == (1 << 10) - 1  # invalid_window 10: ten bits, all bad
+    feeds, _ = drain(cfg, tables, feeds, [rig.steering_frame()], 2.2, [])
+    assert feeds.steering.history == (1 << 10) - 2  # the newest in bit 0
