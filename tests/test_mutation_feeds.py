@@ -338,3 +338,13 @@ def test_the_bad_frame_history_holds_the_last_invalid_window_frames():
     assert feeds.steering.history == (1 << 10) - 1  # invalid_window 10: ten bits, all bad
     feeds, _ = drain(cfg, tables, feeds, [rig.steering_frame()], 2.2, [])
     assert feeds.steering.history == (1 << 10) - 2  # the newest in bit 0
+
+
+def test_a_rejected_control_frame_is_counted_but_not_reported_one_by_one():
+    """Control rejections count towards CONTROL_INVALID; they are not ``frame_rejected`` events."""
+    rig, cfg, tables = _reference()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [rig.control_frame(preset=2)], 2.0, [])
+    events: list = []
+    after, d = drain(cfg, tables, feeds, [rig.control_frame(corrupt="crc", preset=3)], 2.01, events)
+    assert d.rejections == [("HGS_Control", "CRC")] and events == []
+    assert after.control.sample is feeds.control.sample and after.control.t == 2.0 and after.control.history == 1
