@@ -87,7 +87,8 @@ class FeedConfig:
 class Route:
     """Where a mapped message's frames go, and how they are judged."""
 
-    def __init__(self, *, name: str, feed: int, part: int, check: Callable[..., tuple], modulus: int) -> None:
+    def __init__(self, *, name: str, feed: int, check: Callable[..., tuple], part: int = -1,
+                 modulus: int = -1) -> None:
         self.name: Final = name  # the message name, for events
         self.feed: Final = feed  # FEED_*
         self.part: Final = part  # index among the vehicle messages (-1: not a vehicle message)
@@ -137,11 +138,11 @@ class FeedTables:
                 name=codec.name, feed=FEED_OF_GROUP[codec.group], part=part_of.get(codec.name, -1),
                 check=codec.check, modulus=codec.modulus if codec.counter is not None else -1)
         if udp_vehicle:
-            routes[frame_key(UDP_VEHICLE_ID, True)] = Route(name=VEHICLE_NAME, feed=FEED_UDP_VEHICLE, part=-1,
-                                                            check=check_vehicle, modulus=-1)
+            routes[frame_key(UDP_VEHICLE_ID, True)] = Route(name=VEHICLE_NAME, feed=FEED_UDP_VEHICLE,
+                                                            check=check_vehicle)  # no part, no counter
         if udp_control:
-            routes[frame_key(UDP_CONTROL_ID, True)] = Route(name=CONTROL_NAME, feed=FEED_UDP_CONTROL, part=-1,
-                                                            check=check_control, modulus=-1)
+            routes[frame_key(UDP_CONTROL_ID, True)] = Route(name=CONTROL_NAME, feed=FEED_UDP_CONTROL,
+                                                            check=check_control)
         self.routes: Final = routes
         names: tuple[str, ...] = ()
         for m in steering:
@@ -351,14 +352,27 @@ def _history(history: int, ok: bool, mask: int) -> int:
     return ((history << 1) | (0 if ok else 1)) & mask
 
 
+def _steering_value(values: tuple, index: int) -> float:
+    """A steering signal's value (NaN: not mapped, index -1)."""
+    return float(values[index]) if index >= 0 else NAN
+
+
+def _vehicle_value(values: tuple, index: int) -> float:
+    """A vehicle signal's value (0.0: not mapped, index -1)."""
+    return float(values[index]) if index >= 0 else 0.0
+
+
+def _state_value(values: tuple, index: int, absent: int) -> int:
+    """A state signal's value (``absent``: not mapped, index -1)."""
+    return int(values[index]) if index >= 0 else absent
+
+
 def _steering_sample(layout: SteeringLayout, values: tuple) -> SteeringSample:
     i = layout
     return SteeringSample(
-        driver_torque=float(values[i.driver_torque]) if i.driver_torque >= 0 else NAN,
-        wheel_angle=float(values[i.wheel_angle]) if i.wheel_angle >= 0 else NAN,
-        wheel_rate=float(values[i.wheel_rate]) if i.wheel_rate >= 0 else NAN,
-        motor_torque=float(values[i.motor_torque]) if i.motor_torque >= 0 else NAN,
-        unit_state=int(values[i.unit_state]) if i.unit_state >= 0 else -1)
+        driver_torque=_steering_value(values, i.driver_torque), wheel_angle=_steering_value(values, i.wheel_angle),
+        wheel_rate=_steering_value(values, i.wheel_rate), motor_torque=_steering_value(values, i.motor_torque),
+        unit_state=_state_value(values, i.unit_state, -1))
 
 
 def _control_sample(layout: ControlLayout, values: tuple) -> ControlSample:
@@ -399,11 +413,10 @@ def _combine(layout: VehicleLayout, parts: list) -> VehicleSample:
     i = layout
     first: VehiclePart = parts[0]
     return VehicleSample(
-        x=float(values[i.x]) if i.x >= 0 else 0.0, y=float(values[i.y]) if i.y >= 0 else 0.0,
-        yaw=float(values[i.yaw]) if i.yaw >= 0 else 0.0, speed=float(values[i.speed]) if i.speed >= 0 else 0.0,
-        yaw_rate=float(values[i.yaw_rate]) if i.yaw_rate >= 0 else 0.0,
-        sideslip=float(values[i.sideslip]) if i.sideslip >= 0 else 0.0,
-        turn_signal=int(values[i.turn_signal]) if i.turn_signal >= 0 else 0, sequence=first.sequence)
+        x=_vehicle_value(values, i.x), y=_vehicle_value(values, i.y), yaw=_vehicle_value(values, i.yaw),
+        speed=_vehicle_value(values, i.speed), yaw_rate=_vehicle_value(values, i.yaw_rate),
+        sideslip=_vehicle_value(values, i.sideslip), turn_signal=_state_value(values, i.turn_signal, 0),
+        sequence=first.sequence)
 
 
 class _VehicleWork:

@@ -348,3 +348,18 @@ def test_a_rejected_control_frame_is_counted_but_not_reported_one_by_one():
     after, d = drain(cfg, tables, feeds, [rig.control_frame(corrupt="crc", preset=3)], 2.01, events)
     assert d.rejections == [("HGS_Control", "CRC")] and events == []
     assert after.control.sample is feeds.control.sample and after.control.t == 2.0 and after.control.history == 1
+
+
+def test_a_vehicle_state_mapped_in_another_order_and_without_its_optional_signals():
+    """The vehicle layout follows the mapping (here yaw and speed in the first message); a
+    signal not mapped reads 0.0 (yaw rate, sideslip) or 0 (turn signal: off)."""
+    rig = Rig(overrides=["protocol.signals.vehicle={yaw: SIM_VehicleMotion.Yaw, speed: SIM_VehicleMotion.Speed, "
+                         "x: SIM_VehiclePose.PosX, y: SIM_VehiclePose.PosY}"])
+    assert [m.logical for m in rig.protocol.vehicle] == [("yaw", "speed"), ("x", "y")]
+    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
+    feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
+    v = feeds.vehicle.sample
+    assert (v.x, v.y) == (pytest.approx(12.5), pytest.approx(-3.25))
+    assert v.yaw == pytest.approx(0.5, abs=1e-3) and v.speed == pytest.approx(20.0, abs=0.01)
+    assert (v.yaw_rate, v.sideslip, v.turn_signal, v.sequence) == (0.0, 0.0, 0, 3)
