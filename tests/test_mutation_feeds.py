@@ -363,3 +363,11 @@ def test_a_vehicle_state_mapped_in_another_order_and_without_its_optional_signal
     assert (v.x, v.y) == (pytest.approx(12.5), pytest.approx(-3.25))
     assert v.yaw == pytest.approx(0.5, abs=1e-3) and v.speed == pytest.approx(20.0, abs=0.01)
     assert (v.yaw_rate, v.sideslip, v.turn_signal, v.sequence) == (0.0, 0.0, 0, 3)
+
+
+def test_a_control_datagrams_preset_0_is_a_choice_and_none_is_none():
+    cfg, tables = _udp()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_control_frame(1, preset=0)], 2.0, [])
+    assert feeds.control.sample.preset == 0
+    feeds, _ = drain(cfg, tables, feeds, [_control_frame(2, preset=None)], 2.01, [])
+    assert feeds.control.sample.preset is None
