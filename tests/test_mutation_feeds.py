@@ -371,3 +371,38 @@ def test_a_control_datagrams_preset_0_is_a_choice_and_none_is_none():
     assert feeds.control.sample.preset == 0
     feeds, _ = drain(cfg, tables, feeds, [_control_frame(2, preset=None)], 2.01, [])
     assert feeds.control.sample.preset is None
+
+
+def test_sequence_number_0_is_a_number_like_any_other():
+    d = Drained()
+    reason, track = track_sequence(OK, 0, CounterTrack(), 1.0, 0.025, d)
+    assert reason is OK and track.last == 0
+    assert track_sequence(OK, 0, track, 1.01, 0.025, d)[0] is REPEATED
+    reason, after = track_sequence(OK, 1, track, 1.01, 0.025, d)
+    assert reason is OK and after.last == 1 and d.jumps == 0
+
+
+def test_every_jump_of_a_drain_is_counted():
+    cfg, tables = _udp()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_vehicle_frame(1), _control_frame(1)], 2.0, [])
+    _, d = drain(cfg, tables, feeds, [_vehicle_frame(3), _vehicle_frame(6), _control_frame(5)], 2.01, [])
+    assert d.jumps == 3 and d.rejected == 0
+
+
+def test_a_valid_frame_after_a_rejected_one_shifts_a_clean_bit_into_the_history():
+    cfg, tables = _udp()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables), [_control_frame(1)], 2.0, [])
+    feeds, _ = drain(cfg, tables, feeds, [_control_frame(1), _control_frame(2)], 2.01, [])
+    assert feeds.control.history == 0b10
+    rig, cfg, tables = _honda()
+    feeds, _ = drain(cfg, tables, initial_feeds(tables),
+                     [_part_frame(rig, 0, [1.0, 0], 1), _part_frame(rig, 1, [0.25, 0.0], 1),
+                      _part_frame(rig, 1, [0.25, 0.0], 1), _part_frame(rig, 1, [0.25, 0.0], 2)], 2.0, [])
+    assert feeds.steering_parts[1].history == 0b010 and feeds.steering_parts[0].history == 0
+
+
+def test_each_route_is_named_by_its_message():
+    from hgs_runtime.feeds import FeedTables
+    rig = Rig()
+    tables = FeedTables(rig.protocol, None)
+    assert sorted(r.name for r in tables.routes.values()) == sorted(m.name for m in rig.protocol.by_id().values())
