@@ -9,8 +9,8 @@ import math
 
 import pytest
 
-from hgs_runtime.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, drain, initial_feeds,
-                               sequence_step, track_sequence)
+from hgs_runtime.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, drain,
+                               initial_feeds, sequence_step, track_sequence)
 from hgs_runtime.frames import Frame
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.udpfeed import encode_control, encode_vehicle
@@ -56,7 +56,8 @@ def test_track_sequence_takes_the_newest_number_and_keeps_it_on_a_rejection():
 
 def _udp():
     rig = UdpRig()
-    return rig.params.config.feeds, rig.params.tables.feeds
+    cfg = rig.params.config.feeds
+    return cfg, FeedTables(rig.protocol, cfg)  # built here: its layouts are what the test holds
 
 
 def _vehicle_frame(seq: int, crc_ok: bool = True, **kw) -> Frame:
@@ -158,7 +159,7 @@ def _honda(slack: tuple = (0.0, 0.0)):
     base = rig.params.config.feeds
     cfg = FeedConfig(stale_after=base.stale_after, pair_window=base.pair_window, invalid_window=10,
                      max_counter_step=1, steering_slack=slack)
-    return rig, cfg, rig.params.tables.feeds
+    return rig, cfg, FeedTables(rig.protocol, cfg)
 
 
 def _part_frame(rig: Rig, i: int, values: list, counter: int, crc_ok: bool = True) -> Frame:
@@ -235,7 +236,8 @@ def test_the_steering_slack_of_a_message_without_one_is_zero():
 
 def test_the_steering_sample_holds_every_signal_of_its_message():
     rig = Rig()
-    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    cfg = rig.params.config.feeds
+    tables = FeedTables(rig.protocol, cfg)
     frame = rig.steering_frame(driver_torque=1.5, wheel_angle=-0.25, wheel_rate=0.5, motor_torque=-2.0, unit_state=2)
     feeds, _ = drain(cfg, tables, initial_feeds(tables), [frame], 2.0, [])
     s = feeds.steering.sample
@@ -247,7 +249,8 @@ def test_the_steering_sample_holds_every_signal_of_its_message():
 
 def test_the_control_frame_is_the_hosts_sample():
     rig = Rig()
-    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    cfg = rig.params.config.feeds
+    tables = FeedTables(rig.protocol, cfg)
     frame = rig.control_frame(enable_request=0, preset=3, fault_reset=1)
     feeds, _ = drain(cfg, tables, initial_feeds(tables), [frame], 2.0, [])
     c: ControlSample = feeds.control.sample
@@ -257,7 +260,8 @@ def test_the_control_frame_is_the_hosts_sample():
 
 def test_the_vehicle_instant_holds_every_signal_of_its_parts():
     rig = Rig()
-    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    cfg = rig.params.config.feeds
+    tables = FeedTables(rig.protocol, cfg)
     frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
     feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
     v = feeds.vehicle.sample
@@ -273,7 +277,7 @@ def _reference(pair_window: float = 0.25):
     rig = Rig()
     base = rig.params.config.feeds
     cfg = FeedConfig(stale_after=base.stale_after, pair_window=pair_window, invalid_window=10, max_counter_step=1)
-    return rig, cfg, rig.params.tables.feeds
+    return rig, cfg, FeedTables(rig.protocol, cfg)
 
 
 def test_the_parts_of_an_instant_arrive_within_the_pair_window():
@@ -318,7 +322,7 @@ def test_a_drain_that_saw_nothing_reports_nothing():
 
 
 def test_without_a_network_feed_configured_every_feed_comes_as_can_frames():
-    from hgs_runtime.feeds import FEED_CONTROL, FEED_VEHICLE, FeedTables
+    from hgs_runtime.feeds import FEED_CONTROL, FEED_VEHICLE
     rig = Rig()
     plain = FeedConfig(stale_after=0.025, pair_window=0.017, invalid_window=10, max_counter_step=1)
     assert (plain.udp_vehicle, plain.udp_control, plain.control_resync, plain.steering_slack) == (
@@ -356,7 +360,8 @@ def test_a_vehicle_state_mapped_in_another_order_and_without_its_optional_signal
     rig = Rig(overrides=["protocol.signals.vehicle={yaw: SIM_VehicleMotion.Yaw, speed: SIM_VehicleMotion.Speed, "
                          "x: SIM_VehiclePose.PosX, y: SIM_VehiclePose.PosY}"])
     assert [m.logical for m in rig.protocol.vehicle] == [("yaw", "speed"), ("x", "y")]
-    cfg, tables = rig.params.config.feeds, rig.params.tables.feeds
+    cfg = rig.params.config.feeds
+    tables = FeedTables(rig.protocol, cfg)
     frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
     feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
     v = feeds.vehicle.sample
@@ -402,7 +407,6 @@ def test_a_valid_frame_after_a_rejected_one_shifts_a_clean_bit_into_the_history(
 
 
 def test_each_route_is_named_by_its_message():
-    from hgs_runtime.feeds import FeedTables
     rig = Rig()
     tables = FeedTables(rig.protocol, None)
     assert sorted(r.name for r in tables.routes.values()) == sorted(m.name for m in rig.protocol.by_id().values())
