@@ -5,19 +5,22 @@ names the rule it holds, from the README's tables where one applies."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 import yaml
 
 from hgs_runtime.config import config_dir, load_config
+from hgs_runtime.guidance import guidance_terms
+from hgs_runtime.host import gains_in_force
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import CycleInputs, CycleOutputs, initial_state, step
-from hgs_runtime.supervisor import Fault
+from hgs_runtime.step import Counts, CycleInputs, CycleOutputs, StepState, initial_state, step
+from hgs_runtime.supervisor import Fault, Inhibit, State
 
-from stepkit import ControlValues, Rig
+from stepkit import ControlValues, Rig, SteeringValues
 from udpkit import UdpRig
 
 SENSO_OFF, SENSO_SWITCHING, SENSO_ON = 0x10, 0x12, 0x14  # the SensoDrive profile's mode requests
@@ -247,3 +250,102 @@ def test_a_fault_cycle_of_a_lifecycle_unit_is_disabled_and_switches_the_unit_off
     assert modes[FAULT_AT - 1] == SENSO_ON and outs[FAULT_AT - 1].enable
     assert Fault(recs[FAULT_AT].fault) != Fault.NONE
     assert all(m != SENSO_ON and not o.enable for m, o in zip(modes[FAULT_AT:], outs[FAULT_AT:]))
+
+
+# -- the report phase: counts, status, events, the cycle record ------------------------------------
+
+def _with_counts(rig: Rig, **counts) -> None:
+    """The rig's state with its running counts replaced (a long trial's, say)."""
+    s = rig.state
+    rig.state = StepState(feeds=s.feeds, preset=s.preset, lane=s.lane, sup=s.sup, command=s.command,
+                          misses=s.misses, counts=Counts(status_counter=s.counts.status_counter, **counts), unit=s.unit)
+
+
+def test_late_and_missed_cycles_are_counted_and_reported_modulo_256():
+    """The status frame reports the late and missed cycles of the trial (HGS_Status.LateCycles,
+    MissedCycles: 8 bits, so modulo 256); the counts themselves keep counting."""
+    rig = Rig()
+    rig.run_n(3)
+    rig.run(late=True)
+    c = rig.run(missed=2)
+    assert (c.state.counts.late, c.state.counts.missed) == (1, 2)
+    _with_counts(rig, late=299, missed=509)
+    c = rig.run(late=True, missed=1)
+    assert (c.state.counts.late, c.state.counts.missed) == (300, 510)
+    status = rig.decode_status(c.outputs.status)
+    assert (status["late_cycles"], status["missed_cycles"]) == (300 % 256, 510 % 256)
+    c = rig.run()
+    assert (c.state.counts.late, c.state.counts.missed) == (300, 510)
+
+
+def test_the_status_frame_is_sent_every_status_every_cycles():
+    """live.status_every = 3: the status frame goes out in the cycles whose index is a multiple of
+    3 and in no other; its counter steps once per frame sent."""
+    rig = Rig(overrides=["live.status_every=3"])
+    cycles = rig.run_n(10)
+    assert [c.outputs.status is not None for c in cycles] == [k % 3 == 0 for k in range(10)]
+    assert [rig.decode_status(c.outputs.status)["counter"] for c in cycles if c.outputs.status] == [0, 1, 2, 3]
+
+
+def test_a_state_change_is_logged_once_with_its_names():
+    """The report phase logs a state_changed event in the cycle the supervisor state (or its
+    fault) changes, naming the state before and after, the fault and the inhibit, and in no
+    other cycle."""
+    rig = Rig()
+    rig.vehicle.offset = 0.3
+    cycles = rig.run_for(0.3)
+    changes = [(k, e) for k, c in enumerate(cycles) for e in c.events_named("state_changed")]
+    assert changes == [(0, {"from": "STANDBY", "to": "RAMP_IN", "fault": "NONE", "inhibit": "NONE"})]
+    rig.activate()
+    c = rig.run(tx_failed=1)
+    assert c.events_named("state_changed") == [{"from": "ACTIVE", "to": "FAULT", "fault": "SEND_FAILED",
+                                                "inhibit": c.inhibit.name}]
+    assert rig.run().events_named("state_changed") == []
+
+
+def test_the_cycle_record_holds_each_input_and_decision_by_name():
+    """The cycle record (cycles.csv) holds each input of the cycle as the frames gave it, the lane
+    errors and guidance terms, and the decisions, each under its own name."""
+    rig = Rig()
+    rig.steer = SteeringValues(driver_torque=1.25, wheel_angle=0.1, wheel_rate=-0.2, motor_torque=0.5, unit_state=1)
+    rig.vehicle.offset, rig.vehicle.yaw_rel, rig.vehicle.yaw_rate = 0.4, 0.02, 0.05
+    rig.control = ControlValues(enable_request=1, preset=2)
+    rig.settle(0.2)
+    x, y, yaw = rig.vehicle_xy()
+    k, t = rig.cycle, rig.t
+    c = rig.run(extra=[rig.steering_frame(corrupt="crc", advance=False)])
+    r = c.record
+    assert (r.cycle, r.t_s, r.frames, r.rejected) == (k, t, len(c.inputs.frames), 1)
+    assert r.driver_torque_nm == pytest.approx(1.25, abs=0.01) and r.wheel_angle_rad == pytest.approx(0.1, abs=1e-3)
+    assert r.wheel_rate_radps == pytest.approx(-0.2, abs=1e-2) and r.motor_torque_nm == pytest.approx(0.5, abs=0.01)
+    assert r.unit_state == 1 and r.steering_age_s == 0.0 and r.vehicle_age_s == 0.0
+    assert (r.x_m, r.y_m, r.yaw_rad) == (pytest.approx(x, abs=0.01), pytest.approx(y, abs=0.01),
+                                         pytest.approx(yaw, abs=1e-3))
+    assert r.speed_mps == pytest.approx(rig.vehicle.speed, abs=0.01) and r.yaw_rate_radps == pytest.approx(0.05, abs=1e-3)
+    assert r.turn_signal == 0 and r.new_vehicle_sample is True
+    assert r.station_m == pytest.approx(rig.vehicle.station - rig.vehicle.speed * rig.period, abs=0.05)
+    assert r.lateral_offset_m == pytest.approx(0.4, abs=0.01) and r.course_status == 0
+    lane = c.state.lane
+    assert (r.e_y_m, r.e_theta_rad) == (lane.errors.e_y, lane.errors.e_theta)
+    assert (r.de_y_mps, r.de_theta_radps) == (lane.d_y.derivative, lane.d_theta.derivative)
+    gains = gains_in_force(rig.params.config.host, 2)
+    terms = guidance_terms(gains, r.e_y_m, r.de_y_mps, r.e_theta_rad, r.de_theta_radps)
+    assert (r.term_lateral_nm, r.term_lateral_rate_nm, r.term_heading_nm, r.term_heading_rate_nm) == (
+        terms.lateral, terms.lateral_rate, terms.heading, terms.heading_rate)
+    assert r.torque_raw_nm == terms.total != 0.0
+    assert r.ramp_gain == 1.0 and r.guidance_torque_nm == c.torque and r.enable is True
+    assert r.torque_target_nm == pytest.approx(c.torque, abs=0.01) and r.violation == 0
+    assert (r.state, r.fault, r.inhibit) == (State.ACTIVE, Fault.NONE, Inhibit.NONE)
+    assert r.lane_change is False and r.requested is True and r.preset == 2
+    assert (r.missed, r.late, r.shutdown, r.bus_error) == (0, False, False, False)
+    assert rig.run(extra=[Rig.error_frame()]).record.bus_error is True  # from the drain, the shell reported none
+
+
+def test_a_cycle_without_samples_records_nan_inputs():
+    """Before a feed has spoken, its inputs are recorded as NaN (the unit state as -1, the turn
+    signal as 0), not as zeros that look measured."""
+    rig = Rig()
+    r = rig.run(frames=[]).record
+    assert all(math.isnan(v) for v in (r.driver_torque_nm, r.wheel_angle_rad, r.wheel_rate_radps, r.motor_torque_nm,
+                                       r.x_m, r.y_m, r.yaw_rad, r.speed_mps, r.yaw_rate_radps))
+    assert r.unit_state == -1 and r.turn_signal == 0 and r.frames == 0
