@@ -349,3 +349,17 @@ def test_a_cycle_without_samples_records_nan_inputs():
     assert all(math.isnan(v) for v in (r.driver_torque_nm, r.wheel_angle_rad, r.wheel_rate_radps, r.motor_torque_nm,
                                        r.x_m, r.y_m, r.yaw_rad, r.speed_mps, r.yaw_rate_radps))
     assert r.unit_state == -1 and r.turn_signal == 0 and r.frames == 0
+
+
+def test_the_rate_limit_spans_the_time_since_the_last_command_sent():
+    """Rule "rate limit": the torque may change by the rate times the time since the command
+    before; after missed cycles that is (missed + 1) periods, not one."""
+    rig = Rig()
+    rig.settle(0.3)
+    rig.vehicle.offset = 1.5  # a raw torque far past the bound: the torque climbs at 5 N·m/s
+    cycles = rig.run_n(4)
+    step_1 = cycles[-1].torque - cycles[-2].torque
+    assert abs(step_1) == pytest.approx(5.0 * rig.period, abs=0.002)
+    before = cycles[-1].torque
+    c = rig.run(missed=2)
+    assert abs(c.torque - before) == pytest.approx(3 * 5.0 * rig.period, abs=0.003)
