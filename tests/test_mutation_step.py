@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+import hgs_runtime.command as command_mod
+from hgs_runtime._accel import pure_python_only
+from hgs_runtime.checker import Violation
 from hgs_runtime.config import config_dir, load_config
 from hgs_runtime.guidance import guidance_terms
 from hgs_runtime.host import gains_in_force
@@ -363,3 +366,16 @@ def test_the_rate_limit_spans_the_time_since_the_last_command_sent():
     before = cycles[-1].torque
     c = rig.run(missed=2)
     assert abs(c.torque - before) == pytest.approx(3 * 5.0 * rig.period, abs=0.003)
+
+
+@pure_python_only
+def test_a_unit_without_a_lifecycle_is_never_engaged_in_standby(monkeypatch):
+    """Rule ENABLED_WHEN_OFF, a unit without a lifecycle: no mode request keeps it engaged, so in
+    standby (guidance not requested) a frame that reads back enabled, even with 0 N·m, is refused
+    and faults the step."""
+    rig = Rig()
+    rig.control = ControlValues(enable_request=0)
+    assert rig.run().sup_state == State.STANDBY
+    monkeypatch.setattr(command_mod, "read_back", lambda layout, payload, extras=(): (0.0, True))
+    c = rig.run()
+    assert c.record.violation == Violation.ENABLED_WHEN_OFF and c.fault == Fault.OUTPUT_CHECK
