@@ -162,18 +162,24 @@ SHUTDOWN_AT = 250
 FAULT_AT = 150
 
 
-def _lockstep(cycles: int, shutdown_at: int | None = None, tx_failed_at: int | None = None):
+def _lockstep(cycles: int, shutdown_at: int | None = None, tx_failed_at: int | None = None,
+              release_at: int | None = None):
     """The step and the emulated SensoDrive unit over the bus in lock-step (as
-    hgs_runtime.sim.lockstep runs them): (outputs, records, states, mode requests sent)."""
+    hgs_runtime.sim.lockstep runs them): (outputs, records, states, mode requests sent). With
+    ``release_at`` the host sends control frames, the enable request withdrawn from that cycle."""
     cfg = load_config(overrides=["unit=sensodrive", "sim.start_offset_m=0.4"])
     params = build_params(cfg)
     node = build_node(cfg, params)
+    host = Rig(params=params)
     cmd, mode_msg = params.protocol.command, params.protocol.command_extra[0]
     state = initial_state(params)
     outs, recs, states, modes = [], [], [], []
     for k in range(cycles):
         t = k * params.period
-        inputs = CycleInputs(k, node.frames(t), shutdown=shutdown_at is not None and k >= shutdown_at,
+        frames = node.frames(t)
+        if release_at is not None:
+            frames.append(host.control_frame(enable_request=0 if k >= release_at else 1))
+        inputs = CycleInputs(k, frames, shutdown=shutdown_at is not None and k >= shutdown_at,
                              tx_failed=1 if k == tx_failed_at else 0)
         state, out, rec = step(params, state, inputs, t)
         node.receive(cmd.frame_id, out.command, cmd.length, t)
@@ -379,3 +385,35 @@ def test_a_unit_without_a_lifecycle_is_never_engaged_in_standby(monkeypatch):
     monkeypatch.setattr(command_mod, "read_back", lambda layout, payload, extras=(): (0.0, True))
     c = rig.run()
     assert c.record.violation == Violation.ENABLED_WHEN_OFF and c.fault == Fault.OUTPUT_CHECK
+
+
+def test_a_lifecycle_unit_withdrawn_stays_on_until_the_torque_has_ramped_out():
+    """Lifecycle: the unit is wanted on while guidance is requested or a torque is still being
+    sent; the enable request withdrawn, it stays on through the ramp-out and is switched off
+    once the torque is 0."""
+    release = 200
+    outs, recs, _, modes = _lockstep(release + 160, release_at=release)
+    assert modes[release - 1] == SENSO_ON and outs[release - 1].torque != 0.0 and not recs[release].requested
+    first_off = next(k for k in range(release, len(modes)) if modes[k] != SENSO_ON)
+    assert first_off > release + 1 and any(outs[k].torque != 0.0 for k in range(release, first_off))
+    assert outs[first_off - 1].torque == 0.0
+    assert modes[-1] == SENSO_OFF
+
+
+def test_a_mode_request_without_a_lifecycle_is_0(tmp_path):
+    """A command layout with a mode request but a unit without a lifecycle: no request is ever
+    made, so the frame carries mode request 0 (and never reads back enabled)."""
+    from test_phase_paths import MODE_SIG, TORQUE_CMD_ENABLE, _params
+
+    params = _params(tmp_path, lambda dbc: dbc.replace(TORQUE_CMD_ENABLE, TORQUE_CMD_ENABLE + MODE_SIG, 1),
+                     {"torque_request": "HGS_TorqueCommand.TorqueRequest",
+                      "mode_request": "HGS_TorqueCommand.ModeRequest"},
+                     {"HGS_TorqueCommand": {"counter": "Counter", "crc": "CRC"}})
+    assert params.config.lifecycle is None
+    cmd = params.protocol.command
+    step_rig = Rig(params=params)
+    step_rig.vehicle.offset = 0.5
+    for c in step_rig.run_n(5):
+        reason, values, _, _ = cmd.check(c.command, cmd.length)
+        assert reason == RejectReason.NONE and values[cmd.logical.index("mode_request")] == 0.0
+        assert c.outputs.enable is False
