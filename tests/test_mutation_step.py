@@ -417,3 +417,38 @@ def test_a_mode_request_without_a_lifecycle_is_0(tmp_path):
         reason, values, _, _ = cmd.check(c.command, cmd.length)
         assert reason == RejectReason.NONE and values[cmd.logical.index("mode_request")] == 0.0
         assert c.outputs.enable is False
+
+
+SLIP_MSG = ('\nBO_ 514 SIM_VehicleSlip: 8 SIM\n SG_ Sideslip : 0|16@1- (0.0001,0) [-3.2768|3.2767] "rad" HGS\n'
+            ' SG_ Seq : 52|4@1+ (1,0) [0|15] "" HGS\n SG_ CRC : 56|8@1+ (1,0) [0|255] "" HGS\n')
+
+
+def _sideslip_params(tmp_path: Path):
+    """The default config with the simulator's sideslip in a vehicle message of its own, and the
+    movement direction yaw + sideslip."""
+    raw = yaml.safe_load((config_dir() / "default.yaml").read_text())
+    dbc = (config_dir().parent / "dbc" / "hgs_eps.dbc").read_text()
+    marker = "\nBO_ 784 HGS_Status"
+    assert marker in dbc
+    (tmp_path / "slip.dbc").write_text(dbc.replace(marker, SLIP_MSG + marker, 1))
+    raw["protocol"]["dbc"] = str(tmp_path / "slip.dbc")
+    raw["unit"] = str(config_dir() / "units" / "reference.yaml")
+    raw["protocol"]["signals"]["vehicle"]["sideslip"] = "SIM_VehicleSlip.Sideslip"
+    raw["protocol"]["messages"]["SIM_VehicleSlip"] = {"sequence": "Seq", "crc": "CRC"}
+    raw["lane_errors"]["movement_direction"] = "yaw+sideslip"
+    path = tmp_path / "slip.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return build_params(load_config(path))
+
+
+def test_the_movement_direction_takes_the_sideslip_when_the_simulator_sends_it(tmp_path):
+    """lane_errors.movement_direction = yaw+sideslip with the sideslip mapped: the heading error
+    is judged against yaw + sideslip, so a sideslip of 0.05 rad changes e_theta by -0.05 rad."""
+    params = _sideslip_params(tmp_path)
+    assert params.tables.sideslip_mapped
+    errors = []
+    for slip in (0.0, 0.05):
+        rig = Rig(params=params)
+        rig.vehicle.sideslip = slip
+        errors.append(rig.run_n(3)[-1].record.e_theta_rad)
+    assert errors[1] - errors[0] == pytest.approx(-0.05, abs=1e-3)
