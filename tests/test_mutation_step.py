@@ -17,6 +17,7 @@ from hgs_runtime.checker import Violation
 from hgs_runtime.config import config_dir, load_config
 from hgs_runtime.guidance import guidance_terms
 from hgs_runtime.host import gains_in_force
+from hgs_runtime.lifecycle import LifecycleFault, LifecycleMode
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.runtime import build_params
 from hgs_runtime.sim.node import build_node
@@ -163,10 +164,12 @@ FAULT_AT = 150
 
 
 def _lockstep(cycles: int, shutdown_at: int | None = None, tx_failed_at: int | None = None,
-              release_at: int | None = None):
+              release_at: int | None = None, deaf_until: int = 0, reset_at: int | None = None):
     """The step and the emulated SensoDrive unit over the bus in lock-step (as
     hgs_runtime.sim.lockstep runs them): (outputs, records, states, mode requests sent). With
-    ``release_at`` the host sends control frames, the enable request withdrawn from that cycle."""
+    ``release_at`` the host sends control frames, the enable request withdrawn from that cycle;
+    with ``reset_at``, a fault reset from that cycle on. Before ``deaf_until`` the unit gets no
+    mode request."""
     cfg = load_config(overrides=["unit=sensodrive", "sim.start_offset_m=0.4"])
     params = build_params(cfg)
     node = build_node(cfg, params)
@@ -177,14 +180,16 @@ def _lockstep(cycles: int, shutdown_at: int | None = None, tx_failed_at: int | N
     for k in range(cycles):
         t = k * params.period
         frames = node.frames(t)
-        if release_at is not None:
-            frames.append(host.control_frame(enable_request=0 if k >= release_at else 1))
+        if release_at is not None or reset_at is not None:
+            released = release_at is not None and k >= release_at
+            frames.append(host.control_frame(enable_request=0 if released else 1,
+                                             fault_reset=1 if reset_at is not None and k >= reset_at else 0))
         inputs = CycleInputs(k, frames, shutdown=shutdown_at is not None and k >= shutdown_at,
                              tx_failed=1 if k == tx_failed_at else 0)
         state, out, rec = step(params, state, inputs, t)
         node.receive(cmd.frame_id, out.command, cmd.length, t)
-        for j, x in enumerate(out.extra):
-            node.receive(mode_msg.frame_id, x, mode_msg.length, t, mode_msg.is_extended)
+        if k >= deaf_until:
+            node.receive(mode_msg.frame_id, out.extra[0], mode_msg.length, t, mode_msg.is_extended)
         node.advance(params.period)
         reason, values, _, _ = mode_msg.check(out.extra[0], mode_msg.length)
         assert reason == RejectReason.NONE
@@ -452,3 +457,13 @@ def test_the_movement_direction_takes_the_sideslip_when_the_simulator_sends_it(t
         rig.vehicle.sideslip = slip
         errors.append(rig.run_n(3)[-1].record.e_theta_rad)
     assert errors[1] - errors[0] == pytest.approx(-0.05, abs=1e-3)
+
+
+def test_a_latched_lifecycle_fault_is_cleared_by_the_hosts_fault_reset():
+    """Lifecycle: a unit that does not answer its switch-on requests times out into a latched
+    fault; the host's fault reset (the control frame's edge) reaches the lifecycle, which then
+    switches the unit on again."""
+    outs, recs, states, modes = _lockstep(260, deaf_until=100, reset_at=130)
+    assert states[129].unit.mode == LifecycleMode.FAULT and states[129].unit.fault == LifecycleFault.TIMEOUT
+    assert modes[129] == SENSO_OFF and not outs[129].enable
+    assert states[-1].unit.mode == LifecycleMode.ON and modes[-1] == SENSO_ON and outs[-1].enable
