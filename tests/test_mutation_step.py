@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 import hgs_runtime.command as command_mod
+from hgs_runtime.command import encode_extras
 from hgs_runtime._accel import pure_python_only
 from hgs_runtime.checker import Violation
 from hgs_runtime.config import config_dir, load_config
@@ -467,3 +468,14 @@ def test_a_latched_lifecycle_fault_is_cleared_by_the_hosts_fault_reset():
     assert states[129].unit.mode == LifecycleMode.FAULT and states[129].unit.fault == LifecycleFault.TIMEOUT
     assert modes[129] == SENSO_OFF and not outs[129].enable
     assert states[-1].unit.mode == LifecycleMode.ON and modes[-1] == SENSO_ON and outs[-1].enable
+
+
+def test_the_final_frame_of_a_lifecycle_unit_carries_its_idle_request():
+    """The live shell's final frame (zero, disabled, no request: hgs_runtime.live) is encoded with
+    the step's command table, which holds the lifecycle's idle request: SensoDrive's 0x10."""
+    params = build_params(load_config(overrides=["unit=sensodrive"]))
+    layout, mode_msg = params.tables.command, params.protocol.command_extra[0]
+    (payload,) = encode_extras(layout, False, 0)
+    reason, values, _, _ = mode_msg.check(payload, mode_msg.length)
+    assert reason == RejectReason.NONE and values[mode_msg.logical.index("mode_request")] == SENSO_OFF
+    assert layout.mode_on == SENSO_ON
