@@ -479,3 +479,17 @@ def test_the_final_frame_of_a_lifecycle_unit_carries_its_idle_request():
     reason, values, _, _ = mode_msg.check(payload, mode_msg.length)
     assert reason == RejectReason.NONE and values[mode_msg.logical.index("mode_request")] == SENSO_OFF
     assert layout.mode_on == SENSO_ON
+
+
+def test_a_protocol_without_a_status_message_sends_no_status_frame(tmp_path):
+    """The status message is optional: a protocol that maps none has no status frame to send."""
+    raw = yaml.safe_load((config_dir() / "default.yaml").read_text())
+    raw["protocol"]["dbc"] = str(config_dir().parent / "dbc" / "hgs_eps.dbc")
+    raw["unit"] = str(config_dir() / "units" / "reference.yaml")
+    del raw["protocol"]["signals"]["status"]
+    del raw["protocol"]["messages"]["HGS_Status"]
+    path = tmp_path / "no-status.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    params = build_params(load_config(path))
+    assert params.protocol.status is None and params.tables.status is None
+    assert all(c.outputs.status is None for c in Rig(params=params).run_n(3))
