@@ -224,8 +224,8 @@ def test_a_done_shutdown_stays_done_whatever_comes():
 
 
 def test_a_latched_fault_begins_at_its_cycle():
-    """The phase's state says when its mode began (since): a fault latched by a unit error or a
-    timeout begins in the cycle it latched."""
+    """The phase's state says when its mode began (since): a fault latched by a unit error, a
+    timeout or restarts used up begins in the cycle it latched."""
     p = Phase(profile(clear_error=None))
     switched_on(p)
     p.cycle(ERROR)
@@ -235,3 +235,7 @@ def test_a_latched_fault_begins_at_its_cycle():
     q.run(TIMEOUT, None)  # the first switch-on request never answered
     assert q.state.mode is LifecycleMode.FAULT and q.state.fault is LifecycleFault.TIMEOUT
     assert q.state.since == TIMEOUT * DT
+    r = Phase(profile(max_restarts=0))
+    switched_on(r)
+    r.cycle(READY)  # dropped out of on, no restart left
+    assert r.state.fault is LifecycleFault.RESTARTS and r.state.since == (r.k - 1) * DT
