@@ -239,3 +239,18 @@ def test_a_latched_fault_begins_at_its_cycle():
     switched_on(r)
     r.cycle(READY)  # dropped out of on, no restart left
     assert r.state.fault is LifecycleFault.RESTARTS and r.state.since == (r.k - 1) * DT
+
+
+def test_the_restart_count_is_kept_through_a_shutdown():
+    """The state's restart count (errors cleared and drop-outs since the start or the last reset)
+    is carried through every step of a shutdown, a clear first included, to its end."""
+    p = Phase(state=LifecycleState(mode=LifecycleMode.ON, restarts=2, last_state=ON, last_request=ON))
+    out = p.cycle(ERROR, shutdown=True)
+    counts = [p.state.restarts]
+    feedback = ERROR
+    while not out.off_done:
+        feedback = READY if p.k > HOLD else ERROR
+        out = p.cycle(feedback, shutdown=True)
+        counts.append(p.state.restarts)
+    assert p.state.mode is LifecycleMode.DONE and p.state.confirmed
+    assert len(counts) > 3 * HOLD and set(counts) == {2}

@@ -272,7 +272,8 @@ def test_first_after_last_is_refused_when_both_count_from_the_same_end():
     """[first, last] with both from the start (or both from the end) needs first <= last; a range
     mixing the ends is judged per payload (it may be empty for a short one)."""
     for bad in ([1, 0], [3, 2], [-1, -2]):
-        assert refused({"scheme": "sum8", "bytes": bad}) == (K + ".bytes", f"[first, last] with first <= last, got {bad}")
+        assert refused({"scheme": "sum8", "bytes": bad}) == (K + ".bytes",
+                                                            f"[first, last] with first <= last, got {bad}")
     for good in ([0, 0], [2, 2], [-1, -1], [-3, 0], [5, -8]):
         assert (spec(scheme="sum8", bytes=good).first, spec(scheme="sum8", bytes=good).last) == tuple(good)
     assert spec(scheme="sum8", bytes=[5, -8]).compute(0, False, bytes(range(1, 9)), 0) == 0  # nothing covered
