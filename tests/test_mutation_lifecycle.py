@@ -254,3 +254,13 @@ def test_the_restart_count_is_kept_through_a_shutdown():
         counts.append(p.state.restarts)
     assert p.state.mode is LifecycleMode.DONE and p.state.confirmed
     assert len(counts) > 3 * HOLD and set(counts) == {2}
+
+
+def test_a_finished_shutdown_begins_at_its_cycle_at_step_0():
+    """The state of a finished shutdown: mode DONE, begun (since) in the cycle it finished, at the
+    first step (DONE sends a single request: idle)."""
+    p = Phase(state=LifecycleState(mode=LifecycleMode.ON, last_state=ON, last_request=ON))
+    out = p.cycle(ON, shutdown=True)
+    while not out.off_done:
+        out = p.cycle(READY, shutdown=True)
+    assert p.state.mode is LifecycleMode.DONE and p.state.step == 0 and p.state.since == (p.k - 1) * DT

@@ -295,3 +295,12 @@ def test_a_data_id_table_takes_byte_values_only():
         assert refused({"scheme": "crc8", "poly": 7, "data_ids": [1, bad]}) == (
             K + ".data_ids[1]", f"an integer in [0x0, 0xFF], got {shown}")
     assert spec(scheme="crc8", poly=7, data_ids=[0, 0xFF]).data_ids == (0, 0xFF)
+
+
+def test_sums_cover_only_their_byte_range():
+    """sum8 and nibble4 over bytes [first, last] leave the bytes before first out."""
+    payload = b"\x11\x22\x34\x05"
+    assert spec(scheme="nibble4", include_id=False, bytes=[2, -1]).compute(0x7FF, False, payload, 0) == \
+        (8 - (3 + 4 + 0 + 5)) % 16
+    assert spec(scheme="nibble4", bytes=[1, 2]).compute(0x123, False, payload, 0) == (8 - (2 + 2 + 3 + 4 + 6)) % 16
+    assert spec(scheme="sum8", bytes=[2, -1]).compute(0, False, payload, 0) == 0x34 + 0x05
