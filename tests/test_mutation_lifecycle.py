@@ -264,3 +264,18 @@ def test_a_finished_shutdown_begins_at_its_cycle_at_step_0():
     while not out.off_done:
         out = p.cycle(READY, shutdown=True)
     assert p.state.mode is LifecycleMode.DONE and p.state.step == 0 and p.state.since == (p.k - 1) * DT
+
+
+@pytest.mark.parametrize("answered", [False, True], ids=["held", "answered"])
+def test_a_switch_on_withdrawn_at_its_on_request_logs_the_switch_off(answered):
+    """Rule 5: guidance withdrawn while the on request is held (or just as the request before it
+    is answered) switches off at once, and the log says so: unit_switching_off, reason released."""
+    p = Phase()
+    p.cycle(READY)
+    while not (p.state.mode is LifecycleMode.SWITCHING_ON and p.state.step == (1 if answered else 2)):
+        p.cycle(READY)
+    if answered:
+        p.run(HOLD - 1, READY)
+    out = p.cycle(READY, want_on=False)
+    assert p.state.mode is LifecycleMode.SWITCHING_OFF and out.request == TRANSITION
+    assert ("unit_switching_off", {"reason": "released"}) in out.events
