@@ -151,6 +151,9 @@ def test_params_every_form():
     assert spec(scheme="nibble4", include_id=False, base=2).params() == \
         {"scheme": "nibble4", "kind": "nibble4", "width_bits": 4, "bytes": [0, -1], "include_id": False,
          "base": 2, "base_extended": 2}
+    assert spec(scheme="sum8", include_length=True).params() == \
+        {"scheme": "sum8", "kind": "sum8", "width_bits": 8, "bytes": [0, -1], "include_id": False,
+         "include_length": True}
     assert parse_scheme("j1850", K).params()["scheme"] == "j1850"
     for s in (table, spec(scheme="sum8", include_id=True, include_length=True), spec(scheme="nibble4", base=2)):
         again = {k: v for k, v in s.params().items() if k not in ("kind", "width_bits")}
