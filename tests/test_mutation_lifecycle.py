@@ -11,7 +11,8 @@ import copy
 
 import pytest
 
-from hgs_runtime.lifecycle import LifecycleFault, LifecycleMode, LifecycleState, lifecycle, parse_lifecycle
+from hgs_runtime.lifecycle import (EPS, LifecycleFault, LifecycleMode, LifecycleState, answered, lifecycle,
+                                   parse_lifecycle, timed_out)
 from hgs_runtime.yamlfile import ConfigError
 
 DT = 1.0 / 120.0
@@ -279,3 +280,12 @@ def test_a_switch_on_withdrawn_at_its_on_request_logs_the_switch_off(answered):
     out = p.cycle(READY, want_on=False)
     assert p.state.mode is LifecycleMode.SWITCHING_OFF and out.request == TRANSITION
     assert ("unit_switching_off", {"reason": "released"}) in out.events
+
+
+def test_the_hold_and_the_timeout_are_reached_within_eps():
+    """A time within EPS of the hold (or the timeout) counts as reached, exactly at the edge too
+    (nominal times k·T are sums of floats)."""
+    cfg = profile()
+    last_on = cfg.switch_on[-1]
+    assert answered(cfg, last_on, ON, 0.0, 0.05 - EPS)
+    assert timed_out(cfg, 0.0, 0.5 - EPS)
