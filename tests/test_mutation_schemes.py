@@ -113,6 +113,10 @@ def test_describe_nibble4_every_form():
         "nibble4: (3 (29-bit ids: 11) - sum of the id's nibbles and all payload bytes's nibbles) mod 16"
 
 
+def test_describe_none_says_why_there_is_no_checksum():
+    assert parse_scheme("none", K).describe() == "none (no checksum: staleness is the only integrity check)"
+
+
 def test_describe_sum8_every_form():
     assert spec(scheme="sum8").describe() == "sum8: low byte of the sum of all payload bytes"
     assert spec(scheme="sum8", include_id=True).describe() == \
