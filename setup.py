@@ -15,6 +15,13 @@ fail silently:
 
 In an editable install the extension modules are built in place (next to the ``.py`` files,
 ignored by git); a later build whose sources match the recorded hashes is skipped.
+
+The shipped ``config/`` and ``dbc/`` folders go into a wheel as ``hgs_runtime/_shipped/config``
+and ``hgs_runtime/_shipped/dbc`` (:class:`BuildPy`), so an installed ``hgs`` finds its defaults
+without a checkout; an editable install reads them from the checkout. They are copied here,
+not mapped as packages in ``pyproject.toml``: a package mapped from another folder makes
+setuptools install an editable checkout through an import finder, and say so in a notice at
+every set-up, where the checkout's root on ``sys.path`` (a ``.pth`` file) does the same job.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from pathlib import Path
 
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
+from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
 PKG = ROOT / "hgs_runtime"
@@ -44,6 +52,20 @@ def _compiled_modules() -> tuple[str, ...]:
 
 MODULES = _compiled_modules()
 SOURCES = [f"hgs_runtime/{m.replace('.', '/')}.py" for m in MODULES]
+
+
+SHIPPED = ("config", "dbc")  # folders of the checkout installed as hgs_runtime/_shipped/<folder>
+
+
+def shipped_files() -> list[tuple[str, str]]:
+    """(source, destination below the package) of every file of the shipped folders."""
+    out = []
+    for top in SHIPPED:
+        for f in sorted((ROOT / top).rglob("*")):
+            rel = f.relative_to(ROOT)
+            if f.is_file() and "__pycache__" not in rel.parts:
+                out.append((str(rel), str(Path("_shipped", rel))))
+    return out
 
 
 def _note(msg: str) -> None:
@@ -72,6 +94,24 @@ def _fresh_inplace_build() -> bool:
         if not any(base.with_name(base.name + x).exists() for x in importlib.machinery.EXTENSION_SUFFIXES):
             return False
     return True
+
+
+class BuildPy(build_py):
+    """build_py that also copies the shipped folders into the package (not in an editable
+    install, which reads them from the checkout)."""
+
+    def run(self) -> None:
+        super().run()
+        if self.editable_mode:
+            return
+        for src, dst in shipped_files():
+            target = Path(self.build_lib, "hgs_runtime", dst)
+            self.mkpath(str(target.parent))
+            self.copy_file(str(ROOT / src), str(target))
+
+    def get_outputs(self, include_bytecode: bool = True) -> list[str]:  # type: ignore[override]
+        extra = [] if self.editable_mode else [str(Path(self.build_lib, "hgs_runtime", d)) for _, d in shipped_files()]
+        return [*super().get_outputs(include_bytecode), *extra]
 
 
 class BuildExt(build_ext):
@@ -134,5 +174,6 @@ def ext_modules(dist) -> list:
 # A stand-in, so that setuptools runs build_ext (and tags the wheel for this platform);
 # BuildExt replaces it with mypyc's extensions, or builds nothing (optional: the stand-in
 # itself has no sources).
-setup(ext_modules=[Extension("hgs_runtime._mypyc_standin", sources=[], optional=True)],
-      cmdclass={"build_ext": BuildExt})
+if __name__ == "__main__":  # as the build backend runs it (tests import it for shipped_files)
+    setup(ext_modules=[Extension("hgs_runtime._mypyc_standin", sources=[], optional=True)],
+          cmdclass={"build_ext": BuildExt, "build_py": BuildPy})

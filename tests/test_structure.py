@@ -124,23 +124,3 @@ def test_every_package_is_installed():
     listed = set(tomllib.loads((PKG.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     folders = {n for n in MODULES if _is_package(n)}
     assert folders <= listed, f"packages missing from pyproject.toml: {sorted(folders - listed)}"
-
-
-def test_every_shipped_data_folder_is_installed():
-    """The shipped config/ and dbc/ folders are installed as data packages: a subfolder with
-    files (config/units, dbc/units, ...) must be listed with its package data, or an install
-    (not an editable one) leaves it out and setuptools warns at every set-up."""
-    import tomllib
-
-    tool = tomllib.loads((PKG.parent / "pyproject.toml").read_text())["tool"]["setuptools"]
-    listed, data = set(tool["packages"]), tool["package-data"]
-    for top in ("config", "dbc"):
-        for folder in [PKG.parent / top, *sorted(p for p in (PKG.parent / top).rglob("*") if p.is_dir())]:
-            if "__pycache__" in folder.parts or not any(f.is_file() for f in folder.iterdir()):
-                continue
-            name = ".".join(("hgs_runtime._shipped", top, *folder.relative_to(PKG.parent / top).parts))
-            assert name in listed, f"{folder}: expected {name} in pyproject.toml's packages"
-            suffixes = {f.suffix for f in folder.iterdir() if f.is_file()}
-            patterns = data.get(name, [])
-            missing = sorted(s for s in suffixes if f"*{s}" not in patterns)
-            assert not missing, f"{folder}: expected package data for {missing} under {name}"
