@@ -98,7 +98,7 @@ sim:
   pulse: true                    # the thesis' 1 N·m, 2 s torque pulse (a driver error) on the straight
   pulse_start_s: 20.0
   emulate: true
-  duration_s: 60.0
+  duration_s: 60.0               # an emulated `hgs run`; `hgs sim` runs the whole course unless your config sets this
   start_offset_m: 0.0
   unit_command_timeout_s: 0.05   # the emulated unit applies 0 N·m when no valid command came for this long
 

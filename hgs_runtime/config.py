@@ -152,7 +152,8 @@ class SimConfig:
     pulse: bool = fld(False)
     pulse_start_s: float = fld(20.0, lo=0.0)
     emulate: bool = fld(False, doc="hgs run starts the emulator in-process on the same virtual bus")
-    duration_s: float = fld(60.0, gt=0.0)
+    duration_s: float = fld(60.0, gt=0.0, doc="s: an emulated hgs run's length (unless --duration or "
+                            "live.duration_s); hgs sim's when the config gives it itself, else the whole course")
     start_offset_m: float = fld(0.0)
     unit_command_timeout_s: float = fld(0.05, gt=0.0, hi=1.0, doc="the emulated steering unit applies 0 N·m "
                                         "when no valid command arrived for this long")
@@ -193,6 +194,9 @@ class Config:
     # filled by the loader, not from YAML
     source: str = field(default="<built-in>", metadata={"internal": True})
     base_dir: str = field(default=".", metadata={"internal": True})
+    # the key paths the experiment config gives itself (its files but the shipped default.yaml,
+    # its preset, --set): a default it leaves alone may follow something else (see gives())
+    given: frozenset[str] = field(default=frozenset(), metadata={"internal": True})
 
     @property
     def period_s(self) -> float:
@@ -202,9 +206,16 @@ class Config:
         p = Path(rel)
         return p if p.is_absolute() else Path(self.base_dir) / p
 
+    def gives(self, key: str) -> bool:
+        """Whether the experiment config sets ``key`` (a dotted path) itself, rather than leaving
+        it at the shipped default: a limit it leaves alone follows the unit's envelope where that
+        is tighter, a ``sim.duration_s`` it leaves alone lets ``hgs sim`` run the whole course."""
+        return key in self.given
+
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d.pop("base_dir")
+        d.pop("given")
         return d
 
 
@@ -504,7 +515,8 @@ def load_config(
         # left at its default: the shipped DBC, wherever the config file lives
         shipped = (config_dir() / cfg.protocol.dbc).resolve()
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, dbc=str(shipped)))
-    cfg = _limits_within_envelope(cfg, _given_limits(path, data, preset, folder, parsed))
+    cfg = dataclasses.replace(cfg, given=_given_keys(path, data, preset, folder, parsed))
+    cfg = _limits_within_envelope(cfg)
     validate(cfg, path)
     unit = unit_profile_path(cfg)
     if unit is not None:  # resolved, as the course and DBC are: a recorded config names the very file
@@ -512,34 +524,40 @@ def load_config(
     return cfg
 
 
-def _limit_keys(section: Any) -> set[str]:
-    return {str(k) for k in section} if isinstance(section, dict) else set()
+def _leaf_keys(section: Any, prefix: str = "") -> set[str]:
+    """The dotted key paths of a mapping's values (a mapping inside is walked down)."""
+    if not isinstance(section, dict):
+        return {prefix} if prefix else set()
+    out: set[str] = set()
+    for k, v in section.items():
+        out |= _leaf_keys(v, join_key(prefix, str(k)))
+    return out
 
 
-def _given_limits(path: Path, data: dict | None, preset: Any, folder: Path, parsed) -> set[str]:
-    """The ``limits`` keys the experiment config gives itself: in its files (the shipped
-    ``config/default.yaml`` aside), its preset, its ``--set`` overrides or the mapping given."""
+def _given_keys(path: Path, data: dict | None, preset: Any, folder: Path, parsed) -> frozenset[str]:
+    """The key paths the experiment config gives itself (``limits.max_torque_nm``, ``sim.duration_s``):
+    in its files (the shipped ``config/default.yaml`` aside), its preset, its ``--set`` overrides or
+    the mapping given."""
     given: set[str] = set()
     shipped = (config_dir() / "default.yaml").resolve()
     if data is not None:
-        given |= _limit_keys(data.get("limits"))
+        given |= _leaf_keys(data)
     else:
         p: Path | None = path.resolve()
         while p is not None:  # the base chain (read_with_base has checked it)
             raw = read_yaml(p)
             if p != shipped:
-                given |= _limit_keys(raw.get("limits"))
+                given |= _leaf_keys(raw)
             base = raw.get("base")
             p = None if not isinstance(base, str) else (Path(base) if Path(base).is_absolute() else p.parent / base).resolve()
     if isinstance(preset, str) and preset:
-        given |= _limit_keys(read_yaml(find_preset(preset, folder, path)).get("limits"))
+        given |= _leaf_keys(read_yaml(find_preset(preset, folder, path)))
     for keys, value in parsed:
-        if keys[0] == "limits":
-            given |= {keys[1]} if len(keys) > 1 else _limit_keys(value)
-    return given
+        given |= _leaf_keys(value, ".".join(keys))
+    return frozenset(given)
 
 
-def _limits_within_envelope(cfg: Config, given: set[str]) -> Config:
+def _limits_within_envelope(cfg: Config) -> Config:
     """The limits the experiment config does not give itself, tightened to the steering unit's
     envelope (the shipped 5 N·m meets a 3 N·m unit at 3 N·m); a given one is checked against
     the envelope by :func:`validate`, never changed."""
@@ -550,7 +568,7 @@ def _limits_within_envelope(cfg: Config, given: set[str]) -> Config:
              "rate_down_nm_per_s": min(lim.rate_down_nm_per_s, env.rate_down),
              "ramp_in_s": max(lim.ramp_in_s, env.min_ramp_in_s),
              "ramp_out_s": max(lim.ramp_out_s, env.min_ramp_out_s)}
-    changes = {k: v for k, v in tight.items() if k not in given and v != getattr(lim, k)}
+    changes = {k: v for k, v in tight.items() if not cfg.gives(f"limits.{k}") and v != getattr(lim, k)}
     return dataclasses.replace(cfg, limits=dataclasses.replace(lim, **changes)) if changes else cfg
 
 

@@ -34,7 +34,7 @@ from typing import Callable
 import can
 
 from .interfaces import open_can_bus
-from .logs import get_logger
+from .logs import cycle_fields, get_logger
 from .command import encode_command, encode_extras
 from .frames import is_fd_payload
 from .step import CycleInputs, StepParams, initial_state, step
@@ -298,7 +298,7 @@ class LiveLoop:
                 if shutdown and shutdown_left is None:
                     shutdown_left = shutdown_cycles
                     self.first_shutdown_cycle = k
-                    events.put("shutdown_requested", {"cycle": k})
+                    events.put("shutdown_requested", cycle_fields(k, period, {}))
                 late = lateness > self.late_threshold
                 inputs = CycleInputs(k, frames, missed=missed, late=late, tx_failed=tx_failed,
                                      bus_error=self._bus_in_error(), shutdown=shutdown)
@@ -406,7 +406,7 @@ class LiveLoop:
         events = self._events
         if events is not None:
             for name, fields in out.events:
-                events.put(name, {"cycle": k, "t_s": round(k * self.p.period, 4), **fields})
+                events.put(name, cycle_fields(k, self.p.period, fields))
         if self.on_cycle is not None:
             self.on_cycle(rec, out, (lateness, compute, missed), frames, sent)
 

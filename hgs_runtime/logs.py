@@ -5,7 +5,12 @@ on a terminal every log line is printed above the status line, which is redrawn 
 neither is written onto the end of the other. Off a terminal there is no status line at all.
 
 Every event also goes, as a plain mapping, to the sinks added with :func:`add_sink` (a trial
-recorder keeps them as ``events.jsonl``).
+recorder keeps them as ``events.jsonl``). That mapping is an event's record, whoever made it:
+its fields, then ``event`` (the name), ``level`` and ``timestamp`` (UTC, ISO 8601; see
+:func:`event_record`); a step event's fields begin with its ``cycle`` and ``t_s``, the cycle's
+nominal time (:func:`cycle_fields`). The live loop's events get theirs from the logger, at
+the time they are logged; a lock-step simulation, which logs nothing, makes the same records
+with :func:`event_record` at the simulated time.
 """
 
 from __future__ import annotations
@@ -14,7 +19,9 @@ import logging
 import os
 import sys
 import threading
-from typing import Callable
+import time
+from datetime import datetime, timezone
+from typing import Any, Callable, Mapping
 
 import structlog
 
@@ -105,12 +112,33 @@ def _to_sinks(logger, method: str, event_dict: dict) -> dict:
     return event_dict
 
 
+def cycle_fields(k: int, period_s: float, fields: Mapping[str, Any]) -> dict:
+    """A step event's fields as the shells keep them: the cycle, its nominal time ``k·T``, then its own."""
+    return {"cycle": k, "t_s": round(k * period_s, 4), **fields}
+
+
+def timestamp(unix_s: float) -> str:
+    """An event's ``timestamp``: the Unix time ``unix_s`` in UTC, ISO 8601 (``...T16:07:52.923652Z``)."""
+    return datetime.fromtimestamp(unix_s, tz=timezone.utc).isoformat().replace("+00:00", "Z")
+
+
+def event_record(name: str, fields: Mapping[str, Any], *, level: str = "info", at: float) -> dict:
+    """An event's record, as the logger gives it to the sinks: its fields, then the name, the level
+    and the timestamp of the Unix time ``at``."""
+    return {**fields, "event": name, "level": level, "timestamp": timestamp(at)}
+
+
+def _stamp(logger, method: str, event_dict: dict) -> dict:
+    event_dict["timestamp"] = timestamp(time.time())
+    return event_dict
+
+
 def configure(fmt: str = "console", level: str = "info", stream=None) -> None:
     stream = stream or CONSOLE
     processors = [
         structlog.contextvars.merge_contextvars,
         structlog.processors.add_log_level,
-        structlog.processors.TimeStamper(fmt="iso", utc=True),
+        _stamp,
         _to_sinks,
     ]
     if fmt == "json":

@@ -15,9 +15,13 @@ A trial folder holds
                     ``load_config`` and ``hgs replay`` read back;
 ``manifest.json``   config, file hashes, versions, ids, host, command line, start/stop time,
                     cycle count and the loop summary;
-``events.jsonl``    every log event of a live run while it was recorded (state changes,
-                    faults, the shutdown, the loop's summary), one JSON object a line, in
-                    the order they were logged (:func:`hgs_runtime.logs.add_sink`).
+``events.jsonl``    the events, one JSON object a line, in the order they happened: of a
+                    live run every log event while it was recorded (state changes, faults,
+                    the shutdown, the loop's summary; :func:`hgs_runtime.logs.add_sink`), of
+                    a simulation the step's events (state changes, faults, preset changes,
+                    the unit's lifecycle, ...), stamped with the simulated time. Either way
+                    the record of :func:`hgs_runtime.logs.event_record`, a step event's
+                    fields beginning with its ``cycle`` and ``t_s``.
 
 Crash safety: the 120 Hz loop's ``on_cycle`` hook only puts a tuple on a
 ``queue.SimpleQueue``; a writer thread formats and writes the frames and rows and
@@ -51,7 +55,7 @@ import yaml
 
 from . import __version__
 from .frames import is_fd_payload
-from .logs import add_sink, remove_sink
+from .logs import add_sink, cycle_fields, event_record, remove_sink
 from .step import RECORD_FIELDS, CycleRecord
 from .udpfeed import UDP_IDS, UDP_LOG_CHANNEL
 
@@ -498,7 +502,7 @@ class TrialRecorder:
             "frames": {"file": self.frames_path.name, "format": self.live_format,
                        "requested_format": self.can_log},
             "cycles_file": self.csv_path.name,
-            "events_file": self.events_path.name if threaded else None,
+            "events_file": self.events_path.name,
             "columns": list(self.columns),
             "complete": False,
             **self.extra,
@@ -510,8 +514,8 @@ class TrialRecorder:
         self._csv = open(self.csv_path, "w", newline="", buffering=1 << 20)
         self._csv.write(",".join(self.columns) + "\n")
         self._csv.flush()
+        self._events = open(self.events_path, "w", buffering=1 << 16)
         if threaded:
-            self._events = open(self.events_path, "w", buffering=1 << 16)
             self._thread = threading.Thread(target=self._run, name="hgs-recorder", daemon=True)
             self._thread.start()
             add_sink(self.on_event)
@@ -563,8 +567,7 @@ class TrialRecorder:
 
     def _write_item(self, item) -> None:
         if isinstance(item, dict):
-            self._events.write(json.dumps(jsonable(item)) + "\n")
-            self.events += 1
+            self.write_event(item)
             return
         rec, lateness, compute, received, sent = item
         w = self._writer.on_message_received
@@ -589,6 +592,12 @@ class TrialRecorder:
         if len(self._rows) >= 4096:
             self._csv.write("".join(self._rows))
             self._rows.clear()
+
+    def write_event(self, event: Mapping) -> None:
+        """An event's record (:func:`hgs_runtime.logs.event_record`) as a line of ``events.jsonl``
+        (the writer thread's, or the synchronous use's)."""
+        self._events.write(json.dumps(jsonable(dict(event))) + "\n")
+        self.events += 1
 
     def write_message(self, msg: can.Message) -> None:
         mark_for_log(msg)
@@ -644,7 +653,7 @@ class TrialRecorder:
             "stop_utc": _utc_now(),
             "cycles": self.cycles,
             "frames_logged": self.frames,
-            "events_logged": self.events if self._events is not None else None,
+            "events_logged": self.events,
             "cycles_parquet": parquet,
             "complete": True,
             "recorder_errors": (str(self.error) if self.error else None),
@@ -666,7 +675,9 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     """Write a lock-step simulation (``simulate(..., keep_frames=True)``) as a trial folder.
 
     Frame timestamps are ``start_time + t`` (wall-clock start of the trial); the node's
-    frames are logged as received (``is_rx=True``), the runtime's as sent.
+    frames are logged as received (``is_rx=True``), the runtime's as sent. The step's events
+    (``result.events``) are written to ``events.jsonl`` as a live run writes them, each with
+    its cycle, ``t_s`` and the timestamp ``start_time + t_s``.
     """
     rec = TrialRecorder(folder, cfg, kind="sim", can_log=can_log, ids=ids, argv=argv,
                         columns=SIM_COLUMNS, extra=extra)
@@ -680,6 +691,10 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
         write(Message(timestamp=t0 + f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
                       data=f.data, dlc=f.dlc, is_rx=f.is_rx, is_fd=fd, bitrate_switch=fd, channel=channel))
     rec.frames = len(result.frames)
+    period = cfg.period_s
+    for k, events in result.events:
+        for name, fields in events:
+            rec.write_event(event_record(name, cycle_fields(k, period, fields), at=t0 + k * period))
     offs = result.true_offsets
     for i, r in enumerate(result.records):
         rec.write_row((*r, offs[i] if i < len(offs) else math.nan))

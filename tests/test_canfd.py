@@ -44,7 +44,7 @@ def assert_same_frames(log, frames: list[Frame]) -> None:
 @pytest.mark.parametrize("fmt", ["blf", "asc"])
 def test_a_simulated_trial_keeps_every_fd_byte(tmp_path, fmt):
     frames = fd_frames()
-    result = SimpleNamespace(frames=frames, records=[], true_offsets=[])
+    result = SimpleNamespace(frames=frames, records=[], true_offsets=[], events=[])
     record_sim(tmp_path / "trial", load_config(None), None, result, can_log=fmt, start_time=1_700_000_000.0)
     path = frames_file(tmp_path / "trial")
     assert path is not None and path.suffix == f".{fmt}"

@@ -44,6 +44,8 @@ res = simulate(params, node, duration_s=12.0, keep_frames=True)
 out["records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in res.records])
 out["frames"] = digest(res.frames)
 out["offsets"] = digest(res.true_offsets)
+out["events"] = digest(res.events)
+out["event_names"] = sorted({name for _, evs in res.events for name, _ in evs})
 with tempfile.TemporaryDirectory() as tmp:
     folder = Path(tmp) / "trial"
     record_sim(folder, cfg, params, res, argv=["test"], summary=summarize(params, res))
@@ -116,6 +118,7 @@ def test_compiled_outputs_bit_identical_to_pure():
     assert pure.pop("variant") == "pure"
     assert compiled["replay_identical"] and pure["replay_identical"]
     assert compiled["golden_identical"] and pure["golden_identical"]
+    assert {"state_changed", "frame_rejected"} <= set(pure["event_names"])  # the injections' events were kept
     assert compiled == pure
 
 

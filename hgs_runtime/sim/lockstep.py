@@ -5,7 +5,9 @@ encodes the frames a steering unit and a simulator would send (with the DBC of
 the config), the control step consumes them exactly as it does live, and the
 node takes the encoded command frame back and advances the plant by ``T``. The
 frames both sides sent can be kept and written as a CAN log, so a simulated
-trial replays like a live one.
+trial replays like a live one; the step's events (state changes, faults, preset
+changes, the unit's lifecycle, ...) are kept with their cycle, for the trial's
+``events.jsonl`` as a live run keeps them.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ class SimResult:
     records: list[CycleRecord]
     frames: list[Frame] = field(default_factory=list)  # every frame on the bus, time stamped; is_rx False: the runtime's
     true_offsets: list[float] = field(default_factory=list)
+    events: list[tuple[int, tuple]] = field(default_factory=list)  # (cycle, the step's events of that cycle)
 
 
 def simulate(params, node: PlantNode, duration_s: float | None = None, keep_frames: bool = False,
@@ -60,6 +63,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     records: list[CycleRecord] = []
     frames_log: list[Frame] = []
     true_off: list[float] = []
+    events: list[tuple[int, tuple]] = []
     hint: float | None = None
     every = max(1, n // 200)
     plant = node.plant
@@ -72,6 +76,8 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
             t = k * T
             sent = node.frames(t)
             state, out, rec = step(params, state, CycleInputs(k, sent), t)
+            if out.events:  # rare: an empty tuple in almost every cycle
+                events.append((k, out.events))
             node.receive(cmd_id, out.command, cmd_len, t)
             if extra:
                 for j in range(len(extra)):
@@ -110,7 +116,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
             gc.enable()
     if progress is not None:
         progress.close()
-    return SimResult(records, frames_log, true_off)
+    return SimResult(records, frames_log, true_off, events)
 
 
 def summarize(params, result: SimResult) -> dict:

@@ -9,6 +9,7 @@ until its duration or a signal ends it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import time
@@ -24,18 +25,29 @@ from .node import Injection, build_node
 log = get_logger("hgs.emulate")
 
 
+def sim_duration(cfg, requested_s: float | None) -> float | None:
+    """``hgs sim``'s duration: the requested one (``--duration``), else ``sim.duration_s`` where the
+    config gives it itself (its file, its preset, ``--set``), else None: to the end of the course.
+    (The shipped default's 60 s is the emulated ``hgs run``'s; a simulation runs the whole course.)"""
+    if requested_s is not None:
+        return requested_s
+    return cfg.sim.duration_s if cfg.gives("sim.duration_s") else None
+
+
 def run_sim(cfg, params, *, condition: str | None = None, pulse: bool | None = None,
             duration_s: float | None = None, recording: Recording | None = None, progress=None) -> dict:
     """Simulate and return the summary (with the course, condition, preset and pulse of the run).
 
     ``condition`` and ``pulse`` default to the config's ``sim.condition`` and ``sim.pulse``;
-    ``duration_s`` to the end of the course. With a ``recording`` the trial folder is
-    written (frames, cycles, manifest, and the summary as ``summary.json``) and its path
-    is the summary's ``trial``.
+    ``duration_s`` to :func:`sim_duration`'s. With a ``recording`` the trial folder is
+    written (frames, cycles, events, manifest, and the summary as ``summary.json``) and its
+    path is the summary's ``trial``; its config gives the duration simulated as
+    ``sim.duration_s``, so it simulates the same cycles again.
     """
     node = build_node(cfg, params, condition=condition, pulse=pulse)
     start_time = time.time()
-    res = simulate(params, node, duration_s, keep_frames=recording is not None, progress=progress)
+    res = simulate(params, node, sim_duration(cfg, duration_s), keep_frames=recording is not None,
+                   progress=progress)
     summary = summarize(params, res)
     condition = condition or cfg.sim.condition
     pulse = cfg.sim.pulse if pulse is None else pulse
@@ -43,11 +55,14 @@ def run_sim(cfg, params, *, condition: str | None = None, pulse: bool | None = N
                     "preset": cfg.preset, "pulse": pulse})
     if recording is not None:
         folder = Path(recording.folder)
+        simulated_s = len(res.records) * params.period
+        if simulated_s > 0.0:
+            cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=simulated_s))
         record_sim(
             folder, cfg, params, res, can_log=recording.can_log, argv=recording.argv, start_time=start_time,
             ids=dict(recording.ids),
             extra={"sim": {"condition": condition, "pulse": pulse, "course": params.course.name,
-                           "duration_s": len(res.records) * params.period}},
+                           "duration_s": simulated_s}},
             summary=summary,
         )
         (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
