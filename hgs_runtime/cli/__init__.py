@@ -244,7 +244,7 @@ def add_sim_parser(sub) -> None:
     p.add_argument("--pulse", action=argparse.BooleanOptionalAction, default=None,
                    help="the 1 N·m, 2 s torque pulse on the straight at sim.pulse_start_s (default: sim.pulse)")
     p.add_argument("--duration", type=duration_seconds, default=None,
-                   help="seconds (default: to the end of the course)")
+                   help="seconds (default: sim.duration_s if the config sets it, else to the end of the course)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--no-progress", action="store_true")
     add_recording_options(p)
