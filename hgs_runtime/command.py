@@ -50,7 +50,7 @@ class ExtraLayout:
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode
         self.check: Final = codec.check
-        self.modulus: Final = codec.modulus if codec.counter is not None else 0
+        self.modulus: Final = codec.modulus  # 0: no counter
 
 
 class CommandLayout:
@@ -68,7 +68,7 @@ class CommandLayout:
         self.fields: Final = len(logical)
         self.encode: Final = codec.encode  # (values, counter) -> payload
         self.check: Final = codec.check  # payload, dlc -> (reason, values, counter, sequence)
-        self.modulus: Final = codec.modulus if codec.counter is not None else 0  # 0: no counter
+        self.modulus: Final = codec.modulus  # 0: no counter
         extras = tuple([ExtraLayout(c) for c in extra])
         self.extras: Final = extras
         # the extra message carrying the enable (-1: the torque's, or none: torque != 0 enables)
