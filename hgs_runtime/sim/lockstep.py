@@ -57,8 +57,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     n = int(round(duration_s / T))
     state = initial_state(params)
     cmd = params.protocol.command
-    st_codec = params.protocol.status
-    cmd_id, cmd_ext, cmd_len = cmd.frame_id, cmd.is_extended, cmd.length
+    cmd_id, cmd_len = cmd.frame_id, cmd.length
     extra = [(c.frame_id, c.is_extended, c.length) for c in params.protocol.command_extra]
     records: list[CycleRecord] = []
     frames_log: list[Frame] = []
@@ -84,13 +83,7 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
                     node.receive(extra[j][0], out.extra[j], extra[j][2], t, extra[j][1])
             if keep_frames:
                 frames_log.extend(sent)
-                frames_log.append(make_frame(cmd_id, out.command, cmd_len, cmd_ext, t, False))
-                if extra:
-                    for j in range(len(extra)):
-                        frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
-                if out.status is not None and st_codec is not None:
-                    frames_log.append(make_frame(st_codec.frame_id, out.status, st_codec.length, st_codec.is_extended,
-                                                 t, False))
+                _log_sent(frames_log, params.protocol, out, extra, t)
             node.advance(T)
             if observe is not None:
                 observe(k, node)
@@ -117,6 +110,18 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
     if progress is not None:
         progress.close()
     return SimResult(records, frames_log, true_off, events)
+
+
+def _log_sent(frames_log: list[Frame], protocol, out, extra: list, t: float) -> None:
+    """The runtime's frames of one cycle, as the bus carries them: the command, its further
+    messages, the status."""
+    cmd = protocol.command
+    frames_log.append(make_frame(cmd.frame_id, out.command, cmd.length, cmd.is_extended, t, False))
+    for j in range(len(extra)):
+        frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
+    st_codec = protocol.status
+    if out.status is not None and st_codec is not None:
+        frames_log.append(make_frame(st_codec.frame_id, out.status, st_codec.length, st_codec.is_extended, t, False))
 
 
 def summarize(params, result: SimResult) -> dict:
