@@ -2,13 +2,14 @@
 cantools on the published DBC (dbc/hgs_eps.dbc) and a bitwise CRC-8 SAE J1850 written here
 from its parameters (polynomial 0x1D, initial value 0xFF, final XOR 0xFF; check value 0x4B
 for "123456789") over the identifier (2 bytes little-endian for an 11-bit id) and the payload
-with the CRC byte cleared."""
+with the CRC byte cleared; and a read log written back as BLF, frame by frame (edited or not)."""
 
 from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
 
+import can
 import cantools
 
 DBC = Path(__file__).resolve().parents[1] / "dbc" / "hgs_eps.dbc"
@@ -53,3 +54,16 @@ def decode_command(payload: bytes) -> tuple[float, bool, int, bool]:
 
 def decode_status(payload: bytes) -> dict:
     return database().get_message_by_frame_id(STATUS_ID).decode(payload, decode_choices=False)
+
+
+def write_blf(path: Path, log, *, edit=None) -> Path:
+    """Re-write a read log (``hgs_runtime.replay.read_log``), optionally edited: ``edit(i, msg)
+    -> msg | list of msgs | None``, as BLF."""
+    with can.BLFWriter(str(path)) as w:
+        for i, f in enumerate(log.frames):
+            m = can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                            data=bytes(f.data), dlc=f.dlc, is_error_frame=f.is_error_frame, is_rx=bool(log.rx[i]))
+            out = edit(i, m) if edit else m
+            for o in (out if isinstance(out, list) else [out] if out is not None else []):
+                w.on_message_received(o)
+    return path

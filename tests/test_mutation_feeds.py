@@ -258,12 +258,17 @@ def test_the_control_frame_is_the_hosts_sample():
     assert feeds.control.t == 2.0 and feeds.control.history == 0
 
 
-def test_the_vehicle_instant_holds_every_signal_of_its_parts():
-    rig = Rig()
+def drained_vehicle_instant(rig):
+    """The feeds after one vehicle instant of ``rig``'s protocol (sequence 3 at x 12.5 m, y -3.25 m,
+    yaw 0.5 rad, 20 m/s, yaw rate 0.125 rad/s, turn signal 1) drained at t = 2 s, and the drain."""
     cfg = rig.params.config.feeds
     tables = FeedTables(rig.protocol, cfg)
     frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
-    feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
+    return drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
+
+
+def test_the_vehicle_instant_holds_every_signal_of_its_parts():
+    feeds, d = drained_vehicle_instant(Rig())
     v = feeds.vehicle.sample
     assert (v.x, v.y) == (pytest.approx(12.5), pytest.approx(-3.25))
     assert v.yaw == pytest.approx(0.5, abs=1e-3) and v.speed == pytest.approx(20.0, abs=0.01)
@@ -360,10 +365,7 @@ def test_a_vehicle_state_mapped_in_another_order_and_without_its_optional_signal
     rig = Rig(overrides=["protocol.signals.vehicle={yaw: SIM_VehicleMotion.Yaw, speed: SIM_VehicleMotion.Speed, "
                          "x: SIM_VehiclePose.PosX, y: SIM_VehiclePose.PosY}"])
     assert [m.logical for m in rig.protocol.vehicle] == [("yaw", "speed"), ("x", "y")]
-    cfg = rig.params.config.feeds
-    tables = FeedTables(rig.protocol, cfg)
-    frames = rig.vehicle_frames(seq=3, x=12.5, y=-3.25, yaw=0.5, speed=20.0, yaw_rate=0.125, turn_signal=1)
-    feeds, d = drain(cfg, tables, initial_feeds(tables), frames, 2.0, [])
+    feeds, _ = drained_vehicle_instant(rig)
     v = feeds.vehicle.sample
     assert (v.x, v.y) == (pytest.approx(12.5), pytest.approx(-3.25))
     assert v.yaw == pytest.approx(0.5, abs=1e-3) and v.speed == pytest.approx(20.0, abs=0.01)

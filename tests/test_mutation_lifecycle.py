@@ -14,23 +14,11 @@ import pytest
 from hgs_runtime.lifecycle import (EPS, LifecycleFault, LifecycleMode, LifecycleState, answered, lifecycle,
                                    parse_lifecycle, timed_out)
 from hgs_runtime.yamlfile import ConfigError
+from test_lifecycle import ERROR, ON, READY, SENSODRIVE, TRANSITION, profile
 
 DT = 1.0 / 120.0
 HOLD = 6
 TIMEOUT = 60
-READY, TRANSITION, ON, ERROR, CLEAR = 0x10, 0x12, 0x14, 0x18, 0x1F
-SENSODRIVE = {"switch_on": [0x10, 0x12, 0x14], "switch_off": [0x12, 0x10], "clear_error": 0x1F,
-              "states": {"ready": [0x10], "on": [0x14], "error": [0x18]}, "hold_s": 0.05, "step_timeout_s": 0.5}
-
-
-def profile(**changes):
-    spec = copy.deepcopy(SENSODRIVE)
-    for k, v in changes.items():
-        if v is None:
-            spec.pop(k, None)
-        else:
-            spec[k] = v
-    return parse_lifecycle(spec, "lifecycle", "unit.yaml")
 
 
 class Phase:

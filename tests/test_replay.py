@@ -16,6 +16,7 @@ import pytest
 from hgs_runtime.replay import ConfigMismatch, LogError, load_trial_config, play, read_log, replay
 from hgs_runtime.runtime import build_params
 
+from cankit import write_blf
 from clikit import hgs as _hgs
 
 EPS_ID = 0x110
@@ -59,18 +60,6 @@ def sim_log(sim_trial):
 @pytest.fixture(scope="module")
 def params(sim_trial):
     return build_params(load_trial_config(sim_trial / "config.yaml"))
-
-
-def _write_blf(path: Path, log, *, edit=None) -> Path:
-    """Re-write a log (optionally edited: ``edit(i, msg) -> msg | list | None``) as BLF."""
-    with can.BLFWriter(str(path)) as w:
-        for i, f in enumerate(log.frames):
-            m = can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                            data=f.data, dlc=f.dlc, is_error_frame=f.is_error_frame, is_rx=bool(log.rx[i]))
-            out = edit(i, m) if edit else m
-            for o in (out if isinstance(out, list) else [out] if out is not None else []):
-                w.on_message_received(o)
-    return path
 
 
 # -- identical replays ----------------------------------------------------------------
@@ -331,7 +320,7 @@ def test_backwards_and_jumping_timestamps(sim_log, tmp_path, params):
             m.timestamp += 2.0  # a 2 s jump
         return m
 
-    log = read_log(_write_blf(tmp_path / "ts.blf", sim_log, edit=edit))
+    log = read_log(write_blf(tmp_path / "ts.blf", sim_log, edit=edit))
     rep = replay(params, log).report
     ts = rep["timestamps"]
     assert ts["backwards"] == 1 and ts["first_backwards"]["frame"] == 500
@@ -347,7 +336,7 @@ def test_unknown_ids_are_counted(sim_log, tmp_path, params):
                                                             is_rx=True)]
         return m
 
-    log = read_log(_write_blf(tmp_path / "unknown.blf", sim_log, edit=edit))
+    log = read_log(write_blf(tmp_path / "unknown.blf", sim_log, edit=edit))
     rep = replay(params, log).report
     n = len(range(0, len(sim_log.frames), 50))
     assert rep["ids"]["unknown"] == {"0x7AB": n} and rep["ids"]["unknown_frames"] == n
@@ -356,7 +345,7 @@ def test_unknown_ids_are_counted(sim_log, tmp_path, params):
 
 
 def test_missing_steering_frames_fault(sim_log, tmp_path, params):
-    log = read_log(_write_blf(tmp_path / "nosteer.blf", sim_log,
+    log = read_log(write_blf(tmp_path / "nosteer.blf", sim_log,
                               edit=lambda i, m: None if m.arbitration_id == EPS_ID and m.timestamp - sim_log.ts[0] > 5.0
                               else m))
     res = replay(params, log)
@@ -375,7 +364,7 @@ def test_error_frame_in_log_is_a_bus_error(sim_log, tmp_path, params):
             return [m, can.Message(timestamp=m.timestamp, is_error_frame=True, arbitration_id=0, dlc=0, is_rx=True)]
         return m
 
-    log = read_log(_write_blf(tmp_path / "err.blf", sim_log, edit=edit))
+    log = read_log(write_blf(tmp_path / "err.blf", sim_log, edit=edit))
     assert sum(f.is_error_frame for f in log.frames) == 1
     faults = replay(params, log).report["faults"]
     assert "BUS_ERROR" in faults
@@ -383,7 +372,7 @@ def test_error_frame_in_log_is_a_bus_error(sim_log, tmp_path, params):
 
 def test_config_that_does_not_match_the_log(sim_trial, sim_log, tmp_path, capsys, params):
     # (a) a log without any of the config's input IDs: an error, exit status 2
-    only = read_log(_write_blf(tmp_path / "foreign.blf", sim_log,
+    only = read_log(write_blf(tmp_path / "foreign.blf", sim_log,
                                edit=lambda i, m: can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id + 0x400, is_extended_id=False,
                                                              data=m.data, is_rx=m.is_rx)))
     with pytest.raises(ConfigMismatch):
@@ -398,7 +387,7 @@ def test_config_that_does_not_match_the_log(sim_trial, sim_log, tmp_path, capsys
             m.data = d
         return m
 
-    rep = replay(params, read_log(_write_blf(tmp_path / "crc.blf", sim_log, edit=bad_crc))).report
+    rep = replay(params, read_log(write_blf(tmp_path / "crc.blf", sim_log, edit=bad_crc))).report
     assert any("rejected" in w for w in rep["warnings"]) and rep["config"]["rejected_frames"] > 1000
     # (c) files that differ from the recorded ones (another course)
     cfg_text = (sim_trial / "config.yaml").read_text()
@@ -435,13 +424,13 @@ def test_foreign_command_frames_fault(sim_log, tmp_path, params):
                                    data=bytes(8), is_rx=True)]
         return m
 
-    rep = replay(params, read_log(_write_blf(tmp_path / "second.blf", sim_log, edit=edit))).report
+    rep = replay(params, read_log(write_blf(tmp_path / "second.blf", sim_log, edit=edit))).report
     assert "FOREIGN_COMMAND" in rep["faults"]
     assert rep["compare"]["compared_commands"] == 1440
 
 
 def test_fallback_to_timestamps_without_status(sim_log, tmp_path, params):
-    log = read_log(_write_blf(tmp_path / "nostatus.blf", sim_log,
+    log = read_log(write_blf(tmp_path / "nostatus.blf", sim_log,
                               edit=lambda i, m: None if m.arbitration_id == 0x310 else m))
     rep = replay(params, log).report
     assert rep["cycles"]["index_source"].startswith("command time stamps")
@@ -493,7 +482,7 @@ def test_play_keeps_pauses_scaled(sim_log, tmp_path):
             m.timestamp += 1.0  # a 1 s pause
         return m
 
-    log = read_log(_write_blf(tmp_path / "pause.blf", sim_log, edit=edit))
+    log = read_log(write_blf(tmp_path / "pause.blf", sim_log, edit=edit))
     log.frames, log.rx = log.frames[:200], log.rx[:200]
     log.ts = log.ts[:200]
     ch = _channel("pause")
@@ -609,7 +598,7 @@ def test_frames_carry_every_field_of_frame(sim_log, tmp_path):
     candump = tmp_path / "frames.log"
     candump.write_text("".join(f"({f.timestamp:.6f}) can0 {f.arbitration_id:03X}#{f.data.hex().upper()} "
                                f"{'R' if sim_log.rx[i] else 'T'}\n" for i, f in enumerate(sim_log.frames[:500])))
-    for log in (sim_log, read_log(_write_blf(tmp_path / "mixed.blf", sim_log, edit=edit)), read_log(candump)):
+    for log in (sim_log, read_log(write_blf(tmp_path / "mixed.blf", sim_log, edit=edit)), read_log(candump)):
         assert all(type(f) is Frame and len(f) == len(Frame._fields) for f in log.frames), log.path
         assert [f.is_rx for f in log.frames] == [bool(r) for r in log.rx], log.path
         assert any(not f.is_rx for f in log.frames), log.path

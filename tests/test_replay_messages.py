@@ -10,6 +10,7 @@ from pathlib import Path
 import can
 import pytest
 
+from cankit import write_blf
 from clikit import hgs
 from hgs_runtime.replay import load_trial_config, read_log, replay
 from hgs_runtime.runtime import build_params
@@ -41,18 +42,6 @@ def _replay(capsys, *argv) -> tuple[dict, str]:
     report = json.loads(capsys.readouterr().out)
     assert hgs(["replay", *argv, "--compare", "--no-out", "--no-progress"]) == 0
     return report, capsys.readouterr().out
-
-
-def _rewrite(path: Path, log, edit) -> Path:
-    """The log as BLF again, each frame through ``edit(i, msg) -> msg | list of msgs | None``."""
-    with can.BLFWriter(str(path)) as w:
-        for i, f in enumerate(log.frames):
-            m = can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
-                            data=bytes(f.data), dlc=f.dlc, is_error_frame=f.is_error_frame, is_rx=bool(log.rx[i]))
-            out = edit(i, m)
-            for o in out if isinstance(out, list) else [out] if out is not None else []:
-                w.on_message_received(o)
-    return path
 
 
 def _nth(log, frame_id: int, n: int) -> int:
@@ -92,7 +81,7 @@ def test_a_sensodrive_trial_compares_identical_in_every_message(trial, capsys):
 def test_one_altered_mode_request_byte_is_a_mismatch_of_that_message_at_that_cycle(trial, log, tmp_path, capsys):
     at = _nth(log, MODE, 100)
     original = bytes(log.frames[at].data)
-    path = _rewrite(tmp_path / "altered.blf", log, _altered(at, 0, 0x01))  # 0x14 (on) -> 0x15
+    path = write_blf(tmp_path / "altered.blf", log, edit=_altered(at, 0, 0x01))  # 0x14 (on) -> 0x15
     report, text = _replay(capsys, str(path), "--config", str(trial / "config.yaml"))
     cmp_ = report["compare"]
     assert not cmp_["identical"] and cmp_["differing_commands"] == 1 and cmp_["max_abs_torque_diff_nm"] == 0.0
@@ -114,7 +103,7 @@ def test_one_altered_mode_request_byte_is_a_mismatch_of_that_message_at_that_cyc
 def test_both_messages_altered_in_one_cycle_are_one_differing_cycle(log, params, tmp_path):
     torque_at, mode_at = _nth(log, TORQUE, 200), _nth(log, MODE, 200)
     alter_torque, alter_mode = _altered(torque_at, 1, 0x10), _altered(mode_at, 7, 0x01)  # TorqueLimitBeyond
-    path = _rewrite(tmp_path / "both.blf", log, lambda i, m: alter_mode(i, alter_torque(i, m)))
+    path = write_blf(tmp_path / "both.blf", log, edit=lambda i, m: alter_mode(i, alter_torque(i, m)))
     cmp_ = replay(params, read_log(path)).report["compare"]
     assert cmp_["differing_commands"] == 1 and cmp_["max_abs_torque_diff_nm"] > 4.0  # 0x10 in the high byte: 4.096 N·m
     assert cmp_["first_divergence"]["cycle"] == 200
@@ -134,7 +123,7 @@ def test_a_log_out_of_the_recorder_order_is_compared_per_message_too(log, params
             return [m, can.Message(timestamp=m.timestamp, arbitration_id=0x7AB, data=bytes(8), is_rx=False)]
         return alter(i, m)
 
-    rep = replay(params, read_log(_rewrite(tmp_path / "other.blf", log, edit))).report
+    rep = replay(params, read_log(write_blf(tmp_path / "other.blf", log, edit=edit))).report
     cmp_ = rep["compare"]
     assert rep["cycles"]["count"] == CYCLES and rep["cycles"]["other_runtime_frames"] == 1
     mode = cmp_["messages"]["SENSO_ModeRequest"]
@@ -145,7 +134,7 @@ def test_a_log_out_of_the_recorder_order_is_compared_per_message_too(log, params
 
 def test_a_lost_mode_request_is_not_compared_and_the_next_cycle_had_a_failed_send(log, params, tmp_path):
     lost = _nth(log, MODE, 150)
-    rep = replay(params, read_log(_rewrite(tmp_path / "lost.blf", log, lambda i, m: None if i == lost else m))).report
+    rep = replay(params, read_log(write_blf(tmp_path / "lost.blf", log, edit=lambda i, m: None if i == lost else m))).report
     cmp_ = rep["compare"]
     assert cmp_["messages"]["SENSO_ModeRequest"]["compared"] == CYCLES - 1
     assert cmp_["messages"]["SENSO_Torque"]["compared"] == CYCLES
@@ -175,6 +164,6 @@ def test_the_final_zero_frame_with_its_mode_request_is_no_cycle(log, params, tmp
                 can.Message(timestamp=final, arbitration_id=MODE, data=bytes([0x10, 0, 0xC2, 0x01, 0, 0, 100, 100]),
                             is_rx=False)]
 
-    rep = replay(params, read_log(_rewrite(tmp_path / "final.blf", log, edit))).report
+    rep = replay(params, read_log(write_blf(tmp_path / "final.blf", log, edit=edit))).report
     assert rep["cycles"]["count"] == CYCLES and rep["compare"]["final_zero_frame_recorded"]
     assert rep["compare"]["identical"] and rep["compare"]["messages"]["SENSO_ModeRequest"]["compared"] == CYCLES
