@@ -17,7 +17,8 @@ from hgs_runtime.sim.driver import (
     PulseParams,
     load_driver_params,
 )
-from hgs_runtime.sim.plant import ConfigError, Plant, load_plant_params, steady_state_cornering
+from hgs_runtime.sim.plant import Plant, load_plant_params, steady_state_cornering
+from hgs_runtime.yamlfile import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "driver.yaml"

@@ -51,7 +51,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from hgs_runtime.sim.plant import SimConfigError
+from hgs_runtime.sim.errors import DriverConfigError
 from hgs_runtime.yamlfile import Reader
 
 __all__ = [
@@ -69,10 +69,6 @@ CONDITION_NAMES: Final = ("normal", "low_visibility", "declined_attention", "han
 """The conditions of Table 4.3 plus hands-off; a config may add others."""
 
 _EPS_T: Final = 1e-9  # tolerance on time comparisons (accumulated dt)
-
-
-class DriverConfigError(SimConfigError):
-    """Error in ``config/driver.yaml`` (or another driver parameter file)."""
 
 
 @dataclass(frozen=True)

@@ -92,10 +92,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, Final, NamedTuple
+from typing import Callable, Final, NamedTuple
 
 from hgs_runtime.conventions import DEG, KMH, is_finite
-from hgs_runtime.yamlfile import ConfigError, Reader
+from hgs_runtime.sim.errors import PlantConfigError, SimConfigError
+from hgs_runtime.yamlfile import Reader
 
 __all__ = [
     "SimConfigError",
@@ -121,20 +122,12 @@ MIN_SPEED: Final = 1.0
 
 
 # --------------------------------------------------------------------------------------
-# Configuration errors (the files are read by hgs_runtime.yamlfile's Reader)
+# Configuration errors (hgs_runtime.sim.errors: never compiled) and the files' Reader
 # --------------------------------------------------------------------------------------
 
 ConfigReader = Reader  # the name the simulation's loaders had for it
 
 
-class SimConfigError(ConfigError):
-    """A simulation config file is malformed; names the file, the key and what was expected."""
-
-    top_level: ClassVar[str] = "<document>"
-
-
-class PlantConfigError(SimConfigError):
-    """Error in ``config/plant.yaml`` (or another plant parameter file)."""
 
 
 # --------------------------------------------------------------------------------------
