@@ -68,6 +68,13 @@ def shipped_files() -> list[tuple[str, str]]:
     return out
 
 
+def _describe_toolchain(tools: object) -> str:
+    if not isinstance(tools, dict):
+        return "no toolchain recorded"
+    return (f"mypyc {tools.get('mypy', '?')}, setuptools {tools.get('setuptools', '?')}, "
+            f"{tools.get('cc', '?')}, Python {str(tools.get('python', '?')).split()[0]}")
+
+
 def _note(msg: str) -> None:
     print(f"hgs_runtime build: {msg}", file=sys.stderr, flush=True)
 
@@ -76,8 +83,33 @@ def _hashes() -> dict[str, str]:
     return {m: hashlib.sha256((ROOT / s).read_bytes()).hexdigest() for m, s in zip(MODULES, SOURCES)}
 
 
+def _c_compiler() -> str:
+    """The C compiler the extensions are built with, as its ``--version`` names it (first line)."""
+    import shlex
+    import subprocess
+    import sysconfig
+
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    try:
+        out = subprocess.run([shlex.split(cc)[0], "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError, IndexError):
+        return f"{cc} (version unknown)"
+    return out.splitlines()[0].strip() if out.strip() else f"{cc} (version unknown)"
+
+
+def toolchain() -> dict[str, str]:
+    """What builds the compiled modules: mypy/mypyc, setuptools, the C compiler and Python.
+
+    Recorded in the build record; an in-place build made by another toolchain is rebuilt."""
+    import mypy.version
+    import setuptools
+
+    return {"mypy": mypy.version.__version__, "setuptools": setuptools.__version__, "cc": _c_compiler(),
+            "python": sys.version}
+
+
 def _fresh_inplace_build() -> bool:
-    """Extension modules for every source next to it, built from these very sources."""
+    """Extension modules for every source next to it, built from these very sources by this toolchain."""
     import importlib.machinery
 
     try:
@@ -85,6 +117,11 @@ def _fresh_inplace_build() -> bool:
     except (OSError, ValueError):
         return False
     if info.get("sources") != _hashes() or info.get("python") != sys.version:
+        return False
+    built_by = info.get("toolchain")
+    if built_by != toolchain():
+        _note(f"the compiled modules in the tree were built by another toolchain "
+              f"({_describe_toolchain(built_by)}; now {_describe_toolchain(toolchain())}): rebuilding")
         return False
     native = info.get("native")
     if not native or not any((ROOT / f"{native}{x}").exists() for x in importlib.machinery.EXTENSION_SUFFIXES):
@@ -137,15 +174,14 @@ class BuildExt(build_ext):
         if unbuilt:
             raise SystemExit(f"hgs_runtime build: extension modules not built: {', '.join(unbuilt)} "
                              "(HGS_PURE_PYTHON=1 installs pure Python)")
-        import mypy.version
-
         # mypyc's shared library is a top-level module beside the package; an editable
         # install's import finder does not map it, so hgs_runtime/_accel.py loads it by path
         native = [ext.name for ext in self.extensions if ext.name.endswith("__mypyc")]
+        tools = toolchain()
         info_path.write_text(json.dumps({"variant": "compiled", "sources": _hashes(), "python": sys.version,
-                                         "mypy": mypy.version.__version__,
+                                         "mypy": tools["mypy"], "toolchain": tools,
                                          "native": native[0] if native else None}, indent=1) + "\n")
-        _note(f"compiled {len(MODULES)} modules with mypyc {mypy.version.__version__}")
+        _note(f"compiled {len(MODULES)} modules ({_describe_toolchain(tools)})")
 
 
 def ext_modules(dist) -> list:

@@ -173,6 +173,32 @@ def variant() -> str:
     return "compiled" if not str(getattr(step, "__file__", "")).endswith(".py") else "pure"
 
 
+def build_record() -> dict:
+    """The build record (``_compiled.json``) as written by the build, or {} when there is none."""
+    try:
+        info = json.loads((PACKAGE_DIR / BUILD_INFO).read_text())
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def toolchain_line(tools: object) -> str:
+    """The toolchain of a build record in words: mypyc, setuptools, C compiler, Python."""
+    if not isinstance(tools, dict):
+        return "toolchain not recorded"
+    python = str(tools.get("python", "?")).split()[0]
+    return (f"mypyc {tools.get('mypy', '?')}, setuptools {tools.get('setuptools', '?')}, "
+            f"{tools.get('cc', '?')}, Python {python}")
+
+
+def describe_build() -> str:
+    """What ``hgs --version`` says of the build: the variant in use and, compiled, its toolchain."""
+    if VARIANT == "compiled":
+        info = build_record()
+        return f"compiled ({toolchain_line(info.get('toolchain') or {'mypy': info.get('mypy')})})"
+    return f"pure Python ({REASON})"
+
+
 def describe() -> str:
     """One line for benchmark output: which variant runs, and why."""
     return f"{variant()} ({REASON})"

@@ -28,8 +28,9 @@ import argparse
 import os
 import sys
 
-from .. import __version__
+from .. import __version__, _accel
 from ..config import ConfigError
+from ..crashtrace import trace_to_stderr
 from ..interfaces import BusOpenError
 from ..logs import configure
 
@@ -129,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # --help, --version, or a usage error argparse has printed
         return e.code if isinstance(e.code, int) else EXIT_USAGE
     configure(getattr(args, "log_format", "console"), getattr(args, "log_level", "info"))
+    trace_to_stderr()  # a crash leaves a trace (a trial's shell puts it into the trial's folder)
     try:
         return COMMANDS[args.command](args)
     except ConfigError as e:
@@ -174,9 +176,18 @@ def duration_seconds(text: str) -> float:
 # the parser
 
 
+class VersionAction(argparse.Action):
+    """``--version``: one line (argparse's own would fold it to the terminal's width)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"hgs_runtime {__version__}, {_accel.describe_build()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hgs", description="Haptic guidance steering runtime")
-    ap.add_argument("--version", action="version", version=f"hgs_runtime {__version__}")
+    ap.add_argument("--version", action=VersionAction, nargs=0,
+                    help="print the version, the build variant and its toolchain, and exit")
     sub = ap.add_subparsers(dest="command", required=True)
     add_run_parser(sub)
     add_config_parsers(sub)
