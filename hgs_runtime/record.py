@@ -431,6 +431,27 @@ class Recording:
     argv: Sequence[str] | None = None
 
 
+def begin_trial(recording: Recording, kind: str, extra: Mapping[str, Any] | None = None) -> None:
+    """The trial folder with a first, incomplete manifest, before any work that could die.
+
+    For a trial whose recorder starts only at the end (a lock-step simulation, recorded once
+    it is done): should the process die before then, the folder still says what it was,
+    ``complete: false``, beside the crash trace. The recorder's manifest replaces it."""
+    folder = Path(recording.folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(folder / "manifest.json", {
+        "format": "hgs-trial/1",
+        "kind": kind,
+        "ids": {k: recording.ids.get(k) for k in ("participant", "condition", "trial")},
+        "start_utc": _utc_now(),
+        "stop_utc": None,
+        "command_line": list(recording.argv if recording.argv is not None else sys.argv),
+        "package_version": __version__,
+        "complete": False,
+        **(extra or {}),
+    })
+
+
 class TrialRecorder:
     """Writes one trial folder; live (``on_cycle`` hook + writer thread) or all at once.
 

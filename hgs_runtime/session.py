@@ -17,6 +17,7 @@ from typing import Callable
 
 from .commission import commissioning_warning
 from .config import ConfigError
+from .crashtrace import CRASH_TRACE, CrashTrace
 from .live import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
 from .logs import get_logger
 from .record import Recording, TrialRecorder
@@ -144,7 +145,7 @@ def start_recorder(cfg, recording: Recording) -> TrialRecorder:
     return TrialRecorder(
         recording.folder, cfg, kind="run", can_log=recording.can_log,
         argv=recording.argv, ids=dict(recording.ids),
-        extra={"emulated": bool(cfg.sim.emulate),
+        extra={"crash_trace": CRASH_TRACE, "emulated": bool(cfg.sim.emulate),
                "sim": {"condition": cfg.sim.condition} if cfg.sim.emulate else None},
     ).start()
 
@@ -201,22 +202,23 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     log.info("run_started", config=cfg.source, preset=cfg.preset, duration_s=duration, realtime=rt,
              trial=str(recorder.folder) if recorder else None)
     summary: dict = {}
-    try:
-        summary = loop.run(duration)
-    finally:
-        undo_realtime(rt)
-        if emulator is not None:
-            emulator.stop()
-        bus.shutdown()
-        summary.update(metrics.summary())
-        summary.update(input_counts(loop.state.counts))
-        if udp is not None:
-            udp.close()
-            summary.update(udp.summary())
-        if emulator is not None:
-            summary.update(emulator.summary())
-        if recorder is not None:
-            recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle())
+    with CrashTrace(recorder.folder if recorder is not None else None):
+        try:
+            summary = loop.run(duration)
+        finally:
+            undo_realtime(rt)
+            if emulator is not None:
+                emulator.stop()
+            bus.shutdown()
+            summary.update(metrics.summary())
+            summary.update(input_counts(loop.state.counts))
+            if udp is not None:
+                udp.close()
+                summary.update(udp.summary())
+            if emulator is not None:
+                summary.update(emulator.summary())
+            if recorder is not None:
+                recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle())
     if recorder is not None:
         summary["trial"] = str(recorder.folder)
     return summary

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..crashtrace import notice_death
 from .metrics import METRIC_KEYS, compute_metrics, relative_change_percent
 
 EXTRA_KEYS = ("guidance_active_share", "fault_cycles")
@@ -288,6 +289,9 @@ def analyze(folders, by: str = "condition", out: Path | None = None, plots: bool
     errors: list[str] = []
     trials = []
     for f in trial_folders(folders):
+        died = notice_death(f)
+        if died:
+            errors.append(died)  # said, and the trial analysed as far as it was written
         try:
             tr = load_trial(f)
         except TrialError as e:

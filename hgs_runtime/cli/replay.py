@@ -15,6 +15,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..crashtrace import CrashTrace, notice_death
 from ..progress import Progress
 from ..replay import (Audit, ConfigMismatch, LogError, ReplaySource, add_config_report, audit, frames_to_play,
                       load_replay_config, play, read_log, replay, report_json, resolve_source, write_outputs)
@@ -30,10 +31,18 @@ def run_cli(args) -> int:
         src = resolve_source(args.log)
     except LogError as e:
         return _error(e, EXIT_UNREADABLE)
+    if src.trial is not None and (died := notice_death(src.trial)):
+        _warn(died)
     cfg, config_warnings = load_replay_config(src, args.config, args.preset, args.overrides)
     params = build_params(cfg)
     if args.realtime:
         return _run_realtime(args, cfg, src)
+    out = None if args.no_out or args.check else (Path(args.out) if args.out else _default_out(src))
+    with CrashTrace(out):  # a replay that dies leaves its trace beside its outputs
+        return _replay(args, src, cfg, params, config_warnings, out)
+
+
+def _replay(args, src: ReplaySource, cfg, params, config_warnings, out: Path | None) -> int:
     show = not args.no_progress and not args.json
     try:
         log = _read(src, show)
@@ -47,8 +56,8 @@ def run_cli(args) -> int:
     except ConfigMismatch as e:
         return _error(e, EXIT_MISMATCH)
     rep = add_config_report(res.report, cfg, config_warnings, args.overrides)
-    if not args.no_out:
-        write_outputs(Path(args.out) if args.out else _default_out(src), res)
+    if out is not None:
+        write_outputs(out, res)
     if args.json:
         print(report_json(rep))
     else:

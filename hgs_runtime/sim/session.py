@@ -17,7 +17,8 @@ from pathlib import Path
 
 from ..live import open_bus
 from ..logs import get_logger
-from ..record import Recording, record_sim
+from ..crashtrace import CRASH_TRACE, CrashTrace
+from ..record import Recording, begin_trial, record_sim
 from .emulator import Emulator, udp_sender
 from .lockstep import simulate, summarize
 from .node import Injection, build_node
@@ -45,29 +46,39 @@ def run_sim(cfg, params, *, condition: str | None = None, pulse: bool | None = N
     ``sim.duration_s``, so it simulates the same cycles again.
     """
     node = build_node(cfg, params, condition=condition, pulse=pulse)
-    start_time = time.time()
-    res = simulate(params, node, sim_duration(cfg, duration_s), keep_frames=recording is not None,
-                   progress=progress)
-    summary = summarize(params, res)
-    condition = condition or cfg.sim.condition
-    pulse = cfg.sim.pulse if pulse is None else pulse
-    summary.update({"course": params.course.name, "condition": condition,
-                    "preset": cfg.preset, "pulse": pulse})
-    if recording is not None:
-        folder = Path(recording.folder)
-        simulated_s = len(res.records) * params.period
-        if simulated_s > 0.0:
-            cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=simulated_s))
-        record_sim(
-            folder, cfg, params, res, can_log=recording.can_log, argv=recording.argv, start_time=start_time,
-            ids=dict(recording.ids),
-            extra={"sim": {"condition": condition, "pulse": pulse, "course": params.course.name,
-                           "duration_s": simulated_s}},
-            summary=summary,
-        )
-        (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        summary["trial"] = str(folder)
+    folder = Path(recording.folder) if recording is not None else None
+    with CrashTrace(folder):
+        if recording is not None:
+            begin_trial(recording, "sim", {"crash_trace": CRASH_TRACE})  # a death while simulating is told
+        start_time = time.time()
+        res = simulate(params, node, sim_duration(cfg, duration_s), keep_frames=recording is not None,
+                       progress=progress)
+        summary = summarize(params, res)
+        condition = condition or cfg.sim.condition
+        pulse = cfg.sim.pulse if pulse is None else pulse
+        summary.update({"course": params.course.name, "condition": condition,
+                        "preset": cfg.preset, "pulse": pulse})
+        if recording is not None:
+            _record(recording, cfg, params, res, summary, start_time)
     return summary
+
+
+def _record(recording: Recording, cfg, params, res, summary: dict, start_time: float) -> None:
+    """The trial folder of a finished simulation; its path goes into the summary as ``trial``."""
+    folder = Path(recording.folder)
+    simulated_s = len(res.records) * params.period
+    if simulated_s > 0.0:
+        cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=simulated_s))
+    record_sim(
+        folder, cfg, params, res, can_log=recording.can_log, argv=recording.argv, start_time=start_time,
+        ids=dict(recording.ids),
+        extra={"crash_trace": CRASH_TRACE,
+               "sim": {"condition": summary["condition"], "pulse": summary["pulse"], "course": params.course.name,
+                       "duration_s": simulated_s}},
+        summary=summary,
+    )
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary["trial"] = str(folder)
 
 
 def run_emulator(cfg, params, *, injections: list[Injection] | None = None, condition: str | None = None,
