@@ -34,6 +34,8 @@ def trace_to_stderr() -> None:
     """faulthandler into standard error (the process's own, where ``sys.stderr`` is replaced by
     something without a file descriptor, as under a test runner's capture)."""
     for stream in (sys.stderr, sys.__stderr__):
+        if stream is None:  # no standard error at all
+            continue
         try:
             faulthandler.enable(file=stream, all_threads=True)
             return

@@ -102,13 +102,14 @@ def read_states(path: str | Path) -> list[State]:
     out: list[State] = []
     for line, row in enumerate(rows[1:], start=2):
         v = {name: _cell(row, col, path, line, name) for name, col in cols.items()}
-        if any(v[c] is None for c in REQUIRED):
+        t, x, y, yaw, speed = (v[c] for c in REQUIRED)
+        if t is None or x is None or y is None or yaw is None or speed is None:
             continue  # a row without a vehicle state (e.g. a cycle before the first sample)
-        if out and v["t"] < out[-1].t:
-            raise ConfigError(path, "t", f"non-decreasing times (the line before has {out[-1].t:g} s)", v["t"],
+        if out and t < out[-1].t:
+            raise ConfigError(path, "t", f"non-decreasing times (the line before has {out[-1].t:g} s)", t,
                               line=line)
         turn = v.get("turn_signal")
-        out.append(State(t=v["t"], x=v["x"], y=v["y"], yaw=v["yaw"], speed=v["speed"],
+        out.append(State(t=t, x=x, y=y, yaw=yaw, speed=speed,
                          yaw_rate=v.get("yaw_rate") or 0.0, sideslip=v.get("sideslip"),
                          turn_signal=int(turn) if turn is not None else 0))
     if not out:

@@ -215,7 +215,8 @@ def survey(all_interfaces: bool = False) -> dict:
     adapters = []
     for name, a in ADAPTERS.items():
         if name == "virtual":
-            configs, warnings = [], []
+            configs: list[dict] = []
+            warnings: list[str] = []
         else:
             configs, warnings = _detect(name)
         if name == "socketcan":

@@ -24,6 +24,7 @@ from datetime import datetime, timezone
 from typing import Any, Callable, Mapping
 
 import structlog
+from structlog.typing import EventDict, Processor
 
 CLEAR_LINE = "\r\x1b[K"  # to the start of the line, and erase it
 
@@ -103,7 +104,7 @@ def remove_sink(sink: Callable[[dict], None]) -> None:
         _sinks.remove(sink)
 
 
-def _to_sinks(logger, method: str, event_dict: dict) -> dict:
+def _to_sinks(logger, method: str, event_dict: EventDict) -> EventDict:
     for sink in tuple(_sinks):
         try:
             sink(dict(event_dict))
@@ -128,14 +129,14 @@ def event_record(name: str, fields: Mapping[str, Any], *, level: str = "info", a
     return {**fields, "event": name, "level": level, "timestamp": timestamp(at)}
 
 
-def _stamp(logger, method: str, event_dict: dict) -> dict:
+def _stamp(logger, method: str, event_dict: EventDict) -> EventDict:
     event_dict["timestamp"] = timestamp(time.time())
     return event_dict
 
 
 def configure(fmt: str = "console", level: str = "info", stream=None) -> None:
     stream = stream or CONSOLE
-    processors = [
+    processors: list[Processor] = [
         structlog.contextvars.merge_contextvars,
         structlog.processors.add_log_level,
         _stamp,

@@ -79,7 +79,10 @@ def _type_name(annotation) -> str:
     """
     if isinstance(annotation, str):
         return annotation
-    return getattr(annotation, "__forward_arg__", None) or getattr(annotation, "__name__", "float")
+    forward = getattr(annotation, "__forward_arg__", None)
+    if forward:
+        return forward
+    return getattr(annotation, "__name__", "float")
 
 
 def column_kinds(columns: Sequence[str]) -> dict[str, str]:
@@ -343,7 +346,7 @@ def load_cycles(folder: str | Path, regenerate: bool = True) -> tuple[dict, str]
 # CAN log writers
 
 
-def log_flags(arbitration_id: int, is_extended_id: bool, data: bytes) -> tuple[int | None, bool]:
+def log_flags(arbitration_id: int, is_extended_id: bool, data: bytes | bytearray) -> tuple[int | None, bool]:
     """A frame's channel and CAN FD flag in the CAN log, decided here once: the network feed's
     records (:data:`~hgs_runtime.udpfeed.UDP_IDS`) on a channel of their own and always as FD
     frames (a record is up to 64 bytes); any other frame on the one bus, the writer's default
@@ -366,6 +369,7 @@ def mark_for_log(msg: can.Message) -> None:
 
 def open_can_writer(path: Path, fmt: str, channel: str = "can0"):
     """A python-can writer for ``fmt`` and the function that flushes it to the OS."""
+    w: can.BLFWriter | can.ASCWriter | can.CanutilsLogWriter
     if fmt == "blf":
         w = can.BLFWriter(str(path))
 
@@ -486,14 +490,15 @@ class TrialRecorder:
         self.csv_path = self.folder / "cycles.csv"
         self.manifest_path = self.folder / "manifest.json"
         self.events_path = self.folder / EVENTS_FILE
-        self._events = None
+        # the files and the CAN log writer: opened by start()
+        self._events: Any = None
         self.events = 0
         self.manifest: dict = {}
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
-        self._writer = None
-        self._flush_writer = None
-        self._csv = None
+        self._writer: Any = None
+        self._flush_writer: Any = None
+        self._csv: Any = None
         self._rows: list[str] = []
         self.cycles = 0
         self.frames = 0

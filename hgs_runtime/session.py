@@ -32,7 +32,7 @@ class RunMetrics:
     """Figures of a live run gathered cycle by cycle: lateral offset, guidance torque, states,
     the state the run ended in and its first fault (code, cycle, time)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.max_abs_offset = 0.0
         self.peak_torque = 0.0
         self.sum_sq_offset = 0.0
@@ -217,7 +217,7 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
                 summary.update(udp.summary())
             if emulator is not None:
                 summary.update(emulator.summary())
-            if recorder is not None:
+            if recorder is not None and relay is not None:  # (the relay is made with the recorder)
                 recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle())
     if recorder is not None:
         summary["trial"] = str(recorder.folder)

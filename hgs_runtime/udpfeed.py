@@ -167,10 +167,6 @@ def check_control(data: Any, dlc: int = 0) -> tuple:
 # the JSON variant, converted at the edge into the record
 
 
-VEHICLE_JSON_KEYS: Final = ("seq", "t", "x", "y", "yaw", "speed", "yaw_rate")  # required; optional: sideslip, turn_signal
-CONTROL_JSON_KEYS: Final = ("seq", "enable")  # optional: fault_reset, preset, mark
-
-
 def _number(d: dict, key: str) -> float:
     v = d[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):

@@ -42,7 +42,7 @@ import re
 from pathlib import Path
 from typing import Any, ClassVar, Iterable, Mapping, Self
 
-import yaml  # type: ignore[import-untyped]
+import yaml
 
 
 class _Nothing:
@@ -161,7 +161,7 @@ def _float_from_text(text: str) -> float:
     return float(t)
 
 
-class _Loader(yaml.SafeLoader):  # type: ignore[misc]
+class _Loader(yaml.SafeLoader):
     """SafeLoader with YAML 1.2 numbers (see the module docstring)."""
 
 

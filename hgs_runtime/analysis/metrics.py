@@ -452,7 +452,7 @@ def male(lateral_offset: np.ndarray, segments=None) -> float:
 
 
 def path_curvature_from_yaw(
-    t: np.ndarray, yaw: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray | None = None,
+    t: np.ndarray | None, yaw: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray | None = None,
     *, min_speed_mps: float = 0.5,
 ) -> np.ndarray:
     """Curvature of the vehicle path, 1/m: κ_v = r / v (+ for a leftward-turning path).
@@ -1003,17 +1003,22 @@ def compute_metrics(
 
 def _curve_tlc(get: Mapping[str, np.ndarray | None], curve_mask: np.ndarray, left_boundary, right_boundary,
                *, boundary_margin_m: float, horizon_s: float) -> np.ndarray:
-    """TLC (capped) at the samples of ``curve_mask``, from the arrays of :func:`compute_metrics`."""
+    """TLC (capped) at the samples of ``curve_mask``, from the arrays of :func:`compute_metrics`
+    (which calls it only with the lateral offset, yaw, path heading and speed, and the time or
+    the yaw rate)."""
     n = curve_mask.size
     t, y, kappa = get["t"], get["lateral_offset"], get["curvature"]
-    heading = get["yaw"] + (get["sideslip"] if get["sideslip"] is not None else 0.0)
-    kv = path_curvature_from_yaw(t, heading, get["speed"], get["yaw_rate"])
+    yaw, path_heading, speed = get["yaw"], get["path_heading"], get["speed"]
+    if y is None or yaw is None or path_heading is None or speed is None:
+        raise ValueError("_curve_tlc: lateral_offset, yaw, path_heading and speed are required")
+    heading = yaw + (get["sideslip"] if get["sideslip"] is not None else 0.0)
+    kv = path_curvature_from_yaw(t, heading, speed, get["yaw_rate"])
     lb = np.broadcast_to(np.asarray(left_boundary, dtype=float), (n,))[curve_mask]
     rb = np.broadcast_to(np.asarray(right_boundary, dtype=float), (n,))[curve_mask]
     kr = kappa[curve_mask] if kappa is not None else 0.0
-    rel = get["path_heading"][curve_mask]
+    rel = path_heading[curve_mask]
     return time_to_lane_crossing(
-        y[curve_mask], heading[curve_mask] - rel, get["speed"][curve_mask], kv[curve_mask],
+        y[curve_mask], heading[curve_mask] - rel, speed[curve_mask], kv[curve_mask],
         kr, lb, rb, boundary_margin_m=boundary_margin_m, horizon_s=horizon_s, cap=True)
 
 

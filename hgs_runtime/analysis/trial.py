@@ -27,11 +27,16 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..crashtrace import notice_death
 from .metrics import METRIC_KEYS, compute_metrics, relative_change_percent
+
+if TYPE_CHECKING:
+    from ..config import Config
+    from ..course import Course
 
 EXTRA_KEYS = ("guidance_active_share", "fault_cycles")
 MAX_PLOT_POINTS = 20000
@@ -44,8 +49,8 @@ class Trial:
     manifest: dict
     cycles: dict
     source: str
-    cfg: object
-    course: object
+    cfg: Config
+    course: Course
 
     def ids(self) -> dict:
         ids = dict(self.manifest.get("ids") or {})
@@ -175,8 +180,9 @@ def trial_rows(trial: Trial, parts: bool = False) -> list[dict]:
             "cycles": int(trial.cycles["cycle"].size),
             "duration_s": float(trial.cycles["cycle"].size) * trial.cfg.period_s,
             "source": Path(trial.source).name}
-    kw = {"left_boundary": bounds.lane_left, "right_boundary": bounds.lane_right}
-    rows = [{**base, "part": "all", **compute_metrics(arrays, sections, lw, **kw), **_extra(trial)}]
+    lb, rb = bounds.lane_left, bounds.lane_right
+    rows = [{**base, "part": "all", **compute_metrics(arrays, sections, lw, left_boundary=lb, right_boundary=rb),
+             **_extra(trial)}]
     if parts and getattr(trial.course, "parts", None):
         st_all = trial.cycles["station_m"]
         ok = np.isfinite(st_all)
@@ -188,11 +194,12 @@ def trial_rows(trial: Trial, parts: bool = False) -> list[dict]:
             sub = {k: v[m] for k, v in arrays.items()}
             full_mask = np.zeros(st_all.size, dtype=bool)
             full_mask[np.flatnonzero(ok)[m]] = True
-            row = {**base, "part": p.name, **compute_metrics(sub, sections, lw, **kw), **_extra(trial, full_mask)}
+            row = {**base, "part": p.name, **compute_metrics(sub, sections, lw, left_boundary=lb, right_boundary=rb),
+                   **_extra(trial, full_mask)}
             rows.append(row)
             by_name[p.name] = row
         if "part4" in by_name and "part5" in by_name:
-            rel = {"part": "part5_vs_part4_percent"}
+            rel: dict[str, str | float] = {"part": "part5_vs_part4_percent"}
             for key in METRIC_KEYS + EXTRA_KEYS:
                 if key.startswith("n_"):
                     rel[key] = math.nan

@@ -53,7 +53,7 @@ def config_hash(cfg) -> str:
         "bus": d["bus"],
         "protocol": {k: v for k, v in d["protocol"].items() if k != "dbc"},
         # by content: the same files elsewhere (another checkout) keep the key
-        "unit_files_sha256": sorted(sha256_file(f) for f in _unit_files(cfg)),
+        "unit_files_sha256": sorted((sha256_file(f) for f in _unit_files(cfg)), key=str),  # (None: unreadable)
         "limits": d["limits"],
         "plant_sha256": sha256_file(resolve_sim_path(cfg, cfg.sim.plant)),
     }

@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Final, Iterable, NamedTuple, Sequence
 
 import numpy as np
@@ -52,7 +51,6 @@ from mypy_extensions import mypyc_attr
 from ..conventions import wrap_angle
 from ..yamlfile import Description
 from .checks import CourseError, check_int, check_number, check_str
-from .csvfile import read_polyline_csv
 from .locator import MAX_WALK, STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 from .pieces import EPS_T, EdgePiece, Piece, StraightPiece, arc_maker, clothoid_maker, split_into_pieces
 
@@ -143,8 +141,8 @@ class Course:
     """Reference line (ego-lane centreline) with lane layout, sections and parts.
 
     Build with ``Course(segments, ...)`` (a list of :class:`Straight`, :class:`Arc`,
-    :class:`Clothoid`), :meth:`Course.from_polyline`, :meth:`Course.from_csv` or
-    :func:`load_course`.
+    :class:`Clothoid`), :meth:`Course.from_polyline` or :func:`load_course` (a ``.yaml``
+    course or a ``.csv`` polyline).
     """
 
     def __init__(
@@ -257,16 +255,6 @@ class Course:
         )
         self._vx, self._vy = X, Y
         return self
-
-    @classmethod
-    def from_csv(cls, path: str | Path, **kwargs: Any) -> "Course":
-        """Polyline course from a CSV file with ``x_m,y_m`` columns (keywords as
-        :meth:`from_polyline`; ``name`` defaults to the file stem)."""
-        p = Path(path)
-        x, y = read_polyline_csv(p)
-        kwargs.setdefault("name", p.stem)
-        kwargs.setdefault("source", str(p))
-        return cls.from_polyline(x, y, **kwargs)
 
     # -- shared set-up ------------------------------------------------------------
 
@@ -416,12 +404,6 @@ class Course:
     def sections(self) -> list[Section]:
         """Straight / curve / transition stretches in station order."""
         return list(self._sections)
-
-    def section_at(self, s: float) -> Section:
-        secs = self._sections
-        s = min(max(s, 0.0), self.length)
-        i = bisect_right([sec.start_s for sec in secs], s) - 1
-        return secs[max(i, 0)]
 
     def part(self, name: str) -> Part:
         for p in self.parts:

@@ -85,7 +85,7 @@ def wrap_codec(*, check: Callable, encode: Callable, length: int, frame_id: int,
         return R_NONE, tuple(out), counter, sequence
 
     def wrapped_encode(values: Sequence[Any], counter: int = 0, sequence: int = 0) -> bytes:
-        full = list(template)
+        full: list[float | None] = list(template)  # (a value map's raws are both set or both None)
         for s, v in zip(slots, values):
             if s.on_raw is not None:
                 full[s.index] = s.on_raw if v else s.off_raw

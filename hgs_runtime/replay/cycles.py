@@ -265,7 +265,7 @@ def _index_from_status_frames(lay: ReplayLayout, c: Cycles) -> None:
     for j, s in enumerate(c.status):
         dm = 0
         lt = False
-        if s is not None:
+        if s is not None and check is not None:  # (a status id has its check)
             reason, vals, _c, _s = check(s, len(s))
             if reason == 0 and vals:
                 m = int(vals[mi])

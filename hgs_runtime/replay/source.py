@@ -42,6 +42,7 @@ def resolve_source(arg: str | Path) -> ReplaySource:
     from ..record import frames_file
 
     p = Path(arg)
+    trial: Path | None
     if p.is_dir():
         fp = frames_file(p)
         if fp is None:
@@ -99,10 +100,11 @@ def hash_warnings(manifest: dict, cfg, preset_chosen: bool = False) -> list[str]
     for key in ("dbc", "course") if preset_chosen else ("dbc", "course", "preset"):
         r = rec.get(key) or {}
         c = now.get(key) or {}
-        if r.get("sha256") and c.get("sha256") and r["sha256"] != c["sha256"]:
+        r_sha, c_sha = r.get("sha256"), c.get("sha256")
+        if r_sha and c_sha and r_sha != c_sha:
             out.append(f"the {key} file differs from the one the trial was recorded with "
-                       f"({c.get('path')} vs recorded {r.get('path')}, SHA-256 {c['sha256'][:12]}… vs {r['sha256'][:12]}…)")
-        elif r.get("sha256") and not c.get("sha256") and key != "preset":
+                       f"({c.get('path')} vs recorded {r.get('path')}, SHA-256 {c_sha[:12]}… vs {r_sha[:12]}…)")
+        elif r_sha and not c_sha and key != "preset":
             out.append(f"the recorded {key} file {r.get('path')} is not part of this config")
     return out
 

@@ -131,10 +131,6 @@ class DriverParams:
                 return c
         raise KeyError(f"unknown driver condition {name!r}; known: {[c.name for c in self.conditions]}")
 
-    @property
-    def condition_names(self) -> tuple[str, ...]:
-        return tuple(c.name for c in self.conditions)
-
 
 def load_driver_params(path: str | Path) -> DriverParams:
     """Load ``config/driver.yaml`` into :class:`DriverParams`.

@@ -12,17 +12,15 @@ changes, the unit's lifecycle, ...) are kept with their cycle, for the trial's
 
 from __future__ import annotations
 
-import csv
 import gc
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 from ..conventions import rad_to_deg
 from ..course import Locator
 from ..frames import Frame, make_frame
-from ..step import RECORD_FIELDS, CycleInputs, CycleRecord, initial_state, step
+from ..step import CycleInputs, CycleRecord, initial_state, step
 from .node import PlantNode
 
 
@@ -165,21 +163,4 @@ def summarize(params, result: SimResult) -> dict:
         "peak_guidance_torque_nm": max(tq) if tq else 0.0,
         "stable": bool(stable),
     }
-
-
-def write_cycles_csv(path: Path, result: SimResult) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(RECORD_FIELDS + ("true_lateral_offset_m",))
-        offs = result.true_offsets
-        for i, r in enumerate(result.records):
-            w.writerow(tuple(_fmt(v) for v in r) + (_fmt(offs[i]) if i < len(offs) else "",))
-
-
-def _fmt(v):
-    if isinstance(v, bool):
-        return int(v)
-    if isinstance(v, float):
-        return "" if math.isnan(v) else f"{v:.9g}"
-    return v
 

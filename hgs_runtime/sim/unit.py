@@ -72,12 +72,6 @@ class UnitFaults:
 
 
 NO_FAULTS: Final = UnitFaults()
-# the fault injections (``hgs emulate --inject KIND@START[:DURATION]``) that reach the emulated unit
-UNIT_FAULT_KINDS: Final = (
-    "unit-fault",  # falls into its error state at START (until cleared)
-    "unit-deaf",  # takes no request from START for DURATION: its state frozen
-    "unit-mute",  # reports no state from START for DURATION
-)
 
 
 def unit_faults(injections: list) -> UnitFaults:
