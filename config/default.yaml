@@ -7,7 +7,7 @@ rate_hz: 120
 course: chapter4                 # a name from config/courses/, or a path to a YAML/CSV course
 preset: hg-normal                # merged from config/presets/<name>.yaml
 unit: reference                  # the steering-unit profile: config/units/<name>.yaml, or a path to one
-vehicle_feed: can                # the simulator's state: can (SIM_Vehicle* frames) or udp (datagrams, README "Network feed")
+vehicle_feed: can                # the simulator's state: can (SIM_Vehicle* frames) or udp (datagrams, docs/connecting/simulators.md)
 
 bus:
   interface: virtual             # python-can interface; socketcan for vcan0/can0, pcan, kvaser, ...
@@ -98,7 +98,8 @@ sim:
   pulse: true                    # the thesis' 1 N·m, 2 s torque pulse (a driver error) on the straight
   pulse_start_s: 20.0
   emulate: true
-  duration_s: 60.0               # an emulated `hgs run`; `hgs sim` runs the whole course unless your config sets this
+  duration_s: 100.0              # an emulated `hgs run`: the 1000 m straight (60 s at 60 km/h), the bend (60-90 s)
+                                 # and 10 s of the straight after it; `hgs sim` runs the whole course unless your config sets this
   start_offset_m: 0.0
   unit_command_timeout_s: 0.05   # the emulated unit applies 0 N·m when no valid command came for this long
 

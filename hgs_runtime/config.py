@@ -15,13 +15,14 @@ preset's folder.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
-import yaml  # type: ignore[import-untyped]
+import yaml
 
 from .checker import Envelope
 from .units import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
@@ -409,13 +410,34 @@ def config_dir() -> Path:
     return here.parent / "config"
 
 
-def find_preset(name: str, near: Path, file: str | Path | None = None) -> Path:
+def find_preset(name: str, near: Path, file: str | Path | None = None, key: str = "preset") -> Path:
+    """The file of the preset ``name`` (``near/presets/``, then the shipped ``config/presets/``).
+    An unknown name is a config error at ``file``'s ``key`` (where the name came from: a config
+    file's ``preset``, or the command line's ``--preset``) that lists the known presets and
+    suggests the closest."""
     for folder in (near / "presets", config_dir() / "presets"):
         p = folder / f"{name}.yaml"
         if p.exists():
             return p
     avail = sorted({p.stem for f in (near / "presets", config_dir() / "presets") if f.is_dir() for p in f.glob("*.yaml")})
-    raise ConfigError(file or near, "preset", f"a preset name (one of: {', '.join(avail)})", name)
+    close = difflib.get_close_matches(str(name), avail, n=1)
+    got: Any = Description(f"{name!r} (did you mean {close[0]!r}?)") if close else name
+    raise ConfigError(file or near, key, f"a preset name (one of: {', '.join(avail)})", got)
+
+
+def _key_origin(path: Path, key: str) -> Path:
+    """The file of ``path``'s base chain whose own mapping sets ``key`` (the nearest: a file's
+    value replaces its base's), else ``path``."""
+    p: Path | None = path.resolve()
+    seen: set[Path] = set()
+    while p is not None and p not in seen and p.is_file():
+        seen.add(p)
+        raw = read_yaml(p)
+        if key in raw:
+            return path if p == path.resolve() else p  # the file named as it was given
+        base = raw.get("base")
+        p = None if not isinstance(base, str) else (Path(base) if Path(base).is_absolute() else p.parent / base)
+    return path
 
 
 def read_with_base(path: Path, seen: tuple = ()) -> dict:
@@ -465,11 +487,12 @@ def _split_overrides(overrides, preset: str | None) -> tuple[str | None, list[tu
     return preset, rest
 
 
-def _merge_preset(raw: dict, preset: Any, folder: Path, path: Path) -> dict:
-    """``raw`` with the preset's file merged over it (its own keys and types checked first)."""
+def _merge_preset(raw: dict, preset: Any, folder: Path, origin: tuple[str | Path, str]) -> dict:
+    """``raw`` with the preset's file merged over it (its own keys and types checked first);
+    ``origin`` is where the preset's name came from, ``(file, key)``, as its errors name it."""
     if not isinstance(preset, str):
-        raise ConfigError(path, "preset", "a preset name (string)", preset)
-    ppath = find_preset(preset, folder, path)
+        raise ConfigError(origin[0], origin[1], "a preset name (string)", preset)
+    ppath = find_preset(preset, folder, *origin)
     praw = read_yaml(ppath)
     if "preset" in praw:
         raise ConfigError(ppath, "preset", "no nested preset in a preset file", praw["preset"])
@@ -503,10 +526,15 @@ def load_config(
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
     raw = read_with_base(path) if data is None else _absolutise(data, folder)
+    origin: tuple[str | Path, str] = ("command line", "--preset")  # where the preset's name came from
+    if preset is None:
+        origin = ("--set", "preset")
     preset, parsed = _split_overrides(overrides, preset)
-    preset = preset or raw.get("preset")
+    if not preset:
+        preset = raw.get("preset")
+        origin = (_key_origin(path, "preset") if data is None else path, "preset")
     if preset:
-        raw = _merge_preset(raw, preset, folder, path)
+        raw = _merge_preset(raw, preset, folder, origin)
     for keys, value in parsed:
         _set_value(raw, keys, value)
     cfg = from_mapping(Config, raw, "", path if not overrides else f"{path} (with --set)")

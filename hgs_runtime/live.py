@@ -29,7 +29,7 @@ import threading
 import time
 from array import array
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import can
 
@@ -125,7 +125,7 @@ def fifo_refused(priority: int | None) -> str | None:
 
 def apply_realtime(live_cfg) -> dict:
     """GC control, SCHED_FIFO (with SCHED_RESET_ON_FORK) and CPU affinity; harmless when refused."""
-    done = {}
+    done: dict[str, Any] = {}
     if live_cfg.gil_switch_interval_s:
         done["switch_interval"] = sys.getswitchinterval()
         sys.setswitchinterval(live_cfg.gil_switch_interval_s)
@@ -170,7 +170,7 @@ class EventLog:
     """Logs the step's events from a thread of its own, so a slow or broken stderr
     (a stalled pipe, a closed terminal) can never stall or kill the control loop."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
         self.thread = threading.Thread(target=self._run, name="hgs-events", daemon=True)
         self.thread.start()
@@ -281,11 +281,14 @@ class LiveLoop:
         tx_failed = 0
         state = self.state
         k = 0
-        # deadlines on a grid of whole periods of the clock, so that an emulator in this
-        # process can run half a period out of phase (sim.emulator.PHASE_EMBEDDED)
-        t0 = (math.floor(self.clock() / period) + 1) * period
         log.info("loop_started", rate_hz=1.0 / period, interface=getattr(self.bus, "channel_info", "?"))
         events = self._events = EventLog()
+        # deadlines on a grid of whole periods of the clock, so that an emulator in this
+        # process can run half a period out of phase (sim.emulator.PHASE_EMBEDDED); the first
+        # one chosen after the start-up above (the event thread's start alone takes 0.4–3 ms,
+        # more on a loaded machine), which would otherwise count as the first cycle's lateness,
+        # or as a missed cycle when it takes longer than the time left to that deadline + a period
+        t0 = (math.floor(self.clock() / period) + 1) * period
         try:
             while not self._stop.is_set():
                 wake = self._wait_until(t0 + k * period)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Sequence
 
 from dataclasses import asdict
 
@@ -19,7 +20,7 @@ from .command import CommandConfig, zero_frame_reads_back
 from .feeds import FeedConfig
 from .host import HostConfig
 from .lane import LaneConfig
-from .protocol import ProtocolError, build_protocol, load_dbc
+from .protocol import ProtocolError, build_protocol, load_dbc, load_dbcs
 from .step import StepConfig, StepParams
 from .supervisor import Ramps
 from .units import UnitProfile, load_profile, merged_messages
@@ -44,14 +45,11 @@ def _read_dbc(cfg: Config, path: str, key: str, file: str):
         raise ConfigError(file, key, "a readable DBC file", f"{path}: {e}") from None
 
 
-def _profile_dbcs(profile: UnitProfile, files: list[str]) -> list:
-    """The profile's DBC files, as the vendor publishes them (:mod:`.protocol.dbcload`)."""
+def _profile_dbcs(profile: UnitProfile, files: list[str]) -> tuple[list, list[str]]:
+    """The profile's DBC files, as the vendor publishes them (:mod:`.protocol.dbcload`), and
+    the warnings of reading them."""
     mapped = {str(ref if isinstance(ref, str) else ref.get("signal", "")).split(".")[0]
               for g in profile.signals.values() for ref in g.values()}
-    try:
-        from .protocol.dbcload import load_dbcs
-    except ImportError:  # (the lenient loader not there yet: each file strictly)
-        return [m for p in files for m in load_dbc(p).messages], []
     try:
         loaded = load_dbcs(files, sorted(mapped), "dbc")
     except ProtocolError as e:
@@ -91,6 +89,8 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
     """The protocol of the config and its unit profile (``profile`` given: that one)."""
     pc = cfg.protocol
     profile = profile or load_unit_profile(cfg)
+    ready: Sequence[int]
+    fault: Sequence[int]
     if profile is None:
         db, dbc_path, signals, messages = _read_dbc(cfg, pc.dbc, "protocol.dbc", cfg.source), pc.dbc, pc.signals, \
             pc.messages
@@ -134,7 +134,7 @@ def preset_gains(cfg: Config) -> tuple[tuple[str, ...], tuple[Gains, ...]]:
         try:
             path = find_preset(name, base, cfg.source)
         except ConfigError as e:
-            raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, name) from None
+            raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, e.got) from None  # (with its "did you mean")
         # merged as --preset would merge it, so a partial preset keeps the file's other gains
         gcfg = from_mapping(GuidanceConfig, deep_merge(asdict(cfg_without_preset(cfg).guidance),
                                                        read_yaml(path).get("guidance", {})), "guidance", path)
@@ -204,7 +204,7 @@ def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
         seen[m.frame_id] = m.name
 
 
-def steering_slack(protocol, stale_periods: int, period: float) -> tuple:
+def steering_slack(protocol, stale_periods: float, period: float) -> tuple:
     """Per steering message (when there are several), how much longer than ``stale_periods``
     loop periods it may stay silent: the same number of its own, longer, period (``period_s``)."""
     parts = protocol.steering_parts

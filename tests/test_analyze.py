@@ -136,3 +136,30 @@ def test_box_plots_are_labelled_by_their_grouping(by, tmp_path, monkeypatch):
     files = plot_boxes(rows, by, tmp_path)
     assert files and len(labels) == len(files)
     assert set(labels) == {by}
+
+
+def test_by_choices_are_one_list_and_the_help_states_them(trials, tmp_path, capsys, monkeypatch):
+    """``--by``: the choices argparse accepts, the list its help states (once: the usage line
+    shows GROUPING, not the list again) and the error for another value are one list,
+    :data:`hgs_runtime.cli.GROUPINGS`; every grouping but ``none`` is a column of the rows."""
+    from hgs_runtime import cli
+
+    monkeypatch.setenv("COLUMNS", "2000")  # no line folded
+    assert _hgs(["analyze", "--help"]) == 0
+    help_text = capsys.readouterr().out
+    stated = f"one of: {', '.join(cli.GROUPINGS)} (default: condition)"
+    assert f"--by GROUPING  grouping of the box plots, {stated}" in help_text
+    assert help_text.count("participant") == 1 and "{" not in help_text
+
+    assert _hgs(["analyze", str(trials[0]), "--by", "person"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'person'" in err and all(repr(by) in err or by in err for by in cli.GROUPINGS)
+
+    assert _hgs(["analyze", *map(str, trials), "--no-plots", "--json", "--out", str(tmp_path / "a")]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    for by in cli.GROUPINGS:
+        assert by == "none" or all(by in r for r in rows), by
+    # one the README's list lacked, grouped and plotted
+    assert _hgs(["analyze", *map(str, trials), "--by", "trial", "--out", str(tmp_path / "t")]) == 0
+    assert (tmp_path / "t" / "box_sdlp_straight_m.png").exists()
+    capsys.readouterr()

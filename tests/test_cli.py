@@ -7,17 +7,29 @@ interrupt into 130.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
+import math
+import re
 import subprocess
 import uuid
+from pathlib import Path
 
 import pytest
 
 from hgs_runtime import __version__, cli
+from hgs_runtime.analysis.metrics import METRIC_KEYS
+from hgs_runtime.config import load_config
+from hgs_runtime.runtime import load_course_for
+from hgs_runtime.session import live_duration
 from hgs_runtime.cli.status import StatusLine, print_summary
+from hgs_runtime.sim.node import FAULT_KINDS, Injection
 
 from clikit import HGS, hgs as _hgs
+
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _channel() -> str:
@@ -55,11 +67,70 @@ def test_replay_speed_must_be_positive(capsys):
     assert rc == 2 and "--speed" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv", [[], ["frobnicate"], ["sim", "--no-such-option"],
-                                  ["sim", "--condition", "tired"], ["analyze"]])
-def test_usage_errors_exit_2(argv, capsys):
+@pytest.mark.parametrize("argv, prog", [([], "hgs"), (["frobnicate"], "hgs"), (["sim", "--no-such-option"], "hgs sim"),
+                                        (["sim", "--condition", "tired"], "hgs sim"), (["analyze"], "hgs analyze")])
+def test_usage_errors_exit_2(argv, prog, capsys):
+    """An argument error is one line naming the command, with a pointer to its help, and no
+    usage block (argparse's own error prints the whole usage first)."""
     assert _hgs(argv) == 2
-    assert "usage: hgs" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err, err
+    assert err.startswith(f"{prog}: error: ") and err.endswith(f" (see {prog} --help)\n"), err
+
+
+def test_a_bad_duration_is_one_line_naming_the_option():
+    """The case a new user met: `hgs run --duration abc` (a subprocess: the real stderr, exit status)."""
+    proc = subprocess.run(HGS + ["run", "--duration", "abc"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr == ("hgs run: error: argument --duration: expected a duration in seconds > 0, got 'abc' "
+                           "(see hgs run --help)\n")
+
+
+@pytest.mark.parametrize("command", sorted(cli.COMMANDS))
+def test_every_subcommands_argument_error_is_one_line(command, capsys):
+    """Every subcommand's parser is the one parser class (add_subparsers makes its parsers of
+    the parent's class), so each of them reports an argument error in one line."""
+    assert _hgs([command, "--no-such-option"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err, err
+    assert err.startswith(f"hgs {command}: error: ") and err.endswith(f" (see hgs {command} --help)\n"), err
+
+
+def test_every_parser_is_the_hgs_parser_class():
+    ap = cli.build_parser()
+    subs = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    assert type(ap) is cli.Parser
+    assert set(subs.choices) == set(cli.COMMANDS)
+    assert all(type(p) is cli.Parser for p in subs.choices.values())
+
+
+def _help(argv, capsys, monkeypatch) -> str:
+    """``hgs ... --help`` as printed on a terminal wide enough that argparse folds no line."""
+    monkeypatch.setenv("COLUMNS", "2000")
+    assert _hgs([*argv, "--help"]) == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", ["emulate", "commission"])
+def test_inject_help_names_every_field_its_examples_use(command, capsys, monkeypatch):
+    """`--inject`'s metavar names all four fields Injection.parse reads (an example such as
+    torque-scale@0::0.5 uses the fourth, VALUE), the help says what each field is, and every
+    example the help gives parses."""
+    text = _help([command], capsys, monkeypatch)
+    assert "[--inject KIND[@START[:DURATION[:VALUE]]]]" in text  # the usage line
+    assert re.search(r"\n  --inject KIND\[@START\[:DURATION\[:VALUE\]\]\]\s", text)  # the option's own line
+    for field_ in ("START:", "DURATION:", "VALUE:"):
+        assert field_ in text
+    examples = re.findall(r"(?:e\.g\.|,) ([a-z-]+(?:@[0-9.:]*)?)(?=[, ])", text.split("--inject", 2)[2])
+    assert "torque-scale@0::0.5" in examples
+    for ex in examples:
+        inj = Injection.parse(ex)  # raises on a malformed example
+        assert ex.count(":") <= 2 and inj.kind in FAULT_KINDS
+
+
+def test_run_has_no_inject_option(capsys, monkeypatch):
+    """(Fault injection is the emulator's: `hgs run` has none, so no --inject help to get wrong.)"""
+    assert "--inject" not in _help(["run"], capsys, monkeypatch)
 
 
 def test_version_and_help_exit_0(capsys):
@@ -76,6 +147,27 @@ def test_config_error_exits_2(tmp_path, capsys):
     assert rc == 2 and "hgs: config error" in capsys.readouterr().err
     rc = _hgs(["sim", "--set", "guidance.gains.k1=fast", "--no-record"])
     assert rc == 2 and "guidance.gains.k1" in capsys.readouterr().err
+
+
+def test_an_unknown_preset_is_blamed_on_the_option_that_gave_it():
+    """`hgs run --preset hg-nomal`: the error names the command-line option (not the shipped
+    config/default.yaml, whose own `preset: hg-normal` is fine), lists the presets there are
+    and suggests the closest; one line, exit 2, nothing run."""
+    proc = subprocess.run(HGS + ["run", "--preset", "hg-nomal", "--no-record", "--set", _channel()],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr == ("hgs: config error: command line: --preset: expected a preset name (one of: automated, "
+                           "hg-normal, hg-strong, manual, study2-normal, study2-strong), got 'hg-nomal' "
+                           "(did you mean 'hg-normal'?)\n")
+
+
+def test_an_unknown_preset_in_a_config_file_names_the_file(tmp_path, capsys):
+    cfg = tmp_path / "rig.yaml"
+    cfg.write_text(f"base: {REPO / 'config' / 'default.yaml'}\npreset: hg-strnog\n")
+    assert _hgs(["check-config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"hgs: config error: {cfg}: preset: expected a preset name (one of: ")
+    assert err.endswith("got 'hg-strnog' (did you mean 'hg-strong'?)\n") and "default.yaml" not in err
 
 
 def test_malformed_injection_is_a_config_error(capsys):
@@ -175,6 +267,51 @@ def test_summary_lines_are_labelled_in_the_unit_they_show(capsys):
     assert lines[5].split() == ["first_fault", "none"]
     print_summary({"cycles_by_state": {"ACTIVE": 3}, "cycles": 3}, as_json=True)
     assert json.loads(capsys.readouterr().out) == {"cycles_by_state": {"ACTIVE": 3}, "cycles": 3}
+
+
+def test_a_missed_cycle_is_explained_where_it_is_printed(capsys):
+    """missed_cycles > 0 says, in the printed summary only, what a missed cycle is; the JSON
+    keeps the bare count, and 0 needs no note."""
+    print_summary({"cycles": 7200, "missed_cycles": 1, "late_cycles": 2}, period_s=1 / 120)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:2] == ["missed_cycles", "1"]
+    assert lines[1].endswith("(deadlines skipped: the loop woke a whole period (8.3 ms) or more late, "
+                             "held up by the machine or another thread)")
+    assert lines[2].split() == ["late_cycles", "2"]
+    print_summary({"cycles": 7200, "missed_cycles": 0})
+    assert capsys.readouterr().out.splitlines()[1].split() == ["missed_cycles", "0"]
+    print_summary({"missed_cycles": 1}, as_json=True)
+    assert json.loads(capsys.readouterr().out) == {"missed_cycles": 1}
+
+
+def test_the_default_demo_drives_through_the_bend(tmp_path, capsys):
+    """`hgs run` with no arguments (the shipped config: the emulated unit and simulator on the
+    chapter-4 course) runs long enough to drive the whole bend and leave it: the 60 s it used to
+    run ended where the 1000 m straight meets the bend, and every curve metric of its analysis was
+    nan. Checked on the course's geometry, then on a lock-step simulation of the same duration
+    (the same plant, driver and step, without the wall clock), whose analysis gives a number for
+    every curve metric."""
+    cfg = load_config(None)
+    duration = live_duration(cfg, None)
+    assert cfg.sim.emulate and duration is not None
+    course = load_course_for(cfg)
+    bend = [sec for sec in course.sections() if sec.kind == "curve"]
+    assert len(bend) == 1
+    margin_m = 50.0  # analysis: "leaving the curve" (S4) is the curve's end ± 50 m
+    assert duration * course.speed >= bend[0].end_s + margin_m
+    assert duration <= 120.0  # a demo: a live run takes its duration in wall time
+
+    trial, out = tmp_path / "demo", tmp_path / "analysis"
+    assert _hgs(["sim", "--duration", str(duration), "--out", str(trial), "--no-progress", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cycles"] == round(duration * cfg.rate_hz)
+    assert _hgs(["analyze", str(trial), "--no-plots", "--json", "--out", str(out)]) == 0
+    row = json.loads(capsys.readouterr().out)[0]
+    assert row["n_curves"] == 1
+    curve_keys = [k for k in METRIC_KEYS if "curve" in k or "bend" in k or k.startswith("turn_start")]
+    assert len(curve_keys) >= 6
+    for key in curve_keys:
+        assert isinstance(row[key], float) and math.isfinite(row[key]), (key, row[key])
+    assert row["mean_driver_torque_into_bend_nm"] > 0.0  # (steering into the bend, with the guidance)
 
 
 def test_status_line_is_silent_off_a_terminal():

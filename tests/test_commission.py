@@ -506,3 +506,27 @@ def test_inject_needs_the_emulated_unit(tmp_path, capsys):
               "--set", "bus.interface=socketcan", "--inject", "motor-reversed"])
     assert rc == 2
     assert "fault injections need the emulated unit" in capsys.readouterr().err
+
+
+def test_the_commands_output_folders_are_git_ignored():
+    """The folders the commands write into the current directory by default (commissioning/ of
+    `hgs commission`, trials/ of `hgs run` and `hgs sim`, replays/, analysis/) are not shown
+    as new files by git in a checkout."""
+    import shutil
+    import subprocess
+
+    from hgs_runtime import cli
+    from hgs_runtime.analysis.trial import default_analysis_dir
+    from hgs_runtime.commission.report import DEFAULT_ROOT
+    from hgs_runtime.record import default_trial_dir
+
+    repo = Path(__file__).resolve().parents[1]
+    if shutil.which("git") is None or not (repo / ".git").exists():
+        pytest.skip("not a git checkout")
+    assert cli.build_parser().parse_args(["commission"]).dir == DEFAULT_ROOT == "commissioning"
+    folders = {DEFAULT_ROOT, default_analysis_dir().parts[0], default_trial_dir().parts[0], "replays"}
+    assert folders == {"commissioning", "analysis", "trials", "replays"}
+    paths = [f"{f}/report.json" for f in sorted(folders)]
+    proc = subprocess.run(["git", "check-ignore", "--no-index", *paths], cwd=repo, capture_output=True, text=True,
+                          timeout=30)
+    assert proc.stdout.split() == paths, proc.stderr

@@ -179,22 +179,47 @@ def test_preset_paths_resolve_against_preset_folder(base, tmp_path):
     assert cfg.preset == "rig"
 
 
+KNOWN_PRESETS = "a preset name (one of: automated, hg-normal, hg-strong, manual, study2-normal, study2-strong)"
+
+
 def test_unknown_preset_name(base, tmp_path):
+    """A preset given as the --preset argument is the command line's error, not the config
+    file's (which has a preset of its own, fine): it names --preset, lists the presets there are
+    and suggests the closest."""
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
-        load_config(p, preset="hg-medium")
+        load_config(p, preset="hg-nomal")
     e = ei.value
-    assert e.key == "preset"
-    assert "hg-medium" in str(e)
-    assert "hg-normal" in e.expected and "study2-strong" in e.expected  # lists what exists
+    assert (e.file, e.key, e.expected) == ("command line", "--preset", KNOWN_PRESETS)
+    assert str(e) == f"command line: --preset: expected {KNOWN_PRESETS}, got 'hg-nomal' (did you mean 'hg-normal'?)"
+    assert str(p) not in str(e)
+
+
+def test_unknown_preset_far_from_any_gets_no_suggestion(base, tmp_path):
+    with pytest.raises(ConfigError) as ei:
+        load_config(write_cfg(tmp_path, base), preset="zzz")
+    assert str(ei.value) == f"command line: --preset: expected {KNOWN_PRESETS}, got 'zzz'"
 
 
 def test_unknown_preset_error_names_the_file(base, tmp_path):
-    base["preset"] = "hg-medium"
+    base["preset"] = "hg-nomal"
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
         load_config(p)
     assert_config_error(ei, p, "preset")
+    assert str(ei.value) == f"{p}: preset: expected {KNOWN_PRESETS}, got 'hg-nomal' (did you mean 'hg-normal'?)"
+
+
+def test_unknown_preset_error_names_the_base_file_that_sets_it(base, tmp_path):
+    """A preset set in a base file is that file's error, not the file built on it."""
+    base["preset"] = "hg-stong"
+    parent = write_cfg(tmp_path, base, "parent.yaml")
+    child = write_cfg(tmp_path, {"base": "parent.yaml", "rate_hz": 120}, "child.yaml")
+    with pytest.raises(ConfigError) as ei:
+        load_config(child)
+    e = ei.value
+    assert (Path(e.file).resolve(), e.key) == (parent.resolve(), "preset")
+    assert "did you mean 'hg-strong'?" in str(e)
 
 
 @pytest.mark.parametrize(
@@ -509,8 +534,9 @@ def test_preset_argument_beats_set_preset(base, tmp_path):
 def test_set_unknown_preset(base, tmp_path):
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
-        load_config(p, overrides=["preset=hg-medium"])
-    assert ei.value.key == "preset" and "hg-medium" in str(ei.value)
+        load_config(p, overrides=["preset=hg-strnog"])
+    assert (ei.value.file, ei.value.key) == ("--set", "preset")
+    assert str(ei.value) == f"--set: preset: expected {KNOWN_PRESETS}, got 'hg-strnog' (did you mean 'hg-strong'?)"
 
 
 # ---------------------------------------------------------------------------

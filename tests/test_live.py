@@ -429,6 +429,33 @@ def test_missed_cycles_are_skipped_with_a_controlled_clock(rigs):
     scenario(rigs, body, *DEADLINE_TEST, on_cycle=on_cycle, clock=clock)
 
 
+def test_the_loops_start_up_is_not_a_missed_cycle(rigs, monkeypatch):
+    """The loop's own start-up (its event thread's start: 0.4–3 ms on this machine, longer on a
+    loaded one) comes before it chooses its first deadline, so it is neither the first cycle's
+    lateness nor a missed cycle (the demo's summary said `missed_cycles 1` when the start-up
+    outlasted the time to the first deadline by a period). A controlled clock makes the start-up
+    take 3.1 periods: the first cycle is still cycle 0, on time, with nothing missed."""
+    from hgs_runtime import live
+
+    offset = [0.0]
+
+    def clock():
+        return time.perf_counter() + offset[0]
+
+    class SlowStart(live.EventLog):
+        def __init__(self):
+            super().__init__()
+            offset[0] += 3.1 * PERIOD
+
+    monkeypatch.setattr(live, "EventLog", SlowStart)
+    rig = rigs(RELAXED_DEADLINE, clock=clock).start()
+    assert wait_until(lambda: len(rig.runner.records) >= 5, 2.0)
+    rig.runner.stop()
+    first = rig.runner.records[0]
+    assert (first.cycle, first.missed) == (0, 0)
+    assert rig.loop.stats.lateness[0] < PERIOD
+
+
 def test_a_stalled_cycle_is_skipped_not_caught_up(rigs):
     stall = {}
 

@@ -105,8 +105,8 @@ def test_hgs_sim_honours_a_duration_the_config_gives(tmp_path, capsys):
 
 
 def test_without_a_duration_of_its_own_a_simulation_runs_the_whole_course(tmp_path):
-    shipped = load_config(None)  # the shipped default's sim.duration_s (60 s) is the emulated hgs run's
-    assert shipped.sim.duration_s == 60.0 and not shipped.gives("sim.duration_s")
+    shipped = load_config(None)  # the shipped default's sim.duration_s (100 s) is the emulated hgs run's
+    assert shipped.sim.duration_s == 100.0 and not shipped.gives("sim.duration_s")
     assert sim_duration(shipped, None) is None and sim_duration(shipped, 4.0) == 4.0
     own = tmp_path / "own.yaml"
     own.write_text(f"base: {Path(shipped.source).resolve()}\nsim:\n  duration_s: 7\n")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import NoReturn
 
 from .. import __version__, _accel
 from ..config import ConfigError
@@ -41,7 +42,14 @@ EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE
 CONDITIONS = ("normal", "low-visibility", "declined-attention", "hands-off")
+# what ``hgs analyze --by`` groups the box plots by: a trial's ids (analysis.trial.Trial.ids), its
+# folder's name (trial) or nothing; the option's choices and its help are made from this one list
 GROUPINGS = ("condition", "participant", "trial", "preset", "course", "kind", "none")
+# the fields of an ``--inject`` value, as hgs_runtime.sim.node.Injection.parse reads them
+INJECT_METAVAR = "KIND[@START[:DURATION[:VALUE]]]"
+INJECT_FIELDS = ("START: s from the start (default 0), DURATION: s (default: to the end), VALUE: the "
+                 "kind's amount (delay, command-latency: s; flood: frames per cycle; torque-scale: the "
+                 "factor; driver-turn: N·m; lane-change: m); an empty field keeps its default")
 
 
 # ---------------------------------------------------------------------------
@@ -176,6 +184,37 @@ def duration_seconds(text: str) -> float:
 # the parser
 
 
+class Parser(argparse.ArgumentParser):
+    """The parser of ``hgs`` and, through ``add_subparsers`` (which makes its parsers of the
+    parent's class), of every subcommand: an argument error is one line on stderr, naming the
+    command and pointing at its help, and exit status 2 (argparse's own prints the whole usage
+    block first)::
+
+        hgs run: error: argument --duration: expected a duration in seconds > 0, got 'abc' (see hgs run --help)
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def parse_args(self, args=None, namespace=None):
+        """argparse's, but arguments no parser took are an error of the subcommand they were
+        given to (argparse's own blames the top parser: ``hgs: error: unrecognized arguments``)."""
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            self._command_parser(ns).error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns
+
+    def _command_parser(self, ns: argparse.Namespace) -> "Parser":
+        """The parser of the (sub)command ``ns`` chose."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                name = getattr(ns, action.dest, None)
+                chosen = action.choices.get(name) if isinstance(name, str) else None
+                if isinstance(chosen, Parser):
+                    return chosen._command_parser(ns)
+        return self
+
+
 class VersionAction(argparse.Action):
     """``--version``: one line (argparse's own would fold it to the terminal's width)."""
 
@@ -185,7 +224,7 @@ class VersionAction(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hgs", description="Haptic guidance steering runtime")
+    ap = Parser(prog="hgs", description="Haptic guidance steering runtime")
     ap.add_argument("--version", action=VersionAction, nargs=0,
                     help="print the version, the build variant and its toolchain, and exit")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -229,7 +268,9 @@ def add_recording_options(p: argparse.ArgumentParser) -> None:
 def add_run_parser(sub) -> None:
     p = sub.add_parser("run", help="run the 120 Hz guidance loop on a CAN bus")
     add_config_options(p)
-    p.add_argument("--duration", type=duration_seconds, default=None, help="stop after this many seconds")
+    p.add_argument("--duration", type=duration_seconds, default=None,
+                   help="stop after this many seconds (default: live.duration_s; on the emulated unit and "
+                        "simulator, sim.duration_s: the shipped demo's 100 s drive the straight and the bend)")
     p.add_argument("--no-status", action="store_true", help="no live one-line status")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     add_recording_options(p)
@@ -266,10 +307,10 @@ def add_emulate_parser(sub) -> None:
     add_config_options(p)
     p.add_argument("--duration", type=duration_seconds, default=None, help="stop after this many seconds")
     p.add_argument("--condition", default=None, choices=CONDITIONS)
-    p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION]]",
-                   help="fault injection, e.g. crc@5, drop-steering@5:1, stall@8, flood@2:3, "
-                        "second-controller@4, wrong-dlc@5, counter@5, delay@5:1, motor-reversed, "
-                        "torque-scale@0::0.5, command-latency@0::0.04 (repeatable)")
+    p.add_argument("--inject", action="append", default=[], metavar=INJECT_METAVAR,
+                   help=f"fault injection ({INJECT_FIELDS}), e.g. crc@5, drop-steering@5:1, stall@8, "
+                        "flood@2:3, second-controller@4, wrong-dlc@5, counter@5, delay@5:1:0.2, "
+                        "motor-reversed, torque-scale@0::0.5, command-latency@0::0.04 (repeatable)")
 
 
 def add_commission_parser(sub) -> None:
@@ -279,9 +320,9 @@ def add_commission_parser(sub) -> None:
                    help="confirm every prompt (hands off) without asking, for scripts and tests")
     p.add_argument("--dir", default="commissioning", help="folder of the reports (default: commissioning)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    p.add_argument("--inject", action="append", default=[], metavar="FAULT[@T[:DURATION[:VALUE]]]",
-                   help="emulated unit only: a fault injection, e.g. motor-reversed, torque-scale@0::0.5, "
-                        "command-latency@0::0.04 (repeatable)")
+    p.add_argument("--inject", action="append", default=[], metavar=INJECT_METAVAR,
+                   help=f"emulated unit only: a fault injection ({INJECT_FIELDS}), e.g. motor-reversed, "
+                        "torque-scale@0::0.5, command-latency@0::0.04 (repeatable)")
 
 
 def add_feed_parser(sub) -> None:
@@ -324,8 +365,8 @@ def add_replay_parser(sub) -> None:
 def add_analyze_parser(sub) -> None:
     p = sub.add_parser("analyze", help="driving-performance and shared-control metrics of trials")
     p.add_argument("trials", nargs="+", help="trial folders, or folders of trial folders")
-    p.add_argument("--by", default="condition", choices=GROUPINGS,
-                   help="grouping of the box plots (default: condition)")
+    p.add_argument("--by", default="condition", choices=GROUPINGS, metavar="GROUPING",
+                   help=f"grouping of the box plots, one of: {', '.join(GROUPINGS)} (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.add_argument("--out", default=None, help="folder for metrics.csv/.json and the plots "
                                                "(default: analysis/<time>)")

@@ -22,7 +22,7 @@ def run_cli(args) -> int:
                            on_cycle=status.update)
     finally:
         status.close()
-    print_summary(summary, args.json)
+    print_summary(summary, args.json, period_s=cfg.period_s)
     sys.stdout.flush()
     if summary.get("final_state") == "FAULT":
         print(f"hgs: {fault_line(summary)}", file=sys.stderr)

@@ -63,14 +63,31 @@ def summary_line(key: str, value, width: int = 32) -> str:
     return f"{key:<{width}} {value}"
 
 
-def print_summary(summary: dict, as_json: bool = False, width: int = 32) -> None:
+def summary_notes(summary: dict, period_s: float | None = None) -> dict[str, str]:
+    """What an entry of a run's summary needs said beside it to be understood (the text output
+    only; the JSON and the manifest keep the bare figures): a missed cycle is a deadline the loop
+    skipped because it woke a whole period or more after it (:mod:`hgs_runtime.live`), i.e. it was
+    held up (the machine, another thread of the process), not a fault of the step."""
+    notes = {}
+    missed = summary.get("missed_cycles")
+    if isinstance(missed, int) and not isinstance(missed, bool) and missed > 0:
+        period = f" ({period_s * 1e3:.1f} ms)" if period_s else ""
+        notes["missed_cycles"] = (f"deadlines skipped: the loop woke a whole period{period} or more late, "
+                                  "held up by the machine or another thread")
+    return notes
+
+
+def print_summary(summary: dict, as_json: bool = False, width: int = 32, period_s: float | None = None) -> None:
     """A run's summary as one JSON object (SI values, as in the manifest), or one line per entry
-    (see :func:`summary_line`)."""
+    (see :func:`summary_line`), with a note where an entry needs one (:func:`summary_notes`;
+    ``period_s``: the loop's period, which a note names)."""
     if as_json:
         print(json.dumps(summary, default=float))
         return
+    notes = summary_notes(summary, period_s)
     for k, v in summary.items():
-        print(summary_line(k, v, width))
+        line = summary_line(k, v, width)
+        print(f"{line}   ({notes[k]})" if k in notes else line)
 
 
 def print_fields(summary: dict, width: int = 36) -> None:

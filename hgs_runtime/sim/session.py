@@ -29,7 +29,7 @@ log = get_logger("hgs.emulate")
 def sim_duration(cfg, requested_s: float | None) -> float | None:
     """``hgs sim``'s duration: the requested one (``--duration``), else ``sim.duration_s`` where the
     config gives it itself (its file, its preset, ``--set``), else None: to the end of the course.
-    (The shipped default's 60 s is the emulated ``hgs run``'s; a simulation runs the whole course.)"""
+    (The shipped default's, 100 s, is the emulated ``hgs run``'s; a simulation runs the whole course.)"""
     if requested_s is not None:
         return requested_s
     return cfg.sim.duration_s if cfg.gives("sim.duration_s") else None
