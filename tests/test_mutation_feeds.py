@@ -1,4 +1,4 @@
-"""The drain's rules (feeds.py, its module text; README "Where each rule lives": "counter
+"""The drain's rules (feeds.py, its module text; docs/design.md "Where each rule lives": "counter
 judgement, bad-frame history, vehicle instants, unknown and foreign ids" and "the 32-bit sequence
 rule"), held at the drain itself where mutation testing (tools/mutation) found them untested:
 the network feed's datagrams, a steering unit of several messages, the sample layouts."""

@@ -1,4 +1,4 @@
-"""The guidance law and its derivative filter (guidance.py, README "Where each rule lives":
+"""The guidance law and its derivative filter (guidance.py, docs/design.md "Where each rule lives":
 "guidance law, derivative filter"), held exactly where mutation testing (tools/mutation) found
 them untested. The times and values are binary fractions, so every expected figure is exact."""
 

@@ -1,4 +1,4 @@
-"""The experiment host's request (host.py, README "Where each rule lives": "enable request,
+"""The experiment host's request (host.py, docs/design.md "Where each rule lives": "enable request,
 control timeout, fault reset, preset choice"), held where mutation testing (tools/mutation)
 found it untested."""
 

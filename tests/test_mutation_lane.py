@@ -1,4 +1,4 @@
-"""Look-ahead points and lane errors (lane.py, README "Where each rule lives": "look-ahead
+"""Look-ahead points and lane errors (lane.py, docs/design.md "Where each rule lives": "look-ahead
 points, lane errors"), held where mutation testing (tools/mutation) found them untested.
 
 The hairpin below has two antiparallel straights 10 m apart, so a point 6 m left of the first

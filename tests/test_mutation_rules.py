@@ -1,5 +1,5 @@
-"""Rules of the README's safety and supervisor tables that mutation testing found untested
-(tools/mutation). Each test names the rule it holds, as the README words it."""
+"""Rules of the safety and supervisor tables (docs/safety.md) that mutation testing found
+untested (tools/mutation). Each test names the rule it holds, as docs/safety.md words it."""
 
 from __future__ import annotations
 

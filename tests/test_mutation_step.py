@@ -1,7 +1,7 @@
 """Rules of the control step (hgs_runtime/step.py) that mutation testing found untested
 (tools/mutation step): the step's own tables, counts, status frame and outputs, and the
 lifecycle phase of a unit that has one, driven in lock-step with the emulated unit. Each test
-names the rule it holds, from the README's tables where one applies."""
+names the rule it holds, from the tables of docs/safety.md where one applies."""
 
 from __future__ import annotations
 

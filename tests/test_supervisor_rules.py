@@ -1,4 +1,4 @@
-"""Supervisor rules (README "Supervisor states and faults") that mutation testing of
+"""Supervisor rules (docs/safety.md, "Supervisor states and faults") that mutation testing of
 supervisor.py found untested (tools/mutation). Each test names the rule it holds."""
 
 from __future__ import annotations

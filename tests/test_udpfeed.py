@@ -494,16 +494,16 @@ def test_rejected_records_are_in_the_replay_report(tmp_path):
     assert sum(m["rejected"] for m in integrity.values()) == rep["config"]["rejected_frames"]
 
 
-def test_the_readme_sender_example_makes_valid_records():
+def test_the_docs_sender_example_makes_valid_records():
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "connecting" / "simulators.md").read_text()
     section = text[text.index("**Sender example**"):]
     start = section.index("```python\n") + len("```python\n")
     code = section[start:section.index("\n```", start)]
     assert len(code.strip().splitlines()) <= 20
     ns: dict = {}
-    exec(compile(code, "README sender example", "exec"), ns)
+    exec(compile(code, "docs/connecting/simulators.md sender example", "exec"), ns)
     sent: list = []
     ns["sock"].close()
     ns["sock"] = type("Capture", (), {"sendto": lambda self, data, addr: sent.append((data, addr))})()
@@ -513,7 +513,7 @@ def test_the_readme_sender_example_makes_valid_records():
     assert check_vehicle(sent[0][0]) == (R.NONE, (10.0, -1.0, 0.25, 15.0, 0.5, 0.0, 1, 2.5), -1, 5)
     assert check_vehicle(sent[1][0])[1][5] == 0.03125 and sent[0][0] == encode_vehicle(
         sequence=5, sim_time=2.5, x=10.0, y=-1.0, yaw=0.25, speed=15.0, yaw_rate=0.5, turn_signal=1)
-    assert load_config().udp.vehicle_port == 47810  # the port the README names
+    assert load_config().udp.vehicle_port == 47810  # the port the example names
 
 
 def test_realtime_playback_sends_the_records_as_datagrams():

@@ -25,6 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from benchrecord import add_record_option, run_recorded  # tools/, the script's folder
+
 HERE = Path(__file__).resolve().parents[1]
 
 
@@ -61,6 +63,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--step-s", type=float, default=30.0, help="simulated seconds of the step benchmark")
     ap.add_argument("--sim-s", type=float, default=30.0, help="simulated seconds of the lock-step run")
+    add_record_option(ap)
     args = ap.parse_args()
     other = args.other.resolve()
     rounds: list[tuple[dict, dict]] = []
@@ -82,4 +85,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_recorded(main))

@@ -28,6 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchrecord import add_record_option, run_recorded  # tools/, the script's folder
+
 REPO = Path(__file__).resolve().parents[1]
 TESTS = REPO / "tests"
 BEFORE = "896c846"  # tests/fuzzkit.py before the harness was made faster
@@ -116,6 +118,7 @@ def main() -> None:
     ap.add_argument("--normal", default="100000,20000",
                     help="the normal run's cycles per profile, compiled,pure (for the last column)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    add_record_option(ap)
     args = ap.parse_args()
     if args.worker:
         worker(args)
@@ -137,4 +140,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_recorded(main))

@@ -42,6 +42,7 @@ from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import build_node
 from hgs_runtime.step import CycleInputs, initial_state, step
+from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 
 def pct(values, q):
@@ -214,6 +215,7 @@ def main() -> int:
                     help="step benchmark of the compiled and the pure-Python build side by side (alternately, "
                          "in subprocesses), with the ratio; implies --step-only")
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # one JSON line (for --variants)
+    add_record_option(ap)
     args = ap.parse_args()
     configure("console", "warning")
     if args.json:
@@ -289,4 +291,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_recorded(main))

@@ -47,6 +47,7 @@ import can  # noqa: E402
 
 from hgs_runtime.config import load_config  # noqa: E402
 from hgs_runtime.runtime import build_params  # noqa: E402
+from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 TARGET_X = 300.0
 TARGET_RATIO = 3.0
@@ -174,6 +175,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--json", action="store_true", help="print all figures as one JSON object too")
     ap.add_argument("--repeat", type=int, default=2, help="read/replay measurements, best taken (default 2)")
     ap.add_argument("--live-s", type=float, default=None, help="seconds per live run (default 20, quick 5)")
+    add_record_option(ap)
     return ap.parse_args(argv)
 
 
@@ -272,4 +274,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_recorded(main))

@@ -20,6 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hgs_runtime.protocol import crc8_j1850, id_bytes, parse_scheme  # noqa: E402
+from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 SCHEMES = [
     # name, spec, frame id, payload length
@@ -41,6 +42,7 @@ def _median_us(fn, n: int) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=50_000, help="calls per run (default 50000)")
+    add_record_option(ap)
     args = ap.parse_args(argv)
     print(f"{'scheme':<26} {'bytes':>5} {'compute µs':>11} {'J1850 µs':>9} {'ratio':>6}")
     for name, spec, frame_id, length in SCHEMES:
@@ -54,4 +56,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_recorded(main))

@@ -53,6 +53,7 @@ from hgs_runtime.runtime import build_params  # noqa: E402
 from hgs_runtime.sim import lockstep  # noqa: E402
 from hgs_runtime.sim.node import build_node  # noqa: E402
 from hgs_runtime.step import CycleInputs, initial_state, step  # noqa: E402
+from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 TARGET_X = 500.0
 QUICK_S = {"chapter4": 30.0, "study3": 300.0}
@@ -282,6 +283,7 @@ def main(argv=None) -> int:
     ap.add_argument("--split-s", type=float, default=SPLIT_S,
                     help=f"simulated seconds of the split run (default {SPLIT_S:g})")
     ap.add_argument("--check", action="store_true", help="exit 1 if a course is below the target")
+    add_record_option(ap)
     args = ap.parse_args(argv)
 
     cc = clock_cost()
@@ -312,4 +314,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_recorded(main))

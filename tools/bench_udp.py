@@ -41,6 +41,7 @@ from hgs_runtime.udpsource import UdpSender, open_udp_source
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' loopback helper
 from udpkit import free_udp_port  # noqa: E402
+from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 
 def pct(values, q):
@@ -166,6 +167,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--cycles", type=int, default=3000, help="drain cycles per feed and round")
     ap.add_argument("--drain-only", action="store_true")
+    add_record_option(ap)
     args = ap.parse_args()
     configure("console", "warning")
     print(f"build: {_accel.describe()}")
@@ -178,4 +180,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_recorded(main))

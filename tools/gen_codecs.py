@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Writes hgs_runtime/_codecs.py: the generated codecs of the shipped configs, which the
-compiled build compiles with mypyc (see the README, "Compiled build").
+compiled build compiles with mypyc (see docs/development.md, "Compiled build").
 
     tools/gen_codecs.py           # write it
     tools/gen_codecs.py --check   # exit 1 if it is not current (tests/test_protocol.py checks too)

@@ -23,7 +23,7 @@ the scenario runs:
                  emulator's start) fall where the timeline wants them.
 ``Proto``        the protocol codecs of ``config/hil-vcan.yaml`` and decoders of the
                  observed frames.
-``rate_violations``  an independent re-statement of the README's rate rule, applied
+``rate_violations``  an independent re-statement of the rate rule (docs/safety.md), applied
                  to consecutive observed command frames.
 """
 
@@ -419,7 +419,7 @@ def runtime_cycles(proto: Proto, msgs: list[can.Message], t_from: float = -math.
 def rate_violations(cycles: list[Cycle], limits, period: float = PERIOD) -> list[str]:
     """Consecutive command frames whose change breaks the rate rule.
 
-    Re-stated from the README, independently of the runtime's limiter and checker:
+    Re-stated from docs/safety.md, independently of the runtime's limiter and checker:
     |T| grows at most ``rate_up``, decays at most ``rate_down``, a sign reversal goes
     down then up, a cut to 0 is always allowed; one resolution step of slack per
     frame for the rounding. ``dt`` counts the runtime's cycles between the two frames

@@ -33,7 +33,7 @@ Timing in the emulated guest is loose (vcan round trip median 0.5 ms, max 10 ms;
 one emulated CPU is shared by both processes and this one), so the checks count
 **command frames**, not milliseconds: "the next command frame is 0" allows
 ``TOL_FRAMES`` (3) non-zero command frames (100 ms at the guest's 30 Hz) after the moment the
-README's fault condition holds on the bus (a stale input: the last frame + 3
+fault condition of docs/safety.md holds on the bus (a stale input: the last frame + 3
 periods; invalid frames: the third bad frame; a foreign command or an error frame:
 that frame). The deadline watchdog is loosened for the whole run
 (``watchdog.deadline_misses_to_fault=120`` of 120 cycles instead of 3): no scenario
@@ -70,7 +70,7 @@ UNIT_REPORT_TOL_S = 4 * PERIOD
 # Settings for the emulated guest (see the module docstring): the loop sleeps up to each
 # deadline instead of spinning its last millisecond away on the one emulated CPU the
 # plant needs too, and the deadline watchdog faults only on a whole second of missed
-# cycles. (The README's SCHED_FIFO setting is not used: a real-time loop that cannot keep
+# cycles. (The live loop's SCHED_FIFO setting is not used: a real-time loop that cannot keep
 # up on the emulated CPU starves the whole guest, this test included.)
 GUEST_SETS = ["live.spin_s=0", "watchdog.deadline_misses_to_fault=120", "watchdog.deadline_miss_window_cycles=120"]
 FLOOD_RATE = 8000.0  # frames/s: a classic CAN bus at 1 Mbit/s carries at most ~8000 8-byte frames/s
@@ -727,7 +727,7 @@ def analyse_window(hil: HilRun, name: str) -> dict:
     if name in ("crc", "counter", "wrong-dlc"):
         # Both conditions hold once the runtime's own clock has gone more than stale_after
         # without a valid frame (e.g. it skipped cycles while the bad frames came in): then
-        # STEERING_STALE comes first in the README's order and is the right code as well.
+        # STEERING_STALE comes first in docs/safety.md's order and is the right code as well.
         good = [s.ts for s in hil.steering(lo, t_bad) if s.reason == RejectReason.NONE]
         i_g = next((i for i, c in enumerate(cyc) if good and c.cmd.ts > good[-1]), None)
         i_f = next((i for i, c in enumerate(cyc) if c.cmd.ts >= t_bad and c.status
@@ -1001,7 +1001,7 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     """The runtime's loop (in this process, on vcan) against the plant node (a thread here),
     both at 20 Hz. Once guidance is ACTIVE, one cycle's drain is held up for 4.5 periods, and
     the plant then pauses for 1.5 periods: no steering frame is ever older than 2.5 periods
-    when a cycle looks at it, so the README's stale rule (older than 3 periods) never holds."""
+    when a cycle looks at it, so the stale rule of docs/safety.md (older than 3 periods) never holds."""
     import threading
 
     from hgs_runtime.config import load_config
