@@ -1,7 +1,7 @@
 """Which variant of the hot modules runs: compiled with mypyc, or pure Python.
 
 The pure-Python modules are the source of truth. ``setup.py`` may compile the modules in
-:data:`COMPILED_MODULES` with mypyc (see the README, "Compiled build"); the extension
+:data:`COMPILED_MODULES` with mypyc (see docs/development.md#compiled-build); the extension
 modules then sit next to the ``.py`` files, and Python would import them in preference.
 This module, imported first by the package, decides per process:
 

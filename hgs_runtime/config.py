@@ -50,9 +50,11 @@ class BusConfig:
                                         "(checked against python-can's list)")
     channel: str | int = fld("hgs", doc="python-can channel, e.g. vcan0, can0, PCAN_USBBUS1, or a number (Kvaser, "
                                         "Vector: 0)")
-    bitrate: int | None = fld(None, gt=0)
-    fd: bool = fld(False)
-    receive_own_messages: bool = fld(False)
+    bitrate: int | None = fld(None, gt=0, doc="bit/s, passed to can.Bus (PCAN, Kvaser, Vector, slcan: e.g. 500000); "
+                                    "null: the interface's own; SocketCAN's is set with ip link, not here")
+    fd: bool = fld(False, doc="open the bus for CAN FD (fd=True to can.Bus), for a unit with frames over 8 bytes")
+    receive_own_messages: bool = fld(False, doc="passed to can.Bus: the bus echoes the runtime's own frames back "
+                                             "to it; keep false (an echoed command reads as FOREIGN_COMMAND)")
     options: dict[str, Any] = fld({}, doc="further keyword arguments passed to can.Bus")
 
 
@@ -61,65 +63,94 @@ DEFAULT_DBC = "../dbc/hgs_eps.dbc"  # the runtime's own messages, relative to co
 
 @dataclass(frozen=True)
 class ProtocolConfig:
-    dbc: str = fld(DEFAULT_DBC)
-    messages: dict[str, dict[str, str]] = fld({})
-    signals: dict[str, dict[str, str]] = fld({})
-    unit_overrides: dict[str, str] = fld({})
-    unit_state_ready: list[int] = fld([1, 2])
-    unit_state_fault: list[int] = fld([3])
-    turn_signal_active: list[int] = fld([1, 2, 3])
-    max_counter_step: int = fld(1, lo=1, hi=7)
+    dbc: str = fld(DEFAULT_DBC, doc="the DBC of the runtime's own messages (vehicle state, control, status; the "
+                   "reference unit's too), relative to the config file (default: the shipped dbc/hgs_eps.dbc); a "
+                   "profile's runtime_dbc replaces it")
+    messages: dict[str, dict[str, str]] = fld({}, doc="per DBC message, its integrity signals (each optional): "
+                                              "counter, crc (CRC-8 J1850), sequence; the unit's are in its profile")
+    signals: dict[str, dict[str, str]] = fld({}, doc="per group (vehicle, status, control), logical signal -> "
+                                             "Message.Signal of the DBC (steering and command: in the unit profile)")
+    unit_overrides: dict[str, str] = fld({}, doc="the unit a signal is read in instead of its DBC unit string, "
+                                         "by group.logical (e.g. vehicle.speed: km/h); converted to SI")
+    unit_state_ready: list[int] = fld([1, 2], doc="raw unit_state values in which the unit takes torque (others: "
+                                      "inhibit UNIT_NOT_READY); inline mapping only, a profile gives its unit_state")
+    unit_state_fault: list[int] = fld([3], doc="raw unit_state values that mean the unit is in fault (fault "
+                                      "STEERING_UNIT_FAULT); inline mapping only, a profile gives its unit_state")
+    turn_signal_active: list[int] = fld([1, 2, 3], doc="raw values of vehicle.turn_signal that mean it is on (a "
+                                        "lane change while watchdog.turn_signal_inhibits); reference DBC: left, "
+                                        "right, hazard")
+    max_counter_step: int = fld(1, lo=1, hi=7, doc="largest counter step a received frame may take (1: none lost); "
+                                "inline mapping only, a unit profile gives its own max_counter_step")
 
 
 @dataclass(frozen=True)
 class LaneErrorConfig:
-    near_time_s: float = fld(0.3, lo=0.0, hi=5.0)
-    far_time_s: float = fld(0.7, lo=0.0, hi=10.0)
-    movement_direction: Literal["yaw", "yaw+sideslip"] = fld("yaw")
-    max_course_offset_m: float = fld(20.0, gt=0.0)
+    near_time_s: float = fld(0.3, lo=0.0, hi=5.0, doc="s: look-ahead time of the near point, where the lateral "
+                             "error e_y is taken (thesis t'_n)")
+    far_time_s: float = fld(0.7, lo=0.0, hi=10.0, doc="s: look-ahead time of the far point, where the heading "
+                            "error e_θ is taken (thesis t'_f; at least near_time_s)")
+    movement_direction: Literal["yaw", "yaw+sideslip"] = fld("yaw", doc="the direction χ the look-ahead points lie "
+                                                         "along: yaw, or yaw + vehicle.sideslip where the simulator "
+                                                         "sends it")
+    max_course_offset_m: float = fld(20.0, gt=0.0, doc="m: farther than this from the centreline the vehicle is "
+                                     "off course (inhibit OFF_COURSE); above half a lane + the lane-change margin")
 
 
 @dataclass(frozen=True)
 class GuidanceGains:
-    k1: float = fld(0.25, lo=0.0, hi=10.0)
-    a1: float = fld(1.9, lo=0.0)
-    a2: float = fld(0.05, lo=0.0)
-    a3: float = fld(38.0, lo=0.0)
-    a4: float = fld(1.9, lo=0.0)
+    k1: float = fld(0.25, lo=0.0, hi=10.0, doc="K1: overall guidance gain (dimensionless; scales the whole law; "
+                    "0: no guidance torque)")
+    a1: float = fld(1.9, lo=0.0, doc="a1: weight of the lateral error e_y (N·m/m before K1)")
+    a2: float = fld(0.05, lo=0.0, doc="a2: weight of the lateral error's rate ė_y (N·m·s/m before K1)")
+    a3: float = fld(38.0, lo=0.0, doc="a3: weight of the heading error e_θ (N·m/rad before K1)")
+    a4: float = fld(1.9, lo=0.0, doc="a4: weight of the heading error's rate ė_θ (N·m·s/rad before K1)")
 
 
 @dataclass(frozen=True)
 class GuidanceConfig:
     gains: GuidanceGains = field(default_factory=GuidanceGains)
-    derivative_time_constant_s: float = fld(0.05, lo=0.0, hi=1.0)
+    derivative_time_constant_s: float = fld(0.05, lo=0.0, hi=1.0, doc="s: time constant of the low-pass filter on "
+                                            "the derivatives ė_y, ė_θ (0: the plain difference)")
     max_derivative_dt_s: float = fld(0.1, gt=0.0, doc="a longer gap between samples restarts the differentiator")
 
 
 @dataclass(frozen=True)
 class LimitsConfig:
-    max_torque_nm: float = fld(5.0, gt=0.0, hi=20.0)
-    rate_up_nm_per_s: float = fld(5.0, gt=0.0)
-    rate_down_nm_per_s: float = fld(20.0, gt=0.0)
-    ramp_in_s: float = fld(1.0, lo=0.0, hi=30.0)
-    ramp_out_s: float = fld(0.5, lo=0.0, hi=30.0)
+    max_torque_nm: float = fld(5.0, gt=0.0, hi=20.0, doc="N·m: bound the guidance torque is clamped to (the "
+                               "thesis' 5 N·m); tightens the unit's envelope, follows it where not given")
+    rate_up_nm_per_s: float = fld(5.0, gt=0.0, doc="N·m/s: fastest growth of the torque's magnitude (rate limit)")
+    rate_down_nm_per_s: float = fld(20.0, gt=0.0, doc="N·m/s: fastest decay of the torque's magnitude (a cut to 0 "
+                                    "is always allowed); at least max_torque_nm over the shortest ramp-out")
+    ramp_in_s: float = fld(1.0, lo=0.0, hi=30.0, doc="s: the ramp gain rises from 0 to 1 over this long when "
+                           "guidance is granted (RAMP_IN)")
+    ramp_out_s: float = fld(0.5, lo=0.0, hi=30.0, doc="s: the ramp gain falls from 1 to 0 over this long when "
+                            "guidance is withdrawn or inhibited (RAMP_OUT); at most live.shutdown_ramp_s")
 
 
 @dataclass(frozen=True)
 class WatchdogConfig:
     stale_periods: float = fld(3.0, lo=1.5, hi=120.0, doc="below 1.5 normal jitter trips it")
-    invalid_window_frames: int = fld(10, lo=1, hi=64)
-    invalid_frames_to_fault: int = fld(3, lo=1, hi=64)
-    lane_change_margin_m: float = fld(0.3, lo=0.0)
+    invalid_window_frames: int = fld(10, lo=1, hi=64, doc="frames: how many of a feed's latest frames the "
+                                     "invalid-frame fault counts over")
+    invalid_frames_to_fault: int = fld(3, lo=1, hi=64, doc="this many rejected frames (CRC, counter, DLC, range) "
+                                       "among a feed's last invalid_window_frames fault it "
+                                       "(STEERING_/VEHICLE_/CONTROL_INVALID)")
+    lane_change_margin_m: float = fld(0.3, lo=0.0, doc="m: the vehicle centre this far beyond the ego-lane "
+                                      "boundary is a lane change (LANE_CHANGE: ramp out, latched)")
     lane_change_rearm_s: float | None = fld(None, gt=0.0, doc="null: latched until reset")
-    turn_signal_inhibits: bool = fld(True)
-    min_speed_mps: float = fld(2.0, lo=0.0)
-    deadline_miss_window_cycles: int = fld(120, lo=1)
-    deadline_misses_to_fault: int = fld(3, lo=1)
+    turn_signal_inhibits: bool = fld(True, doc="a turn signal on (protocol.turn_signal_active) is a lane change; "
+                                     "a safety switch: false needs acknowledge_off")
+    min_speed_mps: float = fld(2.0, lo=0.0, doc="m/s: slower than this, guidance is inhibited (LOW_SPEED: ramps "
+                               "out, resumes by itself)")
+    deadline_miss_window_cycles: int = fld(120, lo=1, doc="cycles: the window missed deadlines are counted over")
+    deadline_misses_to_fault: int = fld(3, lo=1, doc="this many missed deadlines within "
+                                        "deadline_miss_window_cycles fault (DEADLINE_MISSED, latched)")
     late_threshold_s: float = fld(0.002, gt=0.0, doc="a cycle starting later than this counts as late")
     enable_on_start: bool = fld(True, doc="request guidance from the start when no control message is mapped")
     control_timeout_s: float | None = fld(1.0, gt=0.0, doc="a control message silent this long withdraws the "
                                           "enable request (ramp-out); null: never")
-    foreign_command_faults: bool = fld(True)
+    foreign_command_faults: bool = fld(True, doc="a frame with the runtime's command id from another node faults "
+                                       "(FOREIGN_COMMAND); a safety switch: false needs acknowledge_off")
     acknowledge_off: list[str] = fld([], doc="the safety switches of this section (foreign_command_faults, "
                                      "turn_signal_inhibits) knowingly set to false; warned about at every start")
 
@@ -133,29 +164,41 @@ class ControlConfig:
 @dataclass(frozen=True)
 class LiveConfig:
     spin_s: float = fld(0.001, lo=0.0, hi=0.008, doc="sleep until this long before a deadline, then spin")
-    gc: Literal["default", "freeze", "disable"] = fld("freeze")
+    gc: Literal["default", "freeze", "disable"] = fld("freeze", doc="Python's garbage collector during a run: "
+                                                  "freeze (collect, then gc.freeze), disable (collect, then off), "
+                                                  "default (unchanged)")
     gil_switch_interval_s: float | None = fld(0.0005, gt=0.0, hi=0.005,
                                               doc="how long another thread may hold the GIL while the loop "
                                                   "waits for it (Python's default is 5 ms); null: unchanged")
     sched_fifo_priority: int | None = fld(40, lo=1, hi=99, doc="SCHED_FIFO priority of the loop where permitted "
                                           "(SCHED_RESET_ON_FORK; said at start when refused); null: never asked")
-    cpu_affinity: list[int] | None = fld(None)
-    duration_s: float | None = fld(None, gt=0.0)
-    shutdown_ramp_s: float = fld(0.5, gt=0.0, hi=0.5)
+    cpu_affinity: list[int] | None = fld(None, doc="CPU numbers the loop's thread is pinned to (sched_setaffinity; "
+                                         "warned about when refused); null: unchanged")
+    duration_s: float | None = fld(None, gt=0.0, doc="s: hgs run stops after this long (unless --duration); null: "
+                                   "at Ctrl-C or SIGTERM (emulated: after sim.duration_s)")
+    shutdown_ramp_s: float = fld(0.5, gt=0.0, hi=0.5, doc="s: the longest a stop (Ctrl-C, SIGTERM, a timed run's "
+                                 "end) ramps the torque out before the final zero, disabled frame")
     status_every: int = fld(1, lo=1, doc="send the status frame every N cycles")
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    plant: str = fld("plant.yaml")
-    driver: str = fld("driver.yaml")
-    condition: Literal["normal", "low-visibility", "declined-attention", "hands-off"] = fld("normal")
-    pulse: bool = fld(False)
-    pulse_start_s: float = fld(20.0, lo=0.0)
+    plant: str = fld("plant.yaml", doc="the simulated vehicle and steering column (thesis Table 4.4): a YAML "
+                     "file, relative to the config file, else the shipped config/")
+    driver: str = fld("driver.yaml", doc="the driver model (thesis Tables 4.3-4.5): a YAML file, relative to the "
+                      "config file, else the shipped config/")
+    condition: Literal["normal", "low-visibility", "declined-attention", "hands-off"] = fld(
+        "normal", doc="the emulated driver's condition (thesis Table 4.3; hands-off: no driver torque); "
+                      "hgs sim / hgs emulate --condition overrides")
+    pulse: bool = fld(False, doc="the emulated driver adds the thesis' 1 N·m, 2 s torque pulse (a driver error) "
+                      "at pulse_start_s; hgs sim --pulse / --no-pulse overrides")
+    pulse_start_s: float = fld(20.0, lo=0.0, doc="s: when the torque pulse starts, from the start of the "
+                               "emulated drive (20 s: on the chapter-4 course's straight)")
     emulate: bool = fld(False, doc="hgs run starts the emulator in-process on the same virtual bus")
     duration_s: float = fld(60.0, gt=0.0, doc="s: an emulated hgs run's length (unless --duration or "
                             "live.duration_s); hgs sim's when the config gives it itself, else the whole course")
-    start_offset_m: float = fld(0.0)
+    start_offset_m: float = fld(0.0, doc="m: the simulated vehicle starts this far left of the course's "
+                                "centreline at its start (negative: right)")
     unit_command_timeout_s: float = fld(0.05, gt=0.0, hi=1.0, doc="the emulated steering unit applies 0 N·m "
                                         "when no valid command arrived for this long")
 
@@ -175,7 +218,8 @@ class UdpConfig:
 @dataclass(frozen=True)
 class Config:
     base: str | None = fld(None, doc="a config file this one is merged over (relative to this file)")
-    rate_hz: float = fld(120.0, gt=0.0, hi=1000.0)
+    rate_hz: float = fld(120.0, gt=0.0, hi=1000.0, doc="Hz: the control loop's rate (the thesis' 120 Hz); "
+                         "staleness and deadlines count in its periods")
     course: str = fld("chapter4", doc="a name from config/courses/ or a path to a YAML/CSV course")
     preset: str | None = fld(None, doc="name of the preset merged into this file")
     unit: str | None = fld(None, doc="the steering-unit profile: a name from config/units/ or a path to one "

@@ -159,7 +159,8 @@ def test_by_choices_are_one_list_and_the_help_states_them(trials, tmp_path, caps
     rows = json.loads(capsys.readouterr().out)
     for by in cli.GROUPINGS:
         assert by == "none" or all(by in r for r in rows), by
-    # one the README's list lacked, grouped and plotted
+    # one a list in the docs once lacked (docs/reference/cli.md#hgs-analyze now comes from cli.GROUPINGS),
+    # grouped and plotted
     assert _hgs(["analyze", *map(str, trials), "--by", "trial", "--out", str(tmp_path / "t")]) == 0
     assert (tmp_path / "t" / "box_sdlp_straight_m.png").exists()
     capsys.readouterr()

@@ -137,8 +137,8 @@ def test_an_inplace_build_by_another_toolchain_is_rebuilt(tmp_path, monkeypatch,
     monkeypatch.setattr(setup, "PKG", tmp_path / "hgs_runtime")
     _fake_inplace_build(tmp_path, setup, now)
     assert setup._fresh_inplace_build(), "the same sources and toolchain: kept"
-    for key, other in (("mypy", "2.5.0"), ("setuptools", "1.0"), ("cc", "clang version 99")):
-        _fake_inplace_build(tmp_path, setup, {**now, key: other})
+    for key in ("mypy", "setuptools", "cc"):
+        _fake_inplace_build(tmp_path, setup, {**now, key: f"{now[key]} (another)"})
         assert not setup._fresh_inplace_build(), f"built with another {key}: rebuilt"
         assert "another toolchain" in capsys.readouterr().err
     _fake_inplace_build(tmp_path, setup, None)  # a record of before the toolchain was recorded

@@ -1,7 +1,7 @@
 """The commissioning checks: pure functions of what the link recorded, each a :class:`Check`.
 
 Each check judges one property of the wired unit against a threshold of
-:class:`Thresholds` (the README's "Commissioning" section gives the reasons) and says
+:class:`Thresholds` (docs/using/commissioning.md#what-passes-and-why gives the reasons) and says
 in one sentence what it found; a failing check's sentence names the problem.
 
 =============  ==================================================================

@@ -13,7 +13,7 @@ One job per module:
 * :mod:`.loading` -- :func:`load_course`: YAML and CSV course files to a :class:`Course`.
 
 The pieces, the locator and the geometry are compiled with mypyc in the compiled build
-(README, "Compiled build"), so the projections of a control step run as native code;
+(docs/development.md#compiled-build), so the projections of a control step run as native code;
 ``HGS_PURE_PYTHON=1`` runs the same source as Python. Loading is never compiled.
 """
 

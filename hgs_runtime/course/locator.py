@@ -3,7 +3,7 @@
 ``Course.project(x, y, hint)`` and the lane errors (every control step, 120 Hz) go through
 :class:`Locator`. With ``hint`` (the station of the previous call) it walks a few pieces from
 the piece that holds the hint, so a call costs the same wherever the vehicle is on the
-course; the walk is compiled with mypyc in the compiled build (README, "Compiled build":
+course; the walk is compiled with mypyc in the compiled build (docs/development.md, "Compiled build":
 typed fields, direct calls into the pieces, ``math.f(x)`` primitives only). Without a hint,
 or when the walk gives up (:data:`MAX_WALK` pieces), the course searches globally.
 Running off either end, or far away from the course, is reported in

@@ -24,8 +24,8 @@ Geometry
 * Arcs and clothoids are split into pieces that turn at most 45 degrees
   (:func:`split_into_pieces`); this is invisible from outside (stations, sections).
 
-This module is compiled with mypyc in the compiled build (README, "Compiled build"): typed
-fields and ``math.f(x)`` primitives only in ``local``/``frame``.
+This module is compiled with mypyc in the compiled build (docs/development.md, "Compiled build"):
+typed fields and ``math.f(x)`` primitives only in ``local``/``frame``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Frame integrity: the CRC-8 SAE J1850, the identifier bytes it covers, and why a frame is rejected.
 
-The rules (documented in the README as well):
+The rules (documented in docs/connecting/units.md#the-reference-protocol as well):
 
 * **DLC** must equal the DBC message length.
 * **CRC**: CRC-8 SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF)
