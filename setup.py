@@ -162,7 +162,8 @@ class BuildExt(build_ext):
         super().finalize_options()
 
     def run(self) -> None:
-        info_path = Path(self.get_ext_fullpath("hgs_runtime.step")).parent / "_compiled.json"
+        # the package's own folder (in place or in the build tree): where a module right below it goes
+        info_path = Path(self.get_ext_fullpath("hgs_runtime._codecs")).parent / "_compiled.json"
         if not self.extensions:
             pure = getattr(self.distribution, "_hgs_pure_reason", None)
             if pure is not None:  # say why in the build record, so nothing mistakes it for a failed build

@@ -33,21 +33,21 @@ from pathlib import Path
 
 # module names relative to the package; setup.py reads this list (keep it a literal)
 COMPILED_MODULES = (
-    "conventions",
-    "checker",
-    "limits",
-    "supervisor",
-    "guidance",
+    "core.conventions",
+    "core.checker",
+    "core.limits",
+    "core.supervisor",
+    "core.guidance",
     "course.pieces",
     "course.locator",
     "course.geometry",
-    "lane",
-    "frames",
-    "feeds",
-    "host",
-    "watchdog",
-    "command",
-    "step",
+    "core.lane",
+    "core.frames",
+    "core.feeds",
+    "core.host",
+    "core.watchdog",
+    "core.command",
+    "core.step",
     "sim.plant",
     "sim.driver",
     "sim.node",
@@ -167,8 +167,8 @@ if VARIANT == "pure" and not any(isinstance(f, _SourceFirst) for f in sys.meta_p
 
 
 def variant() -> str:
-    """"compiled" or "pure", as actually imported (checked on ``hgs_runtime.step``)."""
-    from . import step
+    """"compiled" or "pure", as actually imported (checked on ``hgs_runtime.core.step``)."""
+    from .core import step
 
     return "compiled" if not str(getattr(step, "__file__", "")).endswith(".py") else "pure"
 

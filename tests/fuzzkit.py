@@ -40,11 +40,11 @@ from pathlib import Path
 import cantools
 from crccheck.crc import Crc8Autosar
 
-from hgs_runtime.config import Config, load_config
-from hgs_runtime.frames import Frame
-from hgs_runtime.runtime import build_params, load_unit_profile
-from hgs_runtime.step import CycleInputs, initial_state, step
-from hgs_runtime.supervisor import State
+from hgs_runtime.configuration.settings import Config, load_config
+from hgs_runtime.core.frames import Frame
+from hgs_runtime.configuration.params import build_params, load_unit_profile
+from hgs_runtime.core.step import CycleInputs, initial_state, step
+from hgs_runtime.core.supervisor import State
 
 from cankit import crc8_sae_j1850
 

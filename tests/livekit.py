@@ -10,7 +10,7 @@ each other's frames. The pieces:
                  SIM_VehiclePose and SIM_VehicleMotion at 120 Hz on an absolute
                  schedule, encoded with the protocol codecs of the config (counter,
                  CRC, sequence), with switches to misbehave.
-``LoopRunner``   a :class:`hgs_runtime.live.LiveLoop` in a thread, keeping every
+``LoopRunner``   a :class:`hgs_runtime.live.loop.LiveLoop` in a thread, keeping every
                  cycle record its ``on_cycle`` hook reports.
 ``FailingBus``   a bus wrapper whose ``send`` raises ``can.CanOperationError``
                  (ENOBUFS) for the next N frames of one identifier.
@@ -31,10 +31,10 @@ from typing import Callable, NamedTuple
 
 import can
 
-from hgs_runtime.config import load_config
-from hgs_runtime.live import LiveLoop, open_bus
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.live.loop import LiveLoop, open_bus
 from hgs_runtime.protocol import MessageCodec, RejectReason
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 
 from stepkit import command_payload
 

@@ -21,7 +21,7 @@ when ``rig.control`` is not None, one control frame. Counters, CRCs and sequence
 values are produced with the protocol's own codecs, the way the plant node does.
 
 Builders (``steering_frame``, ``vehicle_frames``, ``control_frame``,
-``command_frame``, ``error_frame``) return :class:`hgs_runtime.step.Frame` objects
+``command_frame``, ``error_frame``) return :class:`hgs_runtime.core.step.Frame` objects
 for hand-built cycles: ``rig.run(frames=[...])`` sends exactly those,
 ``rig.run(extra=[...])`` adds them to the regular ones. A ``corrupt`` argument
 (``"crc"`` or ``"dlc"``) damages a frame; ``advance=False`` keeps the rig's
@@ -38,11 +38,11 @@ from typing import Iterable, Sequence
 import pytest
 import yaml
 
-from hgs_runtime.config import ConfigError, config_dir, load_config
+from hgs_runtime.configuration.settings import ConfigError, config_dir, load_config
 from hgs_runtime.protocol import MessageCodec, RejectReason
-from hgs_runtime.runtime import build_params
-from hgs_runtime.step import CycleInputs, CycleOutputs, CycleRecord, Frame, StepState, initial_state, step
-from hgs_runtime.supervisor import Fault, Inhibit, State
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.step import CycleInputs, CycleOutputs, CycleRecord, Frame, StepState, initial_state, step
+from hgs_runtime.core.supervisor import Fault, Inhibit, State
 
 
 @lru_cache(maxsize=16)

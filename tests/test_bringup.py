@@ -23,9 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from hgs_runtime import interfaces, live, session
-from hgs_runtime.config import load_config
-from hgs_runtime.interfaces import ADAPTERS, BusOpenError, explain
+from hgs_runtime.live import adapters as interfaces, loop as live, session
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.live.adapters import ADAPTERS, BusOpenError, explain
 from hgs_runtime.logs import CLEAR_LINE, Console
 
 from clikit import HGS, hgs
@@ -366,7 +366,7 @@ def test_fifo_is_tried_and_undone():
 
 
 def test_the_interfaces_module_keeps_python_can_out_of_the_command_lines_start():
-    code = "import sys, hgs_runtime.interfaces, hgs_runtime.cli; print('can' in sys.modules)"
+    code = "import sys, hgs_runtime.live.adapters, hgs_runtime.cli; print('can' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.strip() == "False"
     assert interfaces.valid_interfaces()  # and python-can's list is there when asked for

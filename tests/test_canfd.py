@@ -11,12 +11,12 @@ from types import SimpleNamespace
 import can
 import pytest
 
-from hgs_runtime.config import load_config
-from hgs_runtime.frames import Frame
-from hgs_runtime.record import SIM_COLUMNS, TrialRecorder, frames_file, record_sim
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.core.frames import Frame
+from hgs_runtime.recording.recorder import SIM_COLUMNS, TrialRecorder, frames_file, record_sim
 from hgs_runtime.replay import load_trial_config, read_log, replay
-from hgs_runtime.replay.report import damage_warnings
-from hgs_runtime.runtime import build_params
+from hgs_runtime.replay.summary import damage_warnings
+from hgs_runtime.configuration.params import build_params
 
 from clikit import hgs as _hgs
 
@@ -175,8 +175,8 @@ def test_the_replay_report_names_unknown_objects(sim_trial, tmp_path):
 def test_a_logged_frames_channel_and_fd_flag_come_from_one_rule():
     """The network feed's records go on their own channel as FD frames whatever their length;
     every other frame on the bus's channel, FD only when its payload is over 8 bytes."""
-    from hgs_runtime.record import log_flags, mark_for_log
-    from hgs_runtime.udpfeed import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID
+    from hgs_runtime.recording.recorder import log_flags, mark_for_log
+    from hgs_runtime.protocol.datagrams import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID
 
     assert log_flags(UDP_VEHICLE_ID, True, bytes(64)) == (UDP_LOG_CHANNEL, True)
     assert log_flags(UDP_CONTROL_ID, True, bytes(3)) == (UDP_LOG_CHANNEL, True)  # a short datagram, kept as it came

@@ -54,9 +54,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hgs_runtime.config import load_config
-from hgs_runtime.conventions import KMH
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.core.conventions import KMH
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.lockstep import simulate, summarize
 from hgs_runtime.sim.node import build_node
 from hgs_runtime.sim.plant import steady_state_cornering

@@ -20,9 +20,9 @@ import pytest
 
 from hgs_runtime import __version__, cli
 from hgs_runtime.analysis.metrics import METRIC_KEYS
-from hgs_runtime.config import load_config
-from hgs_runtime.runtime import load_course_for
-from hgs_runtime.session import live_duration
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.configuration.params import load_course_for
+from hgs_runtime.live.session import live_duration
 from hgs_runtime.cli.status import StatusLine, print_summary
 from hgs_runtime.sim.node import FAULT_KINDS, Injection
 

@@ -20,8 +20,8 @@ import can
 import pytest
 from structlog.testing import capture_logs
 
-from hgs_runtime import session
-from hgs_runtime.checker import Violation, check_command
+from hgs_runtime.live import session
+from hgs_runtime.core.checker import Violation, check_command
 from hgs_runtime.commission import commissioning_warning, config_hash, passed_report
 from hgs_runtime.commission.checks import (
     Response,
@@ -39,10 +39,10 @@ from hgs_runtime.commission.operator import ConsoleOperator
 from hgs_runtime.commission.report import write_report
 from hgs_runtime.commission.routine import commission_envelope, commission_limits, commission_link, run_commission
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.node import Injection, build_node
-from hgs_runtime.supervisor import Fault
+from hgs_runtime.core.supervisor import Fault
 
 from clikit import hgs
 from stepkit import Rig, command_payload
@@ -382,7 +382,7 @@ def test_the_key_names_the_unit_profile_and_covers_its_files(tmp_path):
 
 
 def load_with_preset(name):
-    from hgs_runtime.config import load_config
+    from hgs_runtime.configuration.settings import load_config
 
     return load_config(preset=name, overrides=["bus.channel=a"])
 
@@ -518,7 +518,7 @@ def test_the_commands_output_folders_are_git_ignored():
     from hgs_runtime import cli
     from hgs_runtime.analysis.trial import default_analysis_dir
     from hgs_runtime.commission.report import DEFAULT_ROOT
-    from hgs_runtime.record import default_trial_dir
+    from hgs_runtime.recording.recorder import default_trial_dir
 
     repo = Path(__file__).resolve().parents[1]
     if shutil.which("git") is None or not (repo / ".git").exists():

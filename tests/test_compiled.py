@@ -22,11 +22,11 @@ SCRIPT = r"""
 import hashlib, json, sys, tempfile
 from pathlib import Path
 from hgs_runtime import _accel
-from hgs_runtime.config import load_config
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.node import Injection, build_node
 from hgs_runtime.sim.lockstep import simulate, summarize
-from hgs_runtime.record import record_sim
+from hgs_runtime.recording.recorder import record_sim
 from hgs_runtime.replay import load_trial_config, read_log, replay
 
 def digest(items):
@@ -150,7 +150,7 @@ def test_compiled_build_imports_from_any_folder(tmp_path):
     library beside the package, where ``sys.path`` does not reach from elsewhere."""
     _compiled_or_skip()
     env = {k: v for k, v in os.environ.items() if k not in ("HGS_PURE_PYTHON", "PYTHONPATH")}
-    r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel, step; print(_accel.describe())"],
+    r = subprocess.run([sys.executable, "-c", "from hgs_runtime import _accel; from hgs_runtime.core import step; print(_accel.describe())"],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("compiled"), r.stdout + r.stderr

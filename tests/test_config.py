@@ -1,4 +1,4 @@
-"""Configuration loading, presets, overrides and every class of bad config (hgs_runtime.config)."""
+"""Configuration loading, presets, overrides and every class of bad config (hgs_runtime.configuration.settings)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime import config as C
-from hgs_runtime.config import ConfigError, load_config, parse_override, resolve_course_path
+from hgs_runtime.configuration import settings as C
+from hgs_runtime.configuration.settings import ConfigError, load_config, parse_override, resolve_course_path
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "config"
@@ -540,7 +540,7 @@ def test_set_unknown_preset(base, tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# numbers as people write them, duplicate keys, the wording (hgs_runtime.yamlfile)
+# numbers as people write them, duplicate keys, the wording (hgs_runtime.configuration.yamlfile)
 
 
 def test_set_1e9_is_a_number_refused_by_its_range(base, tmp_path):

@@ -1,4 +1,4 @@
-"""Units and sign conventions (hgs_runtime.conventions)."""
+"""Units and sign conventions (hgs_runtime.core.conventions)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime import conventions as cv
+from hgs_runtime.core import conventions as cv
 
 PI = math.pi
 

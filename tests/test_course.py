@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.conventions import DEG, KMH, wrap_angle
+from hgs_runtime.core.conventions import DEG, KMH, wrap_angle
 from hgs_runtime.course import (
     Arc,
     Clothoid,
@@ -634,7 +634,7 @@ def test_bad_arguments_in_python_api():
 def test_course_error_is_a_config_error():
     """A course error is a ConfigError (one error hierarchy), so ``except ConfigError`` (the
     CLI's exit 2) catches it, and CourseError clauses keep working."""
-    from hgs_runtime.config import ConfigError
+    from hgs_runtime.configuration.settings import ConfigError
 
     with pytest.raises(ConfigError) as ei:
         load_course(COURSES / "nonexistent.yaml")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from hgs_runtime.crashtrace import CRASH_TRACE, CrashTrace, death_line, notice_death
+from hgs_runtime.recording.crashtrace import CRASH_TRACE, CrashTrace, death_line, notice_death
 
 HGS = [sys.executable, "-m", "hgs_runtime.cli"]
 

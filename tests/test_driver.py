@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime.conventions import heading_error, lateral_error_from_offset
+from hgs_runtime.core.conventions import heading_error, lateral_error_from_offset
 from hgs_runtime.sim.driver import (
     ConditionParams,
     Driver,
@@ -18,7 +18,7 @@ from hgs_runtime.sim.driver import (
     load_driver_params,
 )
 from hgs_runtime.sim.plant import Plant, load_plant_params, steady_state_cornering
-from hgs_runtime.yamlfile import ConfigError
+from hgs_runtime.configuration.yamlfile import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "driver.yaml"

@@ -26,7 +26,7 @@ import can
 import pytest
 
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.emulator import Emulator
 from hgs_runtime.sim.node import Injection, build_node
 
@@ -715,7 +715,7 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
     """Beside the live loop in one process, the plant's cycles fall between the loop's
     deadlines (both on the grid of whole periods of perf_counter), so its python work
     never holds the GIL at a deadline of the loop."""
-    from hgs_runtime.live import LiveLoop
+    from hgs_runtime.live.loop import LiveLoop
     from hgs_runtime.sim.emulator import PHASE_EMBEDDED
 
     channel = new_channel()

@@ -11,12 +11,12 @@ import pytest
 import structlog
 
 from hgs_runtime import logs
-from hgs_runtime.checker import Envelope, Violation, check_command
-from hgs_runtime.command import CommandConfig, CommandLayout, CommandState, command
-from hgs_runtime.config import ConfigError, config_dir, load_config, unit_envelope
-from hgs_runtime.limits import Limits
-from hgs_runtime.runtime import build_params
-from hgs_runtime.supervisor import Fault, Mode, State, Supervision, faulted
+from hgs_runtime.core.checker import Envelope, Violation, check_command
+from hgs_runtime.core.command import CommandConfig, CommandLayout, CommandState, command
+from hgs_runtime.configuration.settings import ConfigError, config_dir, load_config, unit_envelope
+from hgs_runtime.core.limits import Limits
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision, faulted
 
 from clikit import hgs
 

@@ -17,8 +17,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from hgs_runtime.replay import load_trial_config, read_log, replay
-from hgs_runtime.runtime import build_params
-from hgs_runtime.step import RECORD_FIELDS
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.step import RECORD_FIELDS
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 

@@ -1,4 +1,4 @@
-"""Guidance law and the filtered differentiator (hgs_runtime.guidance)."""
+"""Guidance law and the filtered differentiator (hgs_runtime.core.guidance)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.guidance import Differentiator, Gains, GuidanceTerms, differentiate, guidance_terms
+from hgs_runtime.core.guidance import Differentiator, Gains, GuidanceTerms, differentiate, guidance_terms
 
 DT = 1.0 / 120.0
 TAU = 0.05
@@ -137,7 +137,7 @@ def test_repeated_or_older_sample_is_ignored(dt):
 
 @pytest.mark.parametrize("rate, start", [(1.0, 3.0), (-1.0, -3.0), (2.5, 2.9)])
 def test_angular_mode_across_pi(rate, start):
-    from hgs_runtime.conventions import wrap_angle
+    from hgs_runtime.core.conventions import wrap_angle
 
     n = 240
     samples = [(k * DT, wrap_angle(start + rate * k * DT)) for k in range(n)]

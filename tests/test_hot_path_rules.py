@@ -26,8 +26,8 @@ from pathlib import Path
 import pytest
 
 from hgs_runtime import _accel
-from hgs_runtime.frames import Frame
-from hgs_runtime.step import RECORD_FIELDS
+from hgs_runtime.core.frames import Frame
+from hgs_runtime.core.step import RECORD_FIELDS
 
 PKG = Path(_accel.__file__).resolve().parent
 NATIVE_MATH = {"sin", "cos", "tan", "sqrt", "exp", "log", "floor", "ceil", "fabs", "pow", "copysign", "isinf",
@@ -41,12 +41,12 @@ ALLOWED = {
     ("course.geometry", "*", "math.atan2"): "built once per course, not per cycle",
     ("course.geometry", "*", "math.radians"): "built once per course, not per cycle",
     ("course.geometry", "*", "math.isfinite"): "input checks while a course is built",
-    ("limits", "quantise", "round"): "only for |x| >= 2**52 steps, NaN and inf (as round() raises)",
-    ("conventions", "*", "math.fmod"): "wrap_angle's branch for an angle outside (-3pi, 3pi]",
-    ("conventions", "*", "math.atan2"): "heading helpers used at the edges, not per cycle",
-    ("conventions", "*", "math.isfinite"): "the property test's reference (is_finite is the hot one)",
-    ("conventions", "*", "math.degrees"): "unit helpers at the edges",
-    ("conventions", "*", "math.radians"): "unit helpers at the edges",
+    ("core.limits", "quantise", "round"): "only for |x| >= 2**52 steps, NaN and inf (as round() raises)",
+    ("core.conventions", "*", "math.fmod"): "wrap_angle's branch for an angle outside (-3pi, 3pi]",
+    ("core.conventions", "*", "math.atan2"): "heading helpers used at the edges, not per cycle",
+    ("core.conventions", "*", "math.isfinite"): "the property test's reference (is_finite is the hot one)",
+    ("core.conventions", "*", "math.degrees"): "unit helpers at the edges",
+    ("core.conventions", "*", "math.radians"): "unit helpers at the edges",
     ("sim.plant", "*", "math.atan"): "the tyre model's slip angle: one call per RK4 stage",
     ("sim.plant", "*", "math.atan2"): "plant set-up and the sideslip, not in the RK4 loop",
     ("sim.plant", "*", "math.isfinite"): "parameter checks while a plant is built",
@@ -61,7 +61,7 @@ ALLOWED = {
     ("sim.lockstep", "*", "math.isfinite"): "the summary after a run",
     ("sim.lockstep", "simulate", "round"): "the number of cycles, once per run",
 }
-POSITIONAL_BUILDERS = {("frames", "make_frame"), ("step", "cycle_record")}
+POSITIONAL_BUILDERS = {("core.frames", "make_frame"), ("core.step", "cycle_record")}
 # (module, name): why a module constant is not Final
 NOT_FINAL = {
     ("course.pieces", "_GL3"): "mypyc (2.4) leaves a Final tuple of tuples unset at import (NameError)",
@@ -178,7 +178,7 @@ def _tuple_built(fn: ast.FunctionDef) -> list[str]:
 
 
 def test_cycle_record_takes_and_places_every_field_by_name():
-    fn = _function("step", "cycle_record")
+    fn = _function("core.step", "cycle_record")
     params = [a.arg for a in fn.args.kwonlyargs]
     assert not fn.args.args, "cycle_record takes keyword arguments only"
     assert tuple(params) == RECORD_FIELDS
@@ -186,6 +186,6 @@ def test_cycle_record_takes_and_places_every_field_by_name():
 
 
 def test_make_frame_places_every_field_by_name():
-    fn = _function("frames", "make_frame")
+    fn = _function("core.frames", "make_frame")
     assert tuple(_tuple_built(fn)) == Frame._fields
     assert sorted(a.arg for a in fn.args.args) == sorted(Frame._fields)

@@ -7,11 +7,11 @@ from __future__ import annotations
 import pytest
 
 from hgs_runtime import _accel
-from hgs_runtime.checker import Envelope
-from hgs_runtime.command import CommandConfig
-from hgs_runtime.runtime import build_params
-from hgs_runtime.step import StepParams
-from hgs_runtime.supervisor import State
+from hgs_runtime.core.checker import Envelope
+from hgs_runtime.core.command import CommandConfig
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.step import StepParams
+from hgs_runtime.core.supervisor import State
 
 from fuzzkit import NEAR_BOUND, profile_config, run_fuzz, unit_profiles
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime.checker import Violation
-from hgs_runtime.command import CommandLayout, CommandState, command, read_back
-from hgs_runtime.config import config_dir, load_config
-from hgs_runtime.runtime import build_params
-from hgs_runtime.supervisor import Fault, Mode, State, Supervision
+from hgs_runtime.core.checker import Violation
+from hgs_runtime.core.command import CommandLayout, CommandState, command, read_back
+from hgs_runtime.configuration.settings import config_dir, load_config
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision
 
 from stepkit import ControlValues, Rig, reference_steering_inline
 

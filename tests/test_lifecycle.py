@@ -1,4 +1,4 @@
-"""The steering unit's lifecycle (hgs_runtime.lifecycle) against the emulated unit (hgs_runtime.sim.unit).
+"""The steering unit's lifecycle (hgs_runtime.core.lifecycle) against the emulated unit (hgs_runtime.sim.unit).
 
 The phase and the emulated unit run in lock-step as over a bus: each cycle the phase reads the
 state the unit reported in the cycle before and the unit takes the request the phase sent. The
@@ -14,10 +14,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.lifecycle import (LifecycleFault, LifecycleMode, LifecycleState, answered, code_text, lifecycle,
+from hgs_runtime.core.lifecycle import (LifecycleFault, LifecycleMode, LifecycleState, answered, code_text, lifecycle,
                                    parse_lifecycle, timed_out)
 from hgs_runtime.sim.unit import NO_FAULTS, UnitFaults, initial_unit, unit_faults, unit_model, unit_step
-from hgs_runtime.yamlfile import ConfigError, read_mapping
+from hgs_runtime.configuration.yamlfile import ConfigError, read_mapping
 
 DT = 1.0 / 120.0
 HOLD = 6  # cycles: 0.05 s

@@ -1,4 +1,4 @@
-"""Torque limiter (hgs_runtime.limits) and the independent output checker (hgs_runtime.checker)."""
+"""Torque limiter (hgs_runtime.core.limits) and the independent output checker (hgs_runtime.core.checker)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.checker import Envelope, Violation, check_command
-from hgs_runtime.limits import Limits, clamp, limit, quantise, rate_limit
+from hgs_runtime.core.checker import Envelope, Violation, check_command
+from hgs_runtime.core.limits import Limits, clamp, limit, quantise, rate_limit
 
 REPO = Path(__file__).resolve().parents[1]
 DT = 1.0 / 120.0
@@ -138,8 +138,8 @@ def test_limiter_reaches_a_reachable_target_at_once(lim, raw, dt):
 
 def test_limiter_through_the_command_frame():
     """The checker reads the command back from the encoded frame; that must pass too."""
-    from hgs_runtime.config import load_config
-    from hgs_runtime.runtime import load_protocol
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.configuration.params import load_protocol
 
     proto = load_protocol(load_config())  # the default config: the reference unit profile
     codec = proto.command

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import pytest
 
-from hgs_runtime.live import open_bus
+from hgs_runtime.live.loop import open_bus
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.runtime import build_params
-from hgs_runtime.supervisor import Fault, State
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.supervisor import Fault, State
 
 from livekit import (
     PERIOD,
@@ -435,7 +435,7 @@ def test_the_loops_start_up_is_not_a_missed_cycle(rigs, monkeypatch):
     lateness nor a missed cycle (the demo's summary said `missed_cycles 1` when the start-up
     outlasted the time to the first deadline by a period). A controlled clock makes the start-up
     take 3.1 periods: the first cycle is still cycle 0, on time, with nothing missed."""
-    from hgs_runtime import live
+    from hgs_runtime.live import loop as live
 
     offset = [0.0]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hgs_runtime.analysis import metrics as M
-from hgs_runtime.conventions import DEG, kmh_to_mps
+from hgs_runtime.core.conventions import DEG, kmh_to_mps
 
 FS = 120.0  # Hz, the simulator's logging rate
 V = kmh_to_mps(60.0)

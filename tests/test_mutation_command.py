@@ -1,4 +1,4 @@
-"""The command phase's rules (hgs_runtime/command.py) that mutation testing found untested
+"""The command phase's rules (hgs_runtime/core/command.py) that mutation testing found untested
 (tools/mutation command): limiter → enable → encode → read back → independent check, on every
 command layout the protocol allows (the enable in the torque's message, first or after the
 torque; no enable at all; the enable or a lifecycle's mode request in a further message; a
@@ -14,13 +14,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime.checker import Envelope, Violation
-from hgs_runtime.command import (CommandConfig, CommandLayout, CommandState, command, dt_since_command,
+from hgs_runtime.core.checker import Envelope, Violation
+from hgs_runtime.core.command import (CommandConfig, CommandLayout, CommandState, command, dt_since_command,
                                  encode_command, encode_extras, read_back, zero_frame_reads_back)
-from hgs_runtime.config import config_dir, load_config
-from hgs_runtime.limits import Limits
-from hgs_runtime.runtime import load_protocol
-from hgs_runtime.supervisor import Fault, Mode, State, Supervision
+from hgs_runtime.configuration.settings import config_dir, load_config
+from hgs_runtime.core.limits import Limits
+from hgs_runtime.configuration.params import load_protocol
+from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision
 
 from stepkit import params_for
 

@@ -9,11 +9,11 @@ import math
 
 import pytest
 
-from hgs_runtime.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, drain,
+from hgs_runtime.core.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, drain,
                                initial_feeds, sequence_step, track_sequence)
-from hgs_runtime.frames import Frame
+from hgs_runtime.core.frames import Frame
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.udpfeed import encode_control, encode_vehicle
+from hgs_runtime.protocol.datagrams import encode_control, encode_vehicle
 
 from stepkit import Rig
 from udpkit import UdpRig, record_frame
@@ -327,7 +327,7 @@ def test_a_drain_that_saw_nothing_reports_nothing():
 
 
 def test_without_a_network_feed_configured_every_feed_comes_as_can_frames():
-    from hgs_runtime.feeds import FEED_CONTROL, FEED_VEHICLE
+    from hgs_runtime.core.feeds import FEED_CONTROL, FEED_VEHICLE
     rig = Rig()
     plain = FeedConfig(stale_after=0.025, pair_window=0.017, invalid_window=10, max_counter_step=1)
     assert (plain.udp_vehicle, plain.udp_control, plain.control_resync, plain.steering_slack) == (

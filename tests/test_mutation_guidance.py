@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from hgs_runtime.guidance import Differentiator, Gains, differentiate, guidance_terms
+from hgs_runtime.core.guidance import Differentiator, Gains, differentiate, guidance_terms
 
 TAU = 0.375  # s
 MAX_DT = 0.25  # s

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 
-from hgs_runtime.feeds import ControlSample, Feed
-from hgs_runtime.guidance import Gains
-from hgs_runtime.host import HostConfig, gains_in_force, read_host
+from hgs_runtime.core.feeds import ControlSample, Feed
+from hgs_runtime.core.guidance import Gains
+from hgs_runtime.core.host import HostConfig, gains_in_force, read_host
 
 NAMES = ("manual", "hg-normal", "hg-strong", "automated")
 OWN = Gains(k1=0.3, a1=1.0, a2=0.0, a3=0.0, a4=0.0)

@@ -13,9 +13,9 @@ import pytest
 
 from hgs_runtime.course import CourseStatus
 from hgs_runtime.course.geometry import Arc, Course, Straight
-from hgs_runtime.feeds import VehicleSample
-from hgs_runtime.guidance import Differentiator
-from hgs_runtime.lane import NO_LANE_ERRORS, Lane, LaneConfig, LaneHints, lane_errors, track_lane
+from hgs_runtime.core.feeds import VehicleSample
+from hgs_runtime.core.guidance import Differentiator
+from hgs_runtime.core.lane import NO_LANE_ERRORS, Lane, LaneConfig, LaneHints, lane_errors, track_lane
 
 HAIRPIN = Course([Straight(100.0), Arc(5.0 * math.pi, 0.2), Straight(100.0)])  # back along y = 10
 B0 = 100.0 + 5.0 * math.pi  # station where the second straight begins (at x = 100)

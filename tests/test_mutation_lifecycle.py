@@ -1,4 +1,4 @@
-"""The unit lifecycle (hgs_runtime.lifecycle): the rules the mutation run showed untested.
+"""The unit lifecycle (hgs_runtime.core.lifecycle): the rules the mutation run showed untested.
 
 The phase is driven directly, cycle by cycle, with the SensoDrive profile's section at 120 Hz
 (a hold of 0.05 s is 6 cycles, a timeout of 0.5 s 60); each test names the rule of the module
@@ -11,9 +11,9 @@ import copy
 
 import pytest
 
-from hgs_runtime.lifecycle import (EPS, LifecycleFault, LifecycleMode, LifecycleState, answered, lifecycle,
+from hgs_runtime.core.lifecycle import (EPS, LifecycleFault, LifecycleMode, LifecycleState, answered, lifecycle,
                                    parse_lifecycle, timed_out)
-from hgs_runtime.yamlfile import ConfigError
+from hgs_runtime.configuration.yamlfile import ConfigError
 from test_lifecycle import ERROR, ON, READY, SENSODRIVE, TRANSITION, profile
 
 DT = 1.0 / 120.0

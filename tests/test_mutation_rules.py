@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import pytest
 
-from hgs_runtime.checker import Envelope, Violation, check_command
-from hgs_runtime.feeds import CounterTrack, counter_step_ok, track_counter
-from hgs_runtime.guidance import Gains
-from hgs_runtime.host import HostConfig, gains_in_force, read_host
-from hgs_runtime.feeds import ControlSample, Feed
-from hgs_runtime.limits import Limits, limit, quantise, rate_limit
+from hgs_runtime.core.checker import Envelope, Violation, check_command
+from hgs_runtime.core.feeds import CounterTrack, counter_step_ok, track_counter
+from hgs_runtime.core.guidance import Gains
+from hgs_runtime.core.host import HostConfig, gains_in_force, read_host
+from hgs_runtime.core.feeds import ControlSample, Feed
+from hgs_runtime.core.limits import Limits, limit, quantise, rate_limit
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.step import Frame
-from hgs_runtime.supervisor import Fault, Inhibit, State
-from hgs_runtime.watchdog import recent_misses
+from hgs_runtime.core.step import Frame
+from hgs_runtime.core.supervisor import Fault, Inhibit, State
+from hgs_runtime.core.watchdog import recent_misses
 
 from cankit import decode_command
 from stepkit import ControlValues, Rig

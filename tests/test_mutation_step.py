@@ -1,4 +1,4 @@
-"""Rules of the control step (hgs_runtime/step.py) that mutation testing found untested
+"""Rules of the control step (hgs_runtime/core/step.py) that mutation testing found untested
 (tools/mutation step): the step's own tables, counts, status frame and outputs, and the
 lifecycle phase of a unit that has one, driven in lock-step with the emulated unit. Each test
 names the rule it holds, from the tables of docs/safety.md where one applies."""
@@ -11,19 +11,19 @@ from pathlib import Path
 import pytest
 import yaml
 
-import hgs_runtime.command as command_mod
-from hgs_runtime.command import encode_extras
+import hgs_runtime.core.command as command_mod
+from hgs_runtime.core.command import encode_extras
 from hgs_runtime._accel import pure_python_only
-from hgs_runtime.checker import Violation
-from hgs_runtime.config import config_dir, load_config
-from hgs_runtime.guidance import guidance_terms
-from hgs_runtime.host import gains_in_force
-from hgs_runtime.lifecycle import LifecycleFault, LifecycleMode
+from hgs_runtime.core.checker import Violation
+from hgs_runtime.configuration.settings import config_dir, load_config
+from hgs_runtime.core.guidance import guidance_terms
+from hgs_runtime.core.host import gains_in_force
+from hgs_runtime.core.lifecycle import LifecycleFault, LifecycleMode
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import Counts, CycleInputs, CycleOutputs, StepState, initial_state, step
-from hgs_runtime.supervisor import Fault, Inhibit, State
+from hgs_runtime.core.step import Counts, CycleInputs, CycleOutputs, StepState, initial_state, step
+from hgs_runtime.core.supervisor import Fault, Inhibit, State
 
 from stepkit import ControlValues, Rig, SteeringValues
 from udpkit import UdpRig
@@ -471,7 +471,7 @@ def test_a_latched_lifecycle_fault_is_cleared_by_the_hosts_fault_reset():
 
 
 def test_the_final_frame_of_a_lifecycle_unit_carries_its_idle_request():
-    """The live shell's final frame (zero, disabled, no request: hgs_runtime.live) is encoded with
+    """The live shell's final frame (zero, disabled, no request: hgs_runtime.live.loop) is encoded with
     the step's command table, which holds the lifecycle's idle request: SensoDrive's 0x10."""
     params = build_params(load_config(overrides=["unit=sensodrive"]))
     layout, mode_msg = params.tables.command, params.protocol.command_extra[0]

@@ -1,4 +1,4 @@
-"""The watchdog's conditions (hgs_runtime/watchdog.py) that mutation testing found untested
+"""The watchdog's conditions (hgs_runtime/core/watchdog.py) that mutation testing found untested
 (tools/mutation watchdog): each fault condition and its edge, the priorities between them, the
 inhibits and the lane change, the verdict's fields. The feeds are made by hand for each case, with
 a config of round numbers, so every edge is hit exactly. Each test states the rule it holds."""
@@ -10,10 +10,10 @@ import math
 import pytest
 
 from hgs_runtime.course import CourseStatus
-from hgs_runtime.feeds import Drained, Feed, Feeds, SteeringSample, VehicleFeed, VehicleSample
-from hgs_runtime.lane import NO_LANE_ERRORS, LaneErrors
-from hgs_runtime.supervisor import Fault, Inhibit
-from hgs_runtime.watchdog import WatchdogConfig, find_fault, find_inhibit, recent_misses, watch
+from hgs_runtime.core.feeds import Drained, Feed, Feeds, SteeringSample, VehicleFeed, VehicleSample
+from hgs_runtime.core.lane import NO_LANE_ERRORS, LaneErrors
+from hgs_runtime.core.supervisor import Fault, Inhibit
+from hgs_runtime.core.watchdog import WatchdogConfig, find_fault, find_inhibit, recent_misses, watch
 
 from stepkit import Rig
 

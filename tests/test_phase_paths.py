@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime.command import CommandLayout, encode_command, encode_extras, read_back, zero_frame_reads_back
-from hgs_runtime.config import config_dir, load_config
-from hgs_runtime.runtime import build_params
+from hgs_runtime.core.command import CommandLayout, encode_command, encode_extras, read_back, zero_frame_reads_back
+from hgs_runtime.configuration.settings import config_dir, load_config
+from hgs_runtime.configuration.params import build_params
 
 from stepkit import ControlValues, Rig, reference_steering_inline
 

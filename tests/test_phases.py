@@ -10,16 +10,16 @@ import math
 
 import pytest
 
-from hgs_runtime.command import CommandState, command, encode_command, read_back
-from hgs_runtime.feeds import (ControlSample, CounterTrack, Drained, Feed, SteeringSample, VehicleSample, drain,
+from hgs_runtime.core.command import CommandState, command, encode_command, read_back
+from hgs_runtime.core.feeds import (ControlSample, CounterTrack, Drained, Feed, SteeringSample, VehicleSample, drain,
                                initial_feeds, track_counter)
-from hgs_runtime.frames import EXTENDED_KEY_BIT, Frame, frame_key, make_frame
-from hgs_runtime.host import read_host
-from hgs_runtime.lane import NO_LANE_ERRORS
-from hgs_runtime.limits import Limited
+from hgs_runtime.core.frames import EXTENDED_KEY_BIT, Frame, frame_key, make_frame
+from hgs_runtime.core.host import read_host
+from hgs_runtime.core.lane import NO_LANE_ERRORS
+from hgs_runtime.core.limits import Limited
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.supervisor import Fault, Inhibit, Mode, State, Supervision
-from hgs_runtime.watchdog import find_fault, find_inhibit, recent_misses
+from hgs_runtime.core.supervisor import Fault, Inhibit, Mode, State, Supervision
+from hgs_runtime.core.watchdog import find_fault, find_inhibit, recent_misses
 
 from stepkit import Rig, params_for
 
@@ -238,7 +238,7 @@ def test_in_a_fault_the_command_is_zero_and_disabled_at_once():
 
 
 def test_a_command_the_checker_refuses_goes_out_as_zero_and_latches_the_fault(monkeypatch):
-    import hgs_runtime.command as command_mod
+    import hgs_runtime.core.command as command_mod
 
     if not command_mod.__file__.endswith(".py"):
         pytest.skip("patches the limiter: pure Python only")

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hgs_runtime.config import ConfigError
-from hgs_runtime.conventions import DEG, KMH
+from hgs_runtime.configuration.settings import ConfigError
+from hgs_runtime.core.conventions import DEG, KMH
 from hgs_runtime.sim.plant import (
     MIN_SPEED,
     NOMINAL_DT,

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from hgs_runtime import protocol as pr
 from hgs_runtime.protocol import ProtocolError, RejectReason, build_protocol
-from hgs_runtime.feeds import counter_step_ok
+from hgs_runtime.core.feeds import counter_step_ok
 
 REPO = Path(__file__).resolve().parents[1]
 DBC_PATH = REPO / "dbc" / "hgs_eps.dbc"
@@ -30,7 +30,7 @@ DEFAULT_YAML = REPO / "config" / "default.yaml"
 GEN_CODECS = REPO / "tools" / "gen_codecs.py"
 
 DEG = math.pi / 180.0
-# Unit factors written out here, independent of hgs_runtime.conventions.
+# Unit factors written out here, independent of hgs_runtime.core.conventions.
 UNIT_SI = {None: 1.0, "": 1.0, "Nm": 1.0, "N.m": 1.0, "deg": DEG, "deg/s": DEG, "m": 1.0,
            "mm": 1e-3, "rad": 1.0, "rad/s": 1.0, "m/s": 1.0, "km/h": 1 / 3.6}
 
@@ -874,8 +874,8 @@ def test_float_and_multiplexed_signals_are_refused(tmp_path, torque, got):
 
 def test_config_error_of_a_mapping_says_expected_once(tmp_path):
     """Through the config loader a mapping error reads "<file>: <key>: expected <what>, got <what>"."""
-    from hgs_runtime.config import ConfigError, load_config
-    from hgs_runtime.runtime import load_protocol
+    from hgs_runtime.configuration.settings import ConfigError, load_config
+    from hgs_runtime.configuration.params import load_protocol
 
     profile = tmp_path / "unit.yaml"
     text = (REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8")
@@ -1028,8 +1028,8 @@ def _gen_codecs():
 
 @functools.lru_cache(maxsize=None)
 def _shipped_codecs():
-    from hgs_runtime.config import config_dir, load_config
-    from hgs_runtime.runtime import load_protocol
+    from hgs_runtime.configuration.settings import config_dir, load_config
+    from hgs_runtime.configuration.params import load_protocol
 
     out = {}
     for name in _gen_codecs().SHIPPED_CONFIGS:
@@ -1219,7 +1219,7 @@ def test_protocol_imports_no_runtime_step_accel_or_tool():
     """The protocol package never imports the runtime, the step, the variant choice
     (_accel) or the generator tool, not even inside a function."""
     assert len(_protocol_sources()) >= 5
-    banned = {"hgs_runtime.runtime", "hgs_runtime.step", "hgs_runtime._accel", "gen_codecs", "tools"}
+    banned = {"hgs_runtime.configuration.params", "hgs_runtime.core.step", "hgs_runtime._accel", "gen_codecs", "tools"}
     for path in _protocol_sources():
         bad = {m for m in _imports(path) if m in banned or m.split(".")[0] in ("tools", "gen_codecs")}
         assert not bad, (path.name, bad)

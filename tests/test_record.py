@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 
-from hgs_runtime.config import load_config
-from hgs_runtime.record import (LIVE_COLUMNS, SIM_COLUMNS, default_trial_dir, load_cycles, read_csv_table,
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.recording.recorder import (LIVE_COLUMNS, SIM_COLUMNS, default_trial_dir, load_cycles, read_csv_table,
                                 sha256_file)
 from hgs_runtime.replay import read_log, replay
-from hgs_runtime.runtime import build_params
-from hgs_runtime.step import RECORD_FIELDS
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.step import RECORD_FIELDS
 
 from clikit import HGS, hgs as _hgs
 
@@ -183,7 +183,7 @@ def test_column_kinds_follow_the_record_annotations():
     """The table types come from CycleRecord's annotations in the pure-Python build (whose
     annotations are postponed, ForwardRefs) as in the compiled one (classes): int fields
     are int columns, bool fields bool columns, the rest and the timing columns float."""
-    from hgs_runtime.record import column_kinds
+    from hgs_runtime.recording.recorder import column_kinds
 
     kinds = column_kinds(LIVE_COLUMNS)
     assert kinds["cycle"] == kinds["turn_signal"] == kinds["state"] == kinds["fault"] == "int"
@@ -211,7 +211,7 @@ def _config_without_turn_signal(folder: Path) -> Path:
     """config/default.yaml without the vehicle.turn_signal mapping, its paths absolute."""
     import yaml
 
-    from hgs_runtime.config import config_dir
+    from hgs_runtime.configuration.settings import config_dir
 
     base = config_dir()
     data = yaml.safe_load((base / "default.yaml").read_text())

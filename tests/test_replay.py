@@ -14,7 +14,7 @@ import pytest
 
 
 from hgs_runtime.replay import ConfigMismatch, LogError, load_trial_config, play, read_log, replay
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 
 from cankit import write_blf
 from clikit import hgs as _hgs
@@ -82,7 +82,7 @@ def test_live_trial_replays_to_identical_commands(live_trial, capsys, tmp_path):
                  shutdown_after_cycle=man["shutdown_after_cycle"])  # a timed run ramps out at its end
     assert res.commands == recorded
     # the recomputed records equal the recorded ones (timing columns aside)
-    from hgs_runtime.record import load_cycles
+    from hgs_runtime.recording.recorder import load_cycles
 
     rec, _ = load_cycles(live_trial)
     again, _ = load_cycles(tmp_path / "r")
@@ -529,8 +529,8 @@ def test_sigterm_stopped_run_replays_identically(tmp_path, capsys):
     assert rc == 0, err
     assert rep["compare"]["identical"], rep["compare"]
     assert rep["compare"]["compared_commands"] == man["cycles"]
-    from hgs_runtime.record import load_cycles
-    from hgs_runtime.supervisor import State
+    from hgs_runtime.recording.recorder import load_cycles
+    from hgs_runtime.core.supervisor import State
 
     cyc, _ = load_cycles(out)
     after = cyc["cycle"] > man["shutdown_after_cycle"]
@@ -585,7 +585,7 @@ def test_frames_carry_every_field_of_frame(sim_log, tmp_path):
     """Every frame a reader makes is a whole ``Frame`` (every field, in its order), its
     direction in ``is_rx``: BLF runs read with numpy, BLF objects read one by one (error
     frames, extended ids, short frames) and python-can's text readers alike."""
-    from hgs_runtime.frames import Frame
+    from hgs_runtime.core.frames import Frame
 
     def edit(i, m):
         if i % 97 == 5:

@@ -13,7 +13,7 @@ import pytest
 from cankit import write_blf
 from clikit import hgs
 from hgs_runtime.replay import load_trial_config, read_log, replay
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 
 TORQUE, MODE, STATUS = 0x201, 0x200, 0x310
 CYCLES = 360  # 3 s at 120 Hz

@@ -9,9 +9,9 @@ from pathlib import Path
 import can
 import pytest
 
-from hgs_runtime.config import load_config
+from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.replay import audit, read_log
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.params import build_params
 
 from cankit import CMD_ID, STATUS_ID, command_frame, crc8_sae_j1850
 from clikit import hgs

@@ -11,12 +11,12 @@ import can
 import pytest
 import yaml
 
-from hgs_runtime.config import ConfigError, config_dir, load_config
-from hgs_runtime.live import LiveLoop, open_bus
-from hgs_runtime.runtime import build_params
-from hgs_runtime.command import CommandState
-from hgs_runtime.step import StepState
-from hgs_runtime.supervisor import State
+from hgs_runtime.configuration.settings import ConfigError, config_dir, load_config
+from hgs_runtime.live.loop import LiveLoop, open_bus
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.core.command import CommandState
+from hgs_runtime.core.step import StepState
+from hgs_runtime.core.supervisor import State
 
 from stepkit import ControlValues, Rig, config_error
 

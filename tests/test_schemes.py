@@ -72,8 +72,8 @@ def test_j1850_alias_is_the_reference_crc():
 
 def test_j1850_alias_on_the_reference_protocol_frames():
     """Every reference message with a CRC: the scheme gives the byte the generated codec wrote."""
-    from hgs_runtime.config import load_config
-    from hgs_runtime.runtime import load_protocol
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.configuration.params import load_protocol
 
     proto = load_protocol(load_config())  # the default config: the reference unit profile
     s = parse_scheme({"scheme": "j1850"}, "k")

@@ -17,13 +17,13 @@ from pathlib import Path
 import pytest
 
 from clikit import hgs
-from hgs_runtime.config import load_config
-from hgs_runtime.record import record_sim
-from hgs_runtime.runtime import build_params
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.recording.recorder import record_sim
+from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import Injection, build_node
-from hgs_runtime.sim.session import sim_duration
-from hgs_runtime.supervisor import State
+from hgs_runtime.sim.simulate import sim_duration
+from hgs_runtime.core.supervisor import State
 
 START = 1_700_000_000.0
 

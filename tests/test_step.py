@@ -15,15 +15,15 @@ import math
 
 import pytest
 
-import hgs_runtime.command as command_mod
-import hgs_runtime.step as step_mod
-from hgs_runtime.limits import Limited
-from hgs_runtime.checker import Violation
-from hgs_runtime.config import load_config
+import hgs_runtime.core.command as command_mod
+import hgs_runtime.core.step as step_mod
+from hgs_runtime.core.limits import Limited
+from hgs_runtime.core.checker import Violation
+from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.course import CourseStatus
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.step import Frame
-from hgs_runtime.supervisor import Fault, Inhibit, State
+from hgs_runtime.core.step import Frame
+from hgs_runtime.core.supervisor import Fault, Inhibit, State
 from stepkit import ControlValues, Rig, params_for
 from hgs_runtime._accel import pure_python_only
 
@@ -862,7 +862,7 @@ def test_output_checker_in_path_over_bound(monkeypatch):
 
     monkeypatch.setattr(command_mod, "limit", bad_limit)
     c = rig.run()
-    assert calls, "the step did not call hgs_runtime.command.limit"
+    assert calls, "the step did not call hgs_runtime.core.command.limit"
     cut(c)
     assert c.record.violation == Violation.OVER_BOUND
     assert c.fault == Fault.OUTPUT_CHECK and c.sup_state == State.FAULT

@@ -1,4 +1,4 @@
-"""Supervisor state machine (hgs_runtime.supervisor)."""
+"""Supervisor state machine (hgs_runtime.core.supervisor)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hgs_runtime.supervisor import Fault, Inhibit, Mode, Ramps, State, Supervision, SupervisorInputs, supervise
+from hgs_runtime.core.supervisor import Fault, Inhibit, Mode, Ramps, State, Supervision, SupervisorInputs, supervise
 
 DT = 1.0 / 120.0
 RAMP_IN = 1.0

@@ -3,7 +3,7 @@ supervisor.py found untested (tools/mutation). Each test names the rule it holds
 
 from __future__ import annotations
 
-from hgs_runtime.supervisor import (Fault, Inhibit, Mode, Ramps, State, Supervision, SupervisorInputs, faulted,
+from hgs_runtime.core.supervisor import (Fault, Inhibit, Mode, Ramps, State, Supervision, SupervisorInputs, faulted,
                                     supervise)
 
 DT = 1.0 / 120.0

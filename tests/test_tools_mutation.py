@@ -42,11 +42,14 @@ def write(root: Path, module: str, text: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
-def test_fingerprint_ignores_top_level_imports_only(mutation):
+def test_fingerprint_ignores_top_level_imports_docstrings_and_comments_only(mutation):
     moved = BEFORE.replace("from .limits import Limits", "from .limits import Limits  # same package") \
                   .replace("from .course import (Course,\n                     Locator)",
                            "from ..course import Course, Locator")
     assert mutation.fingerprint(moved) == mutation.fingerprint(BEFORE)
+    reworded = BEFORE.replace('"""A phase."""', '"""A phase of the core (hgs_runtime.core)."""') \
+                     .replace("# an import inside the code is code", "# (comments are never mutated)")
+    assert mutation.fingerprint(reworded) == mutation.fingerprint(BEFORE)
     assert mutation.fingerprint(BEFORE.replace("min(", "max(")) != mutation.fingerprint(BEFORE)
     assert mutation.fingerprint(BEFORE.replace("from math import copysign", "from cmath import copysign")) \
         != mutation.fingerprint(BEFORE)

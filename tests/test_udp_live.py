@@ -10,18 +10,18 @@ import time
 
 import pytest
 
-from hgs_runtime.config import load_config
-from hgs_runtime.live import LiveLoop, open_bus
-from hgs_runtime.record import Recording
-from hgs_runtime.replay.logs import read_log
-from hgs_runtime.replay.run import replay
-from hgs_runtime.runtime import build_params
-from hgs_runtime.session import run_live
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.live.loop import LiveLoop, open_bus
+from hgs_runtime.recording.recorder import Recording
+from hgs_runtime.replay.logfiles import read_log
+from hgs_runtime.replay.engine import replay
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.live.session import run_live
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.node import Injection
-from hgs_runtime.supervisor import Fault, State
-from hgs_runtime.udpfeed import check_vehicle
-from hgs_runtime.udpsource import UdpSender, open_udp_source
+from hgs_runtime.core.supervisor import Fault, State
+from hgs_runtime.protocol.datagrams import check_vehicle
+from hgs_runtime.netfeed.receiver import UdpSender, open_udp_source
 
 from clikit import hgs
 from livekit import new_channel
@@ -89,7 +89,7 @@ def test_hgs_emulate_sends_the_vehicle_state_as_datagrams():
 
 def flood(port: int, stop: threading.Event, sent: list) -> None:
     """Another host's well-formed records (a vehicle 50 m off the course) as fast as it can."""
-    from hgs_runtime.udpfeed import encode_vehicle
+    from hgs_runtime.protocol.datagrams import encode_vehicle
 
     s = UdpSender("127.0.0.1", port, source="127.0.0.2")
     seq = 10 ** 6
@@ -181,17 +181,23 @@ def test_hgs_feed_sends_a_csv_at_its_timing(tmp_path):
 
 
 def test_control_over_udp_withdraws_the_request_and_marks_the_trial():
-    from hgs_runtime.udpfeed import encode_control
+    from hgs_runtime.protocol.datagrams import encode_control
 
     control_port = free_udp_port()
     cfg = udp_config(f"udp.control_port={control_port}")
     params = build_params(cfg)
     seen: list = []
     stop = threading.Event()
+    looping = threading.Event()  # the host's timeline starts with the loop's first cycle, however
+                                 # long a loaded machine takes to start the run
 
     def host():
         s = UdpSender("127.0.0.1", control_port)
-        t0, seq = time.monotonic(), 0
+        seq = 0
+        while not looping.wait(0.05) and not stop.is_set():
+            s.send(encode_control(sequence=seq, enable_request=True, preset=1, mark=0))
+            seq += 1
+        t0 = time.monotonic()
         while not stop.is_set():
             el = time.monotonic() - t0
             s.send(encode_control(sequence=seq, enable_request=el < 2.0, preset=1, mark=7 if el > 0.5 else 0))
@@ -202,7 +208,11 @@ def test_control_over_udp_withdraws_the_request_and_marks_the_trial():
     th = threading.Thread(target=host, daemon=True)
     th.start()
     try:
-        summary = run_live(cfg, params, 3.5, on_cycle=lambda rec, out, *_: seen.append((rec, out.events)))
+        def on_cycle(rec, out, *_):
+            seen.append((rec, out.events))
+            looping.set()
+
+        summary = run_live(cfg, params, 3.5, on_cycle=on_cycle)
     finally:
         stop.set()
         th.join(2.0)

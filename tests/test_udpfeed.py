@@ -11,14 +11,14 @@ import struct
 
 import pytest
 
-from hgs_runtime.config import ConfigError, load_config
-from hgs_runtime.feeds import sequence_step
+from hgs_runtime.configuration.settings import ConfigError, load_config
+from hgs_runtime.core.feeds import sequence_step
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.step import CycleInputs, initial_state, step
-from hgs_runtime.supervisor import Fault, State
-from hgs_runtime.udpfeed import (CONTROL_SIZE, UDP_VEHICLE_ID, VEHICLE_SIZE, check_control, check_vehicle, crc32,
+from hgs_runtime.core.step import CycleInputs, initial_state, step
+from hgs_runtime.core.supervisor import Fault, State
+from hgs_runtime.protocol.datagrams import (CONTROL_SIZE, UDP_VEHICLE_ID, VEHICLE_SIZE, check_control, check_vehicle, crc32,
                                  encode_control, encode_vehicle, record_of)
-from hgs_runtime.udpsource import UdpSender, UdpSource, open_udp_source
+from hgs_runtime.netfeed.receiver import UdpSender, UdpSource, open_udp_source
 
 from stepkit import Rig, config_error
 from udpkit import UdpRig, free_udp_port, record_frame
@@ -195,7 +195,7 @@ def test_records_are_input_messages_of_their_own_in_the_integrity_report():
     by reason and the replay's integrity section per message count the same rejections."""
     from collections import Counter
 
-    from hgs_runtime.replay.report import add_integrity_report, reason_counts
+    from hgs_runtime.replay.summary import add_integrity_report, reason_counts
 
     rig, _ = UdpRig.active(control=True)
     before = dict(counts(rig))
@@ -470,10 +470,10 @@ def test_other_bind_address_needs_and_takes_the_allowed_senders():
 def test_rejected_records_are_in_the_replay_report(tmp_path):
     """A lock-step trial fed by records, with a stretch of records failing their CRC: the
     replay reproduces it bit for bit and names the rejections."""
-    from hgs_runtime.record import record_sim
-    from hgs_runtime.replay.logs import read_log
-    from hgs_runtime.replay.run import replay
-    from hgs_runtime.runtime import build_params
+    from hgs_runtime.recording.recorder import record_sim
+    from hgs_runtime.replay.logfiles import read_log
+    from hgs_runtime.replay.engine import replay
+    from hgs_runtime.configuration.params import build_params
     from hgs_runtime.sim.lockstep import simulate
     from hgs_runtime.sim.node import Injection, build_node
 
@@ -519,7 +519,7 @@ def test_the_docs_sender_example_makes_valid_records():
 def test_realtime_playback_sends_the_records_as_datagrams():
     from array import array
 
-    from hgs_runtime.frames import Frame
+    from hgs_runtime.core.frames import Frame
     from hgs_runtime.replay.logdata import LogData
     from hgs_runtime.replay.play import play
 
@@ -539,7 +539,7 @@ def test_realtime_playback_sends_the_records_as_datagrams():
 
 
 def test_feed_csv_reads_si_and_edge_units_and_keeps_its_timing(tmp_path):
-    from hgs_runtime.feedcsv import play as play_states, read_states
+    from hgs_runtime.netfeed.csvsender import play as play_states, read_states
 
     p = tmp_path / "s.csv"
     p.write_text("t,x,y,yaw_deg,speed_kmh,turn_signal\n0,0,0,90,36,0\n0.5,5,0,90,36,1\n1.0,10,0,,36,0\n")
@@ -561,7 +561,7 @@ def test_feed_csv_reads_si_and_edge_units_and_keeps_its_timing(tmp_path):
 
 
 def test_feed_csv_takes_a_trials_cycles_csv(tmp_path):
-    from hgs_runtime.feedcsv import read_states
+    from hgs_runtime.netfeed.csvsender import read_states
 
     p = tmp_path / "cycles.csv"
     p.write_text("cycle,t_s,x_m,y_m,yaw_rad,speed_mps,yaw_rate_radps,turn_signal\n0,0.0,,,,,,0\n"
@@ -577,7 +577,7 @@ def test_feed_csv_takes_a_trials_cycles_csv(tmp_path):
     ("t,x,y,yaw,speed\n0,1,nan,3,4\n", "y"),
 ])
 def test_feed_csv_errors_name_file_line_and_column(tmp_path, text, key):
-    from hgs_runtime.feedcsv import read_states
+    from hgs_runtime.netfeed.csvsender import read_states
 
     p = tmp_path / "bad.csv"
     p.write_text(text)

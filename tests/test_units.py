@@ -12,15 +12,15 @@ import pytest
 from crccheck.crc import Crc8Autosar
 
 from clikit import hgs
-from hgs_runtime.config import ConfigError, load_config
+from hgs_runtime.configuration.settings import ConfigError, load_config
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.runtime import build_params, load_protocol, load_unit_profile
+from hgs_runtime.configuration.params import build_params, load_protocol, load_unit_profile
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import CycleInputs, initial_state, step
-from hgs_runtime.frames import make_frame
-from hgs_runtime.supervisor import Fault
-from hgs_runtime.units import profile_warnings
+from hgs_runtime.core.step import CycleInputs, initial_state, step
+from hgs_runtime.core.frames import make_frame
+from hgs_runtime.core.supervisor import Fault
+from hgs_runtime.configuration.profiles import profile_warnings
 
 REPO = Path(__file__).resolve().parents[1]
 UNITS = REPO / "config" / "units"
@@ -411,7 +411,7 @@ def test_replay_integrity_counts_the_drains_rejections_per_message():
     cycle 5 (a repeated counter), after which cycle 6's counter is two steps on (COUNTER)."""
     from collections import Counter
 
-    from hgs_runtime.replay.report import add_integrity_report
+    from hgs_runtime.replay.summary import add_integrity_report
 
     cfg, params = params_of("vw-hca")
     node = build_node(cfg, params)

@@ -1,4 +1,4 @@
-"""The one YAML loader (hgs_runtime.yamlfile): numbers, duplicate and unknown keys, the error wording."""
+"""The one YAML loader (hgs_runtime.configuration.yamlfile): numbers, duplicate and unknown keys, the error wording."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from hgs_runtime.yamlfile import (
+from hgs_runtime.configuration.yamlfile import (
     ConfigError,
     Description,
     Reader,

@@ -14,8 +14,8 @@ import socket
 
 from stepkit import ControlValues, Rig, overridden
 
-from hgs_runtime.frames import Frame
-from hgs_runtime.udpfeed import UDP_CONTROL_ID, UDP_VEHICLE_ID, encode_control, encode_vehicle, record_of
+from hgs_runtime.core.frames import Frame
+from hgs_runtime.protocol.datagrams import UDP_CONTROL_ID, UDP_VEHICLE_ID, encode_control, encode_vehicle, record_of
 
 UDP_OVERRIDES = ("vehicle_feed=udp", "udp.control_port=47811")
 

@@ -66,7 +66,7 @@ def _time_fuzz(kit, unit: str, cycles: int) -> float:
 def _time_step_alone(kit, unit: str, cycles: int) -> float:
     """The step over the harness's inputs, recorded beforehand (the mode the unit reports does
     not follow the requests here: a floor, not the same run)."""
-    from hgs_runtime.step import initial_state, step
+    from hgs_runtime.core.step import initial_state, step
 
     params = kit.build_params(kit.profile_config(unit))
     fz = kit.Fuzzer(params, SEED)

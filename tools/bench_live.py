@@ -33,15 +33,15 @@ import time
 import uuid
 
 from hgs_runtime import _accel
-from hgs_runtime.config import load_config
-from hgs_runtime.live import LiveLoop, apply_realtime, open_bus, undo_realtime
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.live.loop import LiveLoop, apply_realtime, open_bus, undo_realtime
 from hgs_runtime.logs import configure
-from hgs_runtime.runtime import build_params
-from hgs_runtime.session import RunMetrics
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.live.session import RunMetrics
 from hgs_runtime.sim.emulator import start_embedded_emulator
 from hgs_runtime.sim.lockstep import simulate
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import CycleInputs, initial_state, step
+from hgs_runtime.core.step import CycleInputs, initial_state, step
 from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 

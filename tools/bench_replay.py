@@ -45,8 +45,8 @@ if str(REPO) not in sys.path:
 
 import can  # noqa: E402
 
-from hgs_runtime.config import load_config  # noqa: E402
-from hgs_runtime.runtime import build_params  # noqa: E402
+from hgs_runtime.configuration.settings import load_config  # noqa: E402
+from hgs_runtime.configuration.params import build_params  # noqa: E402
 from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 TARGET_X = 300.0
@@ -56,7 +56,7 @@ TARGET_ANALYSIS_S = 10.0
 
 def make_log(folder: Path, duration_s: float) -> tuple[Path, float, int]:
     from hgs_runtime.progress import Progress
-    from hgs_runtime.record import record_sim
+    from hgs_runtime.recording.recorder import record_sim
     from hgs_runtime.sim.lockstep import simulate, summarize
     from hgs_runtime.sim.node import build_node
 
@@ -114,8 +114,8 @@ def bench_replay(folder: Path, profile: bool = False) -> dict:
 
 
 def bench_live(duration_s: float, with_recorder: bool, folder: Path) -> dict:
-    from hgs_runtime.live import LiveLoop, apply_realtime, open_bus, undo_realtime
-    from hgs_runtime.record import TrialRecorder
+    from hgs_runtime.live.loop import LiveLoop, apply_realtime, open_bus, undo_realtime
+    from hgs_runtime.recording.recorder import TrialRecorder
     from hgs_runtime.sim.emulator import start_embedded_emulator
 
     cfg = load_config(None, None, [f"bus.channel=bench-{uuid.uuid4().hex[:8]}"])

@@ -48,11 +48,11 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
 from hgs_runtime import _accel  # noqa: E402
-from hgs_runtime.config import load_config  # noqa: E402
-from hgs_runtime.runtime import build_params  # noqa: E402
+from hgs_runtime.configuration.settings import load_config  # noqa: E402
+from hgs_runtime.configuration.params import build_params  # noqa: E402
 from hgs_runtime.sim import lockstep  # noqa: E402
 from hgs_runtime.sim.node import build_node  # noqa: E402
-from hgs_runtime.step import CycleInputs, initial_state, step  # noqa: E402
+from hgs_runtime.core.step import CycleInputs, initial_state, step  # noqa: E402
 from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
 
 TARGET_X = 500.0

@@ -29,15 +29,15 @@ from pathlib import Path
 import can
 
 from hgs_runtime import _accel
-from hgs_runtime.config import load_config
-from hgs_runtime.feeds import drain, initial_feeds
-from hgs_runtime.live import LiveLoop
+from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.core.feeds import drain, initial_feeds
+from hgs_runtime.live.loop import LiveLoop
 from hgs_runtime.logs import configure
-from hgs_runtime.runtime import build_params
-from hgs_runtime.session import run_live
+from hgs_runtime.configuration.params import build_params
+from hgs_runtime.live.session import run_live
 from hgs_runtime.sim.node import build_node
-from hgs_runtime.step import CycleInputs, initial_state, step
-from hgs_runtime.udpsource import UdpSender, open_udp_source
+from hgs_runtime.core.step import CycleInputs, initial_state, step
+from hgs_runtime.netfeed.receiver import UdpSender, open_udp_source
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' loopback helper
 from udpkit import free_udp_port  # noqa: E402

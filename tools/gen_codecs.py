@@ -56,9 +56,9 @@ _HEADER = [
 def shipped_sources() -> list[tuple[str, str, str]]:
     """(key, message name, source) of every distinct codec source of the shipped configs,
     by message name, then key."""
-    from hgs_runtime.config import config_dir, load_config
+    from hgs_runtime.configuration.settings import config_dir, load_config
     from hgs_runtime.protocol import codec_key
-    from hgs_runtime.runtime import load_protocol
+    from hgs_runtime.configuration.params import load_protocol
 
     sources: dict[str, tuple[str, str]] = {}  # key -> (message name, source)
     for name in SHIPPED_CONFIGS:

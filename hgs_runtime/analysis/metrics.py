@@ -1,7 +1,7 @@
 """Driving-performance and shared-control metrics of a recorded (or simulated) trial.
 
 Pure numpy, vectorised over the per-cycle arrays of a trial log.  Every quantity is SI
-(m, rad, s, N·m) with the ISO 8855 signs of :mod:`hgs_runtime.conventions`: lateral
+(m, rad, s, N·m) with the ISO 8855 signs of :mod:`hgs_runtime.core.conventions`: lateral
 offset positive left of the lane centreline, yaw / steering / torque positive to the
 left, curvature positive for a left-hand bend.  Angles in degrees appear only in the
 defaults (``3 * DEG``).
@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hgs_runtime.conventions import DEG, PI, TWO_PI
+from hgs_runtime.core.conventions import DEG, PI, TWO_PI
 
 __all__ = [
     "SECTION_LABELS",
@@ -401,7 +401,7 @@ def _sample_weights(t: np.ndarray | None, n: int) -> np.ndarray:
 
 
 def wrap_angles(angle: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`hgs_runtime.conventions.wrap_angle`: wrap to (-pi, pi]."""
+    """Vectorised :func:`hgs_runtime.core.conventions.wrap_angle`: wrap to (-pi, pi]."""
     a = np.asarray(angle, dtype=float)
     return PI - np.mod(PI - a, TWO_PI)
 

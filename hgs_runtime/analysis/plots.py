@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from hgs_runtime.conventions import DEG
+from hgs_runtime.core.conventions import DEG
 
 __all__ = ["plot_trajectory", "plot_signals_along_station", "plot_metric_boxplot"]
 

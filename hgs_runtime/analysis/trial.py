@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..crashtrace import notice_death
+from ..recording.crashtrace import notice_death
 from .metrics import METRIC_KEYS, compute_metrics, relative_change_percent
 
 if TYPE_CHECKING:
-    from ..config import Config
+    from ..configuration.settings import Config
     from ..course import Course
 
 EXTRA_KEYS = ("guidance_active_share", "fault_cycles")
@@ -96,10 +96,10 @@ def trials_inside(folder: Path) -> list[Path]:
 
 
 def load_trial(folder: str | Path) -> Trial:
-    from ..config import ConfigError, load_config
-    from ..record import load_cycles
+    from ..configuration.settings import ConfigError, load_config
+    from ..recording.recorder import load_cycles
     from ..replay import load_trial_config
-    from ..runtime import load_course_for
+    from ..configuration.params import load_course_for
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -159,7 +159,7 @@ def metric_arrays(trial: Trial, lookup=None) -> dict:
 
 
 def _extra(trial: Trial, mask=None) -> dict:
-    from ..supervisor import State
+    from ..core.supervisor import State
 
     st = trial.cycles["state"]
     if mask is not None:

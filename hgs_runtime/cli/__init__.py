@@ -5,7 +5,7 @@ The parser is built here; each subcommand is one module of this package with a
 and returns the exit status:
 
 =================  ==============================================================
-``run``            :mod:`.run` (the live loop, :func:`hgs_runtime.session.run_live`)
+``run``            :mod:`.run` (the live loop, :func:`hgs_runtime.live.session.run_live`)
 ``sim``            :mod:`.sim` (lock-step simulation)
 ``emulate``        :mod:`.emulate` (the emulator node on a bus)
 ``commission``     :mod:`.commission` (the commissioning routine of a newly wired unit)
@@ -20,6 +20,8 @@ and returns the exit status:
 Exit status: 0 done, 1 the command failed (e.g. no readable trial), 2 a usage or
 config error or a bus that does not open, 3 a live run that ended in FAULT,
 130 interrupted, 141 the output's reader went away (a closed pipe).
+
+May import: every room (the shell of shells).
 """
 
 from __future__ import annotations
@@ -30,9 +32,9 @@ import sys
 from typing import NoReturn
 
 from .. import __version__, _accel
-from ..config import ConfigError
-from ..crashtrace import trace_to_stderr
-from ..interfaces import BusOpenError
+from ..configuration.settings import ConfigError
+from ..recording.crashtrace import trace_to_stderr
+from ..live.adapters import BusOpenError
 from ..logs import configure
 
 EXIT_USAGE = 2
@@ -327,7 +329,7 @@ def add_commission_parser(sub) -> None:
 
 def add_feed_parser(sub) -> None:
     p = sub.add_parser("feed", help="send a CSV of vehicle states as UDP datagrams at its own timing")
-    p.add_argument("csv", help="CSV with a time column (t) and x, y, yaw, speed (SI; see hgs_runtime.feedcsv)")
+    p.add_argument("csv", help="CSV with a time column (t) and x, y, yaw, speed (SI; see hgs_runtime.netfeed.csvsender)")
     add_config_options(p)
     p.add_argument("--address", default=None, help="destination address (default: udp.emulator_address)")
     p.add_argument("--port", type=int, default=None, help="destination port (default: udp.vehicle_port)")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from ..config import ConfigError, load_config
-from ..runtime import build_params
+from ..configuration.settings import ConfigError, load_config
+from ..configuration.params import build_params
 from ..sim.node import Injection
 from .emulate import parse_injections
 

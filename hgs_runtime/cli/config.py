@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..config import load_config, to_yaml
+from ..configuration.settings import load_config, to_yaml
 from ..protocol import MESSAGE_HEADER, describe, describe_messages
-from ..runtime import build_params, load_unit_profile
-from ..units import profile_warnings
+from ..configuration.params import build_params, load_unit_profile
+from ..configuration.profiles import profile_warnings
 
 DBC_HEADER = ("group", "message", "id", "logical", "signal", "bits", "SI/raw", "integrity")
 

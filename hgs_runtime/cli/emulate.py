@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from ..config import ConfigError, load_config
-from ..runtime import build_params
+from ..configuration.settings import ConfigError, load_config
+from ..configuration.params import build_params
 from ..sim.node import Injection
-from ..sim.session import run_emulator
+from ..sim.simulate import run_emulator
 
 
 def parse_injections(texts) -> list[Injection]:

@@ -6,9 +6,9 @@ import json
 import signal
 import threading
 
-from ..config import load_config
-from ..feedcsv import play, read_states
-from ..udpsource import UdpSender
+from ..configuration.settings import load_config
+from ..netfeed.csvsender import play, read_states
+from ..netfeed.receiver import UdpSender
 
 
 def run_cli(args) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..record import Recording, default_trial_dir
+from ..recording.recorder import Recording, default_trial_dir
 
 
 def recording_from_args(args) -> Recording | None:

@@ -15,11 +15,11 @@ import json
 import sys
 from pathlib import Path
 
-from ..crashtrace import CrashTrace, notice_death
+from ..recording.crashtrace import CrashTrace, notice_death
 from ..progress import Progress
 from ..replay import (Audit, ConfigMismatch, LogError, ReplaySource, add_config_report, audit, frames_to_play,
                       load_replay_config, play, read_log, replay, report_json, resolve_source, write_outputs)
-from ..runtime import build_params
+from ..configuration.params import build_params
 
 EXIT_UNREADABLE = 1
 EXIT_MISMATCH = 2
@@ -171,8 +171,8 @@ def _print_comparison(cmp_: dict) -> None:
 def _record_senders(cfg) -> dict:
     """The network feed's records played as datagrams to the config's ports (its
     ``udp.emulator_address``: where a simulator would send them), by reserved identifier."""
-    from ..udpfeed import UDP_CONTROL_ID, UDP_VEHICLE_ID
-    from ..udpsource import UdpSender
+    from ..protocol.datagrams import UDP_CONTROL_ID, UDP_VEHICLE_ID
+    from ..netfeed.receiver import UdpSender
 
     u, out = cfg.udp, {}
     if cfg.vehicle_feed == "udp":
@@ -183,7 +183,7 @@ def _record_senders(cfg) -> dict:
 
 
 def _run_realtime(args, cfg, src: ReplaySource) -> int:
-    from ..live import open_bus
+    from ..live.loop import open_bus
 
     try:
         log = read_log(src.log_path)

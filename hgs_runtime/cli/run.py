@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from ..config import load_config
-from ..runtime import build_params
-from ..session import run_live
+from ..configuration.settings import load_config
+from ..configuration.params import build_params
+from ..live.session import run_live
 from .recording import recording_from_args
 from .status import StatusLine, print_summary
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from ..config import load_config
+from ..configuration.settings import load_config
 from ..progress import Progress
-from ..runtime import build_params
-from ..sim.session import run_sim
+from ..configuration.params import build_params
+from ..sim.simulate import run_sim
 from .recording import recording_from_args
 from .status import print_fields
 

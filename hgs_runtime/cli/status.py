@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from ..logs import CONSOLE, Console
-from ..supervisor import State
+from ..core.supervisor import State
 
 
 class StatusLine:
@@ -66,7 +66,7 @@ def summary_line(key: str, value, width: int = 32) -> str:
 def summary_notes(summary: dict, period_s: float | None = None) -> dict[str, str]:
     """What an entry of a run's summary needs said beside it to be understood (the text output
     only; the JSON and the manifest keep the bare figures): a missed cycle is a deadline the loop
-    skipped because it woke a whole period or more after it (:mod:`hgs_runtime.live`), i.e. it was
+    skipped because it woke a whole period or more after it (:mod:`hgs_runtime.live.loop`), i.e. it was
     held up (the machine, another thread of the process), not a fault of the step."""
     notes = {}
     missed = summary.get("missed_cycles")

@@ -4,18 +4,18 @@
 
 1. drains the bus and judges each frame of a mapped input message (steering unit,
    vehicle state, experiment-host control) with the message's codec (DLC, CRC, range)
-   and the runtime's counter rule (:func:`hgs_runtime.feeds.track_counter`; a repeated
+   and the runtime's counter rule (:func:`hgs_runtime.core.feeds.track_counter`; a repeated
    vehicle sequence value is a frozen simulator), counting frames, rejections by reason
    and the longest gap between valid frames per message (:class:`MessageStats`);
 2. keeps every valid steering frame as a :class:`SteeringRow` (its time, echoed motor
    torque, wheel angle, driver torque) and the newest vehicle speed;
 3. sends the cycle's command messages, made by the step's own command phase
-   (:func:`hgs_runtime.command.command`): the torque the playing :class:`Program` asks
+   (:func:`hgs_runtime.core.command.command`): the torque the playing :class:`Program` asks
    for, shaped by the runtime's limiter (with the commissioning limits: at most 0.5 N·m,
    the config's rates) and held to the same limits by the independent output checker on
    the frames as decoded back from their bytes. A refused frame is never sent: a zero,
    disabled one goes out instead and the program is aborted. A unit with a lifecycle
-   (:mod:`hgs_runtime.lifecycle`) gets the lifecycle phase's mode request in them: it is
+   (:mod:`hgs_runtime.core.lifecycle`) gets the lifecycle phase's mode request in them: it is
    switched on by :meth:`Link.switch_on` and off by :meth:`Link.switch_off` (and always
    before the link stops).
 
@@ -35,15 +35,15 @@ from typing import Callable
 
 import can
 
-from ..checker import Envelope, Violation
-from ..command import Command, CommandConfig, CommandLayout, CommandState, command, dt_since_command, \
+from ..core.checker import Envelope, Violation
+from ..core.command import Command, CommandConfig, CommandLayout, CommandState, command, dt_since_command, \
     encode_command, encode_extras
-from ..frames import is_fd_payload
-from ..feeds import CounterTrack, counter_step_ok, track_counter
-from ..lifecycle import LifecycleConfig, LifecycleState, lifecycle
-from ..limits import Limits
+from ..core.frames import is_fd_payload
+from ..core.feeds import CounterTrack, counter_step_ok, track_counter
+from ..core.lifecycle import LifecycleConfig, LifecycleState, lifecycle
+from ..core.limits import Limits
 from ..protocol import MessageCodec, Protocol, RejectReason
-from ..supervisor import Mode, Supervision
+from ..core.supervisor import Mode, Supervision
 
 INPUT_GROUPS = ("steering", "vehicle", "control")
 STEERING_SIGNALS = ("motor_torque", "wheel_angle", "driver_torque", "unit_state")
@@ -176,7 +176,7 @@ class _Judge:
         self.resync_after = resync_after
         self.routes = {key: codec for key, codec in protocol.by_id().items() if codec.group in INPUT_GROUPS}
         # per message: its own rate and the staleness limit the runtime holds it to (a steering
-        # message slower than the loop gets its slack, see hgs_runtime.feeds)
+        # message slower than the loop gets its slack, see hgs_runtime.core.feeds)
         slack = dict(zip((c.name for c in protocol.steering_parts), steering_slack))
         self.expect = {c.name: (1.0 / c.period if c.period > 0.0 else None, resync_after + slack.get(c.name, 0.0))
                        for c in self.routes.values()}
@@ -408,7 +408,7 @@ class Link:
         return self._unit is None or self._unit_done
 
     def _unit_request(self, now: float) -> int:
-        """The lifecycle phase (:func:`hgs_runtime.lifecycle.lifecycle`): this cycle's mode request
+        """The lifecycle phase (:func:`hgs_runtime.core.lifecycle.lifecycle`): this cycle's mode request
         (-1: the unit has no lifecycle). Its state feedback counts while it is fresh."""
         lc, st = self.lifecycle, self._unit
         if lc is None or st is None:

@@ -3,7 +3,7 @@
 A report is kept in ``<root>/<unit>-<hash>/<YYYYmmdd-HHMMSS>/`` (``root`` is
 ``commissioning/`` under the current directory unless told otherwise) as
 ``report.json`` and ``report.png``. The key is the unit profile's name (the profile that
-the config's top-level ``unit`` chooses, :func:`hgs_runtime.runtime.load_unit_profile`:
+the config's top-level ``unit`` chooses, :func:`hgs_runtime.configuration.params.load_unit_profile`:
 ``reference`` when it is unset; ``inline`` for a config that maps the unit in its own
 ``protocol`` section) and :func:`config_hash`: a SHA-256 over what commissioning vouches
 for — the rate, the bus, the protocol section, the unit profile's file and every DBC file
@@ -20,9 +20,9 @@ import math
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..config import resolve_sim_path
-from ..record import jsonable, sha256_file, write_json_atomic
-from ..runtime import load_unit_profile
+from ..configuration.settings import resolve_sim_path
+from ..recording.recorder import jsonable, sha256_file, write_json_atomic
+from ..configuration.params import load_unit_profile
 
 DEFAULT_ROOT = "commissioning"
 INLINE_UNIT = "inline"  # the key's name for a config that maps the steering unit itself

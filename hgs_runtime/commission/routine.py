@@ -24,10 +24,10 @@ import math
 import time
 from datetime import datetime, timezone
 
-from ..checker import Envelope
-from ..config import resolve_sim_path
-from ..live import open_bus
-from ..session import check_emulation
+from ..core.checker import Envelope
+from ..configuration.settings import resolve_sim_path
+from ..live.loop import open_bus
+from ..live.session import check_emulation
 from ..sim.emulator import start_embedded_emulator
 from ..sim.node import Injection
 from ..sim.plant import load_plant_params

@@ -8,16 +8,20 @@ One job per module:
   calls every cycle, with :class:`Projection` and :class:`CourseStatus`;
 * :mod:`.geometry` -- :class:`Course`: the reference line built from segments or a
   polyline, poses, projections, sections, parts and lanes;
-* :mod:`.checks` -- :class:`CourseError` and the checks of course values;
+* :mod:`.validation` -- :class:`CourseError` and the checks of course values;
 * :mod:`.csvfile` -- a polyline's CSV file;
 * :mod:`.loading` -- :func:`load_course`: YAML and CSV course files to a :class:`Course`.
 
 The pieces, the locator and the geometry are compiled with mypyc in the compiled build
 (docs/development.md#compiled-build), so the projections of a control step run as native code;
 ``HGS_PURE_PYTHON=1`` runs the same source as Python. Loading is never compiled.
+
+May import: ``core`` (its conventions).
+
+Still to move out: the YAML and CSV reading (``loading``, ``csvfile`` and the checks' error class) into ``configuration``.
 """
 
-from .checks import CourseError
+from .validation import CourseError
 from .csvfile import read_polyline_csv
 from .geometry import Arc, Boundaries, Clothoid, Course, Part, Pose, Section, Straight, curvature_from_radius
 from .loading import load_course

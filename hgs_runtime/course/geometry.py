@@ -4,7 +4,7 @@ The *reference line* is the centreline of the ego lane: the target trajectory of
 guidance law (thesis sec. 2.3.2, 4.3.1.3).  A :class:`Course` is built either from a
 list of geometric segments (:class:`Straight`, :class:`Arc`, :class:`Clothoid`) or from a
 polyline exported by a driving simulator (:meth:`Course.from_polyline`).  Everything
-inside is SI and follows :mod:`hgs_runtime.conventions` (x forward, y left, heading CCW
+inside is SI and follows :mod:`hgs_runtime.core.conventions` (x forward, y left, heading CCW
 positive, curvature positive for a left bend, lateral offset positive to the LEFT of the
 reference line).  Projections go through the course's :class:`~.locator.Locator`.
 
@@ -48,9 +48,9 @@ from typing import Any, Final, Iterable, NamedTuple, Sequence
 import numpy as np
 from mypy_extensions import mypyc_attr
 
-from ..conventions import wrap_angle
-from ..yamlfile import Description
-from .checks import CourseError, check_int, check_number, check_str
+from ..core.conventions import wrap_angle
+from ..configuration.yamlfile import Description
+from .validation import CourseError, check_int, check_number, check_str
 from .locator import MAX_WALK, STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 from .pieces import EPS_T, EdgePiece, Piece, StraightPiece, arc_maker, clothoid_maker, split_into_pieces
 

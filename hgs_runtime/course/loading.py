@@ -1,6 +1,6 @@
 """Course files (YAML, or a CSV polyline) to a :class:`~.geometry.Course`.
 
-Read with the project's one YAML loader (:mod:`hgs_runtime.yamlfile`): unknown and
+Read with the project's one YAML loader (:mod:`hgs_runtime.configuration.yamlfile`): unknown and
 duplicate keys are errors, numbers such as ``1e3`` are numbers.
 
 Course file (YAML)
@@ -51,9 +51,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..conventions import deg_to_rad, kmh_to_mps
-from ..yamlfile import Reader, read_yaml
-from .checks import CourseError, integer_words
+from ..core.conventions import deg_to_rad, kmh_to_mps
+from ..configuration.yamlfile import Reader, read_yaml
+from .validation import CourseError, integer_words
 from .csvfile import read_polyline_csv
 from .geometry import Arc, Clothoid, Course, Straight
 

@@ -25,7 +25,7 @@ import math
 from enum import IntEnum
 from typing import Final, NamedTuple
 
-from ..conventions import wrap_angle
+from ..core.conventions import wrap_angle
 from .pieces import EPS_T, Piece
 
 

@@ -5,7 +5,7 @@ needs onto it. :func:`build_protocol` reads that mapping once and compiles every
 message into straight-line check and encode functions (shift/mask/scale constants), so
 decoding a frame inside the 120 Hz step costs a few microseconds and no cantools call.
 Values come out in SI units: the DBC unit string of each signal is converted with
-:data:`hgs_runtime.conventions.UNIT_TO_SI`.
+:data:`hgs_runtime.core.conventions.UNIT_TO_SI`.
 
 One job per module:
 
@@ -20,7 +20,13 @@ One job per module:
 * :mod:`.errors` — :class:`ProtocolError`, the one error of the protocol modules;
 * :mod:`.codegen` — the generated codec source, ``exec``, and the shipped codecs of
   ``hgs_runtime/_codecs.py`` (which ``tools/gen_codecs.py`` writes);
-* :mod:`.table` — the protocol as a table (:func:`describe`, printed by ``hgs dbc``).
+* :mod:`.table` — the protocol as a table (:func:`describe`, printed by ``hgs dbc``);
+* :mod:`.datagrams` — the network feed's datagrams (vehicle state, experiment host's control) as
+  fixed little-endian records, checked like frames (the sockets are :mod:`hgs_runtime.netfeed`).
+
+May import: ``core`` (frames, conventions), ``_codecs``.
+
+Still to move out: the integrity schemes' YAML parser (``schemes``) into ``configuration``.
 """
 
 from .codegen import codec_key, codec_source, exec_codec, generate_codec

@@ -35,7 +35,7 @@ class RejectReason(IntEnum):
     RANGE = 4
     NON_FINITE = 5
     REPEATED = 6
-    # the network feed's datagrams (hgs_runtime.udpfeed) besides CRC, RANGE, NON_FINITE, REPEATED
+    # the network feed's datagrams (hgs_runtime.protocol.datagrams) besides CRC, RANGE, NON_FINITE, REPEATED
     SIZE = 7  # not the layout's length
     MAGIC = 8  # not the layout's magic bytes
     VERSION = 9  # a layout version this runtime does not read

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from ..conventions import si_factor
+from ..core.conventions import si_factor
 
 
 class Dim(IntEnum):

@@ -5,7 +5,7 @@ A message's checksum entry in a unit profile names a scheme and its parameters;
 :meth:`~IntegrityScheme.compute` gives the value of the checksum signal for one frame.
 The caller clears the checksum signal's own bits in the payload first, so a scheme never
 needs to know where its signal sits; the rolling counter is judged elsewhere
-(:mod:`hgs_runtime.feeds`) and only passed in, for the schemes whose data ID depends on it.
+(:mod:`hgs_runtime.core.feeds`) and only passed in, for the schemes whose data ID depends on it.
 
 Spec keys (a bare string ``j1850`` or ``none`` is short for ``{scheme: …}``):
 
@@ -52,7 +52,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from ..yamlfile import describe
+from ..configuration.yamlfile import describe
 from .errors import ProtocolError
 from .integrity import id_bytes
 

@@ -2,7 +2,7 @@
 
 ``hgs replay LOG --check`` judges the command frames *as they were sent* (their bytes from
 the log, nothing recomputed), of the runtime or of any other controller, with the checker
-(:func:`hgs_runtime.checker.check_command`) against the steering unit's envelope:
+(:func:`hgs_runtime.core.checker.check_command`) against the steering unit's envelope:
 
 * the frames are the controller's commands as the cycle reconstruction finds them
   (:mod:`.cycles`: the sent command-ID frames; in a log without direction flags, every
@@ -21,9 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..checker import Envelope, Violation, check_command
+from ..core.checker import Envelope, Violation, check_command
 from ..protocol import RejectReason
-from ..supervisor import State
+from ..core.supervisor import State
 from .cycles import INDEX_FROM_STATUS, reconstruct
 from .logdata import LogData
 

@@ -18,9 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
-from ..frames import frame_key
-from ..udpfeed import UDP_VEHICLE_ID, VEHICLE_NAME
+from ..core.feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
+from ..core.frames import frame_key
+from ..protocol.datagrams import UDP_VEHICLE_ID, VEHICLE_NAME
 
 STEP_INPUT_FEEDS = (FEED_STEERING, FEED_VEHICLE, FEED_CONTROL, FEED_UDP_VEHICLE, FEED_UDP_CONTROL)
 

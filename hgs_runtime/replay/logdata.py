@@ -8,7 +8,7 @@ from array import array
 from dataclasses import dataclass, field
 from itertools import repeat
 
-from ..frames import Frame
+from ..core.frames import Frame
 
 
 class LogError(Exception):
@@ -80,7 +80,7 @@ _FIELD_COLUMNS = {"arbitration_id": "ids", "data": "data", "dlc": "dlc", "is_ext
 
 
 def frame_tuples(cols: FrameColumns) -> list:
-    """The frames as :class:`~hgs_runtime.frames.Frame` tuples, the one place where the replay
+    """The frames as :class:`~hgs_runtime.core.frames.Frame` tuples, the one place where the replay
     makes them: the columns zipped in ``Frame``'s field order, each tuple made in C
     (``tuple.__new__`` over ``zip``, no Python call per frame). ``is_rx`` (if ``Frame`` has
     it) comes from the direction column; any other field has its default."""

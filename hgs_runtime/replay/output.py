@@ -6,14 +6,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..step import RECORD_FIELDS
-from .run import ReplayResult
+from ..core.step import RECORD_FIELDS
+from .engine import ReplayResult
 
 _ROWS_PER_WRITE = 8192
 
 
 def write_records_csv(path: Path, result: ReplayResult) -> None:
-    from ..record import format_row
+    from ..recording.recorder import format_row
 
     with open(path, "w", newline="") as f:
         f.write(",".join(RECORD_FIELDS + ("recorded_torque_nm",)) + "\n")
@@ -30,7 +30,7 @@ def write_records_csv(path: Path, result: ReplayResult) -> None:
 def write_outputs(folder: Path, result: ReplayResult) -> Path:
     """``cycles.csv`` and ``replay.json`` in ``folder`` (made if missing); the report's
     ``out`` names the folder."""
-    from ..record import write_json_atomic
+    from ..recording.recorder import write_json_atomic
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from array import array
 
-from ..frames import is_fd_payload
+from ..core.frames import is_fd_payload
 from .logdata import LogData
 
 
@@ -25,7 +25,7 @@ def play(log: LogData, bus, *, speed: float = 1.0, all_frames: bool = False, clo
     """
     import can
 
-    from ..udpfeed import UDP_IDS
+    from ..protocol.datagrams import UDP_IDS
 
     if not speed > 0:
         raise ValueError(f"speed: expected a number > 0, got {speed!r}")

@@ -1,6 +1,6 @@
 """What is replayed, and with which config: a trial folder (its frames file, manifest and
 recorded ``config.yaml``) or a bare log file; the config loaded through the one config
-loader (:func:`hgs_runtime.config.load_config`), and warnings where the files it names
+loader (:func:`hgs_runtime.configuration.settings.load_config`), and warnings where the files it names
 differ from those the trial was recorded with.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .logdata import LogError
-from .logs import log_kind
+from .logfiles import log_kind
 
 FRAMES_FILES = "frames.blf, .asc, .log or .mf4"
 
@@ -39,7 +39,7 @@ class ReplaySource:
 
 def resolve_source(arg: str | Path) -> ReplaySource:
     """A trial folder or a log file (a log named ``frames.*`` beside a manifest is its trial's)."""
-    from ..record import frames_file
+    from ..recording.recorder import frames_file
 
     p = Path(arg)
     trial: Path | None
@@ -68,10 +68,10 @@ def load_trial_config(path: str | Path, preset: str | None = None, overrides: Se
     again (the file holds the values the run had, preset and ``--set``s included).
 
     ``preset`` merges a preset over it (a what-if), ``overrides`` are ``--set``s applied
-    after it, as :func:`~hgs_runtime.config.load_config` applies them (``--set preset=NAME``
+    after it, as :func:`~hgs_runtime.configuration.settings.load_config` applies them (``--set preset=NAME``
     chooses a preset like ``preset``). The config keeps the recorded preset's name unless
     another preset (or none) is chosen."""
-    from ..config import ConfigError, load_config, read_yaml
+    from ..configuration.settings import ConfigError, load_config, read_yaml
 
     path = Path(path)
     recorded = read_yaml(path)
@@ -92,7 +92,7 @@ def chooses_preset(preset: str | None, overrides: Sequence[str]) -> bool:
 def hash_warnings(manifest: dict, cfg, preset_chosen: bool = False) -> list[str]:
     """Differences between the files the trial was recorded with and those of ``cfg``; the
     preset file is not compared when the user chose the preset (``preset_chosen``)."""
-    from ..record import file_hashes
+    from ..recording.recorder import file_hashes
 
     out = []
     rec = manifest.get("files") or {}
@@ -114,7 +114,7 @@ def load_replay_config(src: ReplaySource, config: str | Path | None = None, pres
     """``(config, warnings)`` for replaying ``src``: ``config`` if given, else the trial's
     recorded config, else the default config; ``preset`` and ``overrides`` over it. The
     warnings name files that differ from the recorded ones and a rate that differs."""
-    from ..config import load_config
+    from ..configuration.settings import load_config
 
     man = src.manifest or {}
     warnings: list[str] = []

@@ -51,8 +51,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from hgs_runtime.sim.errors import DriverConfigError
-from hgs_runtime.yamlfile import Reader
+from hgs_runtime.sim.fileerrors import DriverConfigError
+from hgs_runtime.configuration.yamlfile import Reader
 
 __all__ = [
     "DriverConfigError",

@@ -10,7 +10,7 @@ purpose (``--inject``) so the runtime's watchdog can be tested on a real bus.
 virtual bus (the built-in default that needs no hardware).
 
 With ``vehicle_feed: udp`` the node makes the vehicle state as the network feed's record
-(:mod:`hgs_runtime.udpfeed`) and the emulator sends it as a UDP datagram to
+(:mod:`hgs_runtime.protocol.datagrams`) and the emulator sends it as a UDP datagram to
 ``udp.emulator_address`` and ``udp.vehicle_port`` instead of CAN frames (the injections
 act on it alike: ``drop-vehicle``, ``vehicle-crc``, ``delay``, ``stall``).
 """
@@ -25,10 +25,10 @@ import time
 
 import can
 
-from ..frames import is_fd_payload
+from ..core.frames import is_fd_payload
 from ..logs import get_logger
-from ..udpfeed import UDP_IDS
-from ..udpsource import UdpSender
+from ..protocol.datagrams import UDP_IDS
+from ..netfeed.receiver import UdpSender
 from .node import PlantNode, build_node
 
 log = get_logger("hgs.emulate")

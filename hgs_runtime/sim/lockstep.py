@@ -17,10 +17,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-from ..conventions import rad_to_deg
+from ..core.conventions import rad_to_deg
 from ..course import Locator
-from ..frames import Frame, make_frame
-from ..step import CycleInputs, CycleRecord, initial_state, step
+from ..core.frames import Frame, make_frame
+from ..core.step import CycleInputs, CycleRecord, initial_state, step
 from .node import PlantNode
 
 

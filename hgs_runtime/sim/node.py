@@ -25,18 +25,18 @@ from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, Callable, Final
 
-from ..config import resolve_sim_path
-from ..conventions import is_finite, wrap_angle
+from ..configuration.settings import resolve_sim_path
+from ..core.conventions import is_finite, wrap_angle
 from ..course import Course
-from ..host import gains_in_force
-from ..lane import LaneHints, lane_errors
+from ..core.host import gains_in_force
+from ..core.lane import LaneHints, lane_errors
 from ..protocol import LOGICAL_SIGNALS, MessageCodec, Protocol, RejectReason
-from ..feeds import CounterTrack, track_counter
-from ..frames import Frame, make_frame
+from ..core.feeds import CounterTrack, track_counter
+from ..core.frames import Frame, make_frame
 from .driver import Driver, PulseParams, load_driver_params
 from .plant import Plant, load_plant_params
 from .unit import initial_unit, unit_model, unit_step
-from ..udpfeed import UDP_VEHICLE_ID, encode_vehicle
+from ..protocol.datagrams import UDP_VEHICLE_ID, encode_vehicle
 
 FAULT_KINDS: Final = (
     "drop-steering",  # steering-unit frames not sent
@@ -129,13 +129,13 @@ class PlantNode:
         self.injections: list[Injection] = list(injections) if injections else []
         self.counters: NodeCounters = counters if counters is not None else NodeCounters()
         self.t = 0.0
-        self.udp_vehicle = udp_vehicle  # the vehicle state as the network feed's record (udpfeed), not CAN frames
+        self.udp_vehicle = udp_vehicle  # the vehicle state as the network feed's record (protocol.datagrams), not CAN frames
         self.udp_sequence = 0
         self.cmd_torque = 0.0
         self.cmd_enable = False
         self.cmd_t: float | None = None
         self._pending: list[tuple[float, float, bool | None]] = []  # (due, torque, enable): command-latency
-        self.cmd_track = CounterTrack()  # see hgs_runtime.feeds.track_counter
+        self.cmd_track = CounterTrack()  # see hgs_runtime.core.feeds.track_counter
         self.timed_out = True
         self.seq = 0
         self.foreign_counter = 0

@@ -1,7 +1,7 @@
 """Compiled with mypyc (hot-path rules: tests/test_hot_path_rules.py). Simulated plant: steering column, linear bicycle model, steering motor, sensors.
 
 Pure numerics, no bus and no clock. Everything inside is SI and follows ISO 8855
-(see :mod:`hgs_runtime.conventions`): y left, yaw / steering angles positive to the left,
+(see :mod:`hgs_runtime.core.conventions`): y left, yaw / steering angles positive to the left,
 a positive torque on the steering wheel steers left.
 
 Model (thesis sec. 2.6, 2.7; Table 4.4 for the numbers, in ``config/plant.yaml``)
@@ -26,7 +26,7 @@ so ``T_a`` is restoring: negative for a positive (leftward) front slip angle.
 
 Pose: ``yaw' = r``, movement direction ``theta = yaw + beta``, ``x' = v cos(theta)``,
 ``y' = v sin(theta)``. ``yaw`` is integrated continuously and *not* wrapped (wrap it with
-:func:`hgs_runtime.conventions.wrap_angle` where a bounded angle is needed).
+:func:`hgs_runtime.core.conventions.wrap_angle` where a bounded angle is needed).
 
 Steering motor: the enabled command is clamped to +-``motor_torque_limit`` and passed
 through a first-order lag ``tau_m * T_m' = T_cmd - T_m``. A disabled (or non-finite)
@@ -94,9 +94,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Final, NamedTuple
 
-from hgs_runtime.conventions import DEG, KMH, is_finite
-from hgs_runtime.sim.errors import PlantConfigError, SimConfigError
-from hgs_runtime.yamlfile import Reader
+from hgs_runtime.core.conventions import DEG, KMH, is_finite
+from hgs_runtime.sim.fileerrors import PlantConfigError, SimConfigError
+from hgs_runtime.configuration.yamlfile import Reader
 
 __all__ = [
     "SimConfigError",
@@ -122,7 +122,7 @@ MIN_SPEED: Final = 1.0
 
 
 # --------------------------------------------------------------------------------------
-# Configuration errors (hgs_runtime.sim.errors: never compiled) and the files' Reader
+# Configuration errors (hgs_runtime.sim.fileerrors: never compiled) and the files' Reader
 # --------------------------------------------------------------------------------------
 
 ConfigReader = Reader  # the name the simulation's loaders had for it

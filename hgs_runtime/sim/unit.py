@@ -1,6 +1,6 @@
 """The emulated steering unit's side of the lifecycle: it takes mode requests and answers with its state.
 
-Pure and clock-free, like :mod:`hgs_runtime.lifecycle` (time comes in as ``t``). The unit's
+Pure and clock-free, like :mod:`hgs_runtime.core.lifecycle` (time comes in as ``t``). The unit's
 behaviour is derived from the same profile section the runtime drives it by
 (:func:`unit_model`), so the emulator speaks every profile with a lifecycle:
 
@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 from typing import Final
 
-from ..lifecycle import EPS, LifecycleConfig, code_text
+from ..core.lifecycle import EPS, LifecycleConfig, code_text
 
 
 class UnitModel:

@@ -42,7 +42,7 @@ from typing import Iterable, NamedTuple
 
 import can
 
-from hgs_runtime.config import load_config
+from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.protocol import RejectReason
 
 from .conftest import REPO, SLOW_FACTOR, HilProcess, venv_python
@@ -130,7 +130,7 @@ import os, sys
 go, prio, nice = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 import can, cantools, yaml, structlog
 import hgs_runtime.cli as cli
-import hgs_runtime.live, hgs_runtime.runtime, hgs_runtime.record, hgs_runtime.sim.emulator
+import hgs_runtime.live.loop, hgs_runtime.configuration.params, hgs_runtime.recording.recorder, hgs_runtime.sim.emulator
 print("hil_warm", flush=True)
 with open(go) as f:  # a FIFO: blocks, costing no CPU, until the test writes to it
     f.read(1)
@@ -300,7 +300,7 @@ class Proto:
     """Codecs of the HIL config (with ``--set`` overrides) and decoders of observed frames."""
 
     def __init__(self, overrides: Iterable[str] = ()):
-        from hgs_runtime.runtime import build_params
+        from hgs_runtime.configuration.params import build_params
 
         self.cfg = load_config(str(CONFIG), None, list(overrides))
         self.params = build_params(self.cfg)

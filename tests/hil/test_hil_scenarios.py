@@ -54,7 +54,7 @@ import can
 import pytest
 
 from hgs_runtime.protocol import RejectReason
-from hgs_runtime.supervisor import Fault, State
+from hgs_runtime.core.supervisor import Fault, State
 
 from . import hilkit as hk
 from .conftest import RUN_NOTES
@@ -1004,9 +1004,9 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     when a cycle looks at it, so the stale rule of docs/safety.md (older than 3 periods) never holds."""
     import threading
 
-    from hgs_runtime.config import load_config
-    from hgs_runtime.live import LiveLoop, open_bus
-    from hgs_runtime.runtime import build_params
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.live.loop import LiveLoop, open_bus
+    from hgs_runtime.configuration.params import build_params
     from hgs_runtime.sim.emulator import Emulator
     from hgs_runtime.sim.node import build_node
 

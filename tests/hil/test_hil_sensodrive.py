@@ -22,7 +22,7 @@ import time
 import cantools
 import pytest
 
-from hgs_runtime.supervisor import Fault, State
+from hgs_runtime.core.supervisor import Fault, State
 
 from . import hilkit as hk
 
@@ -43,9 +43,9 @@ class Rig:
     """The loop, the emulated unit and the observer on the channel, each with a socket of its own."""
 
     def __init__(self, channel: str, make_bus, tmp_path) -> None:
-        from hgs_runtime.config import load_config
-        from hgs_runtime.live import LiveLoop, open_bus
-        from hgs_runtime.runtime import build_params, load_unit_profile
+        from hgs_runtime.configuration.settings import load_config
+        from hgs_runtime.live.loop import LiveLoop, open_bus
+        from hgs_runtime.configuration.params import build_params, load_unit_profile
         from hgs_runtime.sim.emulator import PHASE_EMBEDDED, Emulator
         from hgs_runtime.sim.node import build_node
 

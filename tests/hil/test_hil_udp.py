@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from hgs_runtime.supervisor import Fault, State
+from hgs_runtime.core.supervisor import Fault, State
 from udpkit import free_udp_port
 
 from . import hilkit as hk
@@ -51,8 +51,8 @@ class FreezableSender:
 
 
 def flood(port: int, stop: threading.Event) -> int:
-    from hgs_runtime.udpfeed import encode_vehicle
-    from hgs_runtime.udpsource import UdpSender
+    from hgs_runtime.protocol.datagrams import encode_vehicle
+    from hgs_runtime.netfeed.receiver import UdpSender
 
     s = UdpSender("127.0.0.1", port, source="127.0.0.2")
     seq = 10 ** 6
@@ -66,12 +66,12 @@ def flood(port: int, stop: threading.Event) -> int:
 
 def test_udp_vehicle_feed_on_vcan_survives_a_foreign_flood_and_cuts_a_frozen_simulator(
         vcan_channel, make_bus, tmp_path, hil_observe) -> None:
-    from hgs_runtime.config import load_config
-    from hgs_runtime.live import LiveLoop, open_bus
-    from hgs_runtime.runtime import build_params
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.live.loop import LiveLoop, open_bus
+    from hgs_runtime.configuration.params import build_params
     from hgs_runtime.sim.emulator import Emulator, udp_sender
     from hgs_runtime.sim.node import build_node
-    from hgs_runtime.udpsource import open_udp_source
+    from hgs_runtime.netfeed.receiver import open_udp_source
 
     from .conftest import FrameRecorder
 

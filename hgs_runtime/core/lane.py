@@ -17,7 +17,7 @@ ahead at the current speed:
 Each projection keeps its own station hint, so a cycle costs three O(1) lookups.
 
 :func:`track_lane` is the step's lane phase: on each new vehicle sample it computes the
-lane errors and their filtered derivatives (:mod:`hgs_runtime.guidance`); between samples
+lane errors and their filtered derivatives (:mod:`hgs_runtime.core.guidance`); between samples
 they are held.
 """
 
@@ -27,7 +27,7 @@ import math
 from typing import Final
 
 from .conventions import heading_error, lateral_error_from_offset
-from .course import STATUS_BY_CODE, Course, CourseStatus, Locator
+from ..course import STATUS_BY_CODE, Course, CourseStatus, Locator
 from .feeds import VehicleSample
 from .guidance import Differentiator, differentiate
 

@@ -15,7 +15,7 @@ Rules, in the order they are judged (the first that fails names the violation):
 * ``DISABLED_NONZERO``  a torque other than 0 with Enable = 0;
 * ``OVER_BOUND``        ``|torque|`` above the envelope's ``max_torque``;
 * ``RATE``              faster than the envelope's rates from the previous *sent*
-                        command (the rate rule of :mod:`hgs_runtime.limits`, with one
+                        command (the rate rule of :mod:`hgs_runtime.core.limits`, with one
                         command resolution step of slack); a cut to 0 is always allowed.
 """
 
@@ -25,7 +25,7 @@ from typing import Any, Final, Mapping
 from enum import IntEnum
 
 from .conventions import is_finite
-from .yamlfile import ConfigError, Description, check_keys, join_key, number
+from ..configuration.yamlfile import ConfigError, Description, check_keys, join_key, number
 
 
 class Violation(IntEnum):

@@ -1,4 +1,4 @@
-"""The live 120 Hz loop: a thin shell around :func:`hgs_runtime.step.step`.
+"""The live 120 Hz loop: a thin shell around :func:`hgs_runtime.core.step.step`.
 
 Schedule: absolute deadlines ``t0 + k·T``. The loop sleeps until ``spin_s`` before
 a deadline and then spins (yielding the GIL with ``sleep(0)``), so lateness stays
@@ -13,7 +13,7 @@ status frames with a plain ``send`` — never the kernel's periodic broadcast
 manager, which would keep repeating a stale torque if this loop stalled. A
 failed send (e.g. ENOBUFS, a full transmit queue) is counted and reported to the
 next step, which faults; it is never retried in a burst. With the network feed
-(``udp``: a :class:`hgs_runtime.udpsource.UdpSource`) the same drain then reads every
+(``udp``: a :class:`hgs_runtime.netfeed.receiver.UdpSource`) the same drain then reads every
 pending datagram from its non-blocking sockets, as frames after the CAN ones.
 """
 
@@ -33,19 +33,19 @@ from typing import Any, Callable
 
 import can
 
-from .interfaces import open_can_bus
-from .logs import cycle_fields, get_logger
-from .command import encode_command, encode_extras
-from .frames import is_fd_payload
-from .step import CycleInputs, StepParams, initial_state, step
-from .supervisor import State
+from .adapters import open_can_bus
+from ..logs import cycle_fields, get_logger
+from ..core.command import encode_command, encode_extras
+from ..core.frames import is_fd_payload
+from ..core.step import CycleInputs, StepParams, initial_state, step
+from ..core.supervisor import State
 
 log = get_logger("hgs.live")
 
 
 def open_bus(bus_cfg, protocol=None) -> can.BusABC:
     """Open the configured python-can bus; any python-can interface passes through. A bus that
-    does not open raises :class:`~hgs_runtime.interfaces.BusOpenError` (one line: the cause and
+    does not open raises :class:`~hgs_runtime.live.adapters.BusOpenError` (one line: the cause and
     what to check)."""
     kwargs = dict(bus_cfg.options)
     if bus_cfg.bitrate is not None:
@@ -207,7 +207,7 @@ class LiveLoop:
         udp=None,
     ):
         self.p = params
-        self.udp = udp  # the network feed's sockets (udpsource.UdpSource), drained after the bus
+        self.udp = udp  # the network feed's sockets (netfeed.receiver.UdpSource), drained after the bus
         self.bus = bus
         self.cfg = live_cfg
         self.late_threshold = late_threshold_s

@@ -9,23 +9,23 @@ from typing import Sequence
 
 from dataclasses import asdict
 
-from .config import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping,
+from .settings import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping,
                      read_with_base, read_yaml, resolve_course_path, safety_switches_off, unit_envelope,
                      unit_profile_path)
-from .checker import Envelope
-from .logs import get_logger
-from .guidance import Gains
-from .limits import Limits
-from .command import CommandConfig, zero_frame_reads_back
-from .feeds import FeedConfig
-from .host import HostConfig
-from .lane import LaneConfig
-from .protocol import ProtocolError, build_protocol, load_dbc, load_dbcs
-from .step import StepConfig, StepParams
-from .supervisor import Ramps
-from .units import UnitProfile, load_profile, merged_messages
+from ..core.checker import Envelope
+from ..logs import get_logger
+from ..core.guidance import Gains
+from ..core.limits import Limits
+from ..core.command import CommandConfig, zero_frame_reads_back
+from ..core.feeds import FeedConfig
+from ..core.host import HostConfig
+from ..core.lane import LaneConfig
+from ..protocol import ProtocolError, build_protocol, load_dbc, load_dbcs
+from ..core.step import StepConfig, StepParams
+from ..core.supervisor import Ramps
+from .profiles import UnitProfile, load_profile, merged_messages
 from .yamlfile import Description
-from .watchdog import WatchdogConfig
+from ..core.watchdog import WatchdogConfig
 
 
 log = get_logger("hgs.config")
@@ -118,7 +118,7 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
 
 
 def load_course_for(cfg: Config):
-    from .course import CourseError, load_course
+    from ..course import CourseError, load_course
 
     path = resolve_course_path(cfg)
     try:
@@ -190,7 +190,7 @@ def _check_course_offset(cfg: Config, course) -> None:
 
 
 def _check_distinct_ids(cfg: Config, protocol, profile=None) -> None:
-    from .udpfeed import UDP_IDS
+    from ..protocol.datagrams import UDP_IDS
 
     seen: dict[int, str] = {}
     for m in protocol.messages():

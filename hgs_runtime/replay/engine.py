@@ -16,12 +16,12 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 
-from ..step import CycleInputs, initial_state, step
+from ..core.step import CycleInputs, initial_state, step
 from .cycles import Cycles, cut_cycles
 from .layout import ReplayLayout, layout_of
 from .logdata import LogData
 from .nogc import gc_paused
-from .report import add_integrity_report, add_step_report, fault_name, log_report, state_name
+from .summary import add_integrity_report, add_step_report, fault_name, log_report, state_name
 
 
 @dataclass

@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 from collections import Counter
 
-from ..feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
-from ..frames import EXTENDED_KEY_BIT, frame_key
+from ..core.feeds import FEED_CONTROL, FEED_STEERING, FEED_UDP_CONTROL, FEED_UDP_VEHICLE, FEED_VEHICLE
+from ..core.frames import EXTENDED_KEY_BIT, frame_key
 from .cycles import INDEX_FROM_STATUS, Cycles, frame_columns
 from .layout import ReplayLayout
 from .logdata import LogData
@@ -24,7 +24,7 @@ class ConfigMismatch(Exception):
 
 
 def fault_name(code: int) -> str:
-    from ..supervisor import Fault
+    from ..core.supervisor import Fault
 
     try:
         return Fault(code).name
@@ -33,7 +33,7 @@ def fault_name(code: int) -> str:
 
 
 def state_name(code: int) -> str:
-    from ..supervisor import State
+    from ..core.supervisor import State
 
     try:
         return State(code).name
@@ -123,7 +123,7 @@ def timestamp_report(log: LogData, warnings: list[str]) -> dict:
     """Time stamps going backwards or jumping by more than ``JUMP_S`` (warnings appended)."""
     import numpy as np
 
-    from ..udpfeed import UDP_IDS
+    from ..protocol.datagrams import UDP_IDS
 
     ts = np.frombuffer(log.ts, dtype=float) if len(log.ts) else np.zeros(0)
     d = np.diff(ts)
@@ -238,7 +238,7 @@ INPUT_GROUPS = {FEED_STEERING: "steering", FEED_VEHICLE: "vehicle", FEED_CONTROL
 
 
 def add_integrity_report(report: dict, tables, cycle_frames, rejections: Counter) -> None:
-    """Per input message the drain judges (``tables``: its :class:`~hgs_runtime.feeds.FeedTables`;
+    """Per input message the drain judges (``tables``: its :class:`~hgs_runtime.core.feeds.FeedTables`;
     steering, vehicle and control CAN messages, and the network feed's records as messages of
     their own): the frames the step was given, those it accepted, and those it rejected by
     reason (CRC, COUNTER, REPEATED, DLC, RANGE, SIZE, MAGIC, …), as its drain judged them
@@ -275,6 +275,6 @@ def add_config_report(report: dict, cfg, config_warnings: list[str], overrides) 
 
 def report_json(report: dict, indent: int | None = None) -> str:
     """The report as JSON (NaN and infinities as null)."""
-    from ..record import jsonable
+    from ..recording.recorder import jsonable
 
     return json.dumps(jsonable(report), indent=indent)

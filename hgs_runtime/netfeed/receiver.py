@@ -4,7 +4,7 @@
 configured, the control port. The live loop's drain calls :meth:`UdpSource.drain` in its
 own thread right after the CAN drain (no thread, no blocking call): every pending
 datagram becomes a ``can.Message`` on the reserved identifier of its port
-(:mod:`hgs_runtime.udpfeed`), CAN FD with the record as its data, time stamped when it
+(:mod:`hgs_runtime.protocol.datagrams`), CAN FD with the record as its data, time stamped when it
 was taken, on a log channel of its own. The step judges it; the recorder logs it like
 any received frame, so the trial replays as it ran.
 
@@ -24,8 +24,8 @@ import time
 
 import can
 
-from .config import ConfigError
-from .udpfeed import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID, record_of
+from ..configuration.settings import ConfigError
+from ..protocol.datagrams import UDP_CONTROL_ID, UDP_LOG_CHANNEL, UDP_VEHICLE_ID, record_of
 
 RECV_BYTES = 4096  # a longer datagram is cut (and then rejected: not a record)
 RECV_BUFFER = 1 << 20  # bytes asked for the receive buffer

@@ -27,7 +27,7 @@ sample of each feed is kept. Rules, each written once below:
   as soon as an instant is complete, so a drain that ends between the parts of the next
   instant still yields the complete one it holds.
 * **Network feed** (``vehicle_feed: udp``, ``udp.control_port``): a datagram reaches the
-  drain as a frame on a reserved identifier (:mod:`hgs_runtime.udpfeed`), judged by its
+  drain as a frame on a reserved identifier (:mod:`hgs_runtime.protocol.datagrams`), judged by its
   record's checks (size, magic, version, CRC-32, finite values, range) and by its 32-bit
   sequence number (:func:`track_sequence`): a repeated or older number is rejected, a
   jump is accepted and counted; after a silence longer than the resynchronisation gap
@@ -41,8 +41,8 @@ import math
 from typing import Any, Callable, Final
 
 from .frames import frame_fields, frame_key
-from .protocol import MessageCodec, Protocol, RejectReason
-from .udpfeed import CONTROL_NAME, UDP_CONTROL_ID, UDP_VEHICLE_ID, VEHICLE_NAME, check_control, check_vehicle
+from ..protocol import MessageCodec, Protocol, RejectReason
+from ..protocol.datagrams import CONTROL_NAME, UDP_CONTROL_ID, UDP_VEHICLE_ID, VEHICLE_NAME, check_control, check_vehicle
 
 OK: Final = RejectReason.NONE
 R_REPEATED: Final = RejectReason.REPEATED
@@ -58,7 +58,7 @@ FEED_VEHICLE: Final = 1
 FEED_COMMAND: Final = 2  # the runtime's own command id, received: a foreign controller
 FEED_STATUS: Final = 3
 FEED_CONTROL: Final = 4
-FEED_UDP_VEHICLE: Final = 5  # the vehicle-state datagram (udpfeed)
+FEED_UDP_VEHICLE: Final = 5  # the vehicle-state datagram (protocol.datagrams)
 FEED_UDP_CONTROL: Final = 6  # the control datagram
 FEED_OF_GROUP: Final = {"steering": FEED_STEERING, "vehicle": FEED_VEHICLE, "command": FEED_COMMAND,
                         "status": FEED_STATUS, "control": FEED_CONTROL}

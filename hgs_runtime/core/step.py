@@ -21,7 +21,7 @@ One cycle is the diagram of the thesis' Figure 2.13, a phase a line::
 Each phase is a pure function of its own part of the state (:class:`StepState` is
 made of those parts) and returns its own named result.
 
-Frames are :class:`hgs_runtime.frames.Frame` (or anything with ``can.Message``'s
+Frames are :class:`hgs_runtime.core.frames.Frame` (or anything with ``can.Message``'s
 attributes: a ``can.Message`` steps alike).
 """
 
@@ -32,7 +32,7 @@ from operator import itemgetter
 from typing import Any, Callable, Final, NamedTuple, Sequence
 
 from .command import Command, CommandConfig, CommandLayout, CommandState, command, dt_since_command
-from .course import Course
+from ..course import Course
 from .feeds import (Drained, FeedConfig, Feeds, FeedTables, SteeringSample, VehicleSample, drain,
                     initial_feeds)
 from .frames import Frame
@@ -40,7 +40,7 @@ from .guidance import GuidanceTerms, guidance_terms
 from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
 from .lifecycle import LifecycleState, lifecycle
-from .protocol import LOGICAL_SIGNALS, Protocol, RejectReason
+from ..protocol import LOGICAL_SIGNALS, Protocol, RejectReason
 from .supervisor import M_FAULT, Inhibit, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
 
@@ -67,7 +67,7 @@ class StepConfig:
         self.command: Final = command  # the limiter's limits and the checker's envelope
         self.status_every: Final = status_every  # send the status frame every N cycles
         self.initial_preset: Final = initial_preset  # -1: the config's own gains
-        self.lifecycle: Final = lifecycle  # the unit's LifecycleConfig (hgs_runtime.lifecycle), None: none
+        self.lifecycle: Final = lifecycle  # the unit's LifecycleConfig (hgs_runtime.core.lifecycle), None: none
 
 
 # the status signals in their one order (the protocol's); the report phase builds its values so
@@ -316,7 +316,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs,
 
 def switch_unit(cfg: StepConfig, state: StepState, feeds: Feeds, requested: bool, reset: bool, shutdown: bool,
                 t: float, events: list, fault: bool = False) -> tuple[Any, int, bool]:
-    """The lifecycle phase, for a unit that has one (:mod:`hgs_runtime.lifecycle`): (its new
+    """The lifecycle phase, for a unit that has one (:mod:`hgs_runtime.core.lifecycle`): (its new
     state, the mode request to send, whether a shutdown has switched it off). The unit is
     wanted on while guidance is requested or a torque is still being sent, never in a fault
     cycle (whose frame must be disabled: the output checker's ENABLED_WHEN_OFF), and is switched

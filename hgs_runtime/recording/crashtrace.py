@@ -120,7 +120,7 @@ def notice_death(folder: str | Path) -> str | None:
     manifest["complete"] = False
     manifest["died"] = {"trace_file": CRASH_TRACE, "fatal": found[1],
                         "noticed_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
-    from .record import write_json_atomic  # here: the recorder's module is heavy to import
+    from .recorder import write_json_atomic  # here: the recorder's module is heavy to import
 
     try:
         write_json_atomic(man_path, manifest)

@@ -2,7 +2,7 @@
 
 :func:`run_live` is what ``hgs run`` does once the config is loaded: it starts the
 emulated steering unit and simulator when ``sim.emulate`` asks for them, records the
-trial when asked to, runs :class:`~hgs_runtime.live.LiveLoop` until its duration, a
+trial when asked to, runs :class:`~hgs_runtime.live.loop.LiveLoop` until its duration, a
 signal or a fault stops it, and returns the run's summary (the loop's statistics, the
 lateral-offset and torque figures of :class:`RunMetrics`, the emulator's counters and
 the trial folder).
@@ -15,15 +15,15 @@ import math
 import signal
 from typing import Callable
 
-from .commission import commissioning_warning
-from .config import ConfigError
-from .crashtrace import CRASH_TRACE, CrashTrace
-from .live import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
-from .logs import get_logger
-from .record import Recording, TrialRecorder
-from .sim.emulator import start_embedded_emulator
-from .supervisor import Fault, State
-from .udpsource import open_udp_source
+from ..commission import commissioning_warning
+from ..configuration.settings import ConfigError
+from ..recording.crashtrace import CRASH_TRACE, CrashTrace
+from .loop import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
+from ..logs import get_logger
+from ..recording.recorder import Recording, TrialRecorder
+from ..sim.emulator import start_embedded_emulator
+from ..core.supervisor import Fault, State
+from ..netfeed.receiver import open_udp_source
 
 log = get_logger("hgs.run")
 
@@ -118,7 +118,7 @@ def all_of(*hooks: Callable) -> Callable:
 
 def input_counts(counts) -> dict:
     """The step's rejected input frames by reason, and the datagrams' sequence jumps."""
-    from .protocol import RejectReason
+    from ..protocol import RejectReason
 
     return {"rejected_by_reason": {RejectReason(i).name: n for i, n in enumerate(counts.by_reason) if n},
             "sequence_jumps": counts.jumps}

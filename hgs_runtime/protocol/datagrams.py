@@ -3,10 +3,10 @@ control, one UDP datagram each, as fixed little-endian records.
 
 The layouts, the codecs (encode for senders, check for the drain) and the JSON variant's
 conversion live here, once; the tables of docs/connecting/simulators.md#network-feed-udp are
-this module's. The live shell (:mod:`hgs_runtime.udpsource`) hands each received datagram to
+this module's. The live shell (:mod:`hgs_runtime.netfeed.receiver`) hands each received datagram to
 the step as a CAN FD frame with the record as its data on a reserved 29-bit identifier (:data:`UDP_VEHICLE_ID`,
 :data:`UDP_CONTROL_ID`), so the recorder logs it with its receive time like any frame and
-``hgs replay`` feeds it to the same drain. The drain (:mod:`hgs_runtime.feeds`) routes
+``hgs replay`` feeds it to the same drain. The drain (:mod:`hgs_runtime.core.feeds`) routes
 those identifiers here and judges the sequence number.
 
 Vehicle record (64 bytes)::
@@ -50,7 +50,7 @@ import struct
 import zlib
 from typing import Any, Final
 
-from .protocol import RejectReason
+from . import RejectReason
 
 UDP_VEHICLE_ID: Final = 0x1F5D0001  # reserved 29-bit identifiers of the records in a CAN log
 UDP_CONTROL_ID: Final = 0x1F5D0002

@@ -87,7 +87,7 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Any, Final
 
-from .yamlfile import ConfigError, Description, Reader, integer, item_key, join_key
+from ..configuration.yamlfile import ConfigError, Description, Reader, integer, item_key, join_key
 
 # a time reached within this counts as reached (nominal times k·T are sums of floats)
 EPS: Final = 1e-9
@@ -525,7 +525,7 @@ def parse_lifecycle(spec: Any, key: str = "lifecycle", file: str | Path | None =
     """A profile's ``lifecycle:`` section (``spec``, at key path ``key`` of ``file``); None when it
     has none. ``states``: the (ready, on, error) state values to use when the section has no
     ``states`` of its own (the profile's unit-state map, so that they are written once).
-    Raises :class:`~hgs_runtime.yamlfile.ConfigError` ("FILE: key.path: expected …, got …")."""
+    Raises :class:`~hgs_runtime.configuration.yamlfile.ConfigError` ("FILE: key.path: expected …, got …")."""
     if spec is None:
         return None
     where = str(file) if file is not None else ConfigError.no_file

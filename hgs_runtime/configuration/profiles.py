@@ -38,7 +38,7 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     the safe envelope of the unit (max_torque_nm, max_rate_up_nm_per_s,
     max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s), a plain mapping for the checker.
 ``lifecycle``
-    switching the unit on and off by mode requests (:mod:`hgs_runtime.lifecycle`; its states
+    switching the unit on and off by mode requests (:mod:`hgs_runtime.core.lifecycle`; its states
     default to ``unit_state``'s ready, active and fault values). The command then maps
     ``mode_request`` (the signal the requests go in) instead of ``enable``: the enable read
     back from a frame is "the request is the last switch-on one".
@@ -49,7 +49,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from .lifecycle import parse_lifecycle
+from ..core.lifecycle import parse_lifecycle
 from .yamlfile import ConfigError, check_keys, read_mapping
 
 PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
@@ -154,7 +154,7 @@ def _envelope(value: Any, file: Path) -> dict:
 
 def load_profile(path: str | Path) -> UnitProfile:
     """Read and check a profile file's own keys (the mapping onto its DBC is checked when the
-    protocol is built, :func:`hgs_runtime.runtime.load_protocol`)."""
+    protocol is built, :func:`hgs_runtime.configuration.params.load_protocol`)."""
     path = Path(path).resolve()
     raw = read_mapping(path)
     check_keys(raw, PROFILE_KEYS, path)

@@ -28,8 +28,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .config import ConfigError
-from .udpfeed import encode_vehicle
+from ..configuration.settings import ConfigError
+from ..protocol.datagrams import encode_vehicle
 
 # logical column -> (accepted names, factor to SI)
 COLUMNS: dict[str, tuple[tuple[str, float], ...]] = {

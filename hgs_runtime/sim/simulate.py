@@ -15,10 +15,10 @@ import signal
 import time
 from pathlib import Path
 
-from ..live import open_bus
+from ..live.loop import open_bus
 from ..logs import get_logger
-from ..crashtrace import CRASH_TRACE, CrashTrace
-from ..record import Recording, begin_trial, record_sim
+from ..recording.crashtrace import CRASH_TRACE, CrashTrace
+from ..recording.recorder import Recording, begin_trial, record_sim
 from .emulator import Emulator, udp_sender
 from .lockstep import simulate, summarize
 from .node import Injection, build_node

@@ -2,7 +2,7 @@
 
 ``T_h = K1 · (a1·e_y + a2·ė_y + a3·e_θ + a4·ė_θ)`` with ``e_y`` the near-point
 lateral error and ``e_θ`` the far-point heading error (see
-:mod:`hgs_runtime.conventions` for their signs).
+:mod:`hgs_runtime.core.conventions` for their signs).
 
 The derivatives come from a first-order filtered difference evaluated only when a
 new vehicle-state sample arrives, using the real time between samples, so an

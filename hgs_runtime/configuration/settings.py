@@ -1,6 +1,6 @@
 """Configuration: YAML files loaded into typed, validated, frozen objects.
 
-A config file is read with the project's one YAML loader (:mod:`hgs_runtime.yamlfile`:
+A config file is read with the project's one YAML loader (:mod:`hgs_runtime.configuration.yamlfile`:
 duplicate keys refused, numbers such as ``1e-3`` read as numbers) and checked against the
 dataclasses below: unknown keys, wrong types and out-of-range values are errors that name
 the file, the key path and what was expected (:class:`ConfigError`; the CLI exits 2).
@@ -24,8 +24,8 @@ from typing import Any, Literal, Mapping
 
 import yaml
 
-from .checker import Envelope
-from .units import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
+from ..core.checker import Envelope
+from .profiles import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
 from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value,
                        read_mapping, string)
 
@@ -400,7 +400,7 @@ def from_mapping(cls, data, key: str = "", file=None):
 
 
 def read_yaml(path: Path) -> dict:
-    """A config or preset file's mapping (duplicate keys refused; see :mod:`hgs_runtime.yamlfile`)."""
+    """A config or preset file's mapping (duplicate keys refused; see :mod:`hgs_runtime.configuration.yamlfile`)."""
     return read_mapping(path, ConfigError)
 
 
@@ -447,11 +447,11 @@ def _is_builtin_name(keys, value: str) -> bool:
 
 def config_dir() -> Path:
     """The shipped config folder (repo checkout or installed share)."""
-    here = Path(__file__).resolve().parent
-    for cand in (here.parent / "config", here / "_shipped" / "config"):
+    package = Path(__file__).resolve().parents[1]  # hgs_runtime/
+    for cand in (package.parent / "config", package / "_shipped" / "config"):
         if (cand / "default.yaml").exists():
             return cand
-    return here.parent / "config"
+    return package.parent / "config"
 
 
 def find_preset(name: str, near: Path, file: str | Path | None = None, key: str = "preset") -> Path:
@@ -662,7 +662,7 @@ def resolve_sim_path(cfg: Config, rel: str) -> Path:
 
 def check_interface(cfg: Config, file) -> None:
     """``bus.interface`` is one python-can knows (its own and installed plug-ins)."""
-    from .interfaces import valid_interfaces
+    from ..live.adapters import valid_interfaces
 
     known = valid_interfaces()
     if cfg.bus.interface not in known:
@@ -808,7 +808,7 @@ def _ip_address(text: str, file, key: str):
 
 
 def validate_udp(cfg: Config, file) -> None:
-    """The network feed's addresses and ports (see :mod:`hgs_runtime.udpsource`)."""
+    """The network feed's addresses and ports (see :mod:`hgs_runtime.netfeed.receiver`)."""
     u = cfg.udp
     bind = _ip_address(u.bind_address, file, "udp.bind_address")
     for i, a in enumerate(u.allowed_senders):

@@ -6,7 +6,7 @@ A trial folder holds
                     ``.log`` or ``.mf4`` on request): per cycle first the frames the
                     runtime received (``is_rx=True``, in drain order), then the frames it
                     sent (``is_rx=False``), so the log order is the cycle order;
-``cycles.csv``      one row per control cycle: every :class:`~hgs_runtime.step.CycleRecord`
+``cycles.csv``      one row per control cycle: every :class:`~hgs_runtime.core.step.CycleRecord`
                     field, plus ``lateness_s`` and ``compute_s`` of the live loop (``hgs
                     run``) or ``true_lateral_offset_m`` of the plant (``hgs sim``);
 ``cycles.parquet``  the same table, written from the CSV when the trial ends (``hgs
@@ -53,11 +53,11 @@ from typing import Any, Iterable, Mapping, Sequence
 import can
 import yaml
 
-from . import __version__
-from .frames import is_fd_payload
-from .logs import add_sink, cycle_fields, event_record, remove_sink
-from .step import RECORD_FIELDS, CycleRecord
-from .udpfeed import UDP_IDS, UDP_LOG_CHANNEL
+from .. import __version__
+from ..core.frames import is_fd_payload
+from ..logs import add_sink, cycle_fields, event_record, remove_sink
+from ..core.step import RECORD_FIELDS, CycleRecord
+from ..protocol.datagrams import UDP_IDS, UDP_LOG_CHANNEL
 
 CAN_LOG_FORMATS = ("blf", "asc", "log", "mf4")
 LIVE_COLUMNS = RECORD_FIELDS + ("lateness_s", "compute_s")
@@ -165,7 +165,7 @@ def git_commit() -> str | None:
 
 def config_files(cfg) -> dict[str, str | None]:
     """The files a config depends on: the config itself, DBC, course, active preset."""
-    from .config import config_dir, resolve_course_path
+    from ..configuration.settings import config_dir, resolve_course_path
 
     files: dict[str, str | None] = {}
     src = Path(cfg.source)
@@ -187,7 +187,7 @@ def file_hashes(cfg) -> dict[str, dict[str, str | None]]:
 
 def resolved_config_dict(cfg) -> dict:
     """``cfg.to_dict()`` made loadable: absolute file paths, no loader-internal keys."""
-    from .config import resolve_course_path, resolve_sim_path
+    from ..configuration.settings import resolve_course_path, resolve_sim_path
 
     d = cfg.to_dict()
     d.pop("source", None)
@@ -348,10 +348,10 @@ def load_cycles(folder: str | Path, regenerate: bool = True) -> tuple[dict, str]
 
 def log_flags(arbitration_id: int, is_extended_id: bool, data: bytes | bytearray) -> tuple[int | None, bool]:
     """A frame's channel and CAN FD flag in the CAN log, decided here once: the network feed's
-    records (:data:`~hgs_runtime.udpfeed.UDP_IDS`) on a channel of their own and always as FD
+    records (:data:`~hgs_runtime.protocol.datagrams.UDP_IDS`) on a channel of their own and always as FD
     frames (a record is up to 64 bytes); any other frame on the one bus, the writer's default
     channel (names like "vcan0" vary), and FD when its payload says it is one
-    (:func:`~hgs_runtime.frames.is_fd_payload`), so BLF and ASC keep every byte (a classic
+    (:func:`~hgs_runtime.core.frames.is_fd_payload`), so BLF and ASC keep every byte (a classic
     frame object holds 8)."""
     if is_extended_id and arbitration_id in UDP_IDS:
         return UDP_LOG_CHANNEL, True

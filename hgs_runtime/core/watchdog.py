@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from typing import Final
 
-from .course import CourseStatus
+from ..course import CourseStatus
 from .feeds import Drained, Feed, Feeds, SteeringSample, VehicleSample
 from .lane import LaneErrors
 from .supervisor import F_NONE, I_NONE, Fault, Inhibit

@@ -3,13 +3,13 @@
 The step's command phase turns the raw guidance torque and the supervisor's ramp gain
 into the command frame, and holds that frame to the safety rules:
 
-1. **Limiter** (:func:`hgs_runtime.limits.limit`): clamp, ramp gain, rate limit,
+1. **Limiter** (:func:`hgs_runtime.core.limits.limit`): clamp, ramp gain, rate limit,
    rounding to the command signal's resolution. In FAULT the command is 0 at once.
 2. **Enable**: set while a torque is commanded or the gain is above 0 (not in FAULT).
 3. **Encode** with the command codec; the command counter advances each cycle, except
    that a command that never reached the bus (a failed send) gives its counter to the
    next one, so the receiver sees an unbroken sequence.
-4. **Independent check** (:mod:`hgs_runtime.checker`): the frame is decoded back from
+4. **Independent check** (:mod:`hgs_runtime.core.checker`): the frame is decoded back from
    its bytes and judged against the steering unit's envelope (not the config's limits),
    the previous *sent* command and the cycle's state (a fault, or no guidance granted:
    0 N·m and disabled). A failing frame is replaced
@@ -24,7 +24,7 @@ from typing import Final
 
 from .checker import Envelope, Violation, check_command
 from .limits import Limits, limit
-from .protocol import MessageCodec, RejectReason
+from ..protocol import MessageCodec, RejectReason
 from .supervisor import M_FAULT, Fault, Supervision, faulted
 
 OK: Final = RejectReason.NONE

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from hgs_runtime.yamlfile import ConfigError
+from hgs_runtime.configuration.yamlfile import ConfigError
 
 __all__ = ["SimConfigError", "PlantConfigError", "DriverConfigError"]
 

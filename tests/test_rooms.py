@@ -1,0 +1,134 @@
+"""The package's rooms and the imports allowed between them, as each package's ``__init__`` states them.
+
+Every import of a module of hgs_runtime, at the top or inside a function, counts. A room is a
+subpackage (``core``, ``configuration``, …) or a top-level module (``logs``, ``_accel``, …).
+"""
+
+from __future__ import annotations
+
+import ast
+from collections import Counter
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parent.parent / "hgs_runtime"
+
+def room(module: str) -> str:
+    first = module.split(".")[0] if module else "__init__"
+    return "__init__" if first in ("", "__version__") else first
+
+
+# the top-level modules, which have no __init__ to say it: room -> the rooms it may import
+TOP_LEVEL = {"logs": set(), "progress": set(), "_accel": {"core"}, "_codecs": {"protocol"}, "__init__": {"_accel"}}
+
+
+def may_import(package: Path) -> set[str] | None:
+    """The rooms a package's ``__init__`` says it may import (its "May import:" paragraph; the
+    names in double backticks), None for "every room"."""
+    text = ast.get_docstring(ast.parse((package / "__init__.py").read_text(encoding="utf-8"))) or ""
+    paragraph = next((p for p in text.split("\n\n") if p.startswith("May import:")), "")
+    assert paragraph, f"{package.name}/__init__.py: no 'May import:' paragraph"
+    if "every room" in paragraph:
+        return None
+    return {room(name.split(".")[0]) for name in paragraph.split("``")[1::2]}
+
+
+ALLOWED = {**TOP_LEVEL, **{init.parent.name: may_import(init.parent) for init in PKG.glob("*/__init__.py")}}
+
+# Imports that break the rule "the core never reads configuration" (nor does what the core imports
+# from protocol and course), or the direction of a room, and must move out: the YAML parsers of the
+# envelope, the lifecycle, the integrity schemes and the course files into configuration; the list
+# of CAN interfaces a config may name out of the live shell. The test fails on a new one, and on an
+# entry that no longer exists (delete it then).
+TO_MOVE = {
+    ("core.checker", "configuration.yamlfile"),
+    ("core.lifecycle", "configuration.yamlfile"),
+    ("protocol.schemes", "configuration.yamlfile"),
+    ("course.geometry", "configuration.yamlfile"),
+    ("course.validation", "configuration.yamlfile"),
+    ("course.loading", "configuration.yamlfile"),
+    ("course.csvfile", "configuration.yamlfile"),
+    ("configuration.settings", "live.adapters"),
+}
+
+
+def module_name(path: Path) -> tuple[str, bool]:
+    parts = list(path.relative_to(PKG).with_suffix("").parts)
+    is_package = parts[-1] == "__init__"
+    if is_package:
+        parts = parts[:-1]
+    return ".".join(parts), is_package
+
+
+def imported(path: Path) -> set[str]:
+    """The modules of hgs_runtime ``path`` imports (names below hgs_runtime), wherever in the file."""
+    name, is_package = module_name(path)
+    here = name.split(".") if name else []
+    package = here if is_package else here[:-1]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = package[:len(package) - (node.level - 1)]
+            target = ".".join(base + ([node.module] if node.module else []))
+            if node.module:
+                found.add(target)
+            else:
+                found.update(f"{target}.{a.name}".strip(".") for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("hgs_runtime."):
+            found.add(node.module.removeprefix("hgs_runtime."))
+        elif isinstance(node, ast.Import):
+            found.update(a.name.removeprefix("hgs_runtime.") for a in node.names if a.name.startswith("hgs_runtime."))
+    return found
+
+
+def edges() -> set[tuple[str, str]]:
+    """(module, imported module) for every import across two rooms."""
+    found = set()
+    for path in PKG.rglob("*.py"):
+        name, _ = module_name(path)
+        for target in imported(path):
+            target = target.removesuffix(".__version__") if target.endswith("__version__") else target
+            if room(name) != room(target):
+                found.add((name or "__init__", target))
+    return found
+
+
+def test_every_import_across_rooms_is_allowed():
+    wrong = sorted((a, b) for a, b in edges()
+                   if ALLOWED[room(a)] is not None and room(b) not in ALLOWED[room(a)] and (a, b) not in TO_MOVE)
+    assert wrong == [], "imports across rooms that the room map does not allow:\n" + "\n".join(
+        f"  {a} -> {b}" for a, b in wrong)
+
+
+def test_the_core_reaches_no_configuration_but_what_is_named_to_move():
+    """Nothing the core imports, directly or through protocol and course, reads configuration."""
+    graph: dict[str, set[str]] = {}
+    for path in PKG.rglob("*.py"):
+        name, _ = module_name(path)
+        graph[name] = imported(path)
+    reached, todo = set(), [m for m in graph if room(m) == "core"]
+    while todo:
+        module = todo.pop()
+        if module in reached:
+            continue
+        reached.add(module)
+        todo.extend(t for t in graph.get(module, ()) if room(t) in ("core", "protocol", "course", "_codecs"))
+    into_configuration = {(a, b) for a in reached for b in graph.get(a, ()) if room(b) == "configuration"}
+    assert into_configuration <= TO_MOVE, sorted(into_configuration - TO_MOVE)
+
+
+def test_the_list_of_imports_to_move_is_current():
+    assert TO_MOVE <= edges(), f"moved out already (delete from TO_MOVE): {sorted(TO_MOVE - edges())}"
+
+
+def test_every_room_is_in_the_map_and_says_what_lives_there():
+    rooms = {room(module_name(p)[0]) for p in PKG.rglob("*.py")}
+    assert rooms == set(ALLOWED), rooms ^ set(ALLOWED)
+    for init in PKG.glob("*/__init__.py"):
+        text = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
+        assert not text.startswith("May import"), f"{init.relative_to(PKG.parent)}: first say what lives there"
+        assert set(ALLOWED[init.parent.name] or ()) <= set(ALLOWED), init
+
+
+def test_no_two_modules_share_a_file_name():
+    names = Counter(p.name for p in PKG.rglob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    assert [n for n, count in names.items() if count > 1] == []
