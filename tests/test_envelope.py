@@ -16,6 +16,7 @@ from hgs_runtime.core.command import CommandConfig, CommandLayout, CommandState,
 from hgs_runtime.configuration.settings import ConfigError, config_dir, load_config, unit_envelope
 from hgs_runtime.core.limits import Limits
 from hgs_runtime.configuration.params import build_params
+from hgs_runtime.configuration.profiles import parse_envelope
 from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision, faulted
 
 from clikit import hgs
@@ -53,8 +54,8 @@ def test_limits_not_given_follow_a_tighter_envelope_and_given_ones_are_refused()
     assert ei.value.key == "limits.max_torque_nm"
 
 
-def test_envelope_from_mapping_reads_every_key():
-    env = Envelope.from_mapping(dict(REFERENCE, max_torque_nm=3), "envelope", "unit.yaml")
+def test_parse_envelope_reads_every_key():
+    env = parse_envelope(dict(REFERENCE, max_torque_nm=3), "envelope", "unit.yaml")
     assert env.max_torque == 3.0 and env.rate_down == 20.0 and env.resolution == 0.0
     assert env.for_signal(-0.001).resolution == 0.001 and env.for_signal(0.001).max_torque == 3.0
 
@@ -64,19 +65,19 @@ KEYS = "max_torque_nm, max_rate_up_nm_per_s, max_rate_down_nm_per_s, min_ramp_in
 
 def test_envelope_errors_read_file_key_expected_got():
     with pytest.raises(ConfigError) as ei:
-        Envelope.from_mapping([1, 2], file="unit.yaml")
+        parse_envelope([1, 2], file="unit.yaml")
     assert str(ei.value) == f"unit.yaml: envelope: expected a mapping of {KEYS}, got [1, 2]"
     with pytest.raises(ConfigError) as ei:
-        Envelope.from_mapping({"max_torque_nm": 5}, file="unit.yaml")
+        parse_envelope({"max_torque_nm": 5}, file="unit.yaml")
     assert str(ei.value) == (f"unit.yaml: envelope.max_rate_up_nm_per_s: expected a positive number (the envelope "
                              f"names all of {KEYS}), got nothing")
     with pytest.raises(ConfigError) as ei:
-        Envelope.from_mapping(dict(REFERENCE, min_ramp_in_s=0), "units.x.envelope", "x.yaml")
+        parse_envelope(dict(REFERENCE, min_ramp_in_s=0), "units.x.envelope", "x.yaml")
     assert str(ei.value) == "x.yaml: units.x.envelope.min_ramp_in_s: expected a positive number, got 0"
 
 
 def test_for_signal_keeps_every_bound():
-    env = Envelope.from_mapping(dict(REFERENCE, min_ramp_in_s=1.5, min_ramp_out_s=0.75)).for_signal(0.002)
+    env = parse_envelope(dict(REFERENCE, min_ramp_in_s=1.5, min_ramp_out_s=0.75)).for_signal(0.002)
     assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s, env.resolution) == (
         5.0, 5.0, 20.0, 1.5, 0.75, 0.002)
     assert env.describe() == ("max_torque_nm 5, max_rate_up_nm_per_s 5, max_rate_down_nm_per_s 20, "
@@ -93,7 +94,7 @@ def test_for_signal_keeps_every_bound():
 ])
 def test_a_bad_envelope_is_refused_with_its_key(mapping, key, expected):
     with pytest.raises(ConfigError) as ei:
-        Envelope.from_mapping(mapping, "envelope", "unit.yaml")
+        parse_envelope(mapping, "envelope", "unit.yaml")
     assert ei.value.key == key and expected in str(ei.value) and "unit.yaml" in str(ei.value)
 
 
@@ -155,7 +156,7 @@ def test_the_checker_bound_is_the_envelope_not_the_limits():
     env = _reference_envelope()
     assert check_command(5.0, True, 5.0, DT, env) is Violation.OK
     assert check_command(5.002, True, 5.0, DT, env) is Violation.OVER_BOUND
-    tight = Envelope.from_mapping(dict(REFERENCE, max_torque_nm=2.0)).for_signal(0.001)
+    tight = parse_envelope(dict(REFERENCE, max_torque_nm=2.0)).for_signal(0.001)
     assert check_command(2.5, True, 2.5, DT, tight) is Violation.OVER_BOUND
 
 

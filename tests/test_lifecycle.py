@@ -14,8 +14,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hgs_runtime.configuration.unit_lifecycle import parse_lifecycle
 from hgs_runtime.core.lifecycle import (LifecycleFault, LifecycleMode, LifecycleState, answered, code_text, lifecycle,
-                                   parse_lifecycle, timed_out)
+                                        timed_out)
 from hgs_runtime.sim.unit import NO_FAULTS, UnitFaults, initial_unit, unit_faults, unit_model, unit_step
 from hgs_runtime.configuration.yamlfile import ConfigError, read_mapping
 

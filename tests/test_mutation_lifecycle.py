@@ -11,8 +11,9 @@ import copy
 
 import pytest
 
+from hgs_runtime.configuration.unit_lifecycle import parse_lifecycle
 from hgs_runtime.core.lifecycle import (EPS, LifecycleFault, LifecycleMode, LifecycleState, answered, lifecycle,
-                                   parse_lifecycle, timed_out)
+                                        timed_out)
 from hgs_runtime.configuration.yamlfile import ConfigError
 from test_lifecycle import ERROR, ON, READY, SENSODRIVE, TRANSITION, profile
 

@@ -36,12 +36,10 @@ ALLOWED = {**TOP_LEVEL, **{init.parent.name: may_import(init.parent) for init in
 
 # Imports that break the rule "the core never reads configuration" (nor does what the core imports
 # from protocol and course), or the direction of a room, and must move out: the YAML parsers of the
-# envelope, the lifecycle, the integrity schemes and the course files into configuration; the list
+# integrity schemes and the course files into configuration; the list
 # of CAN interfaces a config may name out of the live shell. The test fails on a new one, and on an
 # entry that no longer exists (delete it then).
 TO_MOVE = {
-    ("core.checker", "configuration.yamlfile"),
-    ("core.lifecycle", "configuration.yamlfile"),
     ("protocol.schemes", "configuration.yamlfile"),
     ("course.geometry", "configuration.yamlfile"),
     ("course.validation", "configuration.yamlfile"),

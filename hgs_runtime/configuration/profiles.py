@@ -49,8 +49,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..core.lifecycle import parse_lifecycle
-from .yamlfile import ConfigError, check_keys, read_mapping
+from ..core.checker import Envelope
+from .unit_lifecycle import parse_lifecycle
+from .yamlfile import ConfigError, Description, check_keys, join_key, number, read_mapping
 
 PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
                 "lifecycle", "max_counter_step")
@@ -150,6 +151,22 @@ def _envelope(value: Any, file: Path) -> dict:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
             raise ConfigError(file, f"envelope.{k}", "a number >= 0", v)
     return {k: float(env[k]) for k in ENVELOPE_KEYS}
+
+
+def parse_envelope(mapping: Any, key: str = "envelope", file: Any = None) -> Envelope:
+    """The checker's :class:`Envelope` from a unit profile's ``envelope:`` section (every key
+    required, all > 0)."""
+    if not isinstance(mapping, Mapping):
+        raise ConfigError(file, key, "a mapping of " + ", ".join(ENVELOPE_KEYS), mapping)
+    check_keys(mapping, ENVELOPE_KEYS, file, key)
+    values: list[float] = []
+    for name in ENVELOPE_KEYS:
+        if name not in mapping:
+            raise ConfigError(file, join_key(key, name), "a positive number (the envelope names all of "
+                              + ", ".join(ENVELOPE_KEYS) + ")", Description("nothing"))
+        values.append(number(mapping[name], file, join_key(key, name), lo=0.0, lo_open=True))
+    return Envelope(max_torque=values[0], rate_up=values[1], rate_down=values[2], min_ramp_in_s=values[3],
+                    min_ramp_out_s=values[4])
 
 
 def load_profile(path: str | Path) -> UnitProfile:

@@ -9,6 +9,6 @@ replay) call the same ``step``.
 May import: ``protocol`` (codecs, integrity, datagrams) and ``course`` (the centreline's
 projection), nothing else of the package.
 
-Still to move out: the envelope and lifecycle parsers of ``checker`` and ``lifecycle`` read
-their YAML through the configuration's loader (tests/test_rooms.py names them).
+Nothing here reads a file: a unit's envelope and lifecycle come parsed by the configuration
+package (its profiles and unit_lifecycle modules).
 """

@@ -21,11 +21,10 @@ Rules, in the order they are judged (the first that fails names the violation):
 
 from __future__ import annotations
 
-from typing import Any, Final, Mapping
+from typing import Final
 from enum import IntEnum
 
 from .conventions import is_finite
-from ..configuration.yamlfile import ConfigError, Description, check_keys, join_key, number
 
 
 class Violation(IntEnum):
@@ -40,10 +39,6 @@ class Violation(IntEnum):
 
 _EPS: Final = 1e-9
 
-ENVELOPE_KEYS: Final = ("max_torque_nm", "max_rate_up_nm_per_s", "max_rate_down_nm_per_s", "min_ramp_in_s",
-                        "min_ramp_out_s")
-
-
 class Envelope:
     """A steering unit's safe envelope: what the checker lets out, whatever the config says."""
 
@@ -55,21 +50,6 @@ class Envelope:
         self.min_ramp_in_s: Final = min_ramp_in_s  # s, the shortest ramp-in a config may set
         self.min_ramp_out_s: Final = min_ramp_out_s  # s, the shortest ramp-out a config may set
         self.resolution: Final = resolution  # N·m, the command signal's least step: the checker's rounding slack
-
-    @classmethod
-    def from_mapping(cls, mapping: Any, key: str = "envelope", file: Any = None) -> "Envelope":
-        """The envelope of a unit profile's ``envelope:`` section (every key required, all > 0)."""
-        if not isinstance(mapping, Mapping):
-            raise ConfigError(file, key, "a mapping of " + ", ".join(ENVELOPE_KEYS), mapping)
-        check_keys(mapping, ENVELOPE_KEYS, file, key)
-        values: list[float] = []
-        for name in ENVELOPE_KEYS:
-            if name not in mapping:
-                raise ConfigError(file, join_key(key, name), "a positive number (the envelope names all of "
-                                  + ", ".join(ENVELOPE_KEYS) + ")", Description("nothing"))
-            values.append(number(mapping[name], file, join_key(key, name), lo=0.0, lo_open=True))
-        return cls(max_torque=values[0], rate_up=values[1], rate_down=values[2], min_ramp_in_s=values[3],
-                   min_ramp_out_s=values[4])
 
     def for_signal(self, resolution: float) -> "Envelope":
         """The same envelope with the command signal's resolution as the rounding slack."""
