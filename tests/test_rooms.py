@@ -18,7 +18,7 @@ def room(module: str) -> str:
 
 
 # the top-level modules, which have no __init__ to say it: room -> the rooms it may import
-TOP_LEVEL = {"logs": set(), "progress": set(), "_accel": {"core"}, "_codecs": {"protocol"}, "__init__": {"_accel"}}
+TOP_LEVEL = {"logs": set(), "progress": set(), "files": set(), "_accel": {"core"}, "_codecs": {"protocol"}, "__init__": {"_accel"}}
 
 
 def may_import(package: Path) -> set[str] | None:

@@ -4,5 +4,5 @@
 TLC, SWRR, MALE, turning start and the torque measures per course part; ``plots`` draws them
 (``hgs analyze``).
 
-May import: ``core``, ``course``, ``configuration``, ``recording``, ``replay``, ``progress``.
+May import: ``core``, ``course``, ``configuration``, ``recording``, ``replay``, ``files``, ``progress``.
 """

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..files import file_text
 from ..recording.crashtrace import notice_death
 from .metrics import METRIC_KEYS, compute_metrics, relative_change_percent
 
@@ -108,7 +109,7 @@ def load_trial(folder: str | Path) -> Trial:
     manifest = {}
     if man_path.exists():
         try:
-            manifest = json.loads(man_path.read_text())
+            manifest = json.loads(file_text(man_path))
         except ValueError as e:
             raise TrialError(f"{man_path}: unreadable manifest ({e})") from None
     try:

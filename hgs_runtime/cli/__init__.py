@@ -33,6 +33,7 @@ from typing import NoReturn
 
 from .. import __version__, _accel
 from ..configuration.settings import ConfigError
+from ..files import read_once
 from ..recording.crashtrace import trace_to_stderr
 from ..live.adapters import BusOpenError
 from ..logs import configure
@@ -142,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     configure(getattr(args, "log_format", "console"), getattr(args, "log_level", "info"))
     trace_to_stderr()  # a crash leaves a trace (a trial's shell puts it into the trial's folder)
     try:
-        return COMMANDS[args.command](args)
+        with read_once():  # every input file read from disk once (hgs_runtime.files)
+            return COMMANDS[args.command](args)
     except ConfigError as e:
         print(f"hgs: config error: {e}", file=sys.stderr)
         return EXIT_CONFIG

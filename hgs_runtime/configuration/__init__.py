@@ -6,6 +6,6 @@ what was expected); ``settings`` is the config schema, presets and ``--set`` ove
 ``params`` turns a loaded config into the step's parameters (DBC, course, presets, the command
 signal's checks: :func:`~.params.build_params`).
 
-May import: ``core``, ``protocol``, ``course``, ``logs``; never a shell (live, sim, replay,
+May import: ``core``, ``protocol``, ``course``, ``files``, ``logs``; never a shell (live, sim, replay,
 commission, cli).
 """

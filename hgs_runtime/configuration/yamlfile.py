@@ -44,6 +44,8 @@ from typing import Any, ClassVar, Iterable, Mapping, Self
 
 import yaml
 
+from ..files import file_text
+
 
 class _Nothing:
     """The "no value given" marker (a value of None is null)."""
@@ -244,7 +246,7 @@ def read_yaml(path: str | Path, error: ErrorType = ConfigError) -> Any:
     """The value of a YAML file (None for an empty one)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = file_text(path)
     except FileNotFoundError:
         raise error(path, "", "an existing file", Description("file not found")) from None
     except UnicodeDecodeError as e:

@@ -16,7 +16,7 @@ The pieces, the locator and the geometry are compiled with mypyc in the compiled
 (docs/development.md#compiled-build), so the projections of a control step run as native code;
 ``HGS_PURE_PYTHON=1`` runs the same source as Python. Loading is never compiled.
 
-May import: ``core`` (its conventions).
+May import: ``core`` (its conventions), ``files`` (CSV files read once).
 
 Still to move out: the YAML and CSV reading (``loading``, ``csvfile`` and the checks' error class) into ``configuration``.
 """

@@ -9,19 +9,23 @@ and infinities are refused). At least two distinct points.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import IO, Any
 
 from ..configuration.yamlfile import Description, number_in_text
+from ..files import file_text
 from .validation import CourseError
 
 
 def _open(path: Path) -> IO[str]:
     try:
-        return path.open(newline="", encoding="utf-8")
+        return io.StringIO(file_text(path), newline="")
     except FileNotFoundError:
         raise CourseError(path, "", problem="file not found") from None
+    except UnicodeDecodeError as e:
+        raise CourseError(path, "", problem=f"not UTF-8 text ({e.reason})") from None
     except OSError as e:
         raise CourseError(path, "", problem=f"cannot read file ({e.strerror})") from None
 

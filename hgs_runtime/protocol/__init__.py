@@ -24,7 +24,7 @@ One job per module:
 * :mod:`.datagrams` — the network feed's datagrams (vehicle state, experiment host's control) as
   fixed little-endian records, checked like frames (the sockets are :mod:`hgs_runtime.netfeed`).
 
-May import: ``core`` (frames, conventions), ``_codecs``.
+May import: ``core`` (frames, conventions), ``_codecs``, ``files`` (DBC files read once).
 
 Still to move out: the integrity schemes' YAML parser (``schemes``) into ``configuration``.
 """

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+from ..files import file_text
 from .errors import ProtocolError
 
 # a comment statement cantools reads: general, or about a node, an environment variable,
@@ -103,7 +104,7 @@ def _flag_ids(text: str, ids: set[int]) -> str:
 
 def _read_source(path: Path, key: str) -> _Source:
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        text = file_text(path, errors="replace")
     except OSError as e:
         raise ProtocolError(key, "a readable DBC file", f"{path}: {e.strerror or e}") from None
     warnings: list[str] = []

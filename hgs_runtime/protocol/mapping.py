@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
+from ..files import file_text
 from .codegen import Check, Encode, generate_codec
 from .errors import ProtocolError
 from .fields import Field, any_big_endian, compile_field
@@ -121,9 +122,10 @@ class Protocol:
 
 
 def load_dbc(path: str):
+    """A DBC file (its text read once per start-up: :mod:`hgs_runtime.files`), strictly parsed."""
     import cantools
 
-    return cantools.database.load_file(path, strict=True)
+    return cantools.database.load_string(file_text(path), database_format="dbc", strict=True)
 
 
 # ---------------------------------------------------------------------------

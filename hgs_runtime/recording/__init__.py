@@ -4,5 +4,5 @@
 ``crashtrace`` routes ``faulthandler`` into the folder and names a death in its manifest when
 the trial is next read.
 
-May import: ``core``, ``protocol``, ``configuration``, ``logs``, the package's ``__version__``.
+May import: ``core``, ``protocol``, ``configuration``, ``files``, ``logs``, the package's ``__version__``.
 """

@@ -22,6 +22,8 @@ import sys
 from pathlib import Path
 from typing import IO
 
+from ..files import file_text
+
 __all__ = ["CRASH_TRACE", "CrashTrace", "death_line", "notice_death", "trace_to_stderr"]
 
 CRASH_TRACE = "crash-trace.txt"
@@ -110,7 +112,7 @@ def notice_death(folder: str | Path) -> str | None:
         return None
     man_path = folder / "manifest.json"
     try:
-        manifest = json.loads(man_path.read_text())
+        manifest = json.loads(file_text(man_path))
     except (OSError, ValueError):
         return line
     if not isinstance(manifest, dict) or manifest.get("died"):

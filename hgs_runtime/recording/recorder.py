@@ -54,6 +54,7 @@ import can
 import yaml
 
 from .. import __version__
+from ..files import file_bytes, file_text
 from ..core.frames import is_fd_payload
 from ..logs import add_sink, cycle_fields, event_record, remove_sink
 from ..core.step import RECORD_FIELDS, CycleRecord
@@ -142,11 +143,7 @@ def sha256_file(path: str | Path | None) -> str | None:
     if path is None:
         return None
     try:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-        return h.hexdigest()
+        return hashlib.sha256(file_bytes(path)).hexdigest()  # the bytes the start-up read
     except OSError:
         return None
 
@@ -407,7 +404,7 @@ def frames_file(folder: str | Path) -> Path | None:
     man = folder / "manifest.json"
     if man.exists():
         try:
-            name = json.loads(man.read_text()).get("frames", {}).get("file")
+            name = json.loads(file_text(man)).get("frames", {}).get("file")
             if name and (folder / name).exists():
                 return folder / name
         except (ValueError, AttributeError):

@@ -18,7 +18,7 @@ One module per job:
 
 ``hgs replay`` itself is :mod:`hgs_runtime.cli.replay`.
 
-May import: ``core``, ``protocol``, ``configuration``, ``recording``, ``progress``, ``logs``.
+May import: ``core``, ``protocol``, ``configuration``, ``recording``, ``files``, ``progress``, ``logs``.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from ..files import file_text
 from .logdata import LogError
 from .logfiles import log_kind
 
@@ -57,7 +58,7 @@ def resolve_source(arg: str | Path) -> ReplaySource:
     man = None
     if trial is not None and (trial / "manifest.json").exists():
         try:
-            man = json.loads((trial / "manifest.json").read_text())
+            man = json.loads(file_text(trial / "manifest.json"))
         except ValueError:
             man = None
     return ReplaySource(fp, trial, man)
