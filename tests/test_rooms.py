@@ -78,16 +78,15 @@ def imported(path: Path) -> set[str]:
     return found
 
 
+def import_graph() -> dict[str, set[str]]:
+    """Every module of the package (``""`` for its ``__init__``) and the modules it imports."""
+    return {module_name(path)[0]: imported(path) for path in PKG.rglob("*.py")}
+
+
 def edges() -> set[tuple[str, str]]:
     """(module, imported module) for every import across two rooms."""
-    found = set()
-    for path in PKG.rglob("*.py"):
-        name, _ = module_name(path)
-        for target in imported(path):
-            target = target.removesuffix(".__version__") if target.endswith("__version__") else target
-            if room(name) != room(target):
-                found.add((name or "__init__", target))
-    return found
+    return {(name or "__init__", target) for name, targets in import_graph().items() for target in targets
+            if room(name) != room(target)}
 
 
 def test_every_import_across_rooms_is_allowed():
@@ -99,10 +98,7 @@ def test_every_import_across_rooms_is_allowed():
 
 def test_the_core_reaches_no_configuration_but_what_is_named_to_move():
     """Nothing the core imports, directly or through protocol and course, reads configuration."""
-    graph: dict[str, set[str]] = {}
-    for path in PKG.rglob("*.py"):
-        name, _ = module_name(path)
-        graph[name] = imported(path)
+    graph = import_graph()
     reached, todo = set(), [m for m in graph if room(m) == "core"]
     while todo:
         module = todo.pop()

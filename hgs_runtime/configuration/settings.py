@@ -570,10 +570,10 @@ def load_config(
     path = Path(path) if path is not None else config_dir() / "default.yaml"
     folder = path.resolve().parent
     raw = read_with_base(path) if data is None else _absolutise(data, folder)
-    origin: tuple[str | Path, str] = ("command line", "--preset")  # where the preset's name came from
-    if preset is None:
-        origin = ("--set", "preset")
+    from_option = preset is not None
     preset, parsed = _split_overrides(overrides, preset)
+    # where the preset's name came from, as its errors name it
+    origin: tuple[str | Path, str] = ("command line", "--preset") if from_option else ("--set", "preset")
     if not preset:
         preset = raw.get("preset")
         origin = (_key_origin(path, "preset") if data is None else path, "preset")

@@ -93,32 +93,31 @@ def _trace_of(folder: Path) -> tuple[Path, str] | None:
     return (path, first) if first else None
 
 
+def _said(folder: str | Path, path: Path, first: str) -> str:
+    return f"{folder}: the process writing this trial died ({first}); its trace is in {path}"
+
+
 def death_line(folder: str | Path) -> str | None:
     """One line saying the process writing ``folder`` died, naming the trace file; None if it did not."""
     found = _trace_of(Path(folder))
-    if found is None:
-        return None
-    path, first = found
-    return f"{folder}: the process writing this trial died ({first}); its trace is in {path}"
+    return _said(folder, *found) if found is not None else None
 
 
 def notice_death(folder: str | Path) -> str | None:
     """:func:`death_line`, and the death recorded in the folder's manifest (``died``) if it is not yet.
 
     The manifest is rewritten atomically; a folder that cannot be written is only reported."""
-    folder = Path(folder)
-    line = death_line(folder)
-    if line is None:
+    found = _trace_of(Path(folder))
+    if found is None:
         return None
-    man_path = folder / "manifest.json"
+    line = _said(folder, *found)
+    man_path = Path(folder) / "manifest.json"
     try:
         manifest = json.loads(file_text(man_path))
     except (OSError, ValueError):
         return line
     if not isinstance(manifest, dict) or manifest.get("died"):
         return line
-    found = _trace_of(folder)
-    assert found is not None
     manifest["complete"] = False
     manifest["died"] = {"trace_file": CRASH_TRACE, "fatal": found[1],
                         "noticed_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
