@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.core.conventions import KMH
 from hgs_runtime.configuration.params import build_params
@@ -94,7 +95,7 @@ class Run:
 def chapter4_run(condition: str, preset: str, pulse: bool) -> Run:
     cfg = load_config(None, preset, ["course=chapter4"])
     params = build_params(cfg)
-    node = build_node(cfg, params, condition=condition, pulse=pulse)
+    node = build_node(start_up(cfg, simulated=True, params=params), condition=condition, pulse=pulse)
     res = simulate(params, node)
     recs = res.records
     curves = [s for s in params.course.sections() if s.kind == "curve"]
@@ -255,7 +256,7 @@ def test_larger_a3_improves_low_visibility_curve_following(tmp_path):
         p.write_text(src.replace(block, block.replace("a3: 0.3", f"a3: {a3}")))
         cfg = load_config(None, "manual", ["course=chapter4", f"sim.driver={p}"])
         params = build_params(cfg)
-        res = simulate(params, build_node(cfg, params, condition="low_visibility"))
+        res = simulate(params, build_node(start_up(cfg, simulated=True, params=params), condition="low_visibility"))
         c = next(s for s in params.course.sections() if s.kind == "curve")
         maxima.append(max(abs(o) for r, o in zip(res.records, res.true_offsets)
                           if c.start_s + JUNCTION_MARGIN_M <= r.station_m < c.end_s - JUNCTION_MARGIN_M))
@@ -318,7 +319,7 @@ def test_true_offsets_are_the_plant_positions_projected_on_the_course():
     observer records."""
     cfg = load_config(None, "hg-normal", ["course=chapter4"])
     params = build_params(cfg)
-    node = build_node(cfg, params, condition="low-visibility")
+    node = build_node(start_up(cfg, simulated=True, params=params), condition="low-visibility")
     xy = []
     res = simulate(params, node, duration_s=70.0,
                    observe=lambda k, n: xy.append((n.plant.state.x, n.plant.state.y)))
@@ -336,14 +337,14 @@ def test_node_starts_at_the_course_speed(tmp_path):
     cfg = load_config(None, "manual", [f"course={course}"])
     params = build_params(cfg)
     assert params.course.speed == pytest.approx(40 * KMH)
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     assert node.plant.state.speed == pytest.approx(40 * KMH)
     # without speed_kmh the plant's nominal speed (config/plant.yaml, 60 km/h) is used
     course.write_text("lane_width_m: 3.5\nsegments:\n  - {type: straight, length_m: 500}\n")
     cfg = load_config(None, "manual", [f"course={course}"])
     params = build_params(cfg)
     assert params.course.speed is None
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     assert node.plant.state.speed == pytest.approx(node.plant.params.speed)
     assert node.plant.state.speed == pytest.approx(60 * KMH)
 
@@ -386,7 +387,7 @@ def steady_run(tmp_path: Path, radius: float, turn: str, speed_kmh: float) -> di
     )
     cfg = load_config(None, "automated", [f"course={path}"])
     params = build_params(cfg)
-    node = build_node(cfg, params, condition="hands_off")
+    node = build_node(start_up(cfg, simulated=True, params=params), condition="hands_off")
     assert node.driver.hands_off
     v = speed_kmh * KMH
     assert node.plant.state.speed == pytest.approx(v)  # the course's speed_kmh

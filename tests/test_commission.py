@@ -20,6 +20,7 @@ import can
 import pytest
 from structlog.testing import capture_logs
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.live import session
 from hgs_runtime.core.checker import Violation, check_command
 from hgs_runtime.commission import commissioning_warning, config_hash, passed_report
@@ -64,7 +65,7 @@ def setup():
 
 def motor_torque_after(setup, *injections, torque=1.0, cycles=60):
     cfg, params = setup
-    node = build_node(cfg, params, injections=list(injections))
+    node = build_node(start_up(cfg, simulated=True, params=params), injections=list(injections))
     c = params.protocol.command
     for k in range(cycles):
         t = k * PERIOD
@@ -92,7 +93,7 @@ def test_torque_scale_applies_the_scaled_command(setup, value, expected):
 
 def test_command_latency_holds_each_command_back(setup):
     cfg, params = setup
-    node = build_node(cfg, params, injections=[Injection("command-latency", 0.0)])
+    node = build_node(start_up(cfg, simulated=True, params=params), injections=[Injection("command-latency", 0.0)])
     c = params.protocol.command
     node.receive(c.frame_id, command_payload(c, 1.0, True, 0), 8, 0.0)
     assert node.applied_command(0.039) == (0.0, False)  # nothing yet: the 40 ms have not passed
@@ -107,7 +108,7 @@ def test_command_latency_holds_each_command_back(setup):
 
 def test_driver_turn_holds_the_wheel_and_turns_it_left(setup):
     cfg, params = setup
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     node.inject(Injection("driver-turn", 0.1, 0.5, 1.0))
     for k in range(60):
         node.frames(k * PERIOD)
@@ -288,7 +289,7 @@ def emulated_link(injections=()):
     """The routine's link, started, against the embedded emulator with the hands-off driver."""
     cfg = make_config(new_channel(), "sim.condition=hands-off")
     params = build_params(cfg)
-    emu = start_embedded_emulator(cfg, params, injections=list(injections), condition="hands-off")
+    emu = start_embedded_emulator(start_up(cfg, simulated=True, params=params), injections=list(injections), condition="hands-off")
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
     link = commission_link(bus, params).start()
     try:
@@ -415,7 +416,7 @@ def test_hgs_run_on_a_real_bus_warns_when_the_unit_is_not_commissioned(monkeypat
 
     monkeypatch.setattr(session, "open_bus", no_bus)
     with capture_logs() as logs, pytest.raises(Opened):
-        session.run_live(cfg, build_params(cfg), 1.0)
+        session.run_live(start_up(cfg), 1.0)
     warned = [e for e in logs if e["event"] == "unit_not_commissioned"]
     assert warned and warned[0]["config_hash"] == config_hash(cfg) and warned[0]["unit"] == "reference"
 
@@ -495,7 +496,7 @@ def test_commission_fails_against_a_faulty_unit_with_a_lifecycle(tmp_path, fault
 def test_nothing_is_applied_unless_the_operator_confirms_hands_off(tmp_path):
     cfg = make_config(new_channel())
     console = ConsoleOperator(yes=False, say=lambda _t: None, stdin=io.StringIO("n\n"))
-    outcome = run_commission(cfg, build_params(cfg), console, root=tmp_path)
+    outcome = run_commission(start_up(cfg, simulated=True), console, root=tmp_path)
     assert not outcome.passed
     assert outcome.report["stopped"] == "the operator did not confirm that the wheel is free"
     assert outcome.report["commands"]["max_abs_nm"] == 0.0

@@ -24,6 +24,7 @@ from pathlib import Path
 from hgs_runtime import _accel
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.configuration.params import build_params
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.sim.node import Injection, build_node
 from hgs_runtime.sim.lockstep import simulate, summarize
 from hgs_runtime.recording.recorder import record_sim
@@ -39,7 +40,7 @@ out = {"variant": _accel.variant()}
 cfg = load_config(None, None, ["sim.pulse=true"])
 params = build_params(cfg)
 inj = [Injection.parse(s) for s in ("crc@3:0.5", "flood@4:0.2:30", "turn-signal@6:1", "unit-fault@9:0.3")]
-node = build_node(cfg, params, condition="low-visibility", injections=inj)
+node = build_node(start_up(cfg, simulated=True, params=params), condition="low-visibility", injections=inj)
 res = simulate(params, node, duration_s=12.0, keep_frames=True)
 out["records"] = digest([tuple((type(v).__name__, repr(v)) for v in r) for r in res.records])
 out["frames"] = digest(res.frames)

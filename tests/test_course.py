@@ -19,8 +19,8 @@ from hgs_runtime.course import (
     CourseStatus,
     Projection,
     Straight,
-    load_course,
 )
+from hgs_runtime.configuration.course_file import load_course
 from hgs_runtime._accel import pure_python_only
 
 COURSES = Path(__file__).resolve().parents[1] / "config" / "courses"

@@ -11,7 +11,7 @@ import cantools
 import pytest
 
 from hgs_runtime.protocol import ProtocolError
-from hgs_runtime.protocol.dbcload import load_dbcs, signal_bits
+from hgs_runtime.configuration.dbc_files import load_dbcs, signal_bits
 
 REPO = Path(__file__).resolve().parents[1]
 UNITS = REPO / "dbc" / "units"

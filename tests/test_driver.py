@@ -9,16 +9,17 @@ import pytest
 import yaml
 
 from hgs_runtime.core.conventions import heading_error, lateral_error_from_offset
-from hgs_runtime.sim.driver import (
+from hgs_runtime.configuration.simfiles import (
     ConditionParams,
-    Driver,
     DriverConfigError,
     DriverParams,
     PulseParams,
     load_driver_params,
+    load_plant_params,
 )
-from hgs_runtime.sim.plant import Plant, load_plant_params, steady_state_cornering
-from hgs_runtime.configuration.yamlfile import ConfigError
+from hgs_runtime.sim.driver import Driver
+from hgs_runtime.sim.plant import Plant, steady_state_cornering
+from hgs_runtime.values import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "driver.yaml"

@@ -25,6 +25,7 @@ import time
 import can
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.emulator import Emulator
@@ -148,7 +149,7 @@ class EmuRig:
         self.cfg = make_config(self.channel)
         self.params = build_params(self.cfg)
         self.proto = self.params.protocol
-        self.node = build_node(self.cfg, self.params, injections=[Injection.parse(s) for s in injections])
+        self.node = build_node(start_up(self.cfg, simulated=True, params=self.params), injections=[Injection.parse(s) for s in injections])
         # what the node generates each cycle, with its own time: (t, time.time(), frames)
         self.generated: list[tuple[float, float, list]] = []
         self.obs = Observer(self.channel)
@@ -381,7 +382,7 @@ def test_the_plant_is_advanced_over_skipped_cycles():
     channel = new_channel()
     cfg = make_config(channel)
     params = build_params(cfg)
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     bus = virtual_bus(channel)
     offset = [0.0]
     emu: list[Emulator] = []
@@ -601,7 +602,7 @@ def test_fault_injection_parse():
 
 def make_node(setup, *injections):
     cfg, params = setup
-    return build_node(cfg, params, injections=[Injection.parse(s) for s in injections]), params.protocol.command
+    return build_node(start_up(cfg, simulated=True, params=params), injections=[Injection.parse(s) for s in injections]), params.protocol.command
 
 
 def test_node_times_out_50_ms_after_the_last_valid_command(setup):
@@ -622,7 +623,7 @@ def test_node_times_out_50_ms_after_the_last_valid_command(setup):
 def test_node_timeout_comes_from_the_config():
     cfg = make_config("unused", "sim.unit_command_timeout_s=0.1")
     params = build_params(cfg)
-    node, c = build_node(cfg, params), params.protocol.command
+    node, c = build_node(start_up(cfg, simulated=True, params=params)), params.protocol.command
     assert node.command_timeout_s == 0.1
     node.receive(c.frame_id, command_payload(c, 2.0, True, 0), 8, 0.0)
     for k in range(0, 13):  # up to 12 periods = 100 ms: still applied
@@ -722,7 +723,7 @@ def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():
     cfg = make_config(channel)
     params = build_params(cfg)
     wakes: list[float] = []
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     # the emulator's cycle time on its clock, when it generates its frames
     tapped = FramesTap(node, lambda t, out: wakes.append(time.perf_counter()))
     bus = virtual_bus(channel)

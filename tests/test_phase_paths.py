@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.core.command import CommandLayout, encode_command, encode_extras, read_back, zero_frame_reads_back
 from hgs_runtime.configuration.settings import config_dir, load_config
 from hgs_runtime.configuration.params import build_params
@@ -154,7 +155,7 @@ def test_a_steering_feed_of_two_messages_has_no_sample_until_both_have_sent():
     one (honda-lkas without STEERING_SENSORS: never a steering sample, the feed goes stale)."""
     from test_units import _step_frames, build_node
     cfg, params = build_params_of("honda-lkas")
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     sensors = params.protocol.steering_parts[1].frame_id
 
     def frames(k):

@@ -11,16 +11,8 @@ import yaml
 
 from hgs_runtime.configuration.settings import ConfigError
 from hgs_runtime.core.conventions import DEG, KMH
-from hgs_runtime.sim.plant import (
-    MIN_SPEED,
-    NOMINAL_DT,
-    Plant,
-    PlantConfigError,
-    PlantParams,
-    load_plant_params,
-    quantize,
-    steady_state_cornering,
-)
+from hgs_runtime.configuration.simfiles import MIN_SPEED, PlantConfigError, PlantParams, load_plant_params
+from hgs_runtime.sim.plant import NOMINAL_DT, Plant, quantize, steady_state_cornering
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "plant.yaml"
 DT = NOMINAL_DT

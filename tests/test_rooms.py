@@ -18,7 +18,8 @@ def room(module: str) -> str:
 
 
 # the top-level modules, which have no __init__ to say it: room -> the rooms it may import
-TOP_LEVEL = {"logs": set(), "progress": set(), "files": set(), "_accel": {"core"}, "_codecs": {"protocol"}, "__init__": {"_accel"}}
+TOP_LEVEL = {"logs": set(), "progress": set(), "files": set(), "values": set(), "_accel": {"core"}, "_codecs": {"protocol"},
+             "__init__": {"_accel"}}
 
 
 def may_import(package: Path) -> set[str] | None:
@@ -33,21 +34,6 @@ def may_import(package: Path) -> set[str] | None:
 
 
 ALLOWED = {**TOP_LEVEL, **{init.parent.name: may_import(init.parent) for init in PKG.glob("*/__init__.py")}}
-
-# Imports that break the rule "the core never reads configuration" (nor does what the core imports
-# from protocol and course), or the direction of a room, and must move out: the YAML parsers of the
-# integrity schemes and the course files into configuration; the list
-# of CAN interfaces a config may name out of the live shell. The test fails on a new one, and on an
-# entry that no longer exists (delete it then).
-TO_MOVE = {
-    ("protocol.schemes", "configuration.yamlfile"),
-    ("course.geometry", "configuration.yamlfile"),
-    ("course.validation", "configuration.yamlfile"),
-    ("course.loading", "configuration.yamlfile"),
-    ("course.csvfile", "configuration.yamlfile"),
-    ("configuration.settings", "live.adapters"),
-}
-
 
 def module_name(path: Path) -> tuple[str, bool]:
     parts = list(path.relative_to(PKG).with_suffix("").parts)
@@ -90,28 +76,48 @@ def edges() -> set[tuple[str, str]]:
 
 
 def test_every_import_across_rooms_is_allowed():
-    wrong = sorted((a, b) for a, b in edges()
-                   if ALLOWED[room(a)] is not None and room(b) not in ALLOWED[room(a)] and (a, b) not in TO_MOVE)
+    wrong = sorted((a, b) for a, b in edges() if ALLOWED[room(a)] is not None and room(b) not in ALLOWED[room(a)])
     assert wrong == [], "imports across rooms that the room map does not allow:\n" + "\n".join(
         f"  {a} -> {b}" for a, b in wrong)
 
 
-def test_the_core_reaches_no_configuration_but_what_is_named_to_move():
-    """Nothing the core imports, directly or through protocol and course, reads configuration."""
-    graph = import_graph()
+# the rooms that read files, or whose modules do: what the core must never reach
+READERS = {"configuration", "files"}
+
+
+def reached_from_core(graph: dict[str, set[str]]) -> set[str]:
+    """Every module the core's modules import, directly or through the rooms they import."""
     reached, todo = set(), [m for m in graph if room(m) == "core"]
     while todo:
         module = todo.pop()
-        if module in reached:
-            continue
-        reached.add(module)
-        todo.extend(t for t in graph.get(module, ()) if room(t) in ("core", "protocol", "course", "_codecs"))
-    into_configuration = {(a, b) for a in reached for b in graph.get(a, ()) if room(b) == "configuration"}
-    assert into_configuration <= TO_MOVE, sorted(into_configuration - TO_MOVE)
+        if module not in reached:
+            reached.add(module)
+            todo.extend(graph.get(module, ()))
+    return reached
 
 
-def test_the_list_of_imports_to_move_is_current():
-    assert TO_MOVE <= edges(), f"moved out already (delete from TO_MOVE): {sorted(TO_MOVE - edges())}"
+READING = ("open(", "read_text(", "read_bytes(", "file_text(", "file_bytes(", "import yaml")
+
+
+def reads_files(module: str) -> bool:
+    """Whether a module's source opens, reads or parses a file itself (the calls that do)."""
+    path = PKG.joinpath(*module.split("."))
+    source = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+    text = source.read_text(encoding="utf-8") if source.is_file() else ""
+    return any(word in text for word in READING)
+
+
+def test_the_core_reads_no_file_nor_reaches_a_module_that_does():
+    """Nothing the core imports, directly or through protocol, course and values, reads a file
+    or imports the configuration (which reads them)."""
+    reached = reached_from_core(import_graph())
+    assert {room(m) for m in reached} <= {"core", "protocol", "course", "values", "_codecs"}, sorted(reached)
+    assert sorted(m for m in reached if room(m) in READERS or reads_files(m)) == []
+
+
+def test_the_reading_scan_sees_the_modules_that_read():
+    assert reads_files("configuration.yamlfile") and reads_files("configuration.dbc_files") and reads_files("files")
+    assert not reads_files("core.step") and not reads_files("values")
 
 
 def test_every_room_is_in_the_map_and_says_what_lives_there():

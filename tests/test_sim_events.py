@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from clikit import hgs
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.recording.recorder import record_sim
 from hgs_runtime.configuration.params import build_params
@@ -43,7 +44,7 @@ def _step_events(events: list[dict]) -> list[dict]:
 def test_a_simulated_fault_is_in_the_trial_with_its_cycle_and_time(tmp_path):
     cfg = load_config(None, None, ["sim.pulse=false"])
     params = build_params(cfg)
-    node = build_node(cfg, params, injections=[Injection.parse("drop-steering@2:0.5")])
+    node = build_node(start_up(cfg, simulated=True, params=params), injections=[Injection.parse("drop-steering@2:0.5")])
     res = simulate(params, node, duration_s=3.0, keep_frames=True)
     folder = tmp_path / "trial"
     manifest = record_sim(folder, cfg, params, res, argv=["test"], start_time=START)

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.live.loop import LiveLoop, open_bus
 from hgs_runtime.recording.recorder import Recording
@@ -42,7 +43,7 @@ def udp_config(*overrides: str):
 def test_udp_fed_demo_guides_and_its_trial_replays_bit_identically(tmp_path):
     cfg = udp_config()
     params = build_params(cfg)
-    summary = run_live(cfg, params, 4.0, recording=Recording(tmp_path / "trial", argv=["test"]))
+    summary = run_live(start_up(cfg, params=params), 4.0, recording=Recording(tmp_path / "trial", argv=["test"]))
     assert summary["cycles_by_state"].get("ACTIVE", 0) > 200
     assert summary["peak_guidance_torque_nm"] >= 0.0 and summary["rejected_by_reason"] == {}
     assert summary["udp_datagrams"] > 400 and summary["udp_foreign_datagrams"] == 0
@@ -112,7 +113,7 @@ def test_a_foreign_flood_cannot_move_the_vehicle_the_runtime_sees():
     offsets: list = []
     th.start()
     try:
-        summary = run_live(cfg, params, 3.0, on_cycle=lambda rec, *_: offsets.append(rec.lateral_offset_m))
+        summary = run_live(start_up(cfg, params=params), 3.0, on_cycle=lambda rec, *_: offsets.append(rec.lateral_offset_m))
     finally:
         stop.set()
         th.join(5.0)
@@ -126,7 +127,7 @@ def test_a_simulator_that_stops_sending_faults_and_cuts_the_torque():
     cfg = udp_config()
     params = build_params(cfg)
     udp = open_udp_source(cfg)
-    emulator = start_embedded_emulator(cfg, params, injections=[Injection.parse("drop-vehicle@2:0.5")])
+    emulator = start_embedded_emulator(start_up(cfg, simulated=True, params=params), injections=[Injection.parse("drop-vehicle@2:0.5")])
     bus = open_bus(cfg.bus, params.protocol)
     records: list = []
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, udp=udp,
@@ -212,7 +213,7 @@ def test_control_over_udp_withdraws_the_request_and_marks_the_trial():
             seen.append((rec, out.events))
             looping.set()
 
-        summary = run_live(cfg, params, 3.5, on_cycle=on_cycle)
+        summary = run_live(start_up(cfg, params=params), 3.5, on_cycle=on_cycle)
     finally:
         stop.set()
         th.join(2.0)

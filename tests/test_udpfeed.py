@@ -11,6 +11,7 @@ import struct
 
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import ConfigError, load_config
 from hgs_runtime.core.feeds import sequence_step
 from hgs_runtime.protocol import RejectReason
@@ -479,7 +480,7 @@ def test_rejected_records_are_in_the_replay_report(tmp_path):
 
     cfg = load_config(overrides=["vehicle_feed=udp"])
     params = build_params(cfg)
-    node = build_node(cfg, params, injections=[Injection.parse("vehicle-crc@3:0.02")])
+    node = build_node(start_up(cfg, simulated=True, params=params), injections=[Injection.parse("vehicle-crc@3:0.02")])
     res = simulate(params, node, 5.0, keep_frames=True)
     record_sim(tmp_path, cfg, params, res, argv=["test"])
     rep = replay(params, read_log(tmp_path / "frames.blf")).report

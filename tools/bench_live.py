@@ -32,6 +32,7 @@ import sys
 import time
 import uuid
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime import _accel
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.live.loop import LiveLoop, apply_realtime, open_bus, undo_realtime
@@ -53,7 +54,7 @@ def pct(values, q):
 def bench_step(seconds: float = 60.0) -> dict:
     cfg = load_config(None, None, ["sim.pulse=true"])
     params = build_params(cfg)
-    node = build_node(cfg, params, condition="low-visibility")
+    node = build_node(start_up(cfg, simulated=True, params=params), condition="low-visibility")
     res = simulate(params, node, duration_s=seconds, keep_frames=True)
     T = params.period
     per_cycle: dict[int, list] = {}
@@ -169,7 +170,7 @@ def live_variant(duration: float, spin_s: float, fifo: bool) -> dict:
                  f"live.sched_fifo_priority={40 if fifo else 'null'}"]  # 40: the default
     cfg = load_config(None, None, overrides)
     params = build_params(cfg)
-    emu = start_embedded_emulator(cfg, params)
+    emu = start_embedded_emulator(start_up(cfg, simulated=True, params=params))
     bus = open_bus(cfg.bus, params.protocol)
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s)
     metrics = RunMetrics()

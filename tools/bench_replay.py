@@ -45,6 +45,7 @@ if str(REPO) not in sys.path:
 
 import can  # noqa: E402
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import load_config  # noqa: E402
 from hgs_runtime.configuration.params import build_params  # noqa: E402
 from benchrecord import add_record_option, run_recorded  # noqa: E402  (tools/, the script's folder)
@@ -62,7 +63,7 @@ def make_log(folder: Path, duration_s: float) -> tuple[Path, float, int]:
 
     cfg = load_config(None, None, ["course=study3"])
     params = build_params(cfg)
-    node = build_node(cfg, params)
+    node = build_node(start_up(cfg, simulated=True, params=params))
     t0 = time.perf_counter()
     res = simulate(params, node, duration_s, keep_frames=True, progress=Progress(1.0, "simulate study3"))
     t_sim = time.perf_counter() - t0
@@ -120,7 +121,7 @@ def bench_live(duration_s: float, with_recorder: bool, folder: Path) -> dict:
 
     cfg = load_config(None, None, [f"bus.channel=bench-{uuid.uuid4().hex[:8]}"])
     params = build_params(cfg)
-    emu = start_embedded_emulator(cfg, params)
+    emu = start_embedded_emulator(start_up(cfg, simulated=True, params=params))
     bus = open_bus(cfg.bus, params.protocol)
     rec = TrialRecorder(folder, cfg, kind="run", argv=["tools/bench_replay.py"]).start() if with_recorder else None
     loop = LiveLoop(params, bus, cfg.live, cfg.watchdog.late_threshold_s, on_cycle=rec.on_cycle if rec else None)

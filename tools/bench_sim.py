@@ -47,6 +47,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime import _accel  # noqa: E402
 from hgs_runtime.configuration.settings import load_config  # noqa: E402
 from hgs_runtime.configuration.params import build_params  # noqa: E402
@@ -175,7 +176,7 @@ def bench_course(course: str, duration_s: float | None, args, clock_cost: float)
     overrides = [f"course={course}"] + list(args.overrides)
     cfg = load_config(args.config, args.preset, overrides)
     params = build_params(cfg)
-    node = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
+    node = build_node(start_up(cfg, simulated=True, params=params), condition=args.condition, pulse=args.pulse or None)
     notes = []
     nominal = params.course.speed
     got = node.plant.state.speed
@@ -201,7 +202,7 @@ def bench_course(course: str, duration_s: float | None, args, clock_cost: float)
     sim = n * params.period
     us = 1e6 / max(n, 1)
     # the split, from a second run on a fresh node
-    node2 = build_node(cfg, params, condition=args.condition, pulse=args.pulse or None)
+    node2 = build_node(start_up(cfg, simulated=True, params=params), condition=args.condition, pulse=args.pulse or None)
     node2.plant.set_speed(speed)
     sp = split_run(params, node2, min(sim, args.split_s))
     per = 1e6 / max(sp["cycles"], 1)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import can
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime import _accel
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.core.feeds import drain, initial_feeds
@@ -61,7 +62,7 @@ class DrainRig:
         self.feed = feed
         self.cfg = config(feed, free_udp_port())
         self.params = build_params(self.cfg)
-        self.node = build_node(self.cfg, self.params)
+        self.node = build_node(start_up(self.cfg, simulated=True, params=self.params))
         self.bus = can.Bus(interface="virtual", channel=self.cfg.bus.channel, receive_own_messages=False)
         self.peer = can.Bus(interface="virtual", channel=self.cfg.bus.channel, receive_own_messages=False)
         self.udp = open_udp_source(self.cfg)
@@ -137,7 +138,7 @@ def bench_live(duration: float, rounds: int) -> dict:
     for _ in range(rounds):
         for feed in runs:
             cfg = config(feed, free_udp_port())
-            s = run_live(cfg, build_params(cfg), duration)
+            s = run_live(start_up(cfg), duration)
             runs[feed].append(s)
     out = {}
     for feed, ss in runs.items():

@@ -6,7 +6,7 @@ import json
 import sys
 
 from ..configuration.settings import ConfigError, load_config
-from ..configuration.params import build_params
+from ..configuration.startup import start_up
 from ..sim.node import Injection
 from .emulate import parse_injections
 
@@ -25,10 +25,10 @@ def run_cli(args) -> int:
     from ..commission.routine import run_commission
 
     cfg = load_config(args.config, args.preset, args.overrides)
-    params = build_params(cfg)
+    boot = start_up(cfg, simulated=True)
     injections = emulated_injections(args.inject, cfg.sim.emulate)
     console = ConsoleOperator(yes=args.yes)
-    outcome = run_commission(cfg, params, console, injections=injections, root=args.dir)
+    outcome = run_commission(boot, console, injections=injections, root=args.dir)
     report = outcome.report
     if args.json:
         print(json.dumps({**report, "folder": str(outcome.folder)}))

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 from ..configuration.settings import load_config, to_yaml
 from ..protocol import MESSAGE_HEADER, describe, describe_messages
-from ..configuration.params import build_params, load_unit_profile
+from ..configuration.startup import StartUp, start_up
 from ..configuration.profiles import profile_warnings
 
 DBC_HEADER = ("group", "message", "id", "logical", "signal", "bits", "SI/raw", "integrity")
 
 
-def unit_lines(cfg, params) -> list[str]:
+def unit_lines(boot: StartUp) -> list[str]:
     """The unit profile, its warnings and its messages (one row each), as lines."""
-    profile = load_unit_profile(cfg)
-    proto = params.protocol
+    cfg, profile, proto = boot.config, boot.profile, boot.params.protocol
     lines = []
     if profile is not None:
         lines.append(f"unit: {profile.name} ({profile.path})" + (f": {profile.description}"
@@ -28,9 +27,9 @@ def unit_lines(cfg, params) -> list[str]:
 
 def check_config_cli(args) -> int:
     cfg = load_config(args.file, args.preset, args.overrides)
-    params = build_params(cfg)  # DBC mapping, course, presets
+    boot = start_up(cfg)  # DBC mapping, course, presets (and plant and driver with sim.emulate)
     print(f"# {cfg.source}: valid" + (f" (preset {cfg.preset})" if cfg.preset else ""))
-    for line in unit_lines(cfg, params):
+    for line in unit_lines(boot):
         print(f"# {line}")
     print(to_yaml(cfg), end="")
     return 0
@@ -38,11 +37,11 @@ def check_config_cli(args) -> int:
 
 def dbc_cli(args) -> int:
     cfg = load_config(args.config, overrides=getattr(args, "overrides", ()) or ())
-    params = build_params(cfg)
-    proto = params.protocol
+    boot = start_up(cfg, simulated=False)
+    proto = boot.params.protocol
     print(format_columns([DBC_HEADER, *describe(proto)]))
     print()
-    print("\n".join(unit_lines(cfg, params)))
+    print("\n".join(unit_lines(boot)))
     print(f"\nDBC: {proto.dbc_path}")
     print(f"Counter: +1 mod 2^n per frame; accepted step 1..{proto.max_counter_step}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from ..configuration.settings import ConfigError, load_config
-from ..configuration.params import build_params
+from ..configuration.startup import start_up
 from ..sim.node import Injection
 from ..sim.simulate import run_emulator
 
@@ -21,9 +21,9 @@ def parse_injections(texts) -> list[Injection]:
 
 def run_cli(args) -> int:
     cfg = load_config(args.config, args.preset, args.overrides)
-    params = build_params(cfg)
+    boot = start_up(cfg, simulated=True)
     injections = parse_injections(args.inject)
-    summary = run_emulator(cfg, params, injections=injections, condition=args.condition,
+    summary = run_emulator(boot, injections=injections, condition=args.condition,
                            duration_s=args.duration)
     print(json.dumps(summary))
     return 0

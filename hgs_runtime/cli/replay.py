@@ -19,7 +19,7 @@ from ..recording.crashtrace import CrashTrace, notice_death
 from ..progress import Progress
 from ..replay import (Audit, ConfigMismatch, LogError, ReplaySource, add_config_report, audit, frames_to_play,
                       load_replay_config, play, read_log, replay, report_json, resolve_source, write_outputs)
-from ..configuration.params import build_params
+from ..configuration.startup import start_up
 
 EXIT_UNREADABLE = 1
 EXIT_MISMATCH = 2
@@ -34,7 +34,7 @@ def run_cli(args) -> int:
     if src.trial is not None and (died := notice_death(src.trial)):
         _warn(died)
     cfg, config_warnings = load_replay_config(src, args.config, args.preset, args.overrides)
-    params = build_params(cfg)
+    params = start_up(cfg, simulated=False).params
     if args.realtime:
         return _run_realtime(args, cfg, src)
     out = None if args.no_out or args.check else (Path(args.out) if args.out else _default_out(src))

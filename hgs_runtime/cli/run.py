@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..configuration.settings import load_config
-from ..configuration.params import build_params
+from ..configuration.startup import start_up
 from ..live.session import run_live
 from .recording import recording_from_args
 from .status import StatusLine, print_summary
@@ -15,10 +15,10 @@ EXIT_FAULT = 3  # the run ended in FAULT (hgs_runtime.cli's exit statuses)
 
 def run_cli(args) -> int:
     cfg = load_config(args.config, args.preset, args.overrides)
-    params = build_params(cfg)
+    boot = start_up(cfg)
     status = StatusLine(enabled=not args.no_status and not args.json)
     try:
-        summary = run_live(cfg, params, args.duration, recording=recording_from_args(args),
+        summary = run_live(boot, args.duration, recording=recording_from_args(args),
                            on_cycle=status.update)
     finally:
         status.close()

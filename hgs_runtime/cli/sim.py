@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 from ..configuration.settings import load_config
+from ..configuration.startup import start_up
 from ..progress import Progress
-from ..configuration.params import build_params
 from ..sim.simulate import run_sim
 from .recording import recording_from_args
 from .status import print_fields
@@ -17,9 +17,9 @@ def run_cli(args) -> int:
     if args.course:
         overrides.append(f"course={args.course}")
     cfg = load_config(args.config, args.preset, overrides)
-    params = build_params(cfg)
-    progress = None if args.no_progress else Progress(1.0, f"sim {params.course.name}")
-    summary = run_sim(cfg, params, condition=args.condition, pulse=args.pulse, duration_s=args.duration,
+    boot = start_up(cfg, simulated=True)
+    progress = None if args.no_progress else Progress(1.0, f"sim {boot.params.course.name}")
+    summary = run_sim(boot, condition=args.condition, pulse=args.pulse, duration_s=args.duration,
                       recording=recording_from_args(args), progress=progress)
     if args.json:
         print(json.dumps(summary))

@@ -23,7 +23,8 @@ import math
 from bisect import bisect_left
 from typing import Sequence
 
-from ..sim.plant import MIN_SPEED, Plant, PlantParams
+from ..configuration.simfiles import MIN_SPEED, PlantParams
+from ..sim.plant import Plant
 from .link import CommandRow, MessageStats, SteeringRow
 
 DEG = math.pi / 180.0

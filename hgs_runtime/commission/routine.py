@@ -25,12 +25,12 @@ import time
 from datetime import datetime, timezone
 
 from ..core.checker import Envelope
-from ..configuration.settings import resolve_sim_path
+from ..configuration.simfiles import PlantParams
+from ..configuration.startup import StartUp
 from ..live.loop import open_bus
 from ..live.session import check_emulation
 from ..sim.emulator import start_embedded_emulator
 from ..sim.node import Injection
-from ..sim.plant import load_plant_params
 from .checks import (
     Check,
     Thresholds,
@@ -103,13 +103,17 @@ def commission_link(bus, params) -> Link:
                 layout=params.tables.command, lifecycle=params.config.lifecycle, steering_slack=feeds.steering_slack)
 
 
-def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[Injection] | None = None,
+def run_commission(boot: StartUp, console: ConsoleOperator, *, injections: list[Injection] | None = None,
                    root=DEFAULT_ROOT, thresholds: Thresholds | None = None) -> Outcome:
-    """Run the routine on the config's bus (starting the emulated unit when the config asks)."""
+    """Run the routine on the config's bus (starting the emulated unit when the config asks);
+    ``boot`` is a simulating :class:`~hgs_runtime.configuration.startup.StartUp` (the plant model
+    gives the expected wheel response)."""
+    cfg, params = boot.config, boot.params
+    plant = boot.models()[0]
     check_emulation(cfg)
     th = thresholds or Thresholds()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    emulator = (start_embedded_emulator(cfg, params, injections=list(injections or []), condition="hands-off")
+    emulator = (start_embedded_emulator(boot, injections=list(injections or []), condition="hands-off")
                 if cfg.sim.emulate else None)
     operator = EmulatedOperator(node=emulator.emulator.node, console=console) if emulator else console
     link = None
@@ -120,7 +124,7 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
         bus = open_bus(cfg.bus, params.protocol)
         try:
             link = commission_link(bus, params).start()
-            checks, stopped, expected = _steps(link, operator, cfg, params, th)
+            checks, stopped, expected = _steps(link, operator, cfg, params, plant, th)
         finally:
             if link is not None:
                 link.stop()
@@ -132,7 +136,7 @@ def run_commission(cfg, params, console: ConsoleOperator, *, injections: list[In
     return Outcome(report=report, folder=write_report(cfg, report, _traces(link, expected), root))
 
 
-def _steps(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
+def _steps(link: Link, operator, cfg, params, plant_params: PlantParams, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
     """The routine's steps (module text): the checks, why it stopped early (None: it did not),
     and the expected wheel response for the plot."""
     if not operator.confirm("Hands off: is the steering wheel free to turn (nobody touching it)?"):
@@ -155,7 +159,7 @@ def _steps(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Chec
     if newest is None or newest.unit_state not in params.protocol.unit_state_ready:
         state = newest.unit_state if newest is not None else "none"
         return checks, f"no torque applied: the steering unit is not ready (unit state {state})", ()
-    pulses, stopped, expected = _pulses(link, operator, cfg, params, th)
+    pulses, stopped, expected = _pulses(link, operator, params, plant_params, th)
     checks += pulses
     if not link.switch_off() and not stopped:
         stopped = "the steering unit did not confirm that it switched off"
@@ -165,7 +169,7 @@ def _steps(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Chec
     return checks, None, expected
 
 
-def _pulses(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
+def _pulses(link: Link, operator, params, plant_params: PlantParams, th: Thresholds) -> tuple[list[Check], str | None, tuple]:
     """The torque pulses, and the latency and response checks made of them."""
     operator.say(f"Torque pulses of ±{AMPLITUDE_NM:.1f} N·m for {PULSES * (HOLD_S + PAUSE_S):.1f} s "
                  "(any key aborts).")
@@ -180,7 +184,6 @@ def _pulses(link: Link, operator, cfg, params, th: Thresholds) -> tuple[list[Che
     time.sleep(0.1)  # the last echoes
     commands = [c for c in list(link.commands) if played.start_t <= c.t <= played.end_t]
     steering = [r for r in list(link.steering) if played.start_t <= r.t <= played.end_t + 0.1]
-    plant_params = load_plant_params(resolve_sim_path(cfg, cfg.sim.plant))
     tau = plant_params.motor_time_constant
     if "motor_torque" in link.mapped:
         latency = check_latency(commands, steering, th)

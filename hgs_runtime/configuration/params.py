@@ -20,11 +20,12 @@ from ..core.command import CommandConfig, zero_frame_reads_back
 from ..core.feeds import FeedConfig
 from ..core.host import HostConfig
 from ..core.lane import LaneConfig
-from ..protocol import ProtocolError, build_protocol, load_dbc, load_dbcs
+from ..protocol import ProtocolError, build_protocol
+from .dbc_files import load_dbc, load_dbcs
 from ..core.step import StepConfig, StepParams
 from ..core.supervisor import Ramps
 from .profiles import UnitProfile, load_profile, merged_messages
-from .yamlfile import Description
+from ..values import Description
 from ..core.watchdog import WatchdogConfig
 
 
@@ -46,7 +47,7 @@ def _read_dbc(cfg: Config, path: str, key: str, file: str):
 
 
 def _profile_dbcs(profile: UnitProfile, files: list[str]) -> tuple[list, list[str]]:
-    """The profile's DBC files, as the vendor publishes them (:mod:`.protocol.dbcload`), and
+    """The profile's DBC files, as the vendor publishes them (:mod:`.dbc_files`), and
     the warnings of reading them."""
     mapped = {str(ref if isinstance(ref, str) else ref.get("signal", "")).split(".")[0]
               for g in profile.signals.values() for ref in g.values()}
@@ -118,7 +119,8 @@ def load_protocol(cfg: Config, profile: UnitProfile | None = None):
 
 
 def load_course_for(cfg: Config):
-    from ..course import CourseError, load_course
+    from ..course import CourseError
+    from .course_file import load_course
 
     path = resolve_course_path(cfg)
     try:
@@ -249,8 +251,9 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
     )
 
 
-def build_params(cfg: Config, course=None, protocol=None) -> StepParams:
-    profile = load_unit_profile(cfg)
+def build_params(cfg: Config, course=None, protocol=None, profile: UnitProfile | None = None) -> StepParams:
+    """The step's parameters of ``cfg``: its protocol, course and unit profile as given, or read."""
+    profile = profile or load_unit_profile(cfg)
     protocol = protocol or load_protocol(cfg, profile)
     course = course or load_course_for(cfg)
     names, gains = preset_gains(cfg)

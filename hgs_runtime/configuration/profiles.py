@@ -10,7 +10,7 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     what the profile is for (shown by ``hgs check-config``).
 ``dbc``
     one DBC file or a list, relative to the profile; loaded as the vendor publishes them
-    (see :mod:`hgs_runtime.protocol.dbcload`).
+    (see :mod:`hgs_runtime.configuration.dbc_files`).
 ``runtime_dbc``
     (optional) the runtime's own messages from this DBC instead of the config's
     ``protocol.dbc``, for a unit whose ids collide with the reference ones (the SENSO-Wheel's
@@ -51,7 +51,8 @@ from typing import Any, Mapping
 
 from ..core.checker import Envelope
 from .unit_lifecycle import parse_lifecycle
-from .yamlfile import ConfigError, Description, check_keys, join_key, number, read_mapping
+from ..values import ConfigError, Description, check_keys, join_key, number
+from .yamlfile import read_mapping
 
 PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
                 "lifecycle", "max_counter_step")

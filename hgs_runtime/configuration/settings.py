@@ -26,8 +26,8 @@ import yaml
 
 from ..core.checker import Envelope
 from .profiles import DEFAULT_UNIT, is_profile_name, load_profile, parse_envelope, profile_path
-from .yamlfile import (ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, parse_value,
-                       read_mapping, string)
+from ..values import ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, string
+from .yamlfile import parse_value, read_mapping
 
 
 def _num(lo=None, hi=None, *, gt=None, doc=""):
@@ -662,7 +662,7 @@ def resolve_sim_path(cfg: Config, rel: str) -> Path:
 
 def check_interface(cfg: Config, file) -> None:
     """``bus.interface`` is one python-can knows (its own and installed plug-ins)."""
-    from ..live.adapters import valid_interfaces
+    from .can_interfaces import valid_interfaces
 
     known = valid_interfaces()
     if cfg.bus.interface not in known:

@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from ..core.lifecycle import MAX_CODE, LifecycleConfig, Step, code_text
-from .yamlfile import ConfigError, Description, Reader, integer, item_key, join_key
+from ..values import ConfigError, Description, integer, item_key, join_key
+from .yamlfile import Reader
 
 
 _KEYS: Final = ("switch_on", "switch_off", "clear_error", "idle", "states", "hold_s", "step_timeout_s",

@@ -8,23 +8,20 @@ One job per module:
   calls every cycle, with :class:`Projection` and :class:`CourseStatus`;
 * :mod:`.geometry` -- :class:`Course`: the reference line built from segments or a
   polyline, poses, projections, sections, parts and lanes;
-* :mod:`.validation` -- :class:`CourseError` and the checks of course values;
-* :mod:`.csvfile` -- a polyline's CSV file;
-* :mod:`.loading` -- :func:`load_course`: YAML and CSV course files to a :class:`Course`.
+* :mod:`.validation` -- :class:`CourseError` and the checks of course values.
+
+A course's files (YAML, or a polyline's CSV) are read in the configuration package
+(:func:`hgs_runtime.configuration.course_file.load_course`).
 
 The pieces, the locator and the geometry are compiled with mypyc in the compiled build
 (docs/development.md#compiled-build), so the projections of a control step run as native code;
-``HGS_PURE_PYTHON=1`` runs the same source as Python. Loading is never compiled.
+``HGS_PURE_PYTHON=1`` runs the same source as Python.
 
-May import: ``core`` (its conventions), ``files`` (CSV files read once).
-
-Still to move out: the YAML and CSV reading (``loading``, ``csvfile`` and the checks' error class) into ``configuration``.
+May import: ``core`` (its conventions), ``values`` (how a wrong value is worded); never a file.
 """
 
 from .validation import CourseError
-from .csvfile import read_polyline_csv
 from .geometry import Arc, Boundaries, Clothoid, Course, Part, Pose, Section, Straight, curvature_from_radius
-from .loading import load_course
 from .locator import STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 
 __all__ = [
@@ -43,6 +40,4 @@ __all__ = [
     "Section",
     "Straight",
     "curvature_from_radius",
-    "load_course",
-    "read_polyline_csv",
 ]

@@ -49,7 +49,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from ..core.conventions import wrap_angle
-from ..configuration.yamlfile import Description
+from ..values import Description
 from .validation import CourseError, check_int, check_number, check_str
 from .locator import MAX_WALK, STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 from .pieces import EPS_T, EdgePiece, Piece, StraightPiece, arc_maker, clothoid_maker, split_into_pieces
@@ -141,7 +141,7 @@ class Course:
     """Reference line (ego-lane centreline) with lane layout, sections and parts.
 
     Build with ``Course(segments, ...)`` (a list of :class:`Straight`, :class:`Arc`,
-    :class:`Clothoid`), :meth:`Course.from_polyline` or :func:`load_course` (a ``.yaml``
+    :class:`Clothoid`), :meth:`Course.from_polyline` or :func:`~hgs_runtime.configuration.course_file.load_course` (a ``.yaml``
     course or a ``.csv`` polyline).
     """
 

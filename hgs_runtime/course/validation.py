@@ -1,6 +1,6 @@
 """CourseError and the checks of course values, shared by the Python API and the file loader.
 
-The values are checked by the project's one loader (:mod:`hgs_runtime.configuration.yamlfile`), so a
+The values are checked as every file's are (:mod:`hgs_runtime.values`), so a
 course's numbers follow the same rules as every other file's: ``1e3`` is a number, NaN is
 refused, and infinity only where it means something (``.inf`` for a radius or an offset).
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..configuration.yamlfile import ConfigError, integer, number, string
+from ..values import ConfigError, integer, number, string
 
 
 class CourseError(ConfigError):
@@ -25,7 +25,7 @@ class CourseError(ConfigError):
     no_file = ""
 
 
-# the ranges of :func:`check_number`'s kinds, as hgs_runtime.configuration.yamlfile.number takes them
+# the ranges of :func:`check_number`'s kinds, as hgs_runtime.values.number takes them
 _KINDS: dict[str, dict[str, Any]] = {
     "number": {},
     "positive": {"lo": 0.0, "lo_open": True},

@@ -16,11 +16,11 @@ collected and become part of the cause, not loose lines on the console.
 from __future__ import annotations
 
 import errno
-import logging
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
+
+from ..configuration.can_interfaces import collected_can_warnings, valid_interfaces
 
 
 @dataclass(frozen=True)
@@ -62,27 +62,6 @@ class BusOpenError(Exception):
         self.cause = cause = cause.rstrip(". ")
         self.check = check
         super().__init__(f"cannot open CAN bus {interface} channel {channel!r}: {cause}; check: {check}")
-
-
-@contextmanager
-def collected_can_warnings() -> Iterator[list[str]]:
-    """The messages python-can's loggers emit meanwhile, kept instead of printed."""
-    messages: list[str] = []
-
-    class Collect(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            messages.append(record.getMessage())
-
-    logger = logging.getLogger("can")
-    handler = Collect(logging.WARNING)
-    old_propagate = logger.propagate
-    logger.addHandler(handler)
-    logger.propagate = False
-    try:
-        yield messages
-    finally:
-        logger.removeHandler(handler)
-        logger.propagate = old_propagate
 
 
 def _install_hint(interface: str) -> str:
@@ -151,14 +130,6 @@ def open_can_bus(interface: str, channel: Any, **kwargs: Any):
         except Exception as e:  # noqa: BLE001 - every interface fails in its own way; each is explained
             relevant = [w for w in warnings if not w.startswith(_IRRELEVANT)]
             raise explain(interface, channel, e, relevant) from None
-
-
-def valid_interfaces() -> list[str]:
-    """python-can's interface names (its built-in ones and those of installed plug-ins), sorted."""
-    with collected_can_warnings():
-        import can.interfaces
-
-        return sorted(can.interfaces.VALID_INTERFACES)
 
 
 def _detect(name: str) -> tuple[list[dict], list[str]]:

@@ -17,6 +17,7 @@ from typing import Callable
 
 from ..commission import commissioning_warning
 from ..configuration.settings import ConfigError
+from ..configuration.startup import StartUp
 from ..recording.crashtrace import CRASH_TRACE, CrashTrace
 from .loop import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
 from ..logs import get_logger
@@ -162,14 +163,16 @@ def realtime_settings(live_cfg):
     return dataclasses.replace(live_cfg, sched_fifo_priority=None)
 
 
-def run_live(cfg, params, duration_s: float | None = None, *, recording: Recording | None = None,
+def run_live(boot: StartUp, duration_s: float | None = None, *, recording: Recording | None = None,
              on_cycle: Callable | None = None) -> dict:
     """Run the loop on the config's bus and return the summary (see the module docstring).
 
     ``on_cycle(record, outputs, timing, received, sent)`` is called in the loop thread
     after every cycle (a status line, say). Without a recording, SIGINT and SIGTERM ask
-    the loop to shut down directly; with one, through a :class:`ShutdownRelay`.
+    the loop to shut down directly; with one, through a :class:`ShutdownRelay`. ``boot`` is the
+    run's :class:`~hgs_runtime.configuration.startup.StartUp`.
     """
+    cfg, params = boot.config, boot.params
     check_emulation(cfg)
     uncommissioned = commissioning_warning(cfg)
     if uncommissioned is not None:
@@ -179,7 +182,7 @@ def run_live(cfg, params, duration_s: float | None = None, *, recording: Recordi
     try:
         bus = open_bus(cfg.bus, params.protocol)  # a bus that does not open leaves no trial folder
         live_cfg = realtime_settings(cfg.live)
-        emulator = (start_embedded_emulator(dataclasses.replace(cfg, live=live_cfg), params)
+        emulator = (start_embedded_emulator(dataclasses.replace(boot, config=dataclasses.replace(cfg, live=live_cfg)))
                     if cfg.sim.emulate else None)
         recorder = start_recorder(cfg, recording) if recording is not None else None
     except BaseException:

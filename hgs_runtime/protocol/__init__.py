@@ -11,12 +11,11 @@ One job per module:
 
 * :mod:`.schema` — the logical signals by group, their dimensions and accepted units;
 * :mod:`.mapping` — the mapping checked against a DBC and built into a :class:`Protocol`
-  of :class:`MessageCodec` (:func:`build_protocol`, :class:`ProtocolError`, :func:`load_dbc`);
+  of :class:`MessageCodec` (:func:`build_protocol`, :class:`ProtocolError`);
 * :mod:`.fields` — one DBC signal compiled to integer constants (:class:`Field`);
 * :mod:`.integrity` — the integrity rules: CRC-8 SAE J1850, identifier bytes, :class:`RejectReason`;
 * :mod:`.schemes` — integrity schemes as data (CRC-8/16 of any parameters, sums, nibble sums):
-  :func:`parse_scheme`, :class:`IntegrityScheme`;
-* :mod:`.dbcload` — vendor DBC files as published, several merged (:func:`load_dbcs`);
+  :func:`parse_scheme` (a profile's ``integrity`` mapping, already read), :class:`IntegrityScheme`;
 * :mod:`.errors` — :class:`ProtocolError`, the one error of the protocol modules;
 * :mod:`.codegen` — the generated codec source, ``exec``, and the shipped codecs of
   ``hgs_runtime/_codecs.py`` (which ``tools/gen_codecs.py`` writes);
@@ -24,16 +23,15 @@ One job per module:
 * :mod:`.datagrams` — the network feed's datagrams (vehicle state, experiment host's control) as
   fixed little-endian records, checked like frames (the sockets are :mod:`hgs_runtime.netfeed`).
 
-May import: ``core`` (frames, conventions), ``_codecs``, ``files`` (DBC files read once).
-
-Still to move out: the integrity schemes' YAML parser (``schemes``) into ``configuration``.
+May import: ``core`` (frames, conventions), ``_codecs``, ``values`` (how a wrong value is worded).
+Nothing here reads a file: the DBC files are read in the configuration package
+(:mod:`hgs_runtime.configuration.dbc_files`), and a parsed database is handed in.
 """
 
 from .codegen import codec_key, codec_source, exec_codec, generate_codec
-from .dbcload import load_dbcs
 from .fields import Field, compile_field
 from .integrity import J1850_TABLE, RejectReason, crc8_j1850, id_bytes
-from .mapping import MessageCodec, Protocol, ProtocolError, build_protocol, load_dbc
+from .mapping import MessageCodec, Protocol, ProtocolError, build_protocol
 from .schema import LOGICAL_SIGNALS, OPTIONAL_GROUPS, REQUIRED_GROUPS, Dim
 from .schemes import IntegrityScheme, parse_scheme
 from .table import MESSAGE_HEADER, describe, describe_messages
@@ -41,6 +39,6 @@ from .table import MESSAGE_HEADER, describe, describe_messages
 __all__ = [
     "Dim", "Field", "IntegrityScheme", "J1850_TABLE", "LOGICAL_SIGNALS", "MessageCodec", "OPTIONAL_GROUPS",
     "Protocol", "ProtocolError", "REQUIRED_GROUPS", "RejectReason", "build_protocol", "codec_key", "codec_source",
-    "compile_field", "crc8_j1850", "describe", "describe_messages", "MESSAGE_HEADER", "exec_codec", "generate_codec", "id_bytes", "load_dbc", "load_dbcs",
+    "compile_field", "crc8_j1850", "describe", "describe_messages", "MESSAGE_HEADER", "exec_codec", "generate_codec", "id_bytes",
     "parse_scheme",
 ]

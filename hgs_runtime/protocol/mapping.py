@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
-from ..files import file_text
 from .codegen import Check, Encode, generate_codec
 from .errors import ProtocolError
 from .fields import Field, any_big_endian, compile_field
@@ -119,13 +118,6 @@ class Protocol:
             if logical in m.logical:
                 return i, m.logical.index(logical)
         return -1, -1
-
-
-def load_dbc(path: str):
-    """A DBC file (its text read once per start-up: :mod:`hgs_runtime.files`), strictly parsed."""
-    import cantools
-
-    return cantools.database.load_string(file_text(path), database_format="dbc", strict=True)
 
 
 # ---------------------------------------------------------------------------

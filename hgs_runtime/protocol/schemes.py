@@ -52,7 +52,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from ..configuration.yamlfile import describe
+from ..values import describe
 from .errors import ProtocolError
 from .integrity import id_bytes
 

@@ -44,7 +44,7 @@ def _scaling(m: MessageCodec, i: int, f: Field) -> str:
     return text
 
 
-def describe_messages(protocol: Protocol, period: float, stale_periods: int) -> list[tuple[str, ...]]:
+def describe_messages(protocol: Protocol, period: float, stale_periods: float) -> list[tuple[str, ...]]:
     """Rows of :data:`MESSAGE_HEADER`, one per mapped message: direction, expected period,
     staleness limit (inputs), counter width, integrity scheme with its parameters, and the SI
     scaling of every signal (and the constants written into every frame)."""

@@ -51,17 +51,10 @@ from typing import Any, Final
 
 import numpy as np
 
-from hgs_runtime.sim.fileerrors import DriverConfigError
-from hgs_runtime.configuration.yamlfile import Reader
+from hgs_runtime.configuration.simfiles import ConditionParams, DriverParams, PulseParams
 
 __all__ = [
-    "DriverConfigError",
-    "ConditionParams",
-    "NeuromuscularParams",
-    "PulseParams",
-    "DriverParams",
     "Driver",
-    "load_driver_params",
     "CONDITION_NAMES",
 ]
 
@@ -69,132 +62,6 @@ CONDITION_NAMES: Final = ("normal", "low_visibility", "declined_attention", "han
 """The conditions of Table 4.3 plus hands-off; a config may add others."""
 
 _EPS_T: Final = 1e-9  # tolerance on time comparisons (accumulated dt)
-
-
-@dataclass(frozen=True)
-class ConditionParams:
-    """Visual-part parameters of one driving condition (SI)."""
-
-    name: str
-    hands_off: bool = False
-    a1: float = 0.0  # rad per m of e_y
-    a2: float = 0.0  # rad per (m s) of int(e_y)
-    a3: float = 0.0  # rad per (m/s) of de_y/dt
-    a4: float = 0.0  # rad per rad of e_theta
-    processing_delay: float = 0.1  # t_p, s
-    near_lookahead: float = 0.3  # t_n, s
-    far_lookahead: float | None = 1.0  # t_f, s; None = no far point (a4 must be 0)
-
-    def __post_init__(self) -> None:
-        if not self.hands_off:
-            if not (self.processing_delay > 0.0 and math.isfinite(self.processing_delay)):
-                raise ValueError(f"condition {self.name!r}: processing_delay must be > 0")
-            if self.far_lookahead is None and self.a4 != 0.0:
-                raise ValueError(f"condition {self.name!r}: a4 must be 0 without a far point")
-
-
-@dataclass(frozen=True)
-class NeuromuscularParams:
-    k_d_manual: float = 3.8  # N m/rad
-    k_d_assisted: float = 3.2  # N m/rad
-    k_hf: float = 0.5  # -
-    k_nms: float = 1.0  # N m/rad
-    t_nms: float = 0.1  # s
-
-
-@dataclass(frozen=True)
-class PulseParams:
-    """A torque pulse added to the driver torque; exactly one start must be given."""
-
-    magnitude: float = 1.0  # N m (positive steers left)
-    duration: float = 2.0  # s
-    start_time: float | None = None  # s of driver time since reset
-    start_station: float | None = None  # m along the course (needs ``station`` in step)
-
-    def __post_init__(self) -> None:
-        if (self.start_time is None) == (self.start_station is None):
-            raise ValueError("PulseParams needs exactly one of start_time, start_station")
-        if not self.duration >= 0.0:
-            raise ValueError("PulseParams.duration must be >= 0")
-
-
-@dataclass(frozen=True)
-class DriverParams:
-    conditions: tuple[ConditionParams, ...]
-    neuromuscular: NeuromuscularParams = NeuromuscularParams()
-    derivative_filter: float = 0.0  # s; 0 = plain backward difference
-    pulse: PulseParams | None = None  # default pulse of a Driver (None = no pulse)
-
-    def condition(self, name: str) -> ConditionParams:
-        for c in self.conditions:
-            if c.name == name:
-                return c
-        raise KeyError(f"unknown driver condition {name!r}; known: {[c.name for c in self.conditions]}")
-
-
-def load_driver_params(path: str | Path) -> DriverParams:
-    """Load ``config/driver.yaml`` into :class:`DriverParams`.
-
-    Raises :class:`DriverConfigError` (a :class:`ValueError`) naming file, key and the
-    expected value for unknown or missing keys, wrong types and out-of-range values.
-    """
-    root = Reader.from_file(path, DriverConfigError)
-
-    conds_r = root.section("conditions")
-    names = conds_r.keys()
-    if not names:
-        raise root.fail("conditions", "at least one condition", {})
-    conditions = []
-    for name in names:
-        c = conds_r.section(name)
-        hands_off = c.take_bool("hands_off", default=False)
-        if hands_off:
-            c.finish()
-            conditions.append(ConditionParams(name=name, hands_off=True, far_lookahead=None))
-            continue
-        a1 = c.take_float("a1", 0.0, 10.0)
-        a2 = c.take_float("a2", 0.0, 10.0)
-        a3 = c.take_float("a3", 0.0, 10.0)
-        a4 = c.take_float("a4", 0.0, 20.0)
-        t_p = c.take_float("processing_delay_s", 0.005, 2.0)
-        t_n = c.take_float("near_lookahead_s", 0.0, 5.0)
-        t_f = c.take_number("far_lookahead_s", 0.0, 10.0, lo_open=True, allow_none=True)
-        if t_f is None and a4 != 0.0:
-            raise c.fail("a4", "0 when far_lookahead_s is null (no far point)", a4)
-        c.finish()
-        conditions.append(ConditionParams(name, False, a1, a2, a3, a4, t_p, t_n, t_f))
-    conds_r.finish()
-
-    nm = root.section("neuromuscular")
-    nmp = NeuromuscularParams(
-        k_d_manual=nm.take_float("k_d_manual", 0.0, 50.0),
-        k_d_assisted=nm.take_float("k_d_assisted", 0.0, 50.0),
-        k_hf=nm.take_float("k_hf", 0.0, 1.0),
-        k_nms=nm.take_float("k_nms", 0.0, 50.0),
-        t_nms=nm.take_float("t_nms_s", 0.005, 2.0),
-    )
-    nm.finish()
-
-    deriv = root.take_float("derivative_filter_s", 0.0, 1.0)
-
-    pulse: PulseParams | None = None
-    if root.has("pulse"):
-        pr = root.section("pulse")
-        enabled = pr.take_bool("enabled")
-        magnitude = pr.take_float("magnitude_nm", -20.0, 20.0)
-        duration = pr.take_float("duration_s", 0.0, 600.0)
-        start_time = pr.take_number("start_time_s", 0.0, 1e6, default=None)
-        start_station = pr.take_number("start_station_m", -1e7, 1e7, default=None)
-        if (start_time is None) == (start_station is None):
-            key = "start_time_s" if start_time is None else "start_station_m"
-            raise pr.fail(key, "exactly one of start_time_s, start_station_m",
-                          {"start_time_s": start_time, "start_station_m": start_station})
-        pr.finish()
-        if enabled:
-            pulse = PulseParams(magnitude, duration, start_time, start_station)
-    root.finish()
-
-    return DriverParams(tuple(conditions), nmp, deriv, pulse)
 
 
 def _expm(m: np.ndarray) -> np.ndarray:

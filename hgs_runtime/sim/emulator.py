@@ -152,9 +152,11 @@ class EmbeddedEmulator:
         return self.emulator.summary()
 
 
-def start_embedded_emulator(cfg, params, injections=None, condition=None) -> EmbeddedEmulator:
+def start_embedded_emulator(boot, injections=None, condition=None) -> EmbeddedEmulator:
+    """The emulated unit and simulator of a simulating start-up, on the config's virtual bus."""
+    cfg, params = boot.config, boot.params
     bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=False)
-    node = build_node(cfg, params, condition=condition, injections=injections)
+    node = build_node(boot, condition=condition, injections=injections)
     prio = cfg.live.sched_fifo_priority
     return EmbeddedEmulator(Emulator(node, bus, params.period, fifo_priority=max(1, prio - 1) if prio else None,
                                      phase=PHASE_EMBEDDED, udp=udp_sender(cfg))).start()

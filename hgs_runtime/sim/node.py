@@ -33,8 +33,9 @@ from ..core.lane import LaneHints, lane_errors
 from ..protocol import LOGICAL_SIGNALS, MessageCodec, Protocol, RejectReason
 from ..core.feeds import CounterTrack, track_counter
 from ..core.frames import Frame, make_frame
-from .driver import Driver, PulseParams, load_driver_params
-from .plant import Plant, load_plant_params
+from ..configuration.simfiles import PulseParams
+from .driver import Driver
+from .plant import Plant
 from .unit import initial_unit, unit_model, unit_step
 from ..protocol.datagrams import UDP_VEHICLE_ID, encode_vehicle
 
@@ -437,11 +438,12 @@ def _flip_crc(codec, payload: bytes) -> bytes:
     return (le ^ (placed & (0x55 * 0x0101010101010101))).to_bytes(codec.length, "little") if placed else payload
 
 
-def build_node(cfg, params, condition: str | None = None, pulse: bool | None = None,
+def build_node(boot, condition: str | None = None, pulse: bool | None = None,
                injections: list[Injection] | None = None) -> PlantNode:
-    """A node for ``cfg`` (plant/driver files from ``cfg.sim``), on the course start."""
-    pp = load_plant_params(resolve_sim_path(cfg, cfg.sim.plant))
-    dp = load_driver_params(resolve_sim_path(cfg, cfg.sim.driver))
+    """A node of a simulating start-up (:class:`hgs_runtime.configuration.startup.StartUp`: its
+    config, step parameters, plant and driver), on the course start."""
+    cfg, params = boot.config, boot.params
+    pp, dp = boot.models()
     plant = Plant(pp)
     course = params.course
     x0, y0, h0, _ = course.pose_at(0.0)

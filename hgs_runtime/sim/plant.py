@@ -95,151 +95,20 @@ from pathlib import Path
 from typing import Callable, Final, NamedTuple
 
 from hgs_runtime.core.conventions import DEG, KMH, is_finite
-from hgs_runtime.sim.fileerrors import PlantConfigError, SimConfigError
-from hgs_runtime.configuration.yamlfile import Reader
+from hgs_runtime.configuration.simfiles import MIN_SPEED, PlantParams
 
 __all__ = [
-    "SimConfigError",
-    "PlantConfigError",
-    "ConfigReader",
-    "PlantParams",
     "PlantState",
     "PlantSensors",
     "SteadyStateCornering",
     "Plant",
-    "load_plant_params",
     "steady_state_cornering",
     "quantize",
     "NOMINAL_DT",
-    "MIN_SPEED",
 ]
 
 NOMINAL_DT: Final = 1.0 / 120.0
 """The loop period the sub-step count refers to (120 Hz)."""
-
-MIN_SPEED: Final = 1.0
-"""Lowest speed (m/s) the linear bicycle model is run at; the model is singular at 0."""
-
-
-# --------------------------------------------------------------------------------------
-# Configuration errors (hgs_runtime.sim.fileerrors: never compiled) and the files' Reader
-# --------------------------------------------------------------------------------------
-
-ConfigReader = Reader  # the name the simulation's loaders had for it
-
-
-
-
-# --------------------------------------------------------------------------------------
-# Parameters
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """Plant parameters in SI (the loader converts the config's edge units)."""
-
-    mass: float  # m, kg
-    yaw_inertia: float  # I, kg m^2
-    cg_to_front_axle: float  # l_f, m
-    cg_to_rear_axle: float  # l_r, m
-    front_cornering_stiffness: float  # K_f per tyre, N/rad
-    rear_cornering_stiffness: float  # K_r per tyre, N/rad
-    speed: float  # v, m/s (initial / nominal)
-    column_inertia: float  # J_s, kg m^2
-    column_damping: float  # B_s, N m s/rad
-    steering_ratio: float  # phi / delta = 1 / K_t
-    total_trail: float  # E_t, m
-    kingpin_stiffness: float  # K_s, N m/rad
-    motor_time_constant: float  # s (0 = ideal)
-    motor_torque_limit: float  # N m
-    driver_torque_resolution: float  # N m (0 = unquantised)
-    wheel_angle_resolution: float  # rad (0 = unquantised)
-    wheel_rate_resolution: float  # rad/s (0 = unquantised)
-    motor_torque_resolution: float  # N m (0 = unquantised)
-    rk4_substeps: int  # RK4 sub-steps per 1/120 s
-
-    @property
-    def k_t(self) -> float:
-        """Transmission ratio K_t = delta / phi."""
-        return 1.0 / self.steering_ratio
-
-    @property
-    def k_aln(self) -> float:
-        """Aligning coefficient K_aln at the steering wheel (eq. 2.9), N m/rad."""
-        ekf2 = 2.0 * self.total_trail * self.front_cornering_stiffness
-        return ekf2 * self.k_t / (1.0 + ekf2 / self.kingpin_stiffness)
-
-    @property
-    def wheelbase(self) -> float:
-        return self.cg_to_front_axle + self.cg_to_rear_axle
-
-
-def load_plant_params(path: str | Path) -> PlantParams:
-    """Load ``config/plant.yaml`` (edge units) into SI :class:`PlantParams`.
-
-    Raises :class:`PlantConfigError` (a :class:`ValueError`) naming file, key and the
-    expected value for unknown or missing keys, wrong types and out-of-range values.
-    """
-    root = Reader.from_file(path, PlantConfigError)
-
-    veh = root.section("vehicle")
-    mass = veh.take_float("mass_kg", 0.0, 1e5, lo_open=True)
-    yaw_inertia = veh.take_float("yaw_inertia_kg_m2", 0.0, 1e6, lo_open=True)
-    lf = veh.take_float("cg_to_front_axle_m", 0.0, 20.0, lo_open=True)
-    lr = veh.take_float("cg_to_rear_axle_m", 0.0, 20.0, lo_open=True)
-    kf = veh.take_float("front_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
-    kr = veh.take_float("rear_cornering_stiffness_n_per_rad", 0.0, 1e7, lo_open=True)
-    speed_kmh = veh.take_float("speed_kmh", MIN_SPEED / KMH, 300.0)
-    veh.finish()
-
-    st = root.section("steering")
-    js = st.take_float("column_inertia_kg_m2", 0.0, 10.0, lo_open=True)
-    bs = st.take_float("column_damping_nm_s_per_rad", 0.0, 100.0)
-    ratio = st.take_float("steering_ratio", 1.0, 100.0)
-    et = st.take_float("total_trail_m", 0.0, 0.5)
-    ks = st.take_float("kingpin_stiffness_nm_per_rad", 0.0, 1e8, lo_open=True)
-    st.finish()
-
-    mo = root.section("motor")
-    tau_ms = mo.take_float("time_constant_ms", 0.0, 1000.0)
-    limit = mo.take_float("torque_limit_nm", 0.0, 100.0, lo_open=True)
-    mo.finish()
-
-    se = root.section("sensors")
-    res_td = se.take_float("driver_torque_resolution_nm", 0.0, 1.0)
-    res_phi_deg = se.take_float("wheel_angle_resolution_deg", 0.0, 10.0)
-    res_rate_deg = se.take_float("wheel_rate_resolution_deg_per_s", 0.0, 100.0)
-    res_tm = se.take_float("motor_torque_resolution_nm", 0.0, 1.0)
-    se.finish()
-
-    it = root.section("integration")
-    substeps = it.take_int("rk4_substeps", 1, 100)
-    it.finish()
-
-    root.finish()
-
-    return PlantParams(
-        mass=mass,
-        yaw_inertia=yaw_inertia,
-        cg_to_front_axle=lf,
-        cg_to_rear_axle=lr,
-        front_cornering_stiffness=kf,
-        rear_cornering_stiffness=kr,
-        speed=speed_kmh * KMH,
-        column_inertia=js,
-        column_damping=bs,
-        steering_ratio=ratio,
-        total_trail=et,
-        kingpin_stiffness=ks,
-        motor_time_constant=tau_ms * 1e-3,
-        motor_torque_limit=limit,
-        driver_torque_resolution=res_td,
-        wheel_angle_resolution=res_phi_deg * DEG,
-        wheel_rate_resolution=res_rate_deg * DEG,
-        motor_torque_resolution=res_tm,
-        rk4_substeps=substeps,
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -583,6 +452,8 @@ class Plant:
 
 def _benchmark(n: int = 20000) -> dict[str, float]:  # pragma: no cover - manual tool
     import time
+
+    from hgs_runtime.configuration.simfiles import load_plant_params
 
     params = load_plant_params(Path(__file__).resolve().parents[2] / "config" / "plant.yaml")
     plant = Plant(params)

@@ -15,6 +15,7 @@ import signal
 import time
 from pathlib import Path
 
+from ..configuration.startup import StartUp
 from ..live.loop import open_bus
 from ..logs import get_logger
 from ..recording.crashtrace import CRASH_TRACE, CrashTrace
@@ -35,7 +36,7 @@ def sim_duration(cfg, requested_s: float | None) -> float | None:
     return cfg.sim.duration_s if cfg.gives("sim.duration_s") else None
 
 
-def run_sim(cfg, params, *, condition: str | None = None, pulse: bool | None = None,
+def run_sim(boot: StartUp, *, condition: str | None = None, pulse: bool | None = None,
             duration_s: float | None = None, recording: Recording | None = None, progress=None) -> dict:
     """Simulate and return the summary (with the course, condition, preset and pulse of the run).
 
@@ -45,7 +46,8 @@ def run_sim(cfg, params, *, condition: str | None = None, pulse: bool | None = N
     path is the summary's ``trial``; its config gives the duration simulated as
     ``sim.duration_s``, so it simulates the same cycles again.
     """
-    node = build_node(cfg, params, condition=condition, pulse=pulse)
+    cfg, params = boot.config, boot.params
+    node = build_node(boot, condition=condition, pulse=pulse)
     folder = Path(recording.folder) if recording is not None else None
     with CrashTrace(folder):
         if recording is not None:
@@ -81,11 +83,12 @@ def _record(recording: Recording, cfg, params, res, summary: dict, start_time: f
     summary["trial"] = str(folder)
 
 
-def run_emulator(cfg, params, *, injections: list[Injection] | None = None, condition: str | None = None,
+def run_emulator(boot: StartUp, *, injections: list[Injection] | None = None, condition: str | None = None,
                  duration_s: float | None = None) -> dict:
     """Run the emulator node on the config's bus (SIGINT/SIGTERM stop it); its summary."""
+    cfg, params = boot.config, boot.params
     injections = list(injections or ())
-    node = build_node(cfg, params, condition=condition, injections=injections)
+    node = build_node(boot, condition=condition, injections=injections)
     bus = open_bus(cfg.bus)
     udp = udp_sender(cfg)
     emu = Emulator(node, bus, params.period, udp=udp)

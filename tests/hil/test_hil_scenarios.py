@@ -53,6 +53,7 @@ from pathlib import Path
 import can
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.core.supervisor import Fault, State
 
@@ -1017,7 +1018,7 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     period, stale = params.period, params.config.watchdog.stale_after
     plant_bus = hk.MutableBus(make_bus(can_filters=[{"can_id": params.protocol.command.frame_id,
                                                      "can_mask": 0x7FF, "extended": False}]))
-    plant = Emulator(build_node(cfg, params), plant_bus, period)
+    plant = Emulator(build_node(start_up(cfg, simulated=True, params=params)), plant_bus, period)
     loop_bus = hk.HeldUpDrainBus(open_bus(cfg.bus, params.protocol))
     eps_id = params.protocol.steering.frame_id
     veh_ids = {v.frame_id for v in params.protocol.vehicle}

@@ -22,6 +22,7 @@ import time
 import cantools
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.core.supervisor import Fault, State
 
 from . import hilkit as hk
@@ -61,7 +62,7 @@ class Rig:
             self.unit_db.add_dbc_file(path)
         self.runtime_db = cantools.database.load_file(profile.runtime_dbc)
         self.status_id = self.runtime_db.get_message_by_name("HGS_Status").frame_id
-        self.node = build_node(self.cfg, self.params)
+        self.node = build_node(start_up(self.cfg, simulated=True, params=self.params))
         unit_bus = make_bus(can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (MODE, TORQUE)])
         self.plant = Emulator(self.node, unit_bus, self.params.period, phase=PHASE_EMBEDDED)
         self.loop_bus = open_bus(self.cfg.bus, self.params.protocol)

@@ -19,6 +19,7 @@ import time
 
 import pytest
 
+from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.core.supervisor import Fault, State
 from udpkit import free_udp_port
 
@@ -86,7 +87,7 @@ def test_udp_vehicle_feed_on_vcan_survives_a_foreign_flood_and_cuts_a_frozen_sim
     udp = open_udp_source(cfg)
     sender = FreezableSender(udp_sender(cfg))
     plant_bus = make_bus(can_filters=[{"can_id": cmd_id, "can_mask": 0x7FF, "extended": False}])
-    plant = Emulator(build_node(cfg, params), plant_bus, params.period, udp=sender)
+    plant = Emulator(build_node(start_up(cfg, simulated=True, params=params)), plant_bus, params.period, udp=sender)
     loop_bus = open_bus(cfg.bus, params.protocol)
     loop = LiveLoop(params, loop_bus, cfg.live, cfg.watchdog.late_threshold_s, udp=udp)
     tap = FrameRecorder(make_bus(), "observer", rcvbuf=1 << 22).start()

@@ -2,7 +2,7 @@
 
 A header row naming at least the columns ``x_m`` and ``y_m`` (others are ignored), then one
 point per row (blank rows are skipped); the numbers are read by the project's one loader's
-rules (:func:`hgs_runtime.configuration.yamlfile.number_in_text`: ``1e3`` and ``1_000`` are numbers, NaN
+rules (:func:`.yamlfile.number_in_text`: ``1e3`` and ``1_000`` are numbers, NaN
 and infinities are refused). At least two distinct points.
 """
 
@@ -14,9 +14,10 @@ import math
 from pathlib import Path
 from typing import IO, Any
 
-from ..configuration.yamlfile import Description, number_in_text
+from ..course.validation import CourseError
 from ..files import file_text
-from .validation import CourseError
+from ..values import Description
+from .yamlfile import number_in_text
 
 
 def _open(path: Path) -> IO[str]:

@@ -1,4 +1,4 @@
-"""Vendor DBC files as published: read leniently, merged, only the mapped messages held strictly.
+"""DBC files: the runtime's own, read strictly (:func:`load_dbc`), and vendor files as published.
 
 :func:`load_dbcs` reads one or more DBC files into one cantools database:
 
@@ -19,7 +19,7 @@
   signal whose DBC range reaches beyond what its bits hold (Toyota's ``STEER_TORQUE_CMD``,
   signed, ``[0|65535]``) is warned about.
 
-Errors are :class:`~.errors.ProtocolError` at the config key given (``<key>[i]`` for the i-th
+Errors are :class:`~hgs_runtime.protocol.ProtocolError` at the config key given (``<key>[i]`` for the i-th
 of several files); warnings come back as plain lines for the caller to log or print.
 """
 
@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from ..files import file_text
-from .errors import ProtocolError
+from ..protocol.errors import ProtocolError
 
 # a comment statement cantools reads: general, or about a node, an environment variable,
 # a message or a signal; the text may span lines and hold escaped quotes
@@ -273,3 +273,10 @@ def load_dbcs(paths: Sequence[str | Path], mapped: Iterable[str], key: str) -> t
     db = cantools.database.can.Database(messages=merged.messages(), strict=False)
     db.refresh()
     return db, warnings
+
+
+def load_dbc(path: str):
+    """A DBC file (its text read once per start-up: :mod:`hgs_runtime.files`), strictly parsed."""
+    import cantools
+
+    return cantools.database.load_string(file_text(path), database_format="dbc", strict=True)

@@ -1,6 +1,6 @@
-"""Course files (YAML, or a CSV polyline) to a :class:`~.geometry.Course`.
+"""Course files (YAML, or a CSV polyline) to a :class:`~hgs_runtime.course.Course`.
 
-Read with the project's one YAML loader (:mod:`hgs_runtime.configuration.yamlfile`): unknown and
+Read with the project's one YAML loader (:mod:`.yamlfile`): unknown and
 duplicate keys are errors, numbers such as ``1e3`` are numbers.
 
 Course file (YAML)
@@ -36,11 +36,11 @@ radius count as straight) and ``min_section_m`` (10: shorter runs are merged int
 their neighbour).  ``turn`` is ``left`` or ``right``; a clothoid needs ``turn`` when
 its end radius is finite and must not have it when it ends straight.
 
-``load_course("track.csv")`` reads a polyline directly (:mod:`.csvfile`); lane settings come
+``load_course("track.csv")`` reads a polyline directly (:mod:`.course_csv`); lane settings come
 from a sibling ``track.yaml`` whose ``polyline`` names that CSV (other sibling files are
 ignored), and keyword arguments override them.
 
-Every problem raises :class:`~.checks.CourseError` (a ``ConfigError``) whose message names
+Every problem raises :class:`~hgs_runtime.course.CourseError` (a ``ConfigError``) whose message names
 the file, the key path (``segments[3].radius_m``, ``line 7, column y_m``) and what was
 expected, e.g. ``study1.yaml: segments[3].radius_m: expected a positive number, got -5``.
 """
@@ -52,10 +52,10 @@ from pathlib import Path
 from typing import Any
 
 from ..core.conventions import deg_to_rad, kmh_to_mps
-from ..configuration.yamlfile import Reader, read_yaml
-from .validation import CourseError, integer_words
-from .csvfile import read_polyline_csv
-from .geometry import Arc, Clothoid, Course, Straight
+from ..course.geometry import Arc, Clothoid, Course, Straight
+from ..course.validation import CourseError, integer_words
+from .course_csv import read_polyline_csv
+from .yamlfile import Reader, read_yaml
 
 _TOP_KEYS = (
     "name", "description", "lane_width_m", "lanes", "ego_lane", "shoulder_left_m", "shoulder_right_m",
