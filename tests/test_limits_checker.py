@@ -459,3 +459,80 @@ def test_quantise_of_nan_and_infinity_raises_as_round_does():
 @pytest.mark.parametrize("value", [2.0**52, 2.0**52 + 1.0, -(2.0**52) - 3.0, 2.0**60, -1e17])
 def test_quantise_of_a_step_count_beyond_2_to_52_is_the_value(value):
     assert quantise(value, 1.0, 1e19) == value == round(value)
+
+
+# ---------------------------------------------------------------------------
+# the rules of docs/safety.md at their edges: "clamp, ramp gain, rate limit, rounding" and the
+# output check
+
+
+@pytest.mark.parametrize("resolution, bound", [(0.003, 5.0), (0.001, 5.0), (0.007, 1.0), (0.1, 0.7), (0.3, 0.9)])
+def test_rounding_never_steps_past_the_bound(resolution, bound):
+    """Rule "rounded to the command signal's resolution (never past the bound)"."""
+    for value in (bound, bound + resolution / 3, bound + 10 * resolution, -bound, -bound - resolution / 3):
+        q = quantise(value, resolution, bound)
+        assert abs(q) <= bound and abs(q) > bound - resolution - 1e-12, (value, q)
+        assert (q > 0) == (value > 0)
+
+
+def test_rounding_takes_the_largest_step_count_within_the_bound():
+    # int(1.7 / 0.1) is 17 but 17 · 0.1 > 1.7 in floats: 16 steps
+    assert quantise(2.0, 0.1, 1.7) == 16 * 0.1 and quantise(-2.0, 0.1, 1.7) == -16 * 0.1
+    # int(4.3 / 0.1) is 42 but 43 · 0.1 <= 4.3 in floats: 43 steps
+    assert quantise(5.0, 0.1, 4.3) == 43 * 0.1 and quantise(-5.0, 0.1, 4.3) == -43 * 0.1
+    assert quantise(5.0, 0.001, 5.0) == 5.0
+    assert quantise(0.0004, 0.001, 5.0) == 0.0 and quantise(0.0006, 0.001, 5.0) == 0.001
+    assert quantise(1.23456, 0.0, 5.0) == 1.23456  # no resolution: unchanged
+
+
+@pytest.mark.parametrize("prev", [1.0, -1.0])
+def test_sign_reversal_from_exactly_one_nm_goes_through_zero(prev):
+    """Rule "rate limit (decay ≤ 20 N·m/s, growth ≤ 5 N·m/s)" across a sign reversal."""
+    out = rate_limit(prev, -0.95 * prev, DT, DEFAULT)
+    assert out == pytest.approx(prev - 20.0 * DT * prev)  # first toward zero, at the decay rate
+    assert check_command(-0.95 * prev, True, prev, DT, ENV) is Violation.RATE
+    assert check_command(prev - 20.0 * DT * prev, True, prev, DT, ENV) is Violation.OK
+
+
+def test_sign_reversal_that_reaches_zero_within_the_cycle_grows_with_the_time_left():
+    small = 20.0 * DT / 2  # reaches zero in half a cycle
+    out = rate_limit(small, -1.0, DT, DEFAULT)
+    assert out == pytest.approx(-5.0 * DT / 2)
+    assert rate_limit(-small, 1.0, DT, DEFAULT) == pytest.approx(5.0 * DT / 2)
+    assert check_command(-5.0 * DT / 2, True, small, DT, ENV) is Violation.OK
+    assert check_command(-5.0 * DT, True, small, DT, ENV) is Violation.RATE
+
+
+def test_a_withdrawn_target_decays_at_the_decay_rate():
+    """Rule "rate limit (decay ≤ 20 N·m/s, a cut to 0 always allowed)": the limiter itself ramps down."""
+    assert rate_limit(1.0, 0.0, DT, DEFAULT) == pytest.approx(1.0 - 20.0 * DT)
+    assert rate_limit(-1.0, 0.0, DT, DEFAULT) == pytest.approx(-1.0 + 20.0 * DT)
+    assert rate_limit(0.1, 0.0, DT, DEFAULT) == 0.0
+    assert rate_limit(0.0, 0.0, DT, DEFAULT) == 0.0
+
+
+def test_a_target_within_reach_is_taken_exactly():
+    """Rule "rate limit": a target reachable within the cycle is the result itself (no float drift
+    from prev + step), up to and including a step of exactly the rate."""
+    up = Limits(max_torque=5.0, rate_up=1.0, rate_down=1.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
+    assert 0.03 + (0.29 - 0.03) != 0.29  # (why these values: the float sum differs)
+    assert rate_limit(0.03, 0.29, 0.29 - 0.03, up) == 0.29
+    assert 0.03 - (0.03 - 0.01) != 0.01
+    assert rate_limit(0.03, 0.01, 0.03 - 0.01, up) == 0.01
+
+
+def test_a_fading_command_follows_a_smaller_target_of_the_same_sign():
+    """Rule "ramp gain (out in 0.5 s on disable)": while fading, a smaller target of the same
+    sign is followed, not dropped to 0."""
+    out = limit(0.5, 0.8, 0.5, DT, DEFAULT, fading=True)
+    assert out.target == pytest.approx(0.4) and out.exact == pytest.approx(0.4)
+    assert limit(0.5, -0.8, 0.5, DT, DEFAULT, fading=True).target == 0.0  # reversing: withdrawn
+    assert limit(0.5, 2.0, 0.5, DT, DEFAULT, fading=True).target == 0.5  # growing: held
+
+
+def test_the_checker_bound_admits_exactly_its_tolerance():
+    """Rule "output check (bound)": |T| up to the envelope's bound plus 1e-9 passes, beyond it does not."""
+    at = 5.0 + 1e-9
+    assert check_command(at, True, at, DT, ENV) is Violation.OK
+    assert check_command(-at, True, -at, DT, ENV) is Violation.OK
+    assert check_command(5.0 + 3e-9, True, 5.0 + 3e-9, DT, ENV) is Violation.OVER_BOUND

@@ -1,4 +1,5 @@
-"""The mutation record (tools/mutation): a score stays with the code it was measured on, across a move."""
+"""tools/mutation: the record (a score stays with the code it was measured on, across a move) and
+the test selection each module's mutants run against."""
 
 from __future__ import annotations
 
@@ -11,12 +12,18 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture()
-def mutation(tmp_path, monkeypatch):
-    loader = importlib.machinery.SourceFileLoader("hgs_tools_mutation", str(ROOT / "tools" / "mutation"))
+def load_tool(name: str):
+    """tools/mutation as a module of its own (``name``)."""
+    loader = importlib.machinery.SourceFileLoader(name, str(ROOT / "tools" / "mutation"))
     spec = importlib.util.spec_from_loader(loader.name, loader)
     module = importlib.util.module_from_spec(spec)
     loader.exec_module(module)
+    return module
+
+
+@pytest.fixture()
+def mutation(tmp_path, monkeypatch):
+    module = load_tool("hgs_tools_mutation")
     monkeypatch.setattr(module, "ROOT", tmp_path)
     monkeypatch.setattr(module, "RECORD", tmp_path / "record.txt")
     return module
@@ -76,9 +83,48 @@ def test_a_moved_module_keeps_its_score_and_a_changed_one_is_stale(mutation, tmp
 
 
 def test_the_record_holds_a_score_for_every_safety_module():
-    loader = importlib.machinery.SourceFileLoader("hgs_tools_mutation_real", str(ROOT / "tools" / "mutation"))
-    spec = importlib.util.spec_from_loader(loader.name, loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
+    module = load_tool("hgs_tools_mutation_real")
     record = module.read_record()
     assert [m for m in module.SAFETY if not module.measured(m, record)] == []
+
+
+# the files that hold the rules written against surviving mutants (once tests/test_mutation_*.py, each
+# of which joined every module's selection): every recorded score was measured with all of them
+SURVIVOR_RULES = ["tests/test_command.py", "tests/test_feeds.py", "tests/test_guidance.py", "tests/test_host.py",
+                  "tests/test_lane.py", "tests/test_lifecycle.py", "tests/test_limits_checker.py", "tests/test_step.py",
+                  "tests/test_watchdog.py", "tests/test_mutation_schemes.py"]
+
+
+def test_every_module_runs_its_own_tests_and_every_rule_written_against_a_survivor():
+    module = load_tool("hgs_tools_mutation_selection")
+    assert sorted(module.MODULE_TESTS) == sorted(module.TARGETS)
+    left_out = {m: sorted({*module.MUTATION_TESTS, *module.MODULE_TESTS[m], *SURVIVOR_RULES,
+                           *(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_mutation_*.py"))}
+                          - set(module.selection(m)))
+                for m in module.TARGETS}
+    assert {m: files for m, files in left_out.items() if files} == {}
+    assert module.MODULE_TESTS["core/command"] == ["tests/test_command.py"]
+    assert "tests/test_mutation_schemes.py" in module.MODULE_TESTS["protocol/schemes"]
+
+
+def test_every_test_file_the_selection_names_exists():
+    """selection() leaves out a file that is not there: a file renamed or folded into another would
+    drop out of every selection unseen."""
+    module = load_tool("hgs_tools_mutation_files")
+    named = {*module.MUTATION_TESTS, *module.SURVIVOR_RULES, *(f for fs in module.MODULE_TESTS.values() for f in fs)}
+    assert sorted(f for f in named if not (ROOT / f).is_file()) == []
+
+
+def test_the_selection_is_the_shared_tests_the_modules_own_and_the_rules_once_each(mutation, tmp_path, monkeypatch):
+    """In that order, each file once, a file not there left out, and no file that is not named
+    (a tests/test_mutation_*.py joins only when listed)."""
+    (tmp_path / "tests").mkdir()
+    for name in ("shared", "own", "rules", "other", "test_mutation_unlisted"):
+        (tmp_path / "tests" / f"{name}.py").write_text("", encoding="utf-8")
+    monkeypatch.setattr(mutation, "MUTATION_TESTS", ["tests/shared.py", "tests/gone.py"])
+    monkeypatch.setattr(mutation, "MODULE_TESTS", {"core/a": ["tests/own.py", "tests/shared.py"],
+                                                   "core/b": ["tests/other.py"]})
+    monkeypatch.setattr(mutation, "SURVIVOR_RULES", ["tests/rules.py", "tests/own.py"])
+    assert mutation.selection("core/a") == ["tests/shared.py", "tests/own.py", "tests/rules.py"]
+    assert mutation.selection("core/b") == ["tests/shared.py", "tests/other.py", "tests/rules.py", "tests/own.py"]
+    assert mutation.selection("core/c") == ["tests/shared.py", "tests/rules.py", "tests/own.py"]

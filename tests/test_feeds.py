@@ -1,7 +1,8 @@
-"""The drain's rules (feeds.py, its module text; docs/design.md "Where each rule lives": "counter
-judgement, bad-frame history, vehicle instants, unknown and foreign ids" and "the 32-bit sequence
-rule"), held at the drain itself where mutation testing (tools/mutation) found them untested:
-the network feed's datagrams, a steering unit of several messages, the sample layouts."""
+"""The drain (hgs_runtime/core/feeds.py, its module text; docs/design.md "Where each rule lives":
+"counter judgement, bad-frame history, vehicle instants, unknown and foreign ids" and "the 32-bit
+sequence rule"): the sequence and counter rules, the network feed's datagrams, a steering unit of
+several messages, the sample layouts, and the feeds' rules of docs/safety.md through the step
+(a frozen sequence, the id type, foreign frames)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ import math
 
 import pytest
 
-from hgs_runtime.core.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, drain,
-                               initial_feeds, sequence_step, track_sequence)
+from hgs_runtime.core.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, counter_step_ok,
+                               drain, initial_feeds, sequence_step, track_counter, track_sequence)
 from hgs_runtime.core.frames import Frame
+from hgs_runtime.core.supervisor import Fault, State
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.protocol.datagrams import encode_control, encode_vehicle
 
-from stepkit import Rig
+from stepkit import ControlValues, Rig
 from udpkit import UdpRig, record_frame
 
 OK, REPEATED, REVERSED, CRC, COUNTER = (RejectReason.NONE, RejectReason.REPEATED, RejectReason.REVERSED,
@@ -50,6 +52,43 @@ def test_track_sequence_takes_the_newest_number_and_keeps_it_on_a_rejection():
     reason, after = track_sequence(CRC, 8, track, 1.01, 0.025, d)  # a rejected record stays rejected
     assert reason is CRC and (after.last, after.seen) == (7, 1.01)
     assert track_sequence(CRC, -1, track, 1.01, 0.025, d) == (CRC, track)  # its number is not trusted
+
+
+# -- the counter rule -------------------------------------------------------------------------
+
+def test_counter_step_rule():
+    """Rule "counter +1 modulo 2^n, up to max_counter_step; a repeated value rejects"."""
+    assert counter_step_ok(-1, 7, 16, 1) is OK  # no previous value
+    assert counter_step_ok(3, 4, 16, 1) is OK
+    assert counter_step_ok(15, 0, 16, 1) is OK  # wraps
+    assert counter_step_ok(4, 4, 16, 1) is REPEATED
+    assert counter_step_ok(3, 5, 16, 1) is COUNTER
+    assert counter_step_ok(3, 5, 16, 2) is OK
+    assert counter_step_ok(3, 6, 16, 2) is COUNTER
+    assert counter_step_ok(3, 3, 0, 1) is OK  # no modulus: no counter
+
+
+def test_each_unreadable_frame_allows_one_more_counter_step():
+    track = CounterTrack(last=3, lost=0, seen=0.0)
+    for _ in range(2):
+        reason, track = track_counter(CRC, -1, track, 0.01, 0.025, 16, 1)
+        assert reason is CRC
+    assert (track.last, track.lost, track.seen) == (3, 2, 0.0)
+    assert track_counter(OK, 6, track, 0.02, 0.025, 16, 1)[0] is OK  # 1 + 2 lost
+    assert track_counter(OK, 7, track, 0.02, 0.025, 16, 1)[0] is COUNTER
+    reason, after = track_counter(OK, 6, track, 0.02, 0.025, 16, 1)
+    assert (after.last, after.lost, after.seen) == (6, 0, 0.02)
+
+
+def test_the_counter_resynchronises_after_a_gap_longer_than_the_staleness_limit():
+    track = CounterTrack(last=3, lost=0, seen=0.0)
+    assert track_counter(OK, 9, track, 0.025, 0.025, 16, 1)[0] is COUNTER  # exactly the limit: judged
+    assert track_counter(OK, 9, track, 0.0251, 0.025, 16, 1)[0] is OK  # longer: resynchronised
+    assert track_counter(OK, 3, track, 0.01, 0.025, 16, 1)[0] is REPEATED
+    assert track_counter(CRC, 4, track, 0.01, 0.025, 16, 1)[0] is CRC  # a rejected frame stays rejected
+    first = track_counter(OK, 9, CounterTrack(), 0.0, 0.025, 16, 1)
+    assert first[0] is OK and first[1].last == 9
+
 
 
 # -- the network feed at the drain ---------------------------------------------------------------
@@ -412,3 +451,45 @@ def test_each_route_is_named_by_its_message():
     rig = Rig()
     tables = FeedTables(rig.protocol, None)
     assert sorted(r.name for r in tables.routes.values()) == sorted(m.name for m in rig.protocol.by_id().values())
+
+
+# -- the feeds through the step: a frozen sequence, the id type, foreign frames ----------------
+
+def test_a_simulator_frozen_at_sequence_0_goes_stale():
+    """Rule "vehicle-state frames older than 3 periods": a repeated instant is not fresh."""
+    rig = Rig()
+    rig.control = ControlValues(enable_request=1)
+    rig.settle(0.2)
+    cycles = [rig.run(frames=[rig.steering_frame(), *rig.vehicle_frames(seq=0), rig.control_frame()])
+              for _ in range(6)]
+    assert sum(c.record.new_vehicle_sample for c in cycles) <= 1
+    assert cycles[-1].fault is Fault.VEHICLE_STALE and cycles[-1].torque == 0.0
+
+
+def test_a_29_bit_frame_with_a_mapped_11_bit_id_is_unknown():
+    """Rule "unknown and foreign ids": a frame's id is looked up with its id type."""
+    rig = Rig()
+    rig.settle(0.2)
+    good = rig.steering_frame()
+    as_29 = Frame(good.arbitration_id, good.data, good.dlc, True)
+    before = rig.state.counts.unknown
+    cycles = [rig.run(frames=[Frame(as_29.arbitration_id, rig.steering_frame().data, 8, True),
+                              *rig.vehicle_frames()]) for _ in range(5)]
+    assert rig.state.counts.unknown == before + 5
+    assert cycles[-1].fault is Fault.STEERING_STALE
+
+
+def test_a_foreign_status_frame_does_not_hide_a_foreign_command_after_it():
+    """Rule "a frame with our own command ID from another node": every frame of the drain is seen."""
+    rig = Rig()
+    rig.settle(0.2)
+    status_id = rig.protocol.status.frame_id
+    c = rig.run(extra=[Frame(status_id, bytes(8), 8, False), rig.command_frame(1.0)])
+    assert c.fault is Fault.FOREIGN_COMMAND and c.torque == 0.0 and not c.enable
+
+
+def test_a_foreign_status_frame_alone_is_ignored():
+    rig = Rig()
+    rig.settle(0.2)
+    c = rig.run(extra=[Frame(rig.protocol.status.frame_id, bytes(8), 8, False)])
+    assert c.fault is Fault.NONE and c.sup_state is State.ACTIVE

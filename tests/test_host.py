@@ -1,6 +1,6 @@
-"""The experiment host's request (host.py, docs/design.md "Where each rule lives": "enable request,
-control timeout, fault reset, preset choice"), held where mutation testing (tools/mutation)
-found it untested."""
+"""The experiment host's request (hgs_runtime/core/host.py, docs/design.md "Where each rule lives":
+"enable request, control timeout, fault reset, preset choice"): the request read from the control
+feed, and a preset index through the step."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import pytest
 from hgs_runtime.core.feeds import ControlSample, Feed
 from hgs_runtime.core.guidance import Gains
 from hgs_runtime.core.host import HostConfig, gains_in_force, read_host
+
+from stepkit import ControlValues, Rig
 
 NAMES = ("manual", "hg-normal", "hg-strong", "automated")
 OWN = Gains(k1=0.3, a1=1.0, a2=0.0, a3=0.0, a4=0.0)
@@ -92,3 +94,40 @@ def test_the_gains_of_a_preset_index():
     cfg = _cfg()
     assert [gains_in_force(cfg, i) for i in range(4)] == list(PRESETS)
     assert gains_in_force(cfg, -1) is OWN
+
+
+def test_preset_minus_one_runs_the_configs_own_gains_not_the_last_preset():
+    cfg = _cfg()
+    assert gains_in_force(cfg, -1) is cfg.gains and gains_in_force(cfg, 0) is cfg.preset_gains[0]
+    assert read_host(cfg, Feed(), -1, False, 0.0, []).gains is cfg.gains
+
+
+@pytest.mark.parametrize("index", [4, 5, 15])
+def test_a_preset_index_past_the_list_keeps_the_preset_in_force(index):
+    cfg = _cfg()
+    control = Feed(sample=ControlSample(enable_request=True, fault_reset=False, preset=index), t=0.0)
+    events: list = []
+    req = read_host(cfg, control, 2, False, 0.0, events)
+    assert req.preset == 2 and req.gains is cfg.preset_gains[2] and events == []
+
+
+def test_preset_index_3_is_the_last_one_taken():
+    cfg = _cfg()
+    control = Feed(sample=ControlSample(enable_request=True, fault_reset=False, preset=3), t=0.0)
+    events: list = []
+    assert read_host(cfg, control, 0, False, 0.0, events).preset == 3
+    assert events == [("preset_changed", {"preset": "automated"})]
+
+
+def test_a_control_frame_with_preset_15_does_not_stop_the_step():
+    rig = Rig()
+    rig.control = ControlValues(enable_request=1, preset=15)
+    c = rig.run_for(0.2)[-1]
+    assert c.record.preset == rig.params.config.initial_preset
+
+
+def test_the_control_timeout_is_judged_strictly_after_the_last_sample():
+    cfg = _cfg()
+    control = Feed(sample=ControlSample(enable_request=True, fault_reset=False, preset=None), t=0.0)
+    assert read_host(cfg, control, 0, False, 1.0, []).requested  # exactly the timeout: still requested
+    assert not read_host(cfg, control, 0, False, 1.0 + 1e-9, []).requested

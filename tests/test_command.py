@@ -1,8 +1,8 @@
-"""The command phase's rules (hgs_runtime/core/command.py) that mutation testing found untested
-(tools/mutation command): limiter → enable → encode → read back → independent check, on every
-command layout the protocol allows (the enable in the torque's message, first or after the
-torque; no enable at all; the enable or a lifecycle's mode request in a further message; a
-mode request in the torque's message). Each test states the rule it holds."""
+"""The command phase (hgs_runtime/core/command.py): limiter → enable → encode → read back →
+independent check, on every command layout the protocol allows (the enable in the torque's
+message, first or after the torque; no enable at all; the enable or a lifecycle's mode request in
+a further message; a mode request in the torque's message), and the command counter through the
+step. Each test states the rule it holds."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ from hgs_runtime.core.limits import Limits
 from hgs_runtime.configuration.params import load_protocol
 from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision
 
-from stepkit import params_for
+from cankit import decode_command
+from stepkit import Rig, params_for
 
 DT = 1.0 / 120.0
 LIM = Limits(max_torque=5.0, rate_up=5.0, rate_down=20.0, ramp_in_s=1.0, ramp_out_s=0.5, resolution=0.001)
@@ -358,6 +359,16 @@ def test_the_command_counter_and_a_failed_send(protocols):
     for failed in (0, 1):
         new, cmd = _run(senso, CommandState(sent_t=0.99), tx_failed=failed, request=ON)
         assert new.counter == 0 and cmd.violation is Violation.OK
+
+
+def test_the_command_counter_runs_on_and_a_failed_send_gives_its_counter_to_the_next():
+    """Rule "command counter after a failed send" (command.py)."""
+    rig = Rig()
+    counters = [decode_command(rig.run().command)[2] for _ in range(20)]
+    assert counters == [i % 16 for i in range(20)]
+    c = rig.run(tx_failed=1)  # command 19 (counter 3) never reached the bus: this one takes its counter
+    assert decode_command(c.command)[2] == 3
+    assert decode_command(rig.run().command)[2] == 4
 
 
 def test_the_further_message_goes_out_with_the_command(protocols):

@@ -1,7 +1,8 @@
-"""The watchdog's conditions (hgs_runtime/core/watchdog.py) that mutation testing found untested
-(tools/mutation watchdog): each fault condition and its edge, the priorities between them, the
-inhibits and the lane change, the verdict's fields. The feeds are made by hand for each case, with
-a config of round numbers, so every edge is hit exactly. Each test states the rule it holds."""
+"""The watchdog's conditions (hgs_runtime/core/watchdog.py): each fault condition and its edge, the
+priorities between them, the inhibits and the lane change, the verdict's fields, and through the
+step the deadline-miss window and a feed that never speaks. The feeds are made by hand for each
+case, with a config of round numbers, so every edge is hit exactly. Each test states the rule it
+holds."""
 
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ import pytest
 from hgs_runtime.course import CourseStatus
 from hgs_runtime.core.feeds import Drained, Feed, Feeds, SteeringSample, VehicleFeed, VehicleSample
 from hgs_runtime.core.lane import NO_LANE_ERRORS, LaneErrors
-from hgs_runtime.core.supervisor import Fault, Inhibit
+from hgs_runtime.core.supervisor import Fault, Inhibit, State
 from hgs_runtime.core.watchdog import WatchdogConfig, find_fault, find_inhibit, recent_misses, watch
 
-from stepkit import Rig
+from stepkit import ControlValues, Rig
 
 T = 10.0  # s, the cycle's time
 HALF = 1.75  # m, half the lane width
@@ -197,6 +198,31 @@ def test_a_miss_leaves_the_window_after_exactly_window_cycles():
     assert recent_misses((5, 100), 125, 0, 120) == (100,)
 
 
+def test_a_missed_cycle_counts_for_exactly_the_window():
+    assert recent_misses((), 10, 2, 120) == (8, 9)
+    assert recent_misses((5,), 124, 0, 120) == (5,)  # 5 > 124 - 120: still inside
+    assert recent_misses((5,), 125, 0, 120) == ()  # 5 is 120 cycles back: out
+    assert recent_misses((5, 6, 200), 126, 0, 120) == (200,)
+
+
+@pytest.mark.parametrize("third_after, faults", [(118, True), (119, False)])
+def test_deadline_missed_on_the_third_miss_in_the_window(third_after, faults):
+    """The window is the cycle and the 119 before it: a first miss at index a still counts
+    when the third one is missed at a + 118 (judged in cycle a + 119), not at a + 119."""
+    rig = Rig()
+    rig.control = ControlValues(enable_request=1)
+    rig.activate()
+    a = rig.run(missed=1).inputs.cycle - 1  # the index skipped
+    c = rig.run(missed=1)
+    assert c.fault is Fault.NONE
+    while rig.cycle < a + third_after:
+        rig.run()
+    c = rig.run(missed=1)
+    assert c.inputs.cycle == a + third_after + 1
+    assert (c.fault is Fault.DEADLINE_MISSED) is faults
+    assert (c.torque == 0.0 and not c.enable) if faults else c.sup_state is State.ACTIVE
+
+
 # ---------------------------------------------------------------------------
 # inhibits and the lane change
 
@@ -270,6 +296,16 @@ def test_no_lane_change_off_the_course():
     assert _inhibit(lane=_lane(5.0)) == (Inhibit.OFF_COURSE, False)
     assert _inhibit(vehicle=_vehicle(turn_signal=1), lane=_lane(0.0, CourseStatus.FAR)) == (Inhibit.OFF_COURSE, False)
     assert _inhibit(vehicle=_vehicle(speed=1.0), lane=_lane(3.0)) == (Inhibit.LOW_SPEED, True)
+
+
+@pytest.mark.parametrize("silent", ["steering", "vehicle"])
+def test_a_feed_that_never_speaks_grants_no_guidance(silent):
+    rig = Rig()
+    rig.control = ControlValues(enable_request=1)
+    cycles = rig.run_for(1.0, steering=silent != "steering", vehicle=silent != "vehicle")
+    assert all(c.record.inhibit == Inhibit.WAITING_FOR_INPUTS for c in cycles)
+    assert all(c.torque == 0.0 and not c.enable for c in cycles)
+    assert all(c.sup_state in (State.STANDBY, State.INHIBITED) for c in cycles)
 
 
 # ---------------------------------------------------------------------------

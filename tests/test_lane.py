@@ -1,5 +1,5 @@
-"""Look-ahead points and lane errors (lane.py, docs/design.md "Where each rule lives": "look-ahead
-points, lane errors"), held where mutation testing (tools/mutation) found them untested.
+"""Look-ahead points and lane errors (hgs_runtime/core/lane.py, docs/design.md "Where each rule
+lives": "look-ahead points, lane errors"), and the lane phase that tracks them sample by sample.
 
 The hairpin below has two antiparallel straights 10 m apart, so a point 6 m left of the first
 one is only 4 m from the second: the global projection takes the nearer branch, a hinted one
