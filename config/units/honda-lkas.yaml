@@ -27,9 +27,11 @@ signals:
     wheel_rate: {signal: STEERING_SENSORS.STEER_ANGLE_RATE, factor: -1.7453292519943295e-2}
     unit_state: STEER_STATUS.STEER_STATUS
   command:
-    # raw counts; openpilot's limit for this command is 3840 counts on most models (0x1000 on a
-    # few). No N·m figure is published: 0.001 N·m per count assumed (verify on the unit)
-    torque_request: {signal: STEERING_CONTROL.STEER_TORQUE, factor: 0.001}
+    # raw counts, positive to the right as the sensors' (openpilot negates its torque before it
+    # sends it), so −0.001 N·m per count: a positive, leftward torque goes out as negative counts.
+    # openpilot's limit for this command is 3840 counts on most models (0x1000 on a few); no N·m
+    # figure is published: 0.001 N·m per count assumed (verify on the unit)
+    torque_request: {signal: STEERING_CONTROL.STEER_TORQUE, factor: -0.001}
     enable: STEERING_CONTROL.STEER_TORQUE_REQUEST
 # STEER_STATUS: 0 normal, 1 driver steering; 5, 6, 7 faults (opendbc's value table); the others
 # (no-torque alerts, low-speed lockout) mean the unit does not take torque now
