@@ -92,7 +92,7 @@ def test_the_record_holds_a_score_for_every_safety_module():
 # of which joined every module's selection): every recorded score was measured with all of them
 SURVIVOR_RULES = ["tests/test_command.py", "tests/test_feeds.py", "tests/test_guidance.py", "tests/test_host.py",
                   "tests/test_lane.py", "tests/test_lifecycle.py", "tests/test_limits_checker.py", "tests/test_step.py",
-                  "tests/test_watchdog.py", "tests/test_mutation_schemes.py"]
+                  "tests/test_watchdog.py", "tests/test_schemes.py"]
 
 
 def test_every_module_runs_its_own_tests_and_every_rule_written_against_a_survivor():
@@ -104,7 +104,7 @@ def test_every_module_runs_its_own_tests_and_every_rule_written_against_a_surviv
                 for m in module.TARGETS}
     assert {m: files for m, files in left_out.items() if files} == {}
     assert module.MODULE_TESTS["core/command"] == ["tests/test_command.py"]
-    assert "tests/test_mutation_schemes.py" in module.MODULE_TESTS["protocol/schemes"]
+    assert module.MODULE_TESTS["protocol/schemes"] == ["tests/test_schemes.py"]
 
 
 def test_every_test_file_the_selection_names_exists():
