@@ -10,7 +10,11 @@ these modules:
    import``;
 3. ``round()`` is not called (``limits.quantise`` rounds natively, below 2**52);
 4. a module-level constant (an UPPER_CASE name) is declared ``Final`` (an ordinary module
-   name is a dict lookup on every read);
+   name is a dict lookup on every read: 38 ns against 30 ns per read of a float in a compiled
+   loop, mypyc 2.4.1, 2026-12-25). A member of an enum is read as ``Enum.MEMBER`` where the
+   enum is defined in a compiled module (1.3 ns, as fast as a ``Final`` alias); an alias
+   (``OK: Final = RejectReason.NONE``) is kept only for an enum of a plain-Python module,
+   whose member is a generic attribute read (68 ns against 1.3 ns per read);
 5. a named tuple is built by position (``tuple.__new__``) only in the two functions made
    for it, whose argument lists are held to the tuple's fields below; every other record
    and state is a class with keyword-only fields.
@@ -145,6 +149,27 @@ def test_module_constants_are_final(module):
             if node.target.id.isupper() and not _is_final(node.annotation):
                 bad.append(f"{node.target.id} (line {node.lineno})")
     assert not bad, f"{module}: module constants not declared Final: {', '.join(bad)}"
+
+
+def _compiled_enums() -> set[str]:
+    """The enum classes defined in the compiled modules."""
+    return {node.name for m in MODULES for node in _tree(m).body if isinstance(node, ast.ClassDef)
+            and any(isinstance(b, ast.Name) and b.id in ("IntEnum", "Enum", "IntFlag") for b in node.bases)}
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_members_of_compiled_enums_are_not_aliased(module):
+    """``X: Final = Mode.FAULT`` buys nothing where ``Mode`` is compiled (rule 4); the member is read as it is."""
+    enums = _compiled_enums()
+    bad = [f"{node.target.id} (line {node.lineno})" for node in _tree(module).body
+           if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+           and isinstance(node.value, ast.Attribute) and isinstance(node.value.value, ast.Name)
+           and node.value.value.id in enums]
+    assert not bad, f"{module}: aliases of a compiled enum's members: {', '.join(bad)}"
+
+
+def test_the_compiled_enums_are_found():
+    assert {"Mode", "State", "Fault", "Inhibit", "Violation", "CourseStatus"} <= _compiled_enums()
 
 
 def _builds_by_position(node) -> bool:

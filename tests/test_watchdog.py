@@ -343,3 +343,12 @@ def test_the_step_counts_misses_within_the_configured_window(window, faults):
     seen = [rig.run(missed=1 if k in (10, 40, 70) else 0).fault for k in range(80)]
     assert (Fault.DEADLINE_MISSED in seen) is faults
     assert all(f in (Fault.NONE, Fault.DEADLINE_MISSED) for f in seen)
+
+
+def test_a_deadline_miss_counts_within_the_configs_window_only():
+    """``miss_window`` (``watchdog.deadline_miss_window_cycles``) is how far back a miss counts."""
+    window = _cfg(miss_window=10).miss_window
+    misses = recent_misses((), 100, 3, window)  # cycles 97, 98 and 99 skipped before cycle 100
+    assert misses == (97, 98, 99)
+    assert recent_misses(misses, 108, 0, window) == (99,)
+    assert recent_misses(misses, 109, 0, window) == ()

@@ -25,10 +25,9 @@ from typing import Final
 from .checker import Envelope, Violation, check_command
 from .limits import Limits, limit
 from ..protocol import MessageCodec, RejectReason
-from .supervisor import M_FAULT, Fault, Supervision, faulted
+from .supervisor import Fault, Mode, Supervision, faulted
 
 OK: Final = RejectReason.NONE
-V_OK: Final = Violation.OK
 
 
 class CommandConfig:
@@ -98,7 +97,7 @@ class Command:
         self.torque: Final = torque  # N·m, as a receiver decodes it from the payload
         self.enable: Final = enable  # as a receiver decodes it
         self.target: Final = target  # N·m: the limiter's target (clamped, ramped)
-        self.violation: Final = violation  # V_OK, or why the checker refused the limiter's frame
+        self.violation: Final = violation  # Violation.OK, or why the checker refused the limiter's frame
         self.supervision: Final = supervision  # the cycle's supervision (FAULT after a refusal)
 
 
@@ -170,12 +169,12 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     """The command phase (see the module text); ``dt`` is :func:`dt_since_command`; ``request``:
     the lifecycle's mode request (-1: no lifecycle)."""
     lim = cfg.limits
-    if sv.mode is M_FAULT:
+    if sv.mode is Mode.FAULT:
         target, exact, torque = 0.0, 0.0, 0.0
     else:
         limited = limit(state.exact, raw, sv.gain, dt, lim, fading=sv.gain < sv_prev.gain)
         target, exact, torque = limited.target, limited.exact, limited.command
-    enable = torque != 0.0 or (sv.gain > 0.0 and sv.mode is not M_FAULT)
+    enable = torque != 0.0 or (sv.gain > 0.0 and sv.mode is not Mode.FAULT)
     counter = state.counter
     if tx_failed & 1 and layout.modulus > 0:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
@@ -186,10 +185,10 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     # enable, and a new switch-on would delay the guidance's return): there a zero torque
     # still enabled is judged in fault cycles only
     engaged = sv.gain > 0.0 or request >= 0
-    violation = check_command(sent_torque, sent_enable, state.sent, dt, cfg.envelope, sv.mode is M_FAULT,
+    violation = check_command(sent_torque, sent_enable, state.sent, dt, cfg.envelope, sv.mode is Mode.FAULT,
                               engaged)
     violations = state.violations
-    if violation is not V_OK:
+    if violation is not Violation.OK:
         violations += 1
         events.append(("output_check_failed", {"violation": violation.name, "torque_nm": sent_torque,
                                                "previous_nm": state.sent}))

@@ -115,16 +115,6 @@ class LifecycleFault(IntEnum):
     RESTARTS = 3  # an error or a drop-out with max_restarts used up
 
 
-M_OFF: Final = LifecycleMode.OFF
-M_SWITCHING_ON: Final = LifecycleMode.SWITCHING_ON
-M_ON: Final = LifecycleMode.ON
-M_SWITCHING_OFF: Final = LifecycleMode.SWITCHING_OFF
-M_CLEARING: Final = LifecycleMode.CLEARING
-M_FAULT: Final = LifecycleMode.FAULT
-M_SHUTDOWN_CLEARING: Final = LifecycleMode.SHUTDOWN_CLEARING
-M_SHUTTING_DOWN: Final = LifecycleMode.SHUTTING_DOWN
-M_DONE: Final = LifecycleMode.DONE
-F_NONE: Final = LifecycleFault.NONE
 
 
 class Step:
@@ -168,14 +158,14 @@ class LifecycleConfig:
 class LifecycleState:
     """The phase's state between cycles."""
 
-    def __init__(self, *, mode: LifecycleMode = M_OFF, step: int = 0, since: float = 0.0, restarts: int = 0,
-                 fault: LifecycleFault = F_NONE, confirmed: bool = True, reset_prev: bool = False,
+    def __init__(self, *, mode: LifecycleMode = LifecycleMode.OFF, step: int = 0, since: float = 0.0, restarts: int = 0,
+                 fault: LifecycleFault = LifecycleFault.NONE, confirmed: bool = True, reset_prev: bool = False,
                  last_state: int | None = None, last_request: int | None = None) -> None:
         self.mode: Final = mode
         self.step: Final = step  # index of the request being sent in the mode's sequence
         self.since: Final = since  # s: when that request (or the mode) began
         self.restarts: Final = restarts  # errors cleared and drop-outs since the start or the last reset
-        self.fault: Final = fault  # latched (F_NONE: none)
+        self.fault: Final = fault  # latched (LifecycleFault.NONE: none)
         self.confirmed: Final = confirmed  # the shutdown so far without a timeout
         self.reset_prev: Final = reset_prev  # for the reset edge
         self.last_state: Final = last_state  # the previous cycle's feedback (for the unit_state event)
@@ -225,18 +215,18 @@ def _step_text(s: Step) -> Any:
 
 def _sequence(cfg: LifecycleConfig, mode: LifecycleMode) -> tuple:
     """The requests a mode sends in turn (empty: a mode that sends a single request)."""
-    if mode is M_SWITCHING_ON:
+    if mode is LifecycleMode.SWITCHING_ON:
         return cfg.switch_on
-    if mode is M_SWITCHING_OFF or mode is M_SHUTTING_DOWN:
+    if mode is LifecycleMode.SWITCHING_OFF or mode is LifecycleMode.SHUTTING_DOWN:
         return cfg.switch_off
-    if (mode is M_CLEARING or mode is M_SHUTDOWN_CLEARING) and cfg.clear is not None:
+    if (mode is LifecycleMode.CLEARING or mode is LifecycleMode.SHUTDOWN_CLEARING) and cfg.clear is not None:
         return (cfg.clear,)
     return ()
 
 
 def _request(cfg: LifecycleConfig, mode: LifecycleMode, step: int) -> int:
     """The mode request a mode sends."""
-    if mode is M_ON:
+    if mode is LifecycleMode.ON:
         return cfg.switch_on[-1].request
     seq = _sequence(cfg, mode)
     return seq[step].request if seq else cfg.idle
@@ -255,8 +245,8 @@ def timed_out(cfg: LifecycleConfig, started: float, t: float) -> bool:
     return t - started >= cfg.step_timeout_s - EPS
 
 
-def _go(st: LifecycleState, mode: LifecycleMode, t: float, *, restarts: int = -1, fault: LifecycleFault = F_NONE,
-        confirmed: bool = True) -> _Next:
+def _go(st: LifecycleState, mode: LifecycleMode, t: float, *, restarts: int = -1,
+        fault: LifecycleFault = LifecycleFault.NONE, confirmed: bool = True) -> _Next:
     """A new mode, begun at ``t`` with its first request (``restarts`` -1: unchanged)."""
     return _Next(mode=mode, step=0, since=t, restarts=st.restarts if restarts < 0 else restarts, fault=fault,
                  confirmed=confirmed)
@@ -268,14 +258,14 @@ def _stay(st: LifecycleState) -> _Next:
 
 
 def _latch(st: LifecycleState, fault: LifecycleFault, t: float) -> _Next:
-    return _go(st, M_FAULT, t, fault=fault)
+    return _go(st, LifecycleMode.FAULT, t, fault=fault)
 
 
 def _shutdown_begins(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
                      events: list) -> _Next:
     clear_first = cfg.clear is not None and unit_state is not None and unit_state in cfg.error
     events.append(("unit_switching_off", {"reason": "shutdown", "clear_error_first": clear_first}))
-    return _go(st, M_SHUTDOWN_CLEARING if clear_first else M_SHUTTING_DOWN, t, fault=st.fault)
+    return _go(st, LifecycleMode.SHUTDOWN_CLEARING if clear_first else LifecycleMode.SHUTTING_DOWN, t, fault=st.fault)
 
 
 def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, t: float,
@@ -288,14 +278,15 @@ def _shutting_down(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | N
         if not timed_out(cfg, st.since, t):
             return _stay(st)
         confirmed = False
-        fault = fault if fault is not F_NONE else LifecycleFault.TIMEOUT
+        fault = fault if fault is not LifecycleFault.NONE else LifecycleFault.TIMEOUT
         events.append(("unit_timeout", {"request": code_text(s.request), "during": "shutdown"}))
     if st.step + 1 < len(seq):
         return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
-    if st.mode is M_SHUTDOWN_CLEARING:
-        return _Next(mode=M_SHUTTING_DOWN, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
+    if st.mode is LifecycleMode.SHUTDOWN_CLEARING:
+        return _Next(mode=LifecycleMode.SHUTTING_DOWN, step=0, since=t, restarts=st.restarts, fault=fault,
+                     confirmed=confirmed)
     events.append(("unit_off", {"confirmed": confirmed, "reason": "shutdown"}))
-    return _Next(mode=M_DONE, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
+    return _Next(mode=LifecycleMode.DONE, step=0, since=t, restarts=st.restarts, fault=fault, confirmed=confirmed)
 
 
 def _restart_or_latch(cfg: LifecycleConfig, st: LifecycleState, mode: LifecycleMode, t: float) -> _Next:
@@ -309,8 +300,8 @@ def _unit_error(cfg: LifecycleConfig, st: LifecycleState, unit_state: int, t: fl
     if cfg.clear is None:
         nxt = _latch(st, LifecycleFault.UNIT_ERROR, t)
     else:
-        nxt = _restart_or_latch(cfg, st, M_CLEARING, t)
-    events.append(("unit_error", {"state": code_text(unit_state), "then": "clear" if nxt.mode is M_CLEARING
+        nxt = _restart_or_latch(cfg, st, LifecycleMode.CLEARING, t)
+    events.append(("unit_error", {"state": code_text(unit_state), "then": "clear" if nxt.mode is LifecycleMode.CLEARING
                                   else "fault", "restarts": st.restarts, "mode": st.mode.name}))
     return nxt
 
@@ -321,24 +312,24 @@ def _in_sequence(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | Non
     seq = _sequence(cfg, st.mode)
     s = seq[st.step]
     last = len(seq) - 1
-    if st.mode is M_SWITCHING_ON and not want_on and st.step == last:
+    if st.mode is LifecycleMode.SWITCHING_ON and not want_on and st.step == last:
         # withdrawn (a fault, say) while the on request is held: off at once, so a cycle
         # without guidance never sends the on request (the output checker's ENABLED_WHEN_OFF)
         events.append(("unit_switching_off", {"reason": "released"}))
-        return _go(st, M_SWITCHING_OFF, t)
+        return _go(st, LifecycleMode.SWITCHING_OFF, t)
     if answered(cfg, s, unit_state, st.since, t):
-        if st.mode is M_SWITCHING_ON and not want_on and st.step + 1 == last:
+        if st.mode is LifecycleMode.SWITCHING_ON and not want_on and st.step + 1 == last:
             events.append(("unit_switching_off", {"reason": "released"}))
-            return _go(st, M_SWITCHING_OFF, t)
+            return _go(st, LifecycleMode.SWITCHING_OFF, t)
         if st.step + 1 < len(seq):
             return _Next(mode=st.mode, step=st.step + 1, since=t, restarts=st.restarts, fault=st.fault,
                          confirmed=st.confirmed)
-        if st.mode is M_SWITCHING_ON:
+        if st.mode is LifecycleMode.SWITCHING_ON:
             events.append(("unit_on", {}))  # (want_on withdrawn: already switched off above)
-            return _go(st, M_ON, t)
-        events.append(("unit_cleared", {}) if st.mode is M_CLEARING else ("unit_off", {"confirmed": True,
+            return _go(st, LifecycleMode.ON, t)
+        events.append(("unit_cleared", {}) if st.mode is LifecycleMode.CLEARING else ("unit_off", {"confirmed": True,
                                                                                        "reason": "released"}))
-        return _go(st, M_OFF, t)
+        return _go(st, LifecycleMode.OFF, t)
     if timed_out(cfg, st.since, t):
         events.append(("unit_timeout", {"request": code_text(s.request), "during": st.mode.name}))
         return _latch(st, LifecycleFault.TIMEOUT, t)
@@ -351,10 +342,10 @@ def _off(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_
         return _stay(st)
     if unit_state in cfg.on:
         events.append(("unit_switching_off", {"reason": "found on"}))
-        return _go(st, M_SWITCHING_OFF, t)
+        return _go(st, LifecycleMode.SWITCHING_OFF, t)
     if want_on and unit_state in cfg.ready:
         events.append(("unit_switching_on", {}))
-        return _go(st, M_SWITCHING_ON, t)
+        return _go(st, LifecycleMode.SWITCHING_ON, t)
     return _stay(st)
 
 
@@ -362,11 +353,11 @@ def _on(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want_o
         events: list) -> _Next:
     if not want_on:
         events.append(("unit_switching_off", {"reason": "released"}))
-        return _go(st, M_SWITCHING_OFF, t)
+        return _go(st, LifecycleMode.SWITCHING_OFF, t)
     if unit_state is None or unit_state in cfg.on:
         return _stay(st)
-    nxt = _restart_or_latch(cfg, st, M_OFF, t)
-    events.append(("unit_dropped", {"state": code_text(unit_state), "then": "off" if nxt.mode is M_OFF
+    nxt = _restart_or_latch(cfg, st, LifecycleMode.OFF, t)
+    events.append(("unit_dropped", {"state": code_text(unit_state), "then": "off" if nxt.mode is LifecycleMode.OFF
                                     else "fault", "restarts": st.restarts}))
     return nxt
 
@@ -375,22 +366,22 @@ def _next(cfg: LifecycleConfig, st: LifecycleState, unit_state: int | None, want
           reset_edge: bool, t: float, events: list) -> _Next:
     """The rules of the module text, in their order."""
     mode = st.mode
-    if mode is M_DONE:
+    if mode is LifecycleMode.DONE:
         return _stay(st)
-    if mode is M_SHUTDOWN_CLEARING or mode is M_SHUTTING_DOWN:
+    if mode is LifecycleMode.SHUTDOWN_CLEARING or mode is LifecycleMode.SHUTTING_DOWN:
         return _shutting_down(cfg, st, unit_state, t, events)
     if shutdown:
         return _shutdown_begins(cfg, st, unit_state, t, events)
-    if mode is M_FAULT:
+    if mode is LifecycleMode.FAULT:
         if not reset_edge:
             return _stay(st)
         events.append(("unit_fault_reset", {"fault": st.fault.name}))
-        return _go(st, M_OFF, t, restarts=0)
-    if unit_state is not None and unit_state in cfg.error and mode is not M_CLEARING:
+        return _go(st, LifecycleMode.OFF, t, restarts=0)
+    if unit_state is not None and unit_state in cfg.error and mode is not LifecycleMode.CLEARING:
         return _unit_error(cfg, st, unit_state, t, events)
-    if mode is M_OFF:
+    if mode is LifecycleMode.OFF:
         return _off(cfg, st, unit_state, want_on, t, events)
-    if mode is M_ON:
+    if mode is LifecycleMode.ON:
         return _on(cfg, st, unit_state, want_on, t, events)
     return _in_sequence(cfg, st, unit_state, want_on, t, events)
 
@@ -399,7 +390,7 @@ def _steady_on(cfg: LifecycleConfig, state: LifecycleState, unit_state: int | No
                reset: bool) -> bool:
     """On, still wanted, and nothing new (the same on-state feedback, no shutdown, no reset change):
     the rules keep everything as it is, so the common cycle is kept short."""
-    return (state.mode is M_ON and want_on and not shutdown and reset == state.reset_prev
+    return (state.mode is LifecycleMode.ON and want_on and not shutdown and reset == state.reset_prev
             and unit_state is not None and unit_state == state.last_state and unit_state in cfg.on)
 
 
@@ -424,7 +415,7 @@ def lifecycle(cfg: LifecycleConfig, state: LifecycleState, *, unit_state: int | 
     new = LifecycleState(mode=nxt.mode, step=nxt.step, since=nxt.since, restarts=nxt.restarts, fault=nxt.fault,
                          confirmed=nxt.confirmed, reset_prev=reset, last_state=unit_state, last_request=request)
     unit_error = unit_state is not None and unit_state in cfg.error
-    out = LifecycleOutput(request=request, on=nxt.mode is M_ON and unit_state is not None and unit_state in cfg.on,
-                          error=unit_error or nxt.fault is not F_NONE, off_done=nxt.mode is M_DONE,
-                          events=tuple(events))
+    on = nxt.mode is LifecycleMode.ON and unit_state is not None and unit_state in cfg.on
+    out = LifecycleOutput(request=request, on=on, error=unit_error or nxt.fault is not LifecycleFault.NONE,
+                          off_done=nxt.mode is LifecycleMode.DONE, events=tuple(events))
     return new, out

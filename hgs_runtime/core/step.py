@@ -41,7 +41,7 @@ from .host import HostConfig, HostRequest, read_host
 from .lane import Lane, LaneConfig, LaneErrors, track_lane
 from .lifecycle import LifecycleState, lifecycle
 from ..protocol import LOGICAL_SIGNALS, Protocol, RejectReason
-from .supervisor import M_FAULT, Inhibit, Ramps, Supervision, SupervisorInputs, supervise
+from .supervisor import Inhibit, Mode, Ramps, Supervision, SupervisorInputs, supervise
 from .watchdog import Conditions, WatchdogConfig, recent_misses, watch
 
 __all__ = ["Frame", "StepConfig", "StepTables", "StepParams", "StepState", "CycleInputs", "CycleOutputs",
@@ -306,7 +306,7 @@ def step(params: StepParams, state: StepState, inputs: CycleInputs,
         fault=conditions.fault, requested=host.requested, reset=host.reset, lane_change=conditions.lane_change,
         inhibit=conditions.inhibit, shutdown=inputs.shutdown), t, dt, cfg.ramps)
     unit, request, unit_off = switch_unit(cfg, state, feeds, host.requested, host.reset, inputs.shutdown, t, events,
-                                          sup.mode is M_FAULT)
+                                          sup.mode is Mode.FAULT)
     command_state, cmd = command(cfg.command, tables.command, state.command, terms.total, sup, state.sup,
                                  inputs.tx_failed, t, dt, events, request)
     return report(params, state, inputs, t, events, feeds=feeds, drained=drained, lane=lane, host=host,

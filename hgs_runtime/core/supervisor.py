@@ -105,20 +105,6 @@ class Ramps:
         self.rearm_s: Final = rearm_s  # None: a lane change latches until a reset or a new request
 
 
-# Members as Final module names: read natively when compiled.
-M_NORMAL: Final = Mode.NORMAL
-M_LANE_CHANGE: Final = Mode.LANE_CHANGE
-M_FAULT: Final = Mode.FAULT
-S_STANDBY: Final = State.STANDBY
-S_RAMP_IN: Final = State.RAMP_IN
-S_ACTIVE: Final = State.ACTIVE
-S_RAMP_OUT: Final = State.RAMP_OUT
-S_INHIBITED: Final = State.INHIBITED
-S_LANE_CHANGE: Final = State.LANE_CHANGE
-S_FAULT: Final = State.FAULT
-F_NONE: Final = Fault.NONE
-I_NONE: Final = Inhibit.NONE
-I_SHUTDOWN: Final = Inhibit.SHUTDOWN
 # gains within this of an end snap to it, so that ramp_s / dt steps of float dt/ramp_s
 # (which sum to 0.9999999999999999) take exactly ramp_s, not one cycle more
 SNAP: Final = 1e-9
@@ -126,17 +112,17 @@ SNAP: Final = 1e-9
 
 def faulted(sv: Supervision, fault: Fault) -> Supervision:
     """The supervision after a fault found outside the supervisor (the output check)."""
-    return Supervision(mode=M_FAULT, fault=fault, gain=0.0, requested_prev=sv.requested_prev,
-                       reset_prev=sv.reset_prev, in_lane_since=None, state=S_FAULT)
+    return Supervision(mode=Mode.FAULT, fault=fault, gain=0.0, requested_prev=sv.requested_prev,
+                       reset_prev=sv.reset_prev, in_lane_since=None, state=State.FAULT)
 
 
 def _latched(sv: Supervision, inp: SupervisorInputs, reset_edge: bool) -> tuple[Mode, Fault]:
     """Mode and fault after this cycle's fault condition: a fault latches (the first one is
     kept); a reset edge clears it once no fault condition remains."""
-    if inp.fault is not F_NONE:
-        return M_FAULT, (sv.fault if sv.mode is M_FAULT else inp.fault)
-    if sv.mode is M_FAULT and reset_edge:
-        return M_NORMAL, F_NONE
+    if inp.fault is not Fault.NONE:
+        return Mode.FAULT, (sv.fault if sv.mode is Mode.FAULT else inp.fault)
+    if sv.mode is Mode.FAULT and reset_edge:
+        return Mode.NORMAL, Fault.NONE
     return sv.mode, sv.fault
 
 
@@ -147,15 +133,15 @@ def _lane_change_mode(mode: Mode, sv: Supervision, inp: SupervisorInputs, reset_
     in_lane_since = sv.in_lane_since
     request_edge = inp.requested and not sv.requested_prev
     if inp.lane_change:
-        return M_LANE_CHANGE, None
-    if mode is M_LANE_CHANGE:
+        return Mode.LANE_CHANGE, None
+    if mode is Mode.LANE_CHANGE:
         if reset_edge or request_edge:
-            return M_NORMAL, None
+            return Mode.NORMAL, None
         if rearm_s is not None:
             if in_lane_since is None:
                 return mode, t
             if t - in_lane_since >= rearm_s - 1e-9:
-                return M_NORMAL, None
+                return Mode.NORMAL, None
         return mode, in_lane_since
     return mode, None
 
@@ -164,29 +150,29 @@ def _ramped(mode: Mode, gain: float, inp: SupervisorInputs, dt: float, ramps: Ra
     """The ramp gain after ``dt`` and the reported state."""
     down = (dt / ramps.ramp_out_s if ramps.ramp_out_s > 0 else 1.0) + SNAP
     up = (dt / ramps.ramp_in_s if ramps.ramp_in_s > 0 else 1.0) + SNAP
-    inhibit = I_SHUTDOWN if inp.shutdown else inp.inhibit
-    if mode is M_LANE_CHANGE:
-        return max(0.0, gain - down), S_LANE_CHANGE
-    if inhibit is not I_NONE:
+    inhibit = Inhibit.SHUTDOWN if inp.shutdown else inp.inhibit
+    if mode is Mode.LANE_CHANGE:
+        return max(0.0, gain - down), State.LANE_CHANGE
+    if inhibit is not Inhibit.NONE:
         gain = max(0.0, gain - down)
-        if inhibit is not I_SHUTDOWN:
-            return gain, S_INHIBITED
-        return gain, S_RAMP_OUT if gain > 0.0 else S_STANDBY
+        if inhibit is not Inhibit.SHUTDOWN:
+            return gain, State.INHIBITED
+        return gain, State.RAMP_OUT if gain > 0.0 else State.STANDBY
     if inp.requested:
         gain = min(1.0, gain + up)
-        return gain, S_ACTIVE if gain >= 1.0 else S_RAMP_IN
+        return gain, State.ACTIVE if gain >= 1.0 else State.RAMP_IN
     gain = max(0.0, gain - down)
-    return gain, S_RAMP_OUT if gain > 0.0 else S_STANDBY
+    return gain, State.RAMP_OUT if gain > 0.0 else State.STANDBY
 
 
 def supervise(sv: Supervision, inp: SupervisorInputs, t: float, dt: float, ramps: Ramps) -> Supervision:
     """One supervisor cycle. Pure."""
     reset_edge = inp.reset and not sv.reset_prev
     mode, fault = _latched(sv, inp, reset_edge)
-    if mode is M_FAULT:
+    if mode is Mode.FAULT:
         return Supervision(mode=mode, fault=fault, gain=0.0, requested_prev=inp.requested, reset_prev=inp.reset,
-                           in_lane_since=None, state=S_FAULT)
+                           in_lane_since=None, state=State.FAULT)
     mode, in_lane_since = _lane_change_mode(mode, sv, inp, reset_edge, t, ramps.rearm_s)
     gain, state = _ramped(mode, sv.gain, inp, dt, ramps)
-    return Supervision(mode=mode, fault=F_NONE, gain=gain, requested_prev=inp.requested, reset_prev=inp.reset,
+    return Supervision(mode=mode, fault=Fault.NONE, gain=gain, requested_prev=inp.requested, reset_prev=inp.reset,
                        in_lane_since=in_lane_since, state=state)

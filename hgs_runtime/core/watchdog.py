@@ -37,10 +37,8 @@ from typing import Final
 from ..course import CourseStatus
 from .feeds import Drained, Feed, Feeds, SteeringSample, VehicleSample
 from .lane import LaneErrors
-from .supervisor import F_NONE, I_NONE, Fault, Inhibit
+from .supervisor import Fault, Inhibit
 
-I_OFF_COURSE: Final = Inhibit.OFF_COURSE
-ON_COURSE: Final = CourseStatus.ON_COURSE
 NAN: Final = math.nan
 
 
@@ -70,8 +68,8 @@ class Conditions:
 
     def __init__(self, *, fault: Fault, inhibit: Inhibit, lane_change: bool, steering_age: float,
                  vehicle_age: float) -> None:
-        self.fault: Final = fault  # F_NONE: no fault condition
-        self.inhibit: Final = inhibit  # I_NONE: none
+        self.fault: Final = fault  # Fault.NONE: no fault condition
+        self.inhibit: Final = inhibit  # Inhibit.NONE: none
         self.lane_change: Final = lane_change
         self.steering_age: Final = steering_age  # s since the last valid sample (NaN: none yet)
         self.vehicle_age: Final = vehicle_age
@@ -130,7 +128,7 @@ def find_fault(cfg: WatchdogConfig, feeds: Feeds, drained: Drained, bus_error: b
         return Fault.STEERING_UNIT_FAULT
     if len(misses) >= cfg.misses_to_fault:
         return Fault.DEADLINE_MISSED
-    return F_NONE
+    return Fault.NONE
 
 
 def find_inhibit(cfg: WatchdogConfig, steering: SteeringSample | None, vehicle: VehicleSample | None,
@@ -138,17 +136,17 @@ def find_inhibit(cfg: WatchdogConfig, steering: SteeringSample | None, vehicle: 
     """The inhibit reason and the lane-change condition (see the module text)."""
     if steering is None or vehicle is None:
         return Inhibit.WAITING_FOR_INPUTS, False
-    inhibit = I_NONE
+    inhibit = Inhibit.NONE
     offset = lane.lateral_offset
     if steering.unit_state >= 0 and steering.unit_state not in cfg.unit_state_ready:
         inhibit = Inhibit.UNIT_NOT_READY
     elif vehicle.speed < cfg.min_speed:
         inhibit = Inhibit.LOW_SPEED
-    elif lane.status is not ON_COURSE or abs(offset) > cfg.max_course_offset:
-        inhibit = I_OFF_COURSE
+    elif lane.status is not CourseStatus.ON_COURSE or abs(offset) > cfg.max_course_offset:
+        inhibit = Inhibit.OFF_COURSE
     # a lane change is judged on the course only: far off it (a reset or another road),
     # the vehicle is inhibited and guidance resumes by itself when it is back
-    lane_change = inhibit is not I_OFF_COURSE and (
+    lane_change = inhibit is not Inhibit.OFF_COURSE and (
         abs(offset) > lane_half_width + cfg.lane_change_margin
         or (cfg.turn_signal_inhibits and vehicle.turn_signal in cfg.turn_signal_active))
     return inhibit, lane_change

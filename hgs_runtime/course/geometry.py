@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Any, Final, Iterable, NamedTuple, Sequence
+from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
 from mypy_extensions import mypyc_attr
@@ -54,7 +54,6 @@ from .validation import CourseError, check_int, check_number, check_str
 from .locator import MAX_WALK, STATUS_BY_CODE, CourseStatus, Found, Locator, Projection
 from .pieces import EPS_T, EdgePiece, Piece, StraightPiece, arc_maker, clothoid_maker, split_into_pieces
 
-_FAR_STATUS: Final = CourseStatus.FAR
 
 
 class Pose(NamedTuple):
@@ -141,8 +140,8 @@ class Course:
     """Reference line (ego-lane centreline) with lane layout, sections and parts.
 
     Build with ``Course(segments, ...)`` (a list of :class:`Straight`, :class:`Arc`,
-    :class:`Clothoid`), :meth:`Course.from_polyline` or :func:`~hgs_runtime.configuration.course_file.load_course` (a ``.yaml``
-    course or a ``.csv`` polyline).
+    :class:`Clothoid`), :meth:`Course.from_polyline` or
+    :func:`~hgs_runtime.configuration.course_file.load_course` (a ``.yaml`` course or a ``.csv`` polyline).
     """
 
     def __init__(
@@ -330,7 +329,7 @@ class Course:
         A NaN coordinate gives NaN fields with status FAR."""
         if x != x or y != y:
             return Projection(station=math.nan, offset=math.nan, heading=math.nan, curvature=math.nan,
-                              status=_FAR_STATUS)
+                              status=CourseStatus.FAR)
         if hint is not None:
             pr = self.locator.project(x, y, hint)
             if pr is not None:
@@ -338,7 +337,7 @@ class Course:
         st, off, h, k, status = self._global(x, y)
         mo = self.max_offset
         if not -mo <= off <= mo:
-            status = _FAR_STATUS
+            status = CourseStatus.FAR
         return Projection(station=st, offset=off, heading=h, curvature=k, status=status)
 
     # internal search (the local one is the locator's) ----------------------------------

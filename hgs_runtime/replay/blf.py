@@ -180,10 +180,6 @@ def _parse_objects(data: bytes, start: float, cols: FrameColumns,
     """The objects in ``data``, appended to ``cols``: ``(where the unread rest begins (an
     object that continues in the next container), objects read, damage or None)``; objects
     that are not frames are counted by type in ``skipped``."""
-    ids_a, data_a, dlc_a, ext_a, err_a = cols.ids.append, cols.data.append, cols.dlc.append, \
-        cols.extended.append, cols.error.append
-    ts_a, rx_a = cols.ts.append, cols.rx.append
-    unpack_can = _CAN_V1.unpack_from
     p = 0
     n = len(data)
     nobj = 0
@@ -195,17 +191,17 @@ def _parse_objects(data: bytes, start: float, cols: FrameColumns,
                 p = q
                 continue
         if p + 48 <= n:  # the common case: a CAN_MESSAGE with a version-1 header, 48 bytes
-            o = unpack_can(data, p)
+            o = _CAN_V1.unpack_from(data, p)
             if o[0] == b"LOBJ" and o[3] == 48 and o[2] == 1 and (o[4] == 1 or o[4] == 86):
                 dlc = o[11]
                 cid = o[12]
-                ids_a(cid & _MASK29)
-                data_a(o[13][:dlc])
-                dlc_a(dlc)
-                ext_a(cid >= _EXT)
-                err_a(False)
-                ts_a(start + o[8] * (1e-5 if o[5] == 1 else 1e-9))
-                rx_a(0 if o[10] & 1 else 1)
+                cols.ids.append(cid & _MASK29)
+                cols.data.append(o[13][:dlc])
+                cols.dlc.append(dlc)
+                cols.extended.append(cid >= _EXT)
+                cols.error.append(False)
+                cols.ts.append(start + o[8] * (1e-5 if o[5] == 1 else 1e-9))
+                cols.rx.append(0 if o[10] & 1 else 1)
                 nobj += 1
                 p += 48
                 continue

@@ -176,7 +176,6 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
     records: list = []
     commands: list = []
     rec_torque: list = []
-    rec_a, cmd_a, tq_a = records.append, commands.append, rec_torque.append
     cmp_ = _Comparison(lay, cyc)
     compared = 0
     fault_first: dict[int, tuple] = {}
@@ -187,7 +186,6 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
     cyc_frames, cyc_cmd, ks, ms, ls, txs = cyc.frames, cyc.cmd, cyc.k, cyc.missed, cyc.late, cyc.tx_failed
     cyc_extra = cyc.extra if cyc.extra else None  # the further command messages, where the log has them
     every = max(1, n // 200)
-    nan = math.nan
     for j in range(n):
         if progress is not None and j % every == 0:
             progress.update(j / n)
@@ -195,8 +193,8 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         state, out, rec = step(params, state, CycleInputs(k, cyc_frames[j], missed=ms[j], late=ls[j], tx_failed=txs[j],
                                                           shutdown=k > sd_after), k * T)
         if keep_records:
-            rec_a(rec)
-            cmd_a(out.command)
+            records.append(rec)
+            commands.append(out.command)
         if out.rejections:
             rejections.update(out.rejections)
         f = rec.fault
@@ -210,16 +208,16 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         rc = cyc_cmd[j]
         if rc is None:
             if keep_records:
-                tq_a(nan)
+                rec_torque.append(math.nan)
             continue
         compared += 1
         if rc == out.command:
             if keep_records:
-                tq_a(out.torque)
+                rec_torque.append(out.torque)
             continue
         tr = cmp_.differs(j, k, rc, out, rec)
         if keep_records:
-            tq_a(tr)
+            rec_torque.append(tr)
     counts = state.counts
     add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, counts.rejected, rejections,
                     jumps=counts.jumps)

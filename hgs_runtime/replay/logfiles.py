@@ -87,17 +87,14 @@ def read_with_python_can(path: Path, kind: str) -> LogData:
 
 
 def _append_messages(reader, cols: FrameColumns) -> None:
-    ids_a, data_a, dlc_a, ext_a, err_a = cols.ids.append, cols.data.append, cols.dlc.append, \
-        cols.extended.append, cols.error.append
-    ts_a, rx_a = cols.ts.append, cols.rx.append
     for m in reader:
-        ids_a(m.arbitration_id)
-        data_a(bytes(m.data))
-        dlc_a(m.dlc)
-        ext_a(bool(m.is_extended_id))
-        err_a(bool(m.is_error_frame))
-        ts_a(float(m.timestamp))
-        rx_a(1 if m.is_rx else 0)
+        cols.ids.append(m.arbitration_id)
+        cols.data.append(bytes(m.data))
+        cols.dlc.append(m.dlc)
+        cols.extended.append(bool(m.is_extended_id))
+        cols.error.append(bool(m.is_error_frame))
+        cols.ts.append(float(m.timestamp))
+        cols.rx.append(1 if m.is_rx else 0)
 
 
 def _describe_damage(path: Path, kind: str, e: Exception, frames_read: int) -> str:
