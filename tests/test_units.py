@@ -24,7 +24,7 @@ import pytest
 from crccheck.crc import Crc8Autosar
 
 from clikit import hgs
-from hgs_runtime.configuration.profiles import ENVELOPE_KEYS, profile_warnings
+from hgs_runtime.configuration.profiles import profile_warnings
 from hgs_runtime.configuration.settings import ConfigError, load_config
 from hgs_runtime.configuration.params import load_protocol
 from hgs_runtime.core.checker import Violation, check_command
@@ -129,11 +129,10 @@ class TestEveryUnit:
         for m in unit.command_codecs:
             assert f" 0x{m.frame_id:X} " in rows[m.name] and "runtime -> unit" in rows[m.name]
 
-    def test_has_an_envelope_mapping(self, unit):
+    def test_has_an_envelope(self, unit):
         env = unit.profile.envelope
-        assert set(env) == {"max_torque_nm", "max_rate_up_nm_per_s", "max_rate_down_nm_per_s", "min_ramp_in_s",
-                            "min_ramp_out_s"}
-        assert 0 < env["max_torque_nm"] <= 5.0 and env["min_ramp_out_s"] > 0
+        assert 0 < env.max_torque <= 5.0 and env.rate_up > 0 and env.rate_down > 0
+        assert env.min_ramp_in_s > 0 and env.min_ramp_out_s > 0
 
     def test_frames_round_trip_through_the_units_dbc(self, unit):
         """The runtime's encode decoded by cantools on the unit's DBC, bit for bit."""
@@ -338,7 +337,7 @@ class TestEveryUnit:
         the command signal carries, nor than the unit's own bound (FACTS)."""
         env, profile, f = unit.envelope, unit.profile.envelope, unit.torque_field
         assert (env.max_torque, env.rate_up, env.rate_down, env.min_ramp_in_s, env.min_ramp_out_s) == \
-            tuple(profile[k] for k in ENVELOPE_KEYS)
+            (profile.max_torque, profile.rate_up, profile.rate_down, profile.min_ramp_in_s, profile.min_ramp_out_s)
         assert env.resolution == abs(f.factor)
         lim = unit.params.config.command.limits
         assert lim.max_torque <= env.max_torque and lim.rate_up <= env.rate_up and lim.rate_down <= env.rate_down

@@ -36,7 +36,8 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     ``fault`` — lists of raw values.
 ``envelope``
     the safe envelope of the unit (max_torque_nm, max_rate_up_nm_per_s,
-    max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s), a plain mapping for the checker.
+    max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s), every key required and > 0: the
+    checker's :class:`~hgs_runtime.core.checker.Envelope`.
 ``lifecycle``
     switching the unit on and off by mode requests (:mod:`hgs_runtime.core.lifecycle`; its states
     default to ``unit_state``'s ready, active and fault values). The command then maps
@@ -51,8 +52,8 @@ from typing import Any, Mapping
 
 from ..core.checker import Envelope
 from .unit_lifecycle import parse_lifecycle
-from ..values import ConfigError, Description, check_keys, join_key, number
-from .yamlfile import read_mapping
+from ..values import NOTHING, ConfigError, Description, check_keys, join_key, number
+from .yamlfile import Reader, read_mapping
 
 PROFILE_KEYS = ("name", "description", "dbc", "runtime_dbc", "signals", "messages", "unit_state", "envelope",
                 "lifecycle", "max_counter_step")
@@ -69,7 +70,7 @@ class UnitProfile:
     def __init__(self, *, name: str, path: str, description: str, dbc: tuple[str, ...], runtime_dbc: str | None,
                  signals: dict,
                  messages: dict, ready: tuple[int, ...], active: tuple[int, ...], fault: tuple[int, ...],
-                 envelope: dict, lifecycle: Any, max_counter_step: int) -> None:
+                 envelope: Envelope, lifecycle: Any, max_counter_step: int) -> None:
         self.name = name
         self.path = path
         self.description = description
@@ -80,7 +81,7 @@ class UnitProfile:
         self.ready = ready
         self.active = active
         self.fault = fault
-        self.envelope = envelope  # a plain mapping (the checker's envelope reads it)
+        self.envelope = envelope  # the checker's Envelope (N·m, N·m/s, s; the resolution is the command's)
         self.lifecycle = lifecycle  # its LifecycleConfig, or None
         self.max_counter_step = max_counter_step
 
@@ -118,40 +119,31 @@ def _int_list(value: Any, file: Path, key: str) -> tuple[int, ...]:
     return tuple(items)
 
 
-def _mapping(value: Any, file: Path, key: str) -> dict:
+def _free_mapping(r: Reader, key: str, expected: str, default: Any = NOTHING) -> dict:
+    """The mapping under ``key``, whose own keys are checked where it is used (a signal group by
+    the protocol, a message's entry by its parsers); null is an empty one."""
+    value = r.take(key, expected, default)
     if value is None:
         return {}
     if not isinstance(value, dict):
-        raise ConfigError(file, key, "a mapping", value)
-    return value
+        raise r.fail(key, expected, value)
+    return dict(value)
 
 
-def _dbc_paths(value: Any, file: Path) -> tuple[str, ...]:
+def _dbc_paths(value: Any, file: Path, key: str) -> tuple[str, ...]:
     items = value if isinstance(value, list) else [value]
     if not items:
-        raise ConfigError(file, "dbc", "a DBC file or a list of them", value)
+        raise ConfigError(file, key, "a DBC file or a list of them", value)
     out = []
     for i, v in enumerate(items):
-        key = f"dbc[{i}]" if isinstance(value, list) else "dbc"
+        where = f"{key}[{i}]" if isinstance(value, list) else key
         if not isinstance(v, str):
-            raise ConfigError(file, key, "a DBC file name (string)", v)
+            raise ConfigError(file, where, "a DBC file name (string)", v)
         p = Path(v) if Path(v).is_absolute() else file.parent / v
         if not p.is_file():
-            raise ConfigError(file, key, "an existing DBC file", str(p.resolve()))
+            raise ConfigError(file, where, "an existing DBC file", str(p.resolve()))
         out.append(str(p.resolve()))
     return tuple(out)
-
-
-def _envelope(value: Any, file: Path) -> dict:
-    env = _mapping(value, file, "envelope")
-    check_keys(env, ENVELOPE_KEYS, file, "envelope")
-    for k in ENVELOPE_KEYS:
-        if k not in env:
-            raise ConfigError(file, f"envelope.{k}", "a number", "nothing")
-        v = env[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
-            raise ConfigError(file, f"envelope.{k}", "a number >= 0", v)
-    return {k: float(env[k]) for k in ENVELOPE_KEYS}
 
 
 def parse_envelope(mapping: Any, key: str = "envelope", file: Any = None) -> Envelope:
@@ -170,46 +162,41 @@ def parse_envelope(mapping: Any, key: str = "envelope", file: Any = None) -> Env
                     min_ramp_out_s=values[4])
 
 
+def _unit_states(r: Reader) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+    """The ``unit_state`` section's ready, active and fault values (each a raw value or a list)."""
+    states = r.section("unit_state", default=None)
+    if states is None:
+        return (), (), ()
+    found = tuple(_int_list(states.take(k, "", default=[]), Path(r.file), f"unit_state.{k}") for k in UNIT_STATE_KEYS)
+    states.finish()
+    return found[0], found[1], found[2]
+
+
 def load_profile(path: str | Path) -> UnitProfile:
     """Read and check a profile file's own keys (the mapping onto its DBC is checked when the
     protocol is built, :func:`hgs_runtime.configuration.params.load_protocol`)."""
     path = Path(path).resolve()
-    raw = read_mapping(path)
-    check_keys(raw, PROFILE_KEYS, path)
-    for k in ("dbc", "signals", "envelope"):
-        if k not in raw:
-            raise ConfigError(path, k, {"dbc": "a DBC file or a list of them", "signals": "a mapping",
-                                        "envelope": "a mapping"}[k], "nothing")
-    signals = _mapping(raw["signals"], path, "signals")
-    check_keys(signals, PROFILE_GROUPS, path, "signals")
-    for g in PROFILE_GROUPS:
-        if not signals.get(g):
-            raise ConfigError(path, f"signals.{g}", "a mapping of logical signals", "nothing")
-        _mapping(signals[g], path, f"signals.{g}")
-    messages = _mapping(raw.get("messages"), path, "messages")
-    for name, entry in messages.items():
-        _mapping(entry, path, f"messages.{name}")
-    states = _mapping(raw.get("unit_state"), path, "unit_state")
-    check_keys(states, UNIT_STATE_KEYS, path, "unit_state")
-    step = raw.get("max_counter_step", 1)
-    if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 7:
-        raise ConfigError(path, "max_counter_step", "an integer in [1, 7]", step)
-    name = raw.get("name", path.stem)
-    ready = _int_list(states.get("ready", []), path, "unit_state.ready")
-    active = _int_list(states.get("active", []), path, "unit_state.active")
-    fault = _int_list(states.get("fault", []), path, "unit_state.fault")
-    lifecycle = parse_lifecycle(raw.get("lifecycle"), "lifecycle", path, states=(ready, active, fault))
+    r = Reader(path, read_mapping(path))
+    r.only(PROFILE_KEYS)
+    groups = r.section("signals")
+    groups.only(PROFILE_GROUPS)
+    signals = {g: _free_mapping(groups, g, "a mapping of logical signals") for g in PROFILE_GROUPS}
+    listed = _free_mapping(r, "messages", "a mapping of message names to their entries", default={})
+    messages = {name: _free_mapping(Reader(path, listed, prefix="messages"), name, "a mapping") for name in listed}
+    ready, active, fault = _unit_states(r)
+    lifecycle = parse_lifecycle(r.take("lifecycle", "", default=None), "lifecycle", path, states=(ready, active, fault))
     if lifecycle is not None and "mode_request" not in signals["command"]:
         raise ConfigError(path, "signals.command.mode_request", "the signal the lifecycle's mode requests go in "
-                          "(the profile has a lifecycle)", "nothing")
+                          "(the profile has a lifecycle)", Description("nothing"))
+    runtime_dbc = r.take("runtime_dbc", "", default=None)
     return UnitProfile(
-        name=str(name), path=str(path), description=str(raw.get("description", "")),
-        dbc=_dbc_paths(raw["dbc"], path),
-        runtime_dbc=_dbc_paths(raw["runtime_dbc"], path)[0] if raw.get("runtime_dbc") is not None else None,
-        signals={g: dict(signals[g]) for g in PROFILE_GROUPS},
-        messages={n: dict(e or {}) for n, e in messages.items()},
-        ready=ready, active=active, fault=fault,
-        envelope=_envelope(raw["envelope"], path), lifecycle=lifecycle, max_counter_step=step)
+        name=r.take_str("name", default=path.stem), path=str(path),
+        description=r.take_str("description", default=""),
+        dbc=_dbc_paths(r.take("dbc", "a DBC file or a list of them"), path, "dbc"),
+        runtime_dbc=_dbc_paths(runtime_dbc, path, "runtime_dbc")[0] if runtime_dbc is not None else None,
+        signals=signals, messages=messages, ready=ready, active=active, fault=fault,
+        envelope=parse_envelope(r.take("envelope", "a mapping of " + ", ".join(ENVELOPE_KEYS)), "envelope", path),
+        lifecycle=lifecycle, max_counter_step=r.take_int("max_counter_step", 1, 7, default=1))
 
 
 def profile_warnings(profile: UnitProfile, protocol: Any) -> list[str]:

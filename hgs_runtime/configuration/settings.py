@@ -25,7 +25,7 @@ from typing import Any, Literal, Mapping
 import yaml
 
 from ..core.checker import Envelope
-from .profiles import DEFAULT_UNIT, is_profile_name, load_profile, parse_envelope, profile_path
+from .profiles import DEFAULT_UNIT, is_profile_name, load_profile, profile_path
 from ..values import ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, string
 from .yamlfile import parse_value, read_mapping
 
@@ -686,7 +686,7 @@ def unit_envelope(cfg: Config) -> tuple[Envelope, Path]:
     the reference unit's envelope."""
     path = unit_profile_path(cfg) or profile_path(DEFAULT_UNIT, cfg.source, cfg.base_dir, config_dir() / "units")
     profile = load_profile(path)
-    return parse_envelope(profile.envelope, "envelope", profile.path), Path(profile.path)
+    return profile.envelope, Path(profile.path)
 
 
 def check_within_envelope(cfg: Config, env: Envelope, env_file: Path, file) -> None:
