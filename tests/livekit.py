@@ -32,7 +32,8 @@ from typing import Callable, NamedTuple
 import can
 
 from hgs_runtime.configuration.settings import load_config
-from hgs_runtime.live.loop import LiveLoop, open_bus
+from hgs_runtime.canbus.adapters import open_bus
+from hgs_runtime.live.loop import LiveLoop
 from hgs_runtime.protocol import MessageCodec, RejectReason
 from hgs_runtime.configuration.params import build_params
 

@@ -23,9 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from hgs_runtime.live import adapters as interfaces, loop as live, session
+from hgs_runtime.canbus import adapters as interfaces
+from hgs_runtime.live import loop as live, session
 from hgs_runtime.configuration.settings import load_config
-from hgs_runtime.live.adapters import ADAPTERS, BusOpenError, explain
+from hgs_runtime.canbus.adapters import ADAPTERS, BusOpenError, explain
 from hgs_runtime.logs import CLEAR_LINE, Console
 
 from clikit import HGS, hgs
@@ -97,7 +98,7 @@ def test_open_bus_turns_the_interface_modules_exceptions_into_bus_open_errors(mo
     monkeypatch.setattr(can, "Bus", refuse)
     cfg = load_config(None, None, ["bus.interface=kvaser", "bus.channel=0", "sim.emulate=false"])
     with pytest.raises(BusOpenError) as info:
-        live.open_bus(cfg.bus)
+        interfaces.open_bus(cfg.bus)
     assert info.value.channel == 0 and info.value.interface == "kvaser"
     assert "Kvaser canlib is unavailable" in info.value.cause  # what python-can logged, kept, not printed
 
@@ -366,7 +367,7 @@ def test_fifo_is_tried_and_undone():
 
 
 def test_the_interfaces_module_keeps_python_can_out_of_the_command_lines_start():
-    code = "import sys, hgs_runtime.live.adapters, hgs_runtime.cli; print('can' in sys.modules)"
+    code = "import sys, hgs_runtime.canbus.adapters, hgs_runtime.cli; print('can' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.strip() == "False"
     assert interfaces.valid_interfaces()  # and python-can's list is there when asked for

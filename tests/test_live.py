@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from hgs_runtime.live.loop import open_bus
+from hgs_runtime.canbus.adapters import open_bus
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.configuration.params import build_params
 from hgs_runtime.core.supervisor import Fault, State

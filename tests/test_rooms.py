@@ -132,3 +132,20 @@ def test_every_room_is_in_the_map_and_says_what_lives_there():
 def test_no_two_modules_share_a_file_name():
     names = Counter(p.name for p in PKG.rglob("*.py") if p.name not in ("__init__.py", "__main__.py"))
     assert [n for n, count in names.items() if count > 1] == []
+
+
+# rooms that import each other, and why: the core's vocabulary (its conventions: SI units and
+# ISO 8855 signs, written once) is what protocol and course are written in, and the core steps
+# their codecs and projections; the generated codecs use protocol's integrity tables
+TWO_WAY = {
+    frozenset({"core", "course"}): "course uses core.conventions; the core projects onto the course",
+    frozenset({"core", "protocol"}): "protocol.schema uses core.conventions (UNIT_TO_SI); the core runs the codecs",
+    frozenset({"_codecs", "protocol"}): "the generated codecs use protocol.integrity; protocol loads them",
+}
+
+
+def test_no_two_rooms_import_each_other_but_the_cores_vocabulary():
+    pairs = {(room(a), room(b)) for a, b in edges()}
+    two_way = {frozenset(p) for p in pairs if p[::-1] in pairs}
+    assert two_way <= set(TWO_WAY), sorted(tuple(sorted(p)) for p in two_way - set(TWO_WAY))
+    assert set(TWO_WAY) <= two_way, f"no longer two-way (delete from TWO_WAY): {set(TWO_WAY) - two_way}"

@@ -12,7 +12,8 @@ import pytest
 import yaml
 
 from hgs_runtime.configuration.settings import ConfigError, config_dir, load_config
-from hgs_runtime.live.loop import LiveLoop, open_bus
+from hgs_runtime.canbus.adapters import open_bus
+from hgs_runtime.live.loop import LiveLoop
 from hgs_runtime.configuration.params import build_params
 from hgs_runtime.core.command import CommandState
 from hgs_runtime.core.step import StepState

@@ -12,7 +12,8 @@ import pytest
 
 from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.configuration.settings import load_config
-from hgs_runtime.live.loop import LiveLoop, open_bus
+from hgs_runtime.canbus.adapters import open_bus
+from hgs_runtime.live.loop import LiveLoop
 from hgs_runtime.recording.recorder import Recording
 from hgs_runtime.replay.logfiles import read_log
 from hgs_runtime.replay.engine import replay

@@ -35,7 +35,8 @@ import uuid
 from hgs_runtime.configuration.startup import start_up
 from hgs_runtime import _accel
 from hgs_runtime.configuration.settings import load_config
-from hgs_runtime.live.loop import LiveLoop, apply_realtime, open_bus, undo_realtime
+from hgs_runtime.canbus.adapters import open_bus
+from hgs_runtime.live.loop import LiveLoop, apply_realtime, undo_realtime
 from hgs_runtime.logs import configure
 from hgs_runtime.configuration.params import build_params
 from hgs_runtime.live.session import RunMetrics

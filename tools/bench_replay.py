@@ -115,7 +115,8 @@ def bench_replay(folder: Path, profile: bool = False) -> dict:
 
 
 def bench_live(duration_s: float, with_recorder: bool, folder: Path) -> dict:
-    from hgs_runtime.live.loop import LiveLoop, apply_realtime, open_bus, undo_realtime
+    from hgs_runtime.canbus.adapters import open_bus
+    from hgs_runtime.live.loop import LiveLoop, apply_realtime, undo_realtime
     from hgs_runtime.recording.recorder import TrialRecorder
     from hgs_runtime.sim.emulator import start_embedded_emulator
 

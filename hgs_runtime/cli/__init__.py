@@ -35,7 +35,7 @@ from .. import __version__, _accel
 from ..configuration.settings import ConfigError
 from ..files import read_once
 from ..recording.crashtrace import trace_to_stderr
-from ..live.adapters import BusOpenError
+from ..canbus.adapters import BusOpenError
 from ..logs import configure
 
 EXIT_USAGE = 2

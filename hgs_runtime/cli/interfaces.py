@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ..live.adapters import survey
+from ..canbus.adapters import survey
 
 
 def run_cli(args) -> int:

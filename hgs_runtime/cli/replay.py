@@ -183,7 +183,7 @@ def _record_senders(cfg) -> dict:
 
 
 def _run_realtime(args, cfg, src: ReplaySource) -> int:
-    from ..live.loop import open_bus
+    from ..canbus.adapters import open_bus
 
     try:
         log = read_log(src.log_path)

@@ -15,7 +15,7 @@ report keyed by the unit profile and the config's hash. Modules:
 ``report``     the report's key, folder, JSON and plot; the passed-report look-up
 =============  ==============================================================
 
-May import: ``core``, ``protocol``, ``configuration``, ``recording``, ``sim`` (the emulated unit), ``live`` (the bus and a run's emulation check), ``logs``.
+May import: ``core``, ``protocol``, ``configuration``, ``recording``, ``sim`` (the emulated unit), ``canbus`` (the bus), ``logs``.
 """
 
 from .report import DEFAULT_ROOT, commissioning_warning, config_hash, key_folder, passed_report, unit_name

@@ -27,8 +27,8 @@ from datetime import datetime, timezone
 from ..core.checker import Envelope
 from ..configuration.simfiles import PlantParams
 from ..configuration.startup import StartUp
-from ..live.loop import open_bus
-from ..live.session import check_emulation
+from ..configuration.settings import check_emulation
+from ..canbus.adapters import open_bus
 from ..sim.emulator import start_embedded_emulator
 from ..sim.node import Injection
 from .checks import (

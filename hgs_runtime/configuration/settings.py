@@ -660,6 +660,13 @@ def resolve_sim_path(cfg: Config, rel: str) -> Path:
     return cand if cand.exists() else config_dir() / p
 
 
+def check_emulation(cfg: Config) -> None:
+    """An emulator in this process is only for python-can's virtual bus."""
+    if cfg.sim.emulate and cfg.bus.interface != "virtual":
+        raise ConfigError(cfg.source, "sim.emulate", "false unless bus.interface is 'virtual' "
+                          "(run `hgs emulate` as its own process on a real bus)", True)
+
+
 def check_interface(cfg: Config, file) -> None:
     """``bus.interface`` is one python-can knows (its own and installed plug-ins)."""
     from .can_interfaces import valid_interfaces

@@ -33,7 +33,6 @@ from typing import Any, Callable
 
 import can
 
-from .adapters import open_can_bus
 from ..logs import cycle_fields, get_logger
 from ..core.command import encode_command, encode_extras
 from ..core.frames import is_fd_payload
@@ -41,31 +40,6 @@ from ..core.step import CycleInputs, StepParams, initial_state, step
 from ..core.supervisor import State
 
 log = get_logger("hgs.live")
-
-
-def open_bus(bus_cfg, protocol=None) -> can.BusABC:
-    """Open the configured python-can bus; any python-can interface passes through. A bus that
-    does not open raises :class:`~hgs_runtime.live.adapters.BusOpenError` (one line: the cause and
-    what to check)."""
-    kwargs = dict(bus_cfg.options)
-    if bus_cfg.bitrate is not None:
-        kwargs["bitrate"] = bus_cfg.bitrate
-    if bus_cfg.fd:
-        kwargs["fd"] = True
-    if bus_cfg.interface == "socketcan" and protocol is not None:
-        # kernel-side filters: a flood of unrelated frames never reaches the loop
-        kwargs.setdefault("can_filters", receive_filters(protocol))
-    return open_can_bus(bus_cfg.interface, bus_cfg.channel, receive_own_messages=bus_cfg.receive_own_messages,
-                        **kwargs)
-
-
-def receive_filters(protocol) -> list[dict]:
-    out = []
-    for (fid, ext), codec in protocol.by_id().items():
-        if codec.group == "status":
-            continue
-        out.append({"can_id": fid, "can_mask": 0x1FFFFFFF if ext else 0x7FF, "extended": ext})
-    return out
 
 
 @dataclass

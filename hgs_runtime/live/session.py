@@ -16,10 +16,11 @@ import signal
 from typing import Callable
 
 from ..commission import commissioning_warning
-from ..configuration.settings import ConfigError
+from ..configuration.settings import check_emulation
 from ..configuration.startup import StartUp
 from ..recording.crashtrace import CRASH_TRACE, CrashTrace
-from .loop import LiveLoop, apply_realtime, fifo_refused, open_bus, undo_realtime
+from ..canbus.adapters import open_bus
+from .loop import LiveLoop, apply_realtime, fifo_refused, undo_realtime
 from ..logs import get_logger
 from ..recording.recorder import Recording, TrialRecorder
 from ..sim.emulator import start_embedded_emulator
@@ -132,13 +133,6 @@ def live_duration(cfg, requested_s: float | None) -> float | None:
     if cfg.live.duration_s is not None:
         return cfg.live.duration_s
     return cfg.sim.duration_s if cfg.sim.emulate else None
-
-
-def check_emulation(cfg) -> None:
-    """An emulator in this process is only for python-can's virtual bus."""
-    if cfg.sim.emulate and cfg.bus.interface != "virtual":
-        raise ConfigError(cfg.source, "sim.emulate", "false unless bus.interface is 'virtual' "
-                          "(run `hgs emulate` as its own process on a real bus)", True)
 
 
 def start_recorder(cfg, recording: Recording) -> TrialRecorder:

@@ -7,5 +7,5 @@ state machine; ``emulator`` the node on a bus beside the live loop; ``lockstep``
 step, plant and driver in lock-step without a bus; ``simulate`` whole simulated runs
 (``hgs sim``, ``hgs emulate``).
 
-May import: ``core``, ``protocol``, ``course``, ``configuration``, ``values``, ``recording``, ``netfeed``, ``live`` (its bus opener), ``progress``, ``logs``.
+May import: ``core``, ``protocol``, ``course``, ``configuration``, ``values``, ``recording``, ``netfeed``, ``canbus`` (the emulator's bus), ``progress``, ``logs``.
 """

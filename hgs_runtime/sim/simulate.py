@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from ..configuration.startup import StartUp
-from ..live.loop import open_bus
+from ..canbus.adapters import open_bus
 from ..logs import get_logger
 from ..recording.crashtrace import CRASH_TRACE, CrashTrace
 from ..recording.recorder import Recording, begin_trial, record_sim

@@ -1006,7 +1006,8 @@ def test_held_up_cycle_is_not_reported_as_stale_inputs(vcan_channel, make_bus, t
     import threading
 
     from hgs_runtime.configuration.settings import load_config
-    from hgs_runtime.live.loop import LiveLoop, open_bus
+    from hgs_runtime.canbus.adapters import open_bus
+    from hgs_runtime.live.loop import LiveLoop
     from hgs_runtime.configuration.params import build_params
     from hgs_runtime.sim.emulator import Emulator
     from hgs_runtime.sim.node import build_node

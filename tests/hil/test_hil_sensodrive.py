@@ -45,7 +45,8 @@ class Rig:
 
     def __init__(self, channel: str, make_bus, tmp_path) -> None:
         from hgs_runtime.configuration.settings import load_config
-        from hgs_runtime.live.loop import LiveLoop, open_bus
+        from hgs_runtime.canbus.adapters import open_bus
+        from hgs_runtime.live.loop import LiveLoop
         from hgs_runtime.configuration.params import build_params, load_unit_profile
         from hgs_runtime.sim.emulator import PHASE_EMBEDDED, Emulator
         from hgs_runtime.sim.node import build_node

@@ -68,7 +68,8 @@ def flood(port: int, stop: threading.Event) -> int:
 def test_udp_vehicle_feed_on_vcan_survives_a_foreign_flood_and_cuts_a_frozen_simulator(
         vcan_channel, make_bus, tmp_path, hil_observe) -> None:
     from hgs_runtime.configuration.settings import load_config
-    from hgs_runtime.live.loop import LiveLoop, open_bus
+    from hgs_runtime.canbus.adapters import open_bus
+    from hgs_runtime.live.loop import LiveLoop
     from hgs_runtime.configuration.params import build_params
     from hgs_runtime.sim.emulator import Emulator, udp_sender
     from hgs_runtime.sim.node import build_node

@@ -3,7 +3,8 @@
 * :data:`ADAPTERS` — per common python-can interface what it is, what to install and what to
   check when it does not open (the one place this advice is written);
 * :func:`open_can_bus` — ``can.Bus(...)``, with every failure to open turned into one
-  :class:`BusOpenError` line: interface, channel, the cause, what to check;
+  :class:`BusOpenError` line: interface, channel, the cause, what to check; :func:`open_bus` the
+  config's bus (its options, bitrate, CAN FD, and on SocketCAN the kernel's receive filters);
 * :func:`survey` — for ``hgs interfaces``: python-can's interface list, and per common adapter
   whether python-can can use it here and which channels it detects.
 
@@ -18,9 +19,12 @@ from __future__ import annotations
 import errno
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..configuration.can_interfaces import collected_can_warnings, valid_interfaces
+
+if TYPE_CHECKING:
+    import can
 
 
 @dataclass(frozen=True)
@@ -203,3 +207,28 @@ def survey(all_interfaces: bool = False) -> dict:
     if all_interfaces:
         found["detected"] = detect_all()
     return found
+
+
+def open_bus(bus_cfg, protocol=None) -> can.BusABC:
+    """Open the configured python-can bus; any python-can interface passes through. A bus that
+    does not open raises :class:`BusOpenError` (one line: the cause and
+    what to check)."""
+    kwargs = dict(bus_cfg.options)
+    if bus_cfg.bitrate is not None:
+        kwargs["bitrate"] = bus_cfg.bitrate
+    if bus_cfg.fd:
+        kwargs["fd"] = True
+    if bus_cfg.interface == "socketcan" and protocol is not None:
+        # kernel-side filters: a flood of unrelated frames never reaches the loop
+        kwargs.setdefault("can_filters", receive_filters(protocol))
+    return open_can_bus(bus_cfg.interface, bus_cfg.channel, receive_own_messages=bus_cfg.receive_own_messages,
+                        **kwargs)
+
+
+def receive_filters(protocol) -> list[dict]:
+    out = []
+    for (fid, ext), codec in protocol.by_id().items():
+        if codec.group == "status":
+            continue
+        out.append({"can_id": fid, "can_mask": 0x1FFFFFFF if ext else 0x7FF, "extended": ext})
+    return out
