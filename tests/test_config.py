@@ -427,7 +427,7 @@ def test_non_mapping_top_level(tmp_path, text, got):
 
 def test_from_mapping_without_file():
     with pytest.raises(ConfigError) as ei:
-        C.from_mapping(C.LimitsConfig, {"max_torque_nm": -1})
+        C.from_mapping(C.LimitsSection, {"max_torque_nm": -1})
     assert ei.value.file == "<config>"
     assert ei.value.key == "max_torque_nm"
     assert str(ei.value) == "<config>: max_torque_nm: expected a value > 0.0, got -1.0"

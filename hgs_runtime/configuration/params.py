@@ -9,7 +9,7 @@ from typing import Sequence
 
 from dataclasses import asdict
 
-from .settings import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceConfig, deep_merge, find_preset, from_mapping,
+from .settings import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceSection, deep_merge, find_preset, from_mapping,
                      read_with_base, read_yaml, resolve_course_path, safety_switches_off, unit_envelope,
                      unit_profile_path)
 from ..core.checker import Envelope
@@ -138,7 +138,7 @@ def preset_gains(cfg: Config) -> tuple[tuple[str, ...], tuple[Gains, ...]]:
         except ConfigError as e:
             raise ConfigError(cfg.source, f"control.presets[{i}]", e.expected, e.got) from None  # (with its "did you mean")
         # merged as --preset would merge it, so a partial preset keeps the file's other gains
-        gcfg = from_mapping(GuidanceConfig, deep_merge(asdict(cfg_without_preset(cfg).guidance),
+        gcfg = from_mapping(GuidanceSection, deep_merge(asdict(cfg_without_preset(cfg).guidance),
                                                        read_yaml(path).get("guidance", {})), "guidance", path)
         names.append(name)
         gains.append(Gains.from_config(gcfg.gains))

@@ -41,11 +41,12 @@ def fld(default, *, lo=None, hi=None, gt=None, doc=""):
 
 
 # ---------------------------------------------------------------------------
-# Schema
+# Schema: one class per section of a config file (``XSection``; the core's ``XConfig`` are the
+# phases' tunables built from them, hgs_runtime.configuration.params)
 
 
 @dataclass(frozen=True)
-class BusConfig:
+class BusSection:
     interface: str = fld("virtual", doc="python-can interface: socketcan, virtual, pcan, kvaser, vector, ... "
                                         "(checked against python-can's list)")
     channel: str | int = fld("hgs", doc="python-can channel, e.g. vcan0, can0, PCAN_USBBUS1, or a number (Kvaser, "
@@ -62,7 +63,7 @@ DEFAULT_DBC = "../dbc/hgs_eps.dbc"  # the runtime's own messages, relative to co
 
 
 @dataclass(frozen=True)
-class ProtocolConfig:
+class ProtocolSection:
     dbc: str = fld(DEFAULT_DBC, doc="the DBC of the runtime's own messages (vehicle state, control, status; the "
                    "reference unit's too), relative to the config file (default: the shipped dbc/hgs_eps.dbc); a "
                    "profile's runtime_dbc replaces it")
@@ -84,7 +85,7 @@ class ProtocolConfig:
 
 
 @dataclass(frozen=True)
-class LaneErrorConfig:
+class LaneErrorsSection:
     near_time_s: float = fld(0.3, lo=0.0, hi=5.0, doc="s: look-ahead time of the near point, where the lateral "
                              "error e_y is taken (thesis t'_n)")
     far_time_s: float = fld(0.7, lo=0.0, hi=10.0, doc="s: look-ahead time of the far point, where the heading "
@@ -97,7 +98,7 @@ class LaneErrorConfig:
 
 
 @dataclass(frozen=True)
-class GuidanceGains:
+class GainsSection:
     k1: float = fld(0.25, lo=0.0, hi=10.0, doc="K1: overall guidance gain (dimensionless; scales the whole law; "
                     "0: no guidance torque)")
     a1: float = fld(1.9, lo=0.0, doc="a1: weight of the lateral error e_y (N·m/m before K1)")
@@ -107,15 +108,15 @@ class GuidanceGains:
 
 
 @dataclass(frozen=True)
-class GuidanceConfig:
-    gains: GuidanceGains = field(default_factory=GuidanceGains)
+class GuidanceSection:
+    gains: GainsSection = field(default_factory=GainsSection)
     derivative_time_constant_s: float = fld(0.05, lo=0.0, hi=1.0, doc="s: time constant of the low-pass filter on "
                                             "the derivatives ė_y, ė_θ (0: the plain difference)")
     max_derivative_dt_s: float = fld(0.1, gt=0.0, doc="a longer gap between samples restarts the differentiator")
 
 
 @dataclass(frozen=True)
-class LimitsConfig:
+class LimitsSection:
     max_torque_nm: float = fld(5.0, gt=0.0, hi=20.0, doc="N·m: bound the guidance torque is clamped to (the "
                                "thesis' 5 N·m); tightens the unit's envelope, follows it where not given")
     rate_up_nm_per_s: float = fld(5.0, gt=0.0, doc="N·m/s: fastest growth of the torque's magnitude (rate limit)")
@@ -128,7 +129,7 @@ class LimitsConfig:
 
 
 @dataclass(frozen=True)
-class WatchdogConfig:
+class WatchdogSection:
     stale_periods: float = fld(3.0, lo=1.5, hi=120.0, doc="below 1.5 normal jitter trips it")
     invalid_window_frames: int = fld(10, lo=1, hi=64, doc="frames: how many of a feed's latest frames the "
                                      "invalid-frame fault counts over")
@@ -156,13 +157,13 @@ class WatchdogConfig:
 
 
 @dataclass(frozen=True)
-class ControlConfig:
+class ControlSection:
     presets: list[str] = fld(["manual", "hg-normal", "hg-strong", "automated"],
                              doc="preset names by the control frame's preset index")
 
 
 @dataclass(frozen=True)
-class LiveConfig:
+class LiveSection:
     spin_s: float = fld(0.001, lo=0.0, hi=0.008, doc="sleep until this long before a deadline, then spin")
     gc: Literal["default", "freeze", "disable"] = fld("freeze", doc="Python's garbage collector during a run: "
                                                   "freeze (collect, then gc.freeze), disable (collect, then off), "
@@ -182,7 +183,7 @@ class LiveConfig:
 
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimSection:
     plant: str = fld("plant.yaml", doc="the simulated vehicle and steering column (thesis Table 4.4): a YAML "
                      "file, relative to the config file, else the shipped config/")
     driver: str = fld("driver.yaml", doc="the driver model (thesis Tables 4.3-4.5): a YAML file, relative to the "
@@ -204,7 +205,7 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
-class UdpConfig:
+class UdpSection:
     bind_address: str = fld("127.0.0.1", doc="the address the feed's sockets bind to; another than a loopback "
                             "address takes datagrams from allowed_senders only")
     vehicle_port: int = fld(47810, lo=1, hi=65535, doc="the vehicle-state datagrams (vehicle_feed: udp)")
@@ -225,16 +226,16 @@ class Config:
     unit: str | None = fld(None, doc="the steering-unit profile: a name from config/units/ or a path to one "
                                      "(none: 'reference', unless protocol.signals maps the steering unit itself)")
     vehicle_feed: Literal["can", "udp"] = fld("can", doc="the simulator's vehicle state as CAN frames or UDP datagrams")
-    bus: BusConfig = field(default_factory=BusConfig)
-    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
-    lane_errors: LaneErrorConfig = field(default_factory=LaneErrorConfig)
-    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
-    limits: LimitsConfig = field(default_factory=LimitsConfig)
-    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
-    control: ControlConfig = field(default_factory=ControlConfig)
-    live: LiveConfig = field(default_factory=LiveConfig)
-    sim: SimConfig = field(default_factory=SimConfig)
-    udp: UdpConfig = field(default_factory=UdpConfig)
+    bus: BusSection = field(default_factory=BusSection)
+    protocol: ProtocolSection = field(default_factory=ProtocolSection)
+    lane_errors: LaneErrorsSection = field(default_factory=LaneErrorsSection)
+    guidance: GuidanceSection = field(default_factory=GuidanceSection)
+    limits: LimitsSection = field(default_factory=LimitsSection)
+    watchdog: WatchdogSection = field(default_factory=WatchdogSection)
+    control: ControlSection = field(default_factory=ControlSection)
+    live: LiveSection = field(default_factory=LiveSection)
+    sim: SimSection = field(default_factory=SimSection)
+    udp: UdpSection = field(default_factory=UdpSection)
 
     # filled by the loader, not from YAML
     source: str = field(default="<built-in>", metadata={"internal": True})
