@@ -133,6 +133,9 @@ def test_json_variant_is_converted_into_the_same_record():
     (b'{"seq": 7, "t": 1.0, "x": NaN, "y": 0, "yaw": 0, "speed": 10, "yaw_rate": 0}', R.NON_FINITE),
     (b'{"seq": 7, "t": 1.0, "x": 1, "y": 0, "yaw": 0, "speed": 999, "yaw_rate": 0}', R.RANGE),
     (b"\x00" * 200, R.SIZE),  # neither a record nor JSON, and longer than a CAN FD frame
+    (b'{"a":' + b"[" * 4000, R.MAGIC),  # nested beyond the parser's recursion limit: refused unparsed
+    (b'{"a": {"b": 1}, "seq": 7}', R.MAGIC),  # a state is one flat object
+    (b'{"seq": 7, "t": 1.0, "x": 1, "y": 0, "yaw": 0, "speed": 10, "yaw_rate": 0' + b" " * 2000 + b"}", R.MAGIC),
 ])
 def test_json_and_oversized_datagrams_are_judged_in_the_step(text, reason):
     record = record_of(text)

@@ -73,6 +73,10 @@ CONTROL_RECORD: Final = struct.Struct("<4sBBBBIII")
 VEHICLE_SIZE: Final = VEHICLE_RECORD.size  # 64: fits one CAN FD frame
 CONTROL_SIZE: Final = CONTROL_RECORD.size  # 20: a CAN FD length too
 MAX_FRAME_DATA: Final = 64
+# the longest JSON datagram parsed (a complete state, every key spelled out, is about 200 bytes):
+# a longer one, or one that nests (a state is one flat object), is refused unparsed, so no datagram
+# costs more than a scan of this many bytes
+MAX_JSON_DATAGRAM: Final = 1024
 
 # ranges of the vehicle values (a value outside is RANGE; NaN or infinite is NON_FINITE)
 MAX_POSITION_M: Final = 1.0e6
@@ -208,8 +212,11 @@ def record_of(datagram: bytes, control: bool = False) -> bytes:
     as it is; a JSON one (its first byte ``{``) converted into the record; one that does not
     fit a CAN FD frame (over 64 bytes, not JSON) as an empty record (rejected as SIZE).
     A JSON text that is not a complete state is kept as its first 64 bytes (padded with
-    zeros to 64), so the step rejects it as MAGIC and the log shows what came."""
+    zeros to 64), so the step rejects it as MAGIC and the log shows what came; so is one longer than
+    :data:`MAX_JSON_DATAGRAM` or nested (never parsed: bounded work for any datagram)."""
     if datagram[:1] == b"{":
+        if len(datagram) > MAX_JSON_DATAGRAM or datagram.count(b"{") > 1 or b"[" in datagram:
+            return datagram[:MAX_FRAME_DATA].ljust(MAX_FRAME_DATA, b"\x00")
         try:
             d = json.loads(datagram)
             if not isinstance(d, dict):
