@@ -46,6 +46,8 @@ def describe(value: Any) -> str:
         return "null"
     if isinstance(value, float) and value != value:
         return "nan (not a number)"
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 40:
+        return f"an integer of {len(str(abs(value)))} digits"
     if isinstance(value, (dict, list)):
         text = repr(value)
         if len(text) <= 40:

@@ -221,3 +221,9 @@ def test_an_acknowledged_switch_is_warned_about_at_every_start():
     lines = [x for x in out.getvalue().splitlines() if "safety_switch_off" in x]
     assert len(lines) == 2 and all("warning" in x and "watchdog.foreign_command_faults" in x for x in lines)
     assert build_params(cfg).config.watchdog.foreign_command_faults is False
+
+
+def test_a_huge_integer_is_refused_as_not_finite_and_named_by_its_length():
+    with pytest.raises(ConfigError) as e:
+        parse_envelope(dict(REFERENCE, max_torque_nm=10 ** 400), "envelope", "unit.yaml")
+    assert str(e.value) == "unit.yaml: envelope.max_torque_nm: expected a finite positive number, got an integer of 401 digits"
