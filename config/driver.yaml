@@ -1,4 +1,4 @@
-# Simulated driver for hgs_runtime.sim.driver (load with load_driver_params).
+# Simulated driver for hgs_runtime.sim.driver (read by hgs_runtime.configuration.simfiles.load_driver_params).
 # Two-point visual part (thesis sec. 2.3, eq. 4.2, 4.3; Table 4.3) and neuromuscular part
 # (sec. 2.4.3; Tables 4.4, 4.5). Gains are SI: target wheel angle phi' in rad from e_y in m,
 # e_theta in rad; neuromuscular gains in N m/rad. Times carry their unit in the key.

@@ -1,4 +1,4 @@
-# Simulated plant for hgs_runtime.sim.plant (load with load_plant_params).
+# Simulated plant for hgs_runtime.sim.plant (read by hgs_runtime.configuration.simfiles.load_plant_params).
 # Steering column (thesis eq. 2.4, 2.5), linear bicycle model (2.6, 2.7), aligning torque
 # (2.8, 2.9). Numbers from Table 4.4 unless marked otherwise. Units are part of each key;
 # the loader converts to SI. Unknown keys, wrong types and out-of-range values are errors.

@@ -37,7 +37,7 @@ def test_a_built_package_holds_every_shipped_file_where_config_dir_looks(tmp_pat
         assert (shipped / rel).read_bytes() == (ROOT / rel).read_bytes(), rel
     assert (ROOT / "config" / "units" / "sensodrive.yaml").relative_to(ROOT) in _shipped_sources()
     # the built package, imported away from the checkout, loads its default config from there
-    probe = ("import hgs_runtime.configuration.settings as c; cfg = c.load_config(); "
+    probe = ("import hgs_runtime.cli, hgs_runtime.configuration.settings as c; cfg = c.load_config(); "
              "print(c.config_dir()); print(cfg.protocol.dbc); print(cfg.unit)")
     run = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
                          env={**PURE, "PYTHONPATH": str(lib)})

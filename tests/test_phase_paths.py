@@ -153,7 +153,8 @@ def test_sensodrive_reads_its_enable_back_from_the_mode_request_message():
 def test_a_steering_feed_of_two_messages_has_no_sample_until_both_have_sent():
     """Feeds, several steering messages: the combined sample is None until every message has sent
     one (honda-lkas without STEERING_SENSORS: never a steering sample, the feed goes stale)."""
-    from test_units import _step_frames, build_node
+    from hgs_runtime.sim.node import build_node
+    from unitkit import step_frames as _step_frames
     cfg, params = build_params_of("honda-lkas")
     node = build_node(start_up(cfg, simulated=True, params=params))
     sensors = params.protocol.steering_parts[1].frame_id

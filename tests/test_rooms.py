@@ -96,7 +96,8 @@ def reached_from_core(graph: dict[str, set[str]]) -> set[str]:
     return reached
 
 
-READING = ("open(", "read_text(", "read_bytes(", "file_text(", "file_bytes(", "import yaml")
+READING = ("open(", "read_text(", "read_bytes(", "file_text(", "file_bytes(", "import yaml", "load_file(",
+           "add_dbc_file(", "np.load(", "LogReader(")
 
 
 def reads_files(module: str) -> bool:

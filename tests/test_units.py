@@ -35,10 +35,7 @@ from hgs_runtime.core.frames import make_frame
 from hgs_runtime.core.supervisor import Fault, Mode, State, Supervision
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.sim.lockstep import simulate
-from hgs_runtime.sim.node import build_node  # noqa: F401 (test_phase_paths imports it from here)
 from unitkit import REPO, UNITS, Unit, flip_field, load_unit, replaced, shipped_unit, step_frames, with_data
-
-_step_frames = step_frames  # (test_phase_paths imports it from here)
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ def run_cli(args) -> int:
     from ..commission.routine import run_commission
 
     cfg = load_config(args.config, args.preset, args.overrides)
-    boot = start_up(cfg, simulated=True)
+    boot = start_up(cfg, plant=True)  # the driver file too when the unit is emulated
     injections = emulated_injections(args.inject, cfg.sim.emulate)
     console = ConsoleOperator(yes=args.yes)
     outcome = run_commission(boot, console, injections=injections, root=args.dir)

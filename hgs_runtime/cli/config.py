@@ -31,6 +31,8 @@ def check_config_cli(args) -> int:
     print(f"# {cfg.source}: valid" + (f" (preset {cfg.preset})" if cfg.preset else ""))
     for line in unit_lines(boot):
         print(f"# {line}")
+    for part, path in boot.fields().items():
+        print(f"# {part}: {path}")
     print(to_yaml(cfg), end="")
     return 0
 

@@ -109,7 +109,9 @@ def run_commission(boot: StartUp, console: ConsoleOperator, *, injections: list[
     ``boot`` is a simulating :class:`~hgs_runtime.configuration.startup.StartUp` (the plant model
     gives the expected wheel response)."""
     cfg, params = boot.config, boot.params
-    plant = boot.models()[0]
+    plant = boot.plant
+    if plant is None:
+        raise ValueError("the commissioning routine needs a start-up with the plant file (start_up(..., plant=True))")
     check_emulation(cfg)
     th = thresholds or Thresholds()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")

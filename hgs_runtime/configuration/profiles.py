@@ -164,9 +164,8 @@ def parse_envelope(mapping: Any, key: str = "envelope", file: Any = None) -> Env
 
 def _unit_states(r: Reader) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
     """The ``unit_state`` section's ready, active and fault values (each a raw value or a list)."""
-    states = r.section("unit_state", default=None)
-    if states is None:
-        return (), (), ()
+    given = _free_mapping(r, "unit_state", "a mapping of ready, active and fault values", default={})
+    states = Reader(r.file, given, prefix="unit_state")
     found = tuple(_int_list(states.take(k, "", default=[]), Path(r.file), f"unit_state.{k}") for k in UNIT_STATE_KEYS)
     states.finish()
     return found[0], found[1], found[2]
@@ -181,6 +180,9 @@ def load_profile(path: str | Path) -> UnitProfile:
     groups = r.section("signals")
     groups.only(PROFILE_GROUPS)
     signals = {g: _free_mapping(groups, g, "a mapping of logical signals") for g in PROFILE_GROUPS}
+    for g in PROFILE_GROUPS:
+        if not signals[g]:
+            raise groups.fail(g, "a mapping of logical signals", Description("an empty one"))
     listed = _free_mapping(r, "messages", "a mapping of message names to their entries", default={})
     messages = {name: _free_mapping(Reader(path, listed, prefix="messages"), name, "a mapping") for name in listed}
     ready, active, fault = _unit_states(r)

@@ -4,8 +4,8 @@
 profile, the protocol (the runtime's DBC and the profile's), the course, the step's parameters
 and, for a shell that simulates, the plant and driver parameters, each beside the path it came
 from (:class:`Sources`). The live loop, the simulation, the emulator, commissioning and the
-replay receive it and read no file of their own, so what one shell runs is what another
-checked: ``hgs check-config`` builds the same bundle ``hgs run`` does.
+replay receive it and read no file of their own; ``hgs check-config`` builds the bundle ``hgs run``
+builds from the same config (with the plant and driver files when ``sim.emulate`` is on).
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ class StartUp:
     driver: DriverParams | None
     sources: Sources
 
-    @property
-    def simulated(self) -> bool:
-        return self.plant is not None
+    def fields(self) -> dict[str, str]:
+        """The files it was read from, by part (a start line's fields)."""
+        return {f"{part}_file": path for part, path in vars(self.sources).items() if path is not None}
 
     def models(self) -> tuple[PlantParams, DriverParams]:
         """The plant and driver parameters of a simulating shell."""
@@ -53,14 +53,18 @@ class StartUp:
         return self.plant, self.driver
 
 
-def start_up(cfg: Config, *, simulated: bool | None = None, params: StepParams | None = None) -> StartUp:
+def start_up(cfg: Config, *, simulated: bool | None = None, plant: bool | None = None,
+             params: StepParams | None = None) -> StartUp:
     """The start-up bundle of ``cfg``. ``simulated`` (default: the config's ``sim.emulate``) reads
-    the plant and driver files too; ``params`` given (a test's, say) is used as the step's."""
+    the plant and driver files too; ``plant`` (default: ``simulated``) the plant file alone (the
+    commissioning routine's expected wheel response); ``params`` given (a test's, say) is used as
+    the step's."""
     simulated = cfg.sim.emulate if simulated is None else simulated
+    plant = simulated if plant is None else plant or simulated
     profile = load_unit_profile(cfg)
     if params is None:
         params = build_params(cfg, load_course_for(cfg), load_protocol(cfg, profile), profile)
-    plant_path = str(resolve_sim_path(cfg, cfg.sim.plant)) if simulated else None
+    plant_path = str(resolve_sim_path(cfg, cfg.sim.plant)) if plant else None
     driver_path = str(resolve_sim_path(cfg, cfg.sim.driver)) if simulated else None
     return StartUp(
         config=cfg,

@@ -168,6 +168,7 @@ def run_live(boot: StartUp, duration_s: float | None = None, *, recording: Recor
     """
     cfg, params = boot.config, boot.params
     check_emulation(cfg)
+    log.info("started_from", **boot.fields())  # which config, unit, DBC, course (and models) are in force
     uncommissioned = commissioning_warning(cfg)
     if uncommissioned is not None:
         log.warning("unit_not_commissioned", **uncommissioned)

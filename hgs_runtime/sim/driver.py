@@ -45,8 +45,6 @@ driver returns 0 and ignores the pulse.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Final
 
 import numpy as np

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, Callable, Final
 
-from ..configuration.settings import resolve_sim_path
 from ..core.conventions import is_finite, wrap_angle
 from ..course import Course
 from ..core.host import gains_in_force

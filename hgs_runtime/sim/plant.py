@@ -90,11 +90,10 @@ is 3.5 us with 2 sub-steps (2.0 us with 1, 6.4 us with 4); ``Plant.sensors()`` 0
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Final, NamedTuple
 
-from hgs_runtime.core.conventions import DEG, KMH, is_finite
+from hgs_runtime.core.conventions import is_finite
 from hgs_runtime.configuration.simfiles import MIN_SPEED, PlantParams
 
 __all__ = [
