@@ -652,3 +652,31 @@ def test_cli_dbc_prints_the_table(quick_cli):
     assert any(r[:5] == ["steering", "EPS_Status", "0x110", "driver_torque", "DriverTorque"] for r in rows)
     assert any(r[:2] == ["vehicle", "SIM_VehiclePose"] and r[-1] == "crc,sequence" for r in rows)
     assert "CRC-8 SAE J1850" in p.stdout
+
+
+def test_a_recorder_that_cannot_start_leaves_no_bus_or_emulator_behind(monkeypatch, tmp_path):
+    """What run_live opened before the recorder failed is closed again, and the error goes on."""
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.configuration.startup import start_up
+    from hgs_runtime.live import session
+    from hgs_runtime.recording.recorder import Recording
+
+    closed: list[str] = []
+
+    class Bus:
+        def shutdown(self):
+            closed.append("bus")
+
+    class Emulator:
+        def stop(self):
+            closed.append("emulator")
+
+    def no_recorder(cfg, recording):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(session, "open_bus", lambda *a, **k: Bus())
+    monkeypatch.setattr(session, "start_embedded_emulator", lambda *a, **k: Emulator())
+    monkeypatch.setattr(session, "start_recorder", no_recorder)
+    with pytest.raises(OSError, match="No space left"):
+        session.run_live(start_up(load_config()), 1.0, recording=Recording(tmp_path / "trial", argv=["test"]))
+    assert closed == ["emulator", "bus"]

@@ -588,6 +588,8 @@ def test_missing_profile_file(tmp_path):
      "messages.HCA_01.constants.HCA_01_Status_HCA", "expected an integer raw value, got 5.5"),
     ("  max_torque_nm: 3.0", "  max_torque: 3.0", "envelope.max_torque", "expected a known key"),
     ("data_id: 0xDA}", "data_id: 0xDA, colour: red}", "messages.HCA_01.checksum.colour", "expected"),
+    ("data_id: 0xDA}", "data_ids: [0xDA, 0xDB, 0xDC]}", "messages.HCA_01.checksum.data_ids",
+     "expected 16 data IDs (one per value of the 4-bit counter), got 3"),
 ])
 def test_profile_errors_name_the_file_and_key(tmp_path, old, new, key, message):
     assert old in VW

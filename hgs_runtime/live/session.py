@@ -174,13 +174,18 @@ def run_live(boot: StartUp, duration_s: float | None = None, *, recording: Recor
         log.warning("unit_not_commissioned", **uncommissioned)
     duration = live_duration(cfg, duration_s)
     udp = open_udp_source(cfg)  # first: a port in use stops the run before anything started
+    bus = emulator = None
     try:
         bus = open_bus(cfg.bus, params.protocol)  # a bus that does not open leaves no trial folder
         live_cfg = realtime_settings(cfg.live)
         emulator = (start_embedded_emulator(dataclasses.replace(boot, config=dataclasses.replace(cfg, live=live_cfg)))
                     if cfg.sim.emulate else None)
         recorder = start_recorder(cfg, recording) if recording is not None else None
-    except BaseException:
+    except BaseException:  # what was opened before the failure is closed again (a recorder that cannot start)
+        if emulator is not None:
+            emulator.stop()
+        if bus is not None:
+            bus.shutdown()
         if udp is not None:
             udp.close()
         raise

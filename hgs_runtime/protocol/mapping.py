@@ -411,6 +411,9 @@ def _message_codec(ctx: _Context, group: str, msg, items: list[Mapped]) -> Messa
     constants = _constants(ctx, msg)
     fields = tuple(m.field for m in items)
     counter, sequence = _integrity_field(ctx, msg, "counter"), _integrity_field(ctx, msg, "sequence")
+    if scheme is not None:  # a data ID per counter value: one for every value the counter takes
+        scheme.check_counter(counter.length_bits if counter is not None else 0,
+                             ctx.key("messages", msg.name, "checksum"))
     is_extended = bool(msg.is_extended_frame)
     prefix = id_bytes(msg.frame_id, is_extended)
     plain = scheme is None and not constants and all(m.sign is None and m.values is None for m in items)
