@@ -130,3 +130,22 @@ def test_an_enabled_zero_frame_in_a_fault_cycle_is_caught(tmp_path):
     res = audit(params, read_log(_edited_golden(tmp_path, edit)))
     rules = [(f.cycle, f.rule, f.state) for f in res.findings]
     assert (100, "ENABLED_WHEN_OFF", "FAULT") in rules
+
+
+def test_another_controllers_commands_over_the_bound_are_violations(tmp_path, capsys):
+    """Received frames with the command ID (another node's) asking 10 N·m: a rule of their own."""
+    log = read_log(GOLDEN / "sim" / "frames.blf")
+    out = tmp_path / "foreign.blf"
+    t_mid = log.frames[len(log.frames) // 2].timestamp
+    with can.BLFWriter(str(out)) as w:
+        for i, f in enumerate(log.frames):
+            w.on_message_received(can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id,
+                                              is_extended_id=f.is_extended_id, data=bytes(f.data), dlc=f.dlc,
+                                              is_error_frame=f.is_error_frame, is_rx=bool(log.rx[i])))
+        for i in range(10):
+            w.on_message_received(can.Message(timestamp=t_mid + 0.001 * i, arbitration_id=CMD_ID, is_extended_id=False,
+                                              data=command_frame(10.0 if i < 7 else 1.0, True, i), is_rx=True))
+    rc, rep = _check_json(capsys, str(out))
+    assert rc == 3
+    assert rep["by_rule"] == {"FOREIGN_OVER_BOUND": 7} and rep["foreign_commands"] == 10
+    assert all(f["torque_nm"] == pytest.approx(10.0) for f in rep["list"])

@@ -76,7 +76,8 @@ def _run_check(args, params, log) -> int:
     if log.damage:
         _warn(f"damaged log: {log.damage}; checked the {len(log.frames)} frames read")
     if result.foreign_commands:
-        _warn(f"{result.foreign_commands} received frames with the command id (another controller's) not checked")
+        _warn(f"{result.foreign_commands} received frames with the command id (another controller's): judged "
+              "against the envelope's bound only (FOREIGN_OVER_BOUND), not its rates")
     return EXIT_VIOLATION if result.findings else 0
 
 

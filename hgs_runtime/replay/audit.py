@@ -14,7 +14,10 @@ the log, nothing recomputed), of the runtime or of any other controller, with th
   runtime's own clock, which its checker used), else the frames' time stamps;
 * where a status frame gives the cycle's state, ``FAULT`` must be 0 N·m and disabled and
   ``STANDBY`` (no guidance granted) disabled at 0 N·m; the final frame must be 0 N·m and
-  disabled; elsewhere a state is not known and those rules are not applied.
+  disabled; elsewhere a state is not known and those rules are not applied;
+* a *received* frame with the command ID is another controller's command to the same unit: each
+  that asks more torque than the envelope's bound is the violation ``FOREIGN_OVER_BOUND`` (the
+  others are counted as ``foreign_commands``; the live watchdog faults on any of them).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from .cycles import INDEX_FROM_STATUS, reconstruct
 from .logdata import LogData
 
 UNREADABLE = "UNREADABLE"
+FOREIGN_OVER_BOUND = "FOREIGN_OVER_BOUND"
 
 
 @dataclass
@@ -139,4 +143,22 @@ def audit(params, log: LogData) -> Audit:
                                            enable=enable, state=state_name,
                                            detail="the final frame" if final else ""))
         prev, prev_k, prev_t = torque, k, t
+    result.findings += foreign_over_bound(params, log, dec, env, t0)
     return result
+
+
+def foreign_over_bound(params, log: LogData, dec: _Decoder, env: Envelope, t0: float) -> list[Finding]:
+    """The received frames with the command ID (another controller's) asking more than the bound."""
+    if not log.has_direction:
+        return []  # every command-ID frame is then taken as the runtime's own, and judged above
+    cmd = params.protocol.command
+    found = []
+    for f in log.frames:
+        if f.arbitration_id != cmd.frame_id or f.is_extended_id != cmd.is_extended or not f.is_rx or f.is_error_frame:
+            continue
+        read = dec.command(bytes(f.data))
+        if not isinstance(read, str) and abs(read[0]) > env.max_torque + 1e-9:
+            found.append(Finding(cycle=-1, t_s=f.timestamp - t0, rule=FOREIGN_OVER_BOUND, torque_nm=read[0],
+                                 previous_nm=0.0, enable=read[1], state=None,
+                                 detail="a received frame: another controller's command"))
+    return found
