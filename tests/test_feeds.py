@@ -11,7 +11,8 @@ import math
 import pytest
 
 from hgs_runtime.core.feeds import (ControlSample, CounterTrack, Drained, Feed, FeedConfig, FeedTables, counter_step_ok,
-                               drain, initial_feeds, sequence_step, track_counter, track_sequence)
+                               drain, initial_feeds, sequence_step, track_counter, track_sequence,
+                               RESYNC_RUN, RESYNC_STEP)
 from hgs_runtime.core.frames import Frame
 from hgs_runtime.core.supervisor import Fault, State
 from hgs_runtime.protocol import RejectReason
@@ -52,6 +53,50 @@ def test_track_sequence_takes_the_newest_number_and_keeps_it_on_a_rejection():
     reason, after = track_sequence(CRC, 8, track, 1.01, 0.025, d)  # a rejected record stays rejected
     assert reason is CRC and (after.last, after.seen) == (7, 1.01)
     assert track_sequence(CRC, -1, track, 1.01, 0.025, d) == (CRC, track)  # its number is not trusted
+
+
+def _sequences(numbers, gap=0.0):
+    """Each number judged in turn, 1/120 s apart (``gap`` s before the first), fresh throughout."""
+    d, track, reasons, t = Drained(), CounterTrack(), [], 1.0
+    for n in numbers:
+        reason, track = track_sequence(OK, n, track, t, 0.025, d)
+        reasons.append(reason)
+        t += 1 / 120
+    return reasons, track, d
+
+
+def test_a_far_ahead_number_does_not_poison_the_stream_for_good():
+    """One datagram with sequence 2**30, then the real sender's 11, 12, ...: the real stream is
+    rejected RESYNC_RUN - 1 times, then taken again (counted as a jump) and stays taken."""
+    real = list(range(11, 41))
+    reasons, track, d = _sequences([10, 1 << 30, *real])
+    assert reasons[:2] == [OK, OK]
+    assert reasons[2:2 + RESYNC_RUN - 1] == [REVERSED] * (RESYNC_RUN - 1)
+    assert set(reasons[2 + RESYNC_RUN - 1:]) == {OK} and track.last == 40
+    assert d.jumps == 2  # the far-ahead number and the resynchronisation
+
+
+def test_a_restarted_sender_is_taken_after_a_run_and_a_gap_of_more_than_a_step_breaks_the_run():
+    reasons, track, _ = _sequences([500, 501, *range(1, 1 + RESYNC_RUN)])
+    assert reasons[-1] is OK and reasons[-2] is REVERSED and track.last == RESYNC_RUN
+    # older numbers that do not follow one another (a step above RESYNC_STEP) never make a run
+    scattered = [1 + i * (RESYNC_STEP + 1) for i in range(3 * RESYNC_RUN)]
+    reasons, track, _ = _sequences([10 ** 6, *scattered])
+    assert set(reasons[1:]) == {REVERSED} and track.last == 10 ** 6
+
+
+def test_interleaved_senders_and_replayed_datagrams_never_take_over():
+    """A second sender (or a replay of an older recording) interleaved with the live one: every
+    accepted datagram of the live stream breaks the other's run, so it is refused throughout."""
+    live = range(1000, 1000 + 4 * RESYNC_RUN)
+    old = range(1, 1 + 4 * RESYNC_RUN)
+    reasons, track, _ = _sequences([n for pair in zip(live, old) for n in pair])
+    assert reasons[0::2] == [OK] * len(live) and reasons[1::2] == [REVERSED] * len(old)
+    assert track.last == live[-1]
+    # past datagrams sent again while the live sender is silent look like a restarted sender (the
+    # sequence number is no authentication): taken after a run, as a restart would be
+    reasons, _, _ = _sequences([*range(1000, 1010), *range(1000, 1010)])
+    assert reasons[10:10 + RESYNC_RUN - 1] == [REVERSED] * (RESYNC_RUN - 1) and reasons[10 + RESYNC_RUN - 1] is OK
 
 
 # -- the counter rule -------------------------------------------------------------------------

@@ -31,7 +31,11 @@ sample of each feed is kept. Rules, each written once below:
   record's checks (size, magic, version, CRC-32, finite values, range) and by its 32-bit
   sequence number (:func:`track_sequence`): a repeated or older number is rejected, a
   jump is accepted and counted; after a silence longer than the resynchronisation gap
-  (the staleness limit; the control timeout for control) any number is taken. The
+  (the staleness limit; the control timeout for control) any number is taken, and so is a
+  consistent stream that restarted below the newest accepted number: ``RESYNC_RUN`` older
+  datagrams in a row, each 1 to ``RESYNC_STEP`` ahead of the one before, with no accepted
+  one between them (a sender restarted, or one far-ahead number was taken; two interleaved
+  senders never resynchronise, since the accepted one breaks the other's run). The
   CAN messages of a feed taken over by the network are not routed (counted unknown).
 """
 
@@ -49,6 +53,8 @@ R_REPEATED: Final = RejectReason.REPEATED
 R_COUNTER: Final = RejectReason.COUNTER
 R_REVERSED: Final = RejectReason.REVERSED
 SEQUENCE_MODULUS: Final = 1 << 32
+RESYNC_RUN: Final = 8  # older datagrams in a row that make a consistent stream (67 ms at 120 Hz)
+RESYNC_STEP: Final = 16  # the largest step within such a run
 INF: Final = math.inf
 NAN: Final = math.nan
 
@@ -218,10 +224,13 @@ class CounterTrack:
     """A stream's counter tracking: the last readable counter (-1: none yet), the frames
     unreadable since, and when a frame of the stream was last seen (None: never)."""
 
-    def __init__(self, *, last: int = -1, lost: int = 0, seen: float | None = None) -> None:
+    def __init__(self, *, last: int = -1, lost: int = 0, seen: float | None = None, run: int = 0,
+                 run_last: int = -1) -> None:
         self.last: Final = last
         self.lost: Final = lost
         self.seen: Final = seen
+        self.run: Final = run  # a sequence stream's older datagrams in a row, consistent among themselves
+        self.run_last: Final = run_last  # the newest of them (-1: no run)
 
 
 class Feed:
@@ -341,11 +350,26 @@ def track_sequence(reason: RejectReason, sequence: int, track: CounterTrack, t: 
     seen = track.seen
     if reason is OK and track.last >= 0 and seen is not None and t - seen <= resync_after:
         reason, jump = sequence_step(track.last, sequence)
+        if reason is R_REVERSED:
+            return older_sequence(sequence, track, t, drained)
         if jump:
             drained.jumps += 1
     if reason is OK:
         return reason, CounterTrack(last=sequence, lost=0, seen=t)
     return reason, CounterTrack(last=track.last, lost=0, seen=t)
+
+
+def older_sequence(sequence: int, track: CounterTrack, t: float,
+                   drained: Drained) -> tuple[RejectReason, CounterTrack]:
+    """A datagram older than the newest accepted one: rejected, unless it makes the run of such
+    datagrams ``RESYNC_RUN`` long, each 1 to ``RESYNC_STEP`` ahead of the one before (the
+    stream restarted: it is taken, as a jump)."""
+    step = (sequence - track.run_last) % SEQUENCE_MODULUS
+    run = track.run + 1 if track.run_last >= 0 and 1 <= step <= RESYNC_STEP else 1
+    if run >= RESYNC_RUN:
+        drained.jumps += 1
+        return OK, CounterTrack(last=sequence, lost=0, seen=t)
+    return R_REVERSED, CounterTrack(last=track.last, lost=0, seen=t, run=run, run_last=sequence)
 
 
 def _history(history: int, ok: bool, mask: int) -> int:
