@@ -85,6 +85,19 @@ def test_a_restarted_sender_is_taken_after_a_run_and_a_gap_of_more_than_a_step_b
     assert set(reasons[1:]) == {REVERSED} and track.last == 10 ** 6
 
 
+def test_the_run_counts_from_zero_steps_up_to_resync_step_and_leaves_a_fresh_stream():
+    """A sender restarted at 0 is taken at its RESYNC_RUN-th datagram exactly; steps of exactly
+    RESYNC_STEP still make a run; the stream taken is fresh and clean (an older number right
+    after it is refused again)."""
+    reasons, track, _ = _sequences([5000, *range(RESYNC_RUN)])
+    assert reasons[1:] == [REVERSED] * (RESYNC_RUN - 1) + [OK]
+    assert (track.last, track.lost, track.run, track.run_last) == (RESYNC_RUN - 1, 0, 0, -1)
+    assert track.seen == pytest.approx(1.0 + RESYNC_RUN / 120)
+    reasons, track, _ = _sequences([5000, *range(0, RESYNC_RUN * RESYNC_STEP, RESYNC_STEP), 2])
+    assert reasons[RESYNC_RUN] is OK and track.last == (RESYNC_RUN - 1) * RESYNC_STEP
+    assert reasons[-1] is REVERSED  # 2 is older than the stream just taken, which is fresh
+
+
 def test_interleaved_senders_and_replayed_datagrams_never_take_over():
     """A second sender (or a replay of an older recording) interleaved with the live one: every
     accepted datagram of the live stream breaks the other's run, so it is refused throughout."""
