@@ -183,8 +183,9 @@ def load_profile(path: str | Path) -> UnitProfile:
     for g in PROFILE_GROUPS:
         if not signals[g]:
             raise groups.fail(g, "a mapping of logical signals", Description("an empty one"))
-    listed = _free_mapping(r, "messages", "a mapping of message names to their entries", default={})
-    messages = {name: _free_mapping(Reader(path, listed, prefix="messages"), name, "a mapping") for name in listed}
+    entries = Reader(path, _free_mapping(r, "messages", "a mapping of message names to their entries", default={}),
+                     prefix="messages")
+    messages = {name: _free_mapping(entries, name, "a mapping") for name in entries.keys()}
     ready, active, fault = _unit_states(r)
     lifecycle = parse_lifecycle(r.take("lifecycle", "", default=None), "lifecycle", path, states=(ready, active, fault))
     if lifecycle is not None and "mode_request" not in signals["command"]:

@@ -60,7 +60,7 @@ def start_up(cfg: Config, *, simulated: bool | None = None, plant: bool | None =
     commissioning routine's expected wheel response); ``params`` given (a test's, say) is used as
     the step's."""
     simulated = cfg.sim.emulate if simulated is None else simulated
-    plant = simulated if plant is None else plant or simulated
+    plant = simulated or bool(plant)
     profile = load_unit_profile(cfg)
     if params is None:
         params = build_params(cfg, load_course_for(cfg), load_protocol(cfg, profile), profile)

@@ -215,13 +215,14 @@ def record_of(datagram: bytes, control: bool = False) -> bytes:
     zeros to 64), so the step rejects it as MAGIC and the log shows what came; so is one longer than
     :data:`MAX_JSON_DATAGRAM` or nested (never parsed: bounded work for any datagram)."""
     if datagram[:1] == b"{":
+        refused = datagram[:MAX_FRAME_DATA].ljust(MAX_FRAME_DATA, b"\x00")
         if len(datagram) > MAX_JSON_DATAGRAM or datagram.count(b"{") > 1 or b"[" in datagram:
-            return datagram[:MAX_FRAME_DATA].ljust(MAX_FRAME_DATA, b"\x00")
+            return refused
         try:
             d = json.loads(datagram)
             if not isinstance(d, dict):
                 raise ValueError("not an object")
             return control_from_json(d) if control else vehicle_from_json(d)
         except (ValueError, KeyError, TypeError, OverflowError, struct.error, UnicodeDecodeError):
-            return datagram[:MAX_FRAME_DATA].ljust(MAX_FRAME_DATA, b"\x00")
+            return refused
     return datagram if len(datagram) <= MAX_FRAME_DATA else b""

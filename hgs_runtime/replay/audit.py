@@ -157,7 +157,9 @@ def foreign_over_bound(params, log: LogData, dec: _Decoder, env: Envelope, t0: f
         if f.arbitration_id != cmd.frame_id or f.is_extended_id != cmd.is_extended or not f.is_rx or f.is_error_frame:
             continue
         read = dec.command(bytes(f.data))
-        if not isinstance(read, str) and abs(read[0]) > env.max_torque + 1e-9:
+        # the checker's bound rule alone: enabled, engaged, no change from the frame before
+        if not isinstance(read, str) and check_command(read[0], True, read[0], params.period, env, False,
+                                                       True) is Violation.OVER_BOUND:
             found.append(Finding(cycle=-1, t_s=f.timestamp - t0, rule=FOREIGN_OVER_BOUND, torque_nm=read[0],
                                  previous_nm=0.0, enable=read[1], state=None,
                                  detail="a received frame: another controller's command"))
