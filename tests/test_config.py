@@ -225,7 +225,7 @@ def test_unknown_preset_error_names_the_base_file_that_sets_it(base, tmp_path):
 @pytest.mark.parametrize(
     "preset_data, key, expected_part",
     [
-        ({"guidance": {"gains": {"k1": -1}}}, "guidance.gains.k1", ">= 0"),
+        ({"guidance": {"gains": {"k1": -1}}}, "guidance.gains.k1", "a number in [0, 10]"),
         ({"guidance": {"gainz": {"k1": 1}}}, "guidance.gainz", "a known key"),
         ({"limits": {"max_torque_nm": "big"}}, "limits.max_torque_nm", "a number"),
         ({"preset": "hg-strong"}, "preset", "no nested preset"),
@@ -314,19 +314,19 @@ BAD = [
     ("scalar for list", _set(["control", "presets"], "manual"), "control.presets", "a list"),
     ("scalar for section", _set(["limits"], 5), "limits", "a mapping"),
     ("scalar for mapping", _set(["protocol", "messages"], "EPS_Status"), "protocol.messages", "a mapping"),
-    ("nan", _set(["limits", "ramp_out_s"], math.nan), "limits.ramp_out_s", "not NaN"),
+    ("nan", _set(["limits", "ramp_out_s"], math.nan), "limits.ramp_out_s", "a finite number in [0, 30]"),
     ("bad optional", _set(["watchdog", "lane_change_rearm_s"], "soon"), "watchdog.lane_change_rearm_s",
-     "(or null)"),
+     "a positive number or null"),
     # out of range
-    ("negative ramp", _set(["limits", "ramp_in_s"], -1.0), "limits.ramp_in_s", ">= 0"),
-    ("zero max torque", _set(["limits", "max_torque_nm"], 0), "limits.max_torque_nm", "> 0"),
-    ("huge max torque", _set(["limits", "max_torque_nm"], 25.0), "limits.max_torque_nm", "<= 20"),
-    ("zero rate", _set(["rate_hz"], 0), "rate_hz", "> 0"),
-    ("counter step", _set(["protocol", "max_counter_step"], 8), "protocol.max_counter_step", "<= 7"),
-    ("zero rearm", _set(["watchdog", "lane_change_rearm_s"], 0.0), "watchdog.lane_change_rearm_s", "> 0"),
+    ("negative ramp", _set(["limits", "ramp_in_s"], -1.0), "limits.ramp_in_s", "a number in [0, 30]"),
+    ("zero max torque", _set(["limits", "max_torque_nm"], 0), "limits.max_torque_nm", "a number in (0, 20]"),
+    ("huge max torque", _set(["limits", "max_torque_nm"], 25.0), "limits.max_torque_nm", "a number in (0, 20]"),
+    ("zero rate", _set(["rate_hz"], 0), "rate_hz", "a number in (0, 1000]"),
+    ("counter step", _set(["protocol", "max_counter_step"], 8), "protocol.max_counter_step", "an integer in [1, 7]"),
+    ("zero rearm", _set(["watchdog", "lane_change_rearm_s"], 0.0), "watchdog.lane_change_rearm_s", "a positive number or null"),
     ("gain too big", lambda d: (d.pop("preset"), _set(["guidance", "gains", "k1"], 11)(d)), "guidance.gains.k1",
-     "<= 10"),
-    ("priority", _set(["live", "sched_fifo_priority"], 100), "live.sched_fifo_priority", "<= 99"),
+     "a number in [0, 10]"),
+    ("priority", _set(["live", "sched_fifo_priority"], 100), "live.sched_fifo_priority", "an integer in [1, 99]"),
     # cross-field
     ("rate_down too low", _set(["limits", "rate_down_nm_per_s"], 5.0), "limits.rate_down_nm_per_s",
      "min(ramp_out_s, live.shutdown_ramp_s) = 10"),
@@ -430,7 +430,7 @@ def test_from_mapping_without_file():
         C.from_mapping(C.LimitsSection, {"max_torque_nm": -1})
     assert ei.value.file == "<config>"
     assert ei.value.key == "max_torque_nm"
-    assert str(ei.value) == "<config>: max_torque_nm: expected a value > 0.0, got -1.0"
+    assert str(ei.value) == "<config>: max_torque_nm: expected a number in (0, 20], got -1"
 
 
 # ---------------------------------------------------------------------------
@@ -496,7 +496,7 @@ def test_override_creates_missing_sections(base, tmp_path):
     [
         ("limits.max_torque_nm=abc", "limits.max_torque_nm", "a number"),
         ("limits.bogus=1", "limits.bogus", "a known key"),
-        ("limits.max_torque_nm=0", "limits.max_torque_nm", "> 0"),
+        ("limits.max_torque_nm=0", "limits.max_torque_nm", "a number in (0, 20]"),
         ("live.gc=never", "live.gc", "one of"),
     ],
 )
@@ -550,9 +550,9 @@ def test_set_1e9_is_a_number_refused_by_its_range(base, tmp_path):
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
         load_config(p, overrides=["guidance.gains.k1=1e9"])
-    assert_config_error(ei, f"{p} (with --set)", "guidance.gains.k1", "a value <= 10.0")
+    assert_config_error(ei, f"{p} (with --set)", "guidance.gains.k1", "a number in [0, 10]")
     assert ei.value.got == 1e9
-    assert str(ei.value).endswith("guidance.gains.k1: expected a value <= 10.0, got 1000000000.0")
+    assert str(ei.value).endswith("guidance.gains.k1: expected a number in [0, 10], got 1000000000.0")
 
 
 @pytest.mark.parametrize("text, value", [("1e-3", 1e-3), ("2e-3", 2e-3), ("+1.5e-3", 1.5e-3), (".5e-3", 5e-4)])
@@ -570,21 +570,21 @@ def test_exponent_numbers_in_a_file_and_in_set(base, tmp_path, text, value):
                                         ("-.inf", "-inf"), ("inf", "'inf'")])
 def test_nan_and_inf_are_refused_as_not_finite(base, tmp_path, value, got):
     """NaN and the infinities (``.nan``/``.inf`` or the bare words) where a finite number is
-    expected are refused with "a finite number" (before: "expected a number, got 'nan'", and
+    expected are refused with "a finite ... number", naming its range (before: "expected a number, got 'nan'", and
     an infinite gain passed the range check ``>= 0``)."""
     base.pop("preset")
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
         load_config(p, overrides=[f"guidance.gains.a1={value}"])
-    assert str(ei.value) == (f"{p} (with --set): guidance.gains.a1: expected a finite number (not NaN or "
-                             f"infinite), got {got}")
+    assert str(ei.value) == (f"{p} (with --set): guidance.gains.a1: expected a finite non-negative "
+                             f"number, got {got}")
 
 
 def test_nan_in_an_optional_number_is_refused_as_not_finite(base, tmp_path):
     p = write_cfg(tmp_path, base)
     with pytest.raises(ConfigError) as ei:
         load_config(p, overrides=["watchdog.lane_change_rearm_s=.nan"])
-    assert ei.value.expected == "a finite number (not NaN or infinite) (or null)"
+    assert ei.value.expected == "a finite positive number or null"
 
 
 def test_duplicate_key_in_a_config_file(base, tmp_path):

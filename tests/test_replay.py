@@ -602,3 +602,35 @@ def test_frames_carry_every_field_of_frame(sim_log, tmp_path):
         assert all(type(f) is Frame and len(f) == len(Frame._fields) for f in log.frames), log.path
         assert [f.is_rx for f in log.frames] == [bool(r) for r in log.rx], log.path
         assert any(not f.is_rx for f in log.frames), log.path
+
+
+def test_a_replay_names_each_recorded_file_that_differs_now(tmp_path):
+    """The warnings of a replay compare every file the trial's start-up read (the unit profile
+    too) with the one the replay's config reads; a preset the user chose is not compared, nor
+    the plant and driver files (a replay simulates nothing)."""
+    from hgs_runtime.configuration.settings import load_config
+    from hgs_runtime.configuration.startup import sources_of
+    from hgs_runtime.recording.recorder import file_hashes
+    from hgs_runtime.replay import hash_warnings
+
+    repo = Path(__file__).resolve().parents[1]
+    unit = tmp_path / "unit.yaml"
+    unit.write_text((repo / "config/units/reference.yaml").read_text().replace(
+        "dbc: ../../dbc/hgs_eps.dbc", f"dbc: {repo / 'dbc/hgs_eps.dbc'}"))
+    cfg = load_config(None, overrides=[f"unit={unit}"])
+    manifest = {"files": file_hashes(sources_of(cfg, simulated=True))}
+    assert {"unit", "plant", "driver", "preset"} <= set(manifest["files"])
+    assert hash_warnings(manifest, cfg) == []
+
+    unit.write_text(unit.read_text() + "# changed after the trial\n")
+    manifest["files"]["plant"]["sha256"] = "0" * 64  # not compared: a replay reads no plant
+    manifest["files"]["preset"]["sha256"] = "1" * 64
+    said = hash_warnings(manifest, cfg)
+    assert len(said) == 2
+    assert said[0].startswith(f"the unit file differs from the one the trial was recorded with ({unit}")
+    assert said[1].startswith("the preset file differs")
+    assert hash_warnings(manifest, cfg, preset_chosen=True) == said[:1]
+
+    manifest["files"]["dbc_2"] = {"path": "/elsewhere/vendor.dbc", "sha256": "2" * 64}
+    assert hash_warnings(manifest, cfg, preset_chosen=True)[-1] == (
+        "the recorded dbc_2 file /elsewhere/vendor.dbc is not part of this config")

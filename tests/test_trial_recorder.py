@@ -12,6 +12,7 @@ arrives), so every test is deterministic and ends as soon as its writer thread h
 from __future__ import annotations
 
 import errno
+import hashlib
 import io
 import json
 import math
@@ -30,6 +31,7 @@ from structlog.testing import capture_logs
 
 from hgs_runtime import __version__, logs
 from hgs_runtime.configuration.settings import load_config
+from hgs_runtime.configuration.startup import start_up, sources_of
 from hgs_runtime.core.step import RECORD_FIELDS
 from hgs_runtime.logs import cycle_fields, event_record
 from hgs_runtime.protocol.datagrams import UDP_VEHICLE_ID
@@ -201,7 +203,7 @@ def test_the_manifest_of_the_start_says_what_the_trial_is(tmp_path, cfg, monkeyp
         assert on_disk["package_version"] == __version__ and on_disk["git_commit"] == "0123abcd"
         assert on_disk["python"] == platform.python_version() and on_disk["python_can"] == can.__version__
         assert on_disk["rate_hz"] == cfg.rate_hz and on_disk["config_source"] == jsonable(cfg.source)
-        assert on_disk["files"] == jsonable(recorder.file_hashes(cfg))
+        assert on_disk["files"] == jsonable(recorder.file_hashes(sources_of(cfg, simulated=False)))
         assert on_disk["frames"] == {"file": "frames.blf", "format": "blf", "requested_format": "blf"}
         assert on_disk["cycles_file"] == "cycles.csv" and on_disk["events_file"] == "events.jsonl"
         assert on_disk["columns"] == list(LIVE_COLUMNS) and on_disk["complete"] is False
@@ -213,6 +215,28 @@ def test_the_manifest_of_the_start_says_what_the_trial_is(tmp_path, cfg, monkeyp
     finally:
         rec.finish()
     assert _manifest(folder)["ids"] == {"participant": "p01", "condition": None, "trial": "3"}
+
+
+def test_the_manifest_hashes_every_file_the_start_up_read(tmp_path):
+    """A trial's manifest names, with its SHA-256, each file its shell's start-up read: for a
+    simulated trial the unit profile, the DBC, the course, the preset and the plant and driver
+    files too (the model a simulated result depends on)."""
+    boot = start_up(load_config(None), simulated=True)
+    rec = TrialRecorder(tmp_path / "t", boot.config, kind="sim", sources=boot.sources).start(threaded=False)
+    try:
+        files = _manifest(tmp_path / "t")["files"]
+    finally:
+        rec.finish()
+    assert set(files) == {"config", "unit", "dbc", "course", "preset", "plant", "driver"}
+    assert files == jsonable(recorder.file_hashes(boot.sources))
+    for part, path in boot.sources.files().items():
+        with open(path, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+        assert files[part] == {"path": path, "sha256": digest}
+    assert files["unit"]["path"].endswith("config/units/reference.yaml")
+    assert files["plant"]["path"].endswith("config/plant.yaml") and files["driver"]["path"].endswith("config/driver.yaml")
+    # a recorder given no sources resolves the same files from its config
+    assert sources_of(boot.config, simulated=True) == boot.sources
 
 
 def test_without_ids_the_manifest_names_none(tmp_path, cfg):

@@ -63,13 +63,11 @@ def _unit_database(cfg: Config, profile: UnitProfile):
     """The runtime's own DBC and the profile's, one set of messages. A profile on the shipped
     reference DBC (the reference profile) reads the runtime's DBC instead, so a config that
     replaces ``protocol.dbc`` replaces it for the steering unit too."""
-    own_path = profile.runtime_dbc or cfg.protocol.dbc
+    own_path, *vendor_files = dbc_files(cfg, profile)
     own = _read_dbc(cfg, own_path, "protocol.dbc", cfg.file_of("protocol.dbc")) if profile.runtime_dbc is None \
         else _read_dbc(cfg, own_path, "runtime_dbc", profile.path)
     messages = relocated(own.messages, profile.runtime_ids)  # the runtime's own at the profile's block, if any
     names = {m.name: own_path for m in messages}
-    reference = str((config_dir() / DEFAULT_DBC).resolve())
-    vendor_files = [p for p in profile.dbc if p not in (reference, str(Path(own_path).resolve()))]
     vendor, warnings = _profile_dbcs(profile, vendor_files) if vendor_files else ([], [])
     for m in vendor:
         if m.name in names:
@@ -78,6 +76,17 @@ def _unit_database(cfg: Config, profile: UnitProfile):
         names[m.name] = "profile"
         messages.append(m)
     return _Messages(messages), "; ".join(dict.fromkeys((*vendor_files, own_path))), warnings
+
+
+def dbc_files(cfg: Config, profile: UnitProfile | None) -> list[str]:
+    """The DBC files of ``cfg`` with its unit ``profile``: the runtime's own first (the profile's
+    ``runtime_dbc``, else ``protocol.dbc``), then the profile's vendor files (the shipped reference
+    DBC, which the runtime's stands in for, and the runtime's own left out)."""
+    own_path = (profile.runtime_dbc if profile is not None else None) or cfg.protocol.dbc
+    if profile is None:
+        return [own_path]
+    reference = str((config_dir() / DEFAULT_DBC).resolve())
+    return [own_path, *(p for p in profile.dbc if p not in (reference, str(Path(own_path).resolve())))]
 
 
 def load_unit_profile(cfg: Config) -> UnitProfile | None:

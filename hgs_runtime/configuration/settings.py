@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ import yaml
 from ..core.checker import Envelope
 from .profiles import DEFAULT_UNIT, check_bus_rates, is_profile_name, load_profile, profile_path
 from ..values import ConfigError, Description, boolean, check_keys, integer, item_key, join_key, number, string
-from .yamlfile import parse_value, read_mapping
+from .yamlfile import Reader, parse_value, read_mapping
 
 
 def _num(lo=None, hi=None, *, gt=None, doc=""):
@@ -400,35 +401,32 @@ def _convert(tp, value, key: str, file) -> Any:
     raise TypeError(f"unsupported config type {tp}")
 
 
-def _check_range(value, meta: Mapping, key: str, file) -> None:
-    """The field's bounds (``gt``, ``lo``, ``hi`` of :func:`fld`) on a number."""
+def _take_field(r: Reader, name: str, tp, meta: Mapping) -> Any:
+    """Field ``name`` of type ``tp`` taken from ``r``, within its bounds (``gt``, ``lo``, ``hi`` of
+    :func:`fld`) when it is a number."""
+    inner = _optional_inner(tp) if tp not in _SCALARS else None
+    scalar = inner if inner is not None else tp
     lo, hi, gt = meta.get("lo"), meta.get("hi"), meta.get("gt")
-    if gt is not None and not value > gt:
-        raise ConfigError(file, key, f"a value > {gt}", value)
-    if lo is not None and value < lo:
-        raise ConfigError(file, key, f"a value >= {lo}", value)
-    if hi is not None and value > hi:
-        raise ConfigError(file, key, f"a value <= {hi}", value)
+    bounded = lo is not None or hi is not None or gt is not None
+    if scalar is float and bounded:
+        low = gt if gt is not None else (lo if lo is not None else -math.inf)
+        return r.take_number(name, low, hi if hi is not None else math.inf, lo_open=gt is not None,
+                             allow_none=inner is not None)
+    value = r.take(name, _type_name(tp))
+    if scalar is int and bounded and value is not None:
+        return integer(value, r.file, r.path(name), lo=gt + 1 if gt is not None else lo, hi=hi)
+    return _convert(tp, value, r.path(name), r.file)
 
 
 def from_mapping(cls, data, key: str = "", file=None):
-    """Build dataclass ``cls`` from a mapping, checking every key and value."""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(file, key, "a mapping", data)
+    """Build dataclass ``cls`` from a mapping, checking every key and value: the schema is walked
+    with the :class:`~.yamlfile.Reader` every YAML file of the project is read with, its numbers
+    checked and worded by :mod:`hgs_runtime.values` as everywhere else."""
+    r = Reader(file, {} if data is None else data, ConfigError, key)
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
-    check_keys(data, fields, file, key)
-    kwargs = {}
-    for name, f in fields.items():
-        if name not in data:
-            continue
-        sub = join_key(key, name)
-        v = _convert(hints[name], data[name], sub, file)
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            _check_range(v, f.metadata, sub, file)
-        kwargs[name] = v
+    r.only(fields)  # an unknown key is named before any value is judged
+    kwargs = {name: _take_field(r, name, hints[name], f.metadata) for name, f in fields.items() if r.has(name)}
     return cls(**kwargs)
 
 
@@ -510,6 +508,14 @@ def find_preset(name: str, near: Path, file: str | Path | None = None, key: str 
     close = difflib.get_close_matches(str(name), avail, n=1)
     got: Any = Description(f"{name!r} (did you mean {close[0]!r}?)") if close else name
     raise ConfigError(file or near, key, f"a preset name (one of: {', '.join(avail)})", got)
+
+
+def preset_path(cfg: Config) -> Path | None:
+    """The file of the config's preset (None: no preset, or one no longer found)."""
+    if not cfg.preset:
+        return None
+    return next((p for folder in preset_folders(Path(cfg.base_dir)) if (p := folder / f"{cfg.preset}.yaml").exists()),
+                None)
 
 
 def shadowed_presets(cfg: Config) -> list[tuple[Path, Path]]:

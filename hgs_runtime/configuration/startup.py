@@ -11,12 +11,14 @@ builds from the same config (with the plant and driver files when ``sim.emulate`
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..core.step import StepParams
 from ..logs import get_logger
-from .params import build_params, load_course_for, load_protocol, load_unit_profile
+from .params import build_params, dbc_files, load_course_for, load_protocol, load_unit_profile
 from .profiles import UnitProfile, profile_warnings
-from .settings import Config, resolve_course_path, resolve_sim_path, shadowed_presets, unit_envelope
+from .settings import (Config, preset_path, resolve_course_path, resolve_sim_path, shadowed_presets,
+                       unit_envelope)
 from .simfiles import DriverParams, PlantParams, load_driver_params, load_plant_params
 
 
@@ -36,14 +38,23 @@ class InForce:
 
 @dataclass(frozen=True)
 class Sources:
-    """The file each part of a :class:`StartUp` came from (None: not read, or given inline)."""
+    """The file each part of a :class:`StartUp` came from (None: not read, or given inline), each
+    path absolute: what a start line names, a trial's manifest hashes and commissioning keys on."""
 
-    config: str
+    config: str | None  # None: the built-in default alone
     unit: str | None
-    dbc: str
+    dbc: tuple[str, ...]  # the runtime's own DBC, then the unit's (a profile's vendor files)
     course: str
+    preset: str | None
     plant: str | None
     driver: str | None
+
+    def files(self) -> dict[str, str]:
+        """Each file by part (``dbc``, then ``dbc_2``, ... for the unit's DBCs), the parts not read left out."""
+        out = {part: path for part, path in vars(self).items() if isinstance(path, str)}
+        for i, path in enumerate(self.dbc):
+            out["dbc" if i == 0 else f"dbc_{i + 1}"] = path
+        return out
 
 
 @dataclass(frozen=True)
@@ -60,7 +71,8 @@ class StartUp:
 
     def fields(self) -> dict[str, str]:
         """A start line's fields: the files it was read from, by part, and what is in force."""
-        files = {f"{part}_file": path for part, path in vars(self.sources).items() if path is not None}
+        files = {f"{part}_file": path if isinstance(path, str) else "; ".join(path)
+                 for part, path in vars(self.sources).items() if path is not None}
         return {**files, **{k: v for k, v in vars(self.in_force).items() if v is not None}}
 
     def models(self) -> tuple[PlantParams, DriverParams]:
@@ -81,21 +93,44 @@ def start_up(cfg: Config, *, simulated: bool | None = None, plant: bool | None =
     profile = load_unit_profile(cfg)
     if params is None:
         params = build_params(cfg, load_course_for(cfg), load_protocol(cfg, profile), profile)
-    plant_path = str(resolve_sim_path(cfg, cfg.sim.plant)) if plant else None
-    driver_path = str(resolve_sim_path(cfg, cfg.sim.driver)) if simulated else None
+    sources = resolve_sources(cfg, profile, plant=plant, simulated=simulated)
     forced = in_force(cfg, profile)
     warn_at_start(cfg, profile, params.protocol)
     return StartUp(
         config=cfg,
         params=params,
         profile=profile,
-        plant=load_plant_params(plant_path) if plant_path else None,
-        driver=load_driver_params(driver_path) if driver_path else None,
-        sources=Sources(config=cfg.source, unit=profile.path if profile else None,
-                        dbc=params.protocol.dbc_path, course=str(resolve_course_path(cfg)),
-                        plant=plant_path, driver=driver_path),
+        plant=load_plant_params(sources.plant) if sources.plant else None,
+        driver=load_driver_params(sources.driver) if sources.driver else None,
+        sources=sources,
         in_force=forced,
     )
+
+
+def resolve_sources(cfg: Config, profile: UnitProfile | None, *, plant: bool, simulated: bool) -> Sources:
+    """The files a start-up of ``cfg`` (with its unit ``profile``) reads, the plant file when
+    ``plant`` and the driver file when ``simulated``: the one place that says which files a
+    config depends on (:func:`start_up`, a trial's manifest, the commissioning key)."""
+    def absolute(path) -> str:
+        return str(Path(path).resolve())
+
+    source = Path(cfg.source)
+    return Sources(
+        config=absolute(source) if source.is_file() else None,
+        unit=absolute(profile.path) if profile is not None else None,
+        dbc=tuple(dict.fromkeys(absolute(f) for f in dbc_files(cfg, profile))),
+        course=absolute(resolve_course_path(cfg)),
+        preset=absolute(preset_path(cfg)) if preset_path(cfg) is not None else None,
+        plant=absolute(resolve_sim_path(cfg, cfg.sim.plant)) if plant or simulated else None,
+        driver=absolute(resolve_sim_path(cfg, cfg.sim.driver)) if simulated else None,
+    )
+
+
+def sources_of(cfg: Config, *, simulated: bool | None = None) -> Sources:
+    """:func:`resolve_sources` of ``cfg`` for a caller that has no :class:`StartUp` (its unit
+    profile read again: from the bytes the start-up read, within one command)."""
+    simulated = cfg.sim.emulate if simulated is None else simulated
+    return resolve_sources(cfg, load_unit_profile(cfg), plant=simulated, simulated=simulated)
 
 
 def in_force(cfg: Config, profile: UnitProfile | None) -> InForce:

@@ -201,7 +201,7 @@ class Reader:
     """
 
     def __init__(self, file: str | Path, data: Any, error: ErrorType = ConfigError, prefix: str = ""):
-        self.file = str(file)
+        self.file = str(file) if file is not None else None  # None: a mapping from no file
         self.error = error
         self.prefix = prefix
         if not isinstance(data, Mapping):

@@ -173,10 +173,11 @@ def live_duration(cfg, requested_s: float | None) -> float | None:
     return cfg.sim.duration_s if cfg.sim.emulate else None
 
 
-def start_recorder(cfg, recording: Recording) -> TrialRecorder:
-    """A started recorder of a live trial (``kind="run"``)."""
+def start_recorder(boot: StartUp, recording: Recording) -> TrialRecorder:
+    """A started recorder of a live trial (``kind="run"``) of the start-up ``boot``."""
+    cfg = boot.config
     return TrialRecorder(
-        recording.folder, cfg, kind="run", can_log=recording.can_log,
+        recording.folder, cfg, kind="run", can_log=recording.can_log, sources=boot.sources,
         argv=recording.argv, ids=dict(recording.ids),
         extra={"crash_trace": CRASH_TRACE, "emulated": bool(cfg.sim.emulate),
                "sim": {"condition": cfg.sim.condition} if cfg.sim.emulate else None},
@@ -222,7 +223,7 @@ def run_live(boot: StartUp, duration_s: float | None = None, *, recording: Recor
         live_cfg = realtime_settings(cfg.live)
         emulator = (start_embedded_emulator(dataclasses.replace(boot, config=dataclasses.replace(cfg, live=live_cfg)))
                     if cfg.sim.emulate else None)
-        recorder = start_recorder(cfg, recording) if recording is not None else None
+        recorder = start_recorder(boot, recording) if recording is not None else None
     except BaseException:  # what was opened before the failure is closed again (a recorder that cannot start)
         if emulator is not None:
             emulator.stop()

@@ -150,26 +150,10 @@ def git_commit() -> str | None:
     return out if r.returncode == 0 and out else None
 
 
-def config_files(cfg) -> dict[str, str | None]:
-    """The files a config depends on: the config itself, DBC, course, active preset."""
-    from ..configuration.settings import preset_folders, resolve_course_path
-
-    files: dict[str, str | None] = {}
-    src = Path(cfg.source)
-    files["config"] = str(src.resolve()) if src.is_file() else None
-    files["dbc"] = str(Path(cfg.protocol.dbc).resolve())
-    files["course"] = str(resolve_course_path(cfg).resolve())
-    if cfg.preset:
-        for folder in preset_folders(Path(cfg.base_dir)):
-            p = folder / f"{cfg.preset}.yaml"
-            if p.exists():
-                files["preset"] = str(p.resolve())
-                break
-    return files
-
-
-def file_hashes(cfg) -> dict[str, dict[str, str | None]]:
-    return {k: {"path": p, "sha256": sha256_file(p)} for k, p in config_files(cfg).items()}
+def file_hashes(sources) -> dict[str, dict[str, str | None]]:
+    """Each file a start-up read (its :class:`~hgs_runtime.configuration.startup.Sources`), by part,
+    with the SHA-256 of its bytes (None: no longer readable)."""
+    return {part: {"path": path, "sha256": sha256_file(path)} for part, path in sources.files().items()}
 
 
 def resolved_config_dict(cfg) -> dict:

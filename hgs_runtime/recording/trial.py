@@ -27,6 +27,7 @@ from typing import Any, Mapping, Sequence
 import can
 
 from .. import __version__
+from ..configuration.startup import Sources, sources_of
 from ..logs import add_sink, cycle_fields, event_record, get_logger, remove_sink
 from .recorder import (CAN_LOG_FORMATS, EVENTS_FILE, FRAMES_STEM, LIVE_COLUMNS, SIM_COLUMNS, utc_now, convert_log,
                        csv_to_parquet, file_hashes, format_row, git_commit, jsonable, log_flags, mark_for_log,
@@ -83,12 +84,14 @@ class TrialRecorder:
     def __init__(self, folder: str | Path, cfg, *, kind: str = "run", can_log: str = "blf",
                  ids: Mapping[str, str | None] | None = None, argv: Sequence[str] | None = None,
                  columns: Sequence[str] | None = None, flush_interval_s: float = 0.5,
-                 extra: Mapping[str, Any] | None = None):
+                 extra: Mapping[str, Any] | None = None, sources: Sources | None = None):
         if can_log not in CAN_LOG_FORMATS:
             raise ValueError(f"--can-log: expected one of {', '.join(CAN_LOG_FORMATS)}, got {can_log!r}")
         self.folder = Path(folder)
         self.cfg = cfg
         self.kind = kind
+        # the files the trial's start-up read (None: those of cfg, resolved again)
+        self.sources = sources if sources is not None else sources_of(cfg, simulated=kind == "sim")
         self.can_log = can_log
         self.live_format = "blf" if can_log == "mf4" else can_log
         self.ids = {k: (str(v) if v is not None else None) for k, v in (ids or {}).items()}
@@ -149,7 +152,7 @@ class TrialRecorder:
             "python_can": can.__version__,
             "rate_hz": self.cfg.rate_hz,
             "config_source": self.cfg.source,
-            "files": file_hashes(self.cfg),
+            "files": file_hashes(self.sources),
             "frames": {"file": self.frames_path.name, "format": self.live_format,
                        "requested_format": self.can_log},
             "cycles_file": self.csv_path.name,
@@ -441,7 +444,7 @@ class TrialRecorder:
 
 def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf", ids=None, argv=None,
                extra: Mapping | None = None, summary: Mapping | None = None,
-               start_time: float | None = None) -> dict:
+               start_time: float | None = None, sources: Sources | None = None) -> dict:
     """Write a lock-step simulation (``simulate(..., keep_frames=True)``) as a trial folder.
 
     Frame timestamps are ``start_time + t`` (wall-clock start of the trial); the node's
@@ -449,7 +452,7 @@ def record_sim(folder: str | Path, cfg, params, result, *, can_log: str = "blf",
     (``result.events``) are written to ``events.jsonl`` as a live run writes them, each with
     its cycle, ``t_s`` and the timestamp ``start_time + t_s``.
     """
-    rec = TrialRecorder(folder, cfg, kind="sim", can_log=can_log, ids=ids, argv=argv, extra=extra)
+    rec = TrialRecorder(folder, cfg, kind="sim", can_log=can_log, ids=ids, argv=argv, extra=extra, sources=sources)
     rec.start(threaded=False)
     t0 = time.time() if start_time is None else start_time
     t0 = int(t0 * 1000) / 1000  # BLF keeps the start to the millisecond

@@ -92,13 +92,17 @@ def chooses_preset(preset: str | None, overrides: Sequence[str]) -> bool:
 
 def hash_warnings(manifest: dict, cfg, preset_chosen: bool = False) -> list[str]:
     """Differences between the files the trial was recorded with and those of ``cfg``; the
-    preset file is not compared when the user chose the preset (``preset_chosen``)."""
+    preset file is not compared when the user chose the preset (``preset_chosen``), nor the config
+    file itself (the replay reads the trial's resolved copy) or the plant and driver files (a
+    replay simulates nothing)."""
+    from ..configuration.startup import sources_of
     from ..recording.recorder import file_hashes
 
     out = []
     rec = manifest.get("files") or {}
-    now = file_hashes(cfg)
-    for key in ("dbc", "course") if preset_chosen else ("dbc", "course", "preset"):
+    now = file_hashes(sources_of(cfg, simulated=False))
+    left_out = {"config", "plant", "driver", *(("preset",) if preset_chosen else ())}
+    for key in (k for k in dict.fromkeys((*now, *rec)) if k not in left_out):
         r = rec.get(key) or {}
         c = now.get(key) or {}
         r_sha, c_sha = r.get("sha256"), c.get("sha256")
