@@ -165,9 +165,13 @@ def test_hgs_run_on_a_full_disk_goes_on_and_prints_its_summary(tmp_path, capsys,
     rc = hgs(["run", "--duration", "2", "--no-status", "--json", "--out", str(trial),
               "--set", f"bus.channel={new_channel()}", "--set", "watchdog.deadline_misses_to_fault=120"])
     out, err = capsys.readouterr()
-    assert rc in (0, 3), err  # 3: the run ended in FAULT (a deadline fault of a loaded machine)
+    assert rc in (1, 3), err  # 1: its trial is incomplete; 3: the run ended in FAULT (a deadline fault of a loaded machine)
     assert "Traceback" not in err
     summary = json.loads(out)  # the summary, printed after the recorder failed
+    assert summary["trial_complete"] is False
+    if rc == 1:
+        assert err.rstrip().splitlines()[-1] == (f"hgs run: the trial in {trial} is incomplete: the recorder dropped "
+                                                 "part of it (its manifest.json says what, complete: false)")
     errors = [ln for ln in err.splitlines() if " recorder_error " in ln]
     assert 1 <= len(errors) <= 3  # once per file, as it happened: not once per cycle
     assert any("cycles.csv" in ln and "No space left" in ln for ln in errors)

@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 EXIT_DONE = 0
-EXIT_FAILED = 1  # the command ran and failed: no readable trial or log, commissioning did not pass
+EXIT_FAILED = 1  # the command ran and failed: no readable trial or log, commissioning did not pass, a run's trial incomplete
 EXIT_USAGE = 2  # a usage or config error, a bus that does not open, a config that does not fit the log
 EXIT_CONFIG = EXIT_USAGE
 EXIT_BUS = EXIT_USAGE
@@ -14,7 +14,8 @@ EXIT_INTERRUPTED = 130  # SIGINT (Ctrl-C) or SIGTERM stopped the command before 
 EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE
 
 RULE = (
-    "Exit status: 0 done, 1 the command failed (e.g. no readable trial, a commissioning that did not pass), "
+    "Exit status: 0 done, 1 the command failed (e.g. no readable trial, a commissioning that did not pass, a "
+    "recorded run whose trial folder is incomplete: the recorder dropped part of it), "
     "2 a usage or config error or a bus that does not open, 3 a live run that ended in FAULT (also when "
     "interrupted) or a safety audit that found a violation, 130 interrupted: Ctrl-C, SIGINT or SIGTERM before "
     "the command's end (hgs run and hgs commission first ramp or cut their torque out and send a zero frame; an "

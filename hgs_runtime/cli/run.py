@@ -8,7 +8,7 @@ from ..configuration.settings import load_config
 from ..configuration.startup import start_up
 from ..live.session import all_of, run_live
 from ..live.telemetry import TelemetrySender
-from .exits import EXIT_DONE, EXIT_FAULT, EXIT_INTERRUPTED
+from .exits import EXIT_DONE, EXIT_FAILED, EXIT_FAULT, EXIT_INTERRUPTED
 from .recording import recording_from_args
 from .status import StatusLine, print_summary
 
@@ -43,7 +43,18 @@ def run_cli(args) -> int:
     if summary.get("final_state") == "FAULT":
         print(f"hgs: {fault_line(summary)}", file=sys.stderr)
         return EXIT_FAULT
-    return EXIT_INTERRUPTED if summary.get("interrupted_by") else EXIT_DONE
+    if summary.get("interrupted_by"):
+        return EXIT_INTERRUPTED
+    if summary.get("trial_complete") is False:
+        print(f"hgs run: {incomplete_line(summary)}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_DONE
+
+
+def incomplete_line(summary: dict) -> str:
+    """The last line of a run whose trial folder lacks part of what the run produced."""
+    return (f"the trial in {summary.get('trial')} is incomplete: the recorder dropped part of it "
+            "(its manifest.json says what, complete: false)")
 
 
 def fault_line(summary: dict) -> str:

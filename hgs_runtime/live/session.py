@@ -268,7 +268,8 @@ def run_live(boot: StartUp, duration_s: float | None = None, *, recording: Recor
                 summary.update(emulator.summary())
             if recorder is not None and relay is not None:  # (the relay is made with the recorder)
                 shell_fault = {"complete": False} if "shell_fault" in summary else {}  # (see live.loop)
-                recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle(), **shell_fault)
+                written = recorder.finish(summary, shutdown_after_cycle=relay.shutdown_after_cycle(), **shell_fault)
+                summary["trial_complete"] = bool(written.get("complete"))
             interruption.restore()
     if recorder is not None:
         summary["trial"] = str(recorder.folder)
