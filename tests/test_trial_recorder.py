@@ -239,6 +239,23 @@ def test_the_manifest_hashes_every_file_the_start_up_read(tmp_path):
     assert sources_of(boot.config, simulated=True) == boot.sources
 
 
+def test_a_recorder_hashes_the_sources_it_is_given_else_those_of_its_kind(tmp_path):
+    """The manifest's files are the start-up's sources when the shell gives them (not the
+    config's resolved again); a recorder given none resolves its config's, with the plant and
+    driver files for a simulated trial only."""
+    import dataclasses
+
+    cfg = load_config(None)
+    given = dataclasses.replace(sources_of(cfg, simulated=False), course=str(tmp_path / "elsewhere.yaml"))
+    run = TrialRecorder(tmp_path / "given", cfg, kind="run", sources=given)
+    assert run.sources is given
+    assert set(TrialRecorder(tmp_path / "sim", cfg, kind="sim").sources.files()) >= {"plant", "driver"}
+    assert not {"plant", "driver"} & set(TrialRecorder(tmp_path / "run", cfg, kind="run").sources.files())
+    res = SimpleNamespace(frames=[], events=[], records=[], true_offsets=[])
+    manifest = record_sim(tmp_path / "recorded", cfg, None, res, argv=["test"], sources=given)
+    assert manifest["files"]["course"] == {"path": str(tmp_path / "elsewhere.yaml"), "sha256": None}
+
+
 def test_without_ids_the_manifest_names_none(tmp_path, cfg):
     manifest = TrialRecorder(tmp_path / "t", cfg, argv=[]).start(threaded=False).finish()
     assert manifest["ids"] == {"participant": None, "condition": None, "trial": None}
