@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from hgs_runtime.core.checker import Envelope, Violation
-from hgs_runtime.core.command import (CommandConfig, CommandLayout, CommandState, command, dt_since_command,
+from hgs_runtime.core.command import (CommandConfig, CommandLayout, CommandState, command, dt_since_command, due,
                                  encode_command, encode_extras, read_back, zero_frame_reads_back)
 from hgs_runtime.configuration.settings import config_dir, load_config
 from hgs_runtime.core.limits import Limits
@@ -456,3 +456,131 @@ def test_an_engaged_zero_torque_with_the_gain_up_is_no_violation(protocols):
     for name in ("reference", "enable_first", "enable_apart"):
         new, cmd = _run(_layout(protocols, name), raw=0.0, sv=_active(1.0))
         assert (cmd.torque, cmd.enable, cmd.violation, new.violations) == (0.0, True, Violation.OK, 0)
+
+
+# ---------------------------------------------------------------------------
+# the send period: the command messages every N cycles (a command message's period_s)
+
+
+SPARSE = CommandConfig(limits=LIM, envelope=ENV, period=DT, every=3)
+
+
+def _cycles(layout, cfg: CommandConfig, cycles: int, raw: float = 5.0, sv_at=lambda k: _active(),
+            tx_failed_at=lambda k: 0) -> list:
+    """``cycles`` cycles of the command phase, called as the step calls it: (state, cmd) per cycle."""
+    state, out = CommandState(), []
+    prev = sv_at(0)
+    for k in range(cycles):
+        t = k * cfg.period
+        sv = sv_at(k)
+        state, cmd = command(cfg, layout, state, raw, sv, prev, tx_failed_at(k), t, dt_since_command(cfg, state, t),
+                             [])
+        prev = sv
+        out.append((state, cmd))
+    return out
+
+
+def test_the_command_is_due_in_the_first_cycle_and_every_3rd_after(protocols):
+    """Between due cycles the payloads are empty (nothing is sent), the state keeps the last sent
+    frame and the cycle reports what the unit still holds."""
+    active = _active()
+    out = _cycles(_layout(protocols, "reference"), SPARSE, 12, sv_at=lambda k: active)
+    assert [k for k, (_, cmd) in enumerate(out) if cmd.payload] == [0, 3, 6, 9]
+    for k, (state, cmd) in enumerate(out):
+        if k % 3:
+            held, sent = out[k - k % 3]
+            assert (cmd.payload, cmd.extras, cmd.violation) == (b"", (), Violation.OK)
+            assert cmd.target == 5.0 and cmd.supervision is active  # the limiter's target, the cycle's supervision
+            assert (cmd.torque, cmd.enable) == (held.sent, held.enabled) == (sent.torque, True)
+            assert (state.sent_t, state.counter, state.exact) == (held.sent_t, held.counter, held.exact)
+            assert state.cycle_t == pytest.approx(k * DT)
+    # the refusals counted so far stay counted through a cycle that is not due
+    counted = CommandState(sent=1.0, enabled=True, exact=1.0, sent_t=0.0, counter=4, violations=2)
+    new, cmd = command(SPARSE, _layout(protocols, "reference"), counted, 1.0, active, active, 0, DT, DT, [])
+    assert cmd.payload == b"" and (new.violations, new.counter, new.sent, new.enabled) == (2, 4, 1.0, True)
+
+
+def test_further_command_messages_follow_the_commands_schedule(protocols):
+    out = _cycles(_layout(protocols, "enable_apart"), SPARSE, 7)
+    assert [len(cmd.extras) for _, cmd in out] == [1, 0, 0, 1, 0, 0, 1]
+    assert all(cmd.enable for _, cmd in out)
+
+
+def test_the_limiter_and_checker_take_the_time_between_sent_frames(protocols):
+    """From rest toward 5 N·m: each sent frame grows by the rate limit over the 3 cycles since the
+    last one (5 N·m/s · 0.025 s, past one loop period's 0.042 N·m), the first from rest as much,
+    and the checker passes them; the supervisor's dt stays the loop's."""
+    out = _cycles(_layout(protocols, "reference"), SPARSE, 30)
+    sent = [(k * DT, cmd.torque) for k, (_, cmd) in enumerate(out) if cmd.payload]
+    assert sent[0] == (0.0, pytest.approx(5.0 * 0.025, abs=0.001))
+    steps = [(t1 - t0, b - a) for (t0, a), (t1, b) in zip(sent, sent[1:])]
+    assert all(dt == pytest.approx(0.025) for dt, _ in steps)
+    assert all(d == pytest.approx(5.0 * 0.025, abs=0.001) for _, d in steps)
+    assert all(d <= ENV.rate_up * dt + ENV.resolution and d <= ENV.max_step for dt, d in steps)
+    assert all(cmd.violation is Violation.OK for _, cmd in out)
+    assert dt_since_command(SPARSE, out[-1][0], 30 * DT) == pytest.approx(DT)
+
+
+def test_the_checker_judges_a_frame_over_the_time_since_the_last_sent_one(protocols):
+    """A limiter without a rate limit: 3 cycles after the last sent frame, a growth within 5 N·m/s
+    over 0.025 s passes, a faster one is refused (a zero, disabled frame instead)."""
+    layout = _layout(protocols, "reference")
+    loose = CommandConfig(limits=LOOSE.limits, envelope=ENV, period=DT, every=3)
+    state = CommandState(sent=1.0, enabled=True, exact=1.0, sent_t=0.0, cycle_t=2 * DT)
+    events: list = []
+    _, cmd = command(loose, layout, state, 1.0 + 5.0 * 0.025 - 0.002, _active(), _active(), 0, 3 * DT, DT, events)
+    assert cmd.violation is Violation.OK and cmd.torque == pytest.approx(1.123)
+    _, cmd = command(loose, layout, state, 1.0 + 5.0 * 0.025 + 0.01, _active(), _active(), 0, 3 * DT, DT, events)
+    assert cmd.violation is Violation.RATE and (cmd.torque, cmd.enable) == (0.0, False)
+    assert [e[0] for e in events] == ["output_check_failed"]
+
+
+def test_a_fault_between_due_cycles_zeroes_the_command_at_the_next_due_cycle(protocols):
+    """The unit's spacing forbids sending sooner: the fault's cycles between report what the unit
+    still holds, and the next due frame is zero and disabled."""
+    layout = _layout(protocols, "reference")
+    fault, active = _fault(), _active()
+    out = _cycles(layout, SPARSE, 10, sv_at=lambda k: fault if k >= 4 else active)
+    assert out[3][1].torque > 0.0
+    for k in (4, 5):
+        cmd = out[k][1]
+        assert cmd.payload == b"" and (cmd.torque, cmd.enable) == (out[3][1].torque, True)
+        assert cmd.supervision is fault and cmd.target == 0.0
+    zero = out[6][1]
+    assert zero.payload and (zero.torque, zero.enable) == (0.0, False)
+    assert read_back(layout, zero.payload) == (0.0, False)
+    assert [(cmd.torque, cmd.enable) for _, cmd in out[7:9]] == [(0.0, False)] * 2  # the unit's now
+
+
+def test_a_failed_send_gives_its_counter_to_the_next_sent_command(protocols):
+    """The failure is known in the cycle after the send, which is not due: the counter given back
+    is kept until the next due cycle."""
+    layout = _layout(protocols, "reference")
+    out = _cycles(layout, SPARSE, 7, tx_failed_at=lambda k: 1 if k == 4 else 0)
+    codec = protocols["reference"].command
+    assert [_counter(codec, cmd.payload) for _, cmd in out if cmd.payload] == [0, 1, 1]
+
+
+def test_every_cycle_is_due_with_the_loops_period(protocols):
+    """every 1 (the loop's period) sends each time the phase is called, as before send periods
+    (commissioning calls it on its own clock); every 3 from 3 periods after the last sent frame,
+    and at once after skipped cycles."""
+    assert (CFG.every, CFG.send_period) == (1, DT) and SPARSE.send_period == pytest.approx(3 * DT)
+    assert due(CFG, CommandState(sent_t=1.0), 1.0 + DT / 2)
+    assert due(SPARSE, CommandState(), 0.0)
+    assert not due(SPARSE, CommandState(sent_t=1.0), 1.0 + 2 * DT)
+    assert due(SPARSE, CommandState(sent_t=1.0), 1.0 + 3 * DT)
+    assert due(SPARSE, CommandState(sent_t=1.0), 1.0 + 5 * DT)
+
+
+def test_after_a_skipped_cycle_the_checker_judges_the_frame_over_both_periods(protocols):
+    """The checker's dt is the time since the last sent frame, not one period: a limiter that
+    let a frame grow by 1.5 periods' worth of the envelope's rate after a skipped cycle (two
+    periods since the last frame) passes the checker; 2.5 periods' worth is refused."""
+    layout = _layout(protocols, "reference")
+    loose = CommandConfig(limits=LOOSE.limits, envelope=ENV, period=DT)
+    state = CommandState(sent=1.0, enabled=True, exact=1.0, sent_t=0.0)
+    _, cmd = command(loose, layout, state, 1.0 + 1.5 * ENV.rate_up * DT, _active(), _active(), 0, 2 * DT, 2 * DT, [])
+    assert cmd.violation is Violation.OK and cmd.torque == pytest.approx(1.0 + 1.5 * ENV.rate_up * DT, abs=0.001)
+    _, cmd = command(loose, layout, state, 1.0 + 2.5 * ENV.rate_up * DT, _active(), _active(), 0, 2 * DT, 2 * DT, [])
+    assert cmd.violation is Violation.RATE

@@ -22,14 +22,17 @@ import statistics
 import threading
 import time
 
+from pathlib import Path
+
 import can
 import pytest
+import yaml
 
 from hgs_runtime.configuration.startup import start_up
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.configuration.params import build_params
 from hgs_runtime.sim.emulator import Emulator
-from hgs_runtime.sim.node import Injection, build_node
+from hgs_runtime.sim.node import Injection, build_node, next_send
 
 from stepkit import command_payload
 from livekit import (
@@ -710,6 +713,68 @@ def test_node_resynchronises_the_counter_after_a_timeout(setup):
     assert node.applied_command(1.0) == (0.0, False)  # timed out
     node.receive(c.frame_id, command_payload(c, 1.0, True, 0), 8, 1.0)  # a restarted controller
     assert node.applied_command(1.0) == (1.0, True)
+
+
+# ---------------------------------------------------------------------------
+# each steering message at its own declared period (a profile's period_s)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def reference_at(tmp_path, period_s: float):
+    """A node of the reference profile whose EPS_Status is declared at ``period_s``."""
+    profile = yaml.safe_load((REPO / "config" / "units" / "reference.yaml").read_text(encoding="utf-8"))
+    profile["dbc"] = str(REPO / "dbc" / "hgs_eps.dbc")
+    profile["messages"]["EPS_Status"]["period_s"] = period_s
+    path = tmp_path / "reference-at-its-period.yaml"
+    path.write_text(yaml.safe_dump(profile, sort_keys=False), encoding="utf-8")
+    cfg = make_config("unused", f"unit={path}")
+    params = build_params(cfg)
+    return build_node(start_up(cfg, simulated=True, params=params)), params.protocol
+
+
+def steering_cycles(node, protocol, cycles, times=None) -> list[tuple[int, int]]:
+    """(cycle, counter) of every EPS_Status frame the node sends over ``cycles`` cycles (or at
+    the cycles of ``times``), as a steering unit does, with its vehicle frames every cycle."""
+    sent = []
+    for k in (times if times is not None else range(cycles)):
+        frames = node.frames(k * PERIOD)
+        assert sum(f.arbitration_id == protocol.vehicle[0].frame_id for f in frames) == 1  # every cycle
+        for f in frames:
+            if f.arbitration_id == protocol.steering.frame_id:
+                reason, _, counter, _ = protocol.steering.check(bytes(f.data), f.dlc)
+                assert reason == RejectReason.NONE
+                sent.append((k, counter))
+        node.advance(PERIOD)
+    return sent
+
+
+def test_a_steering_message_of_50_hz_goes_out_on_its_own_grid_from_120_hz_cycles(tmp_path):
+    node, protocol = reference_at(tmp_path, 0.02)
+    sent = steering_cycles(node, protocol, 120)
+    cycles = [k for k, _ in sent]
+    # the first cycle at or after each n·20 ms: gaps of 3, 2, 3, 2, 2 cycles, 20 ms on average
+    assert cycles == [math.ceil(n * 2.4 - 1e-9) for n in range(50)]
+    assert [b - a for a, b in zip(cycles, cycles[1:])][:10] == [3, 2, 3, 2, 2, 3, 2, 3, 2, 2]
+    assert all(-1e-9 <= k * PERIOD - n * 0.02 < PERIOD for n, k in enumerate(cycles))  # less than a cycle late
+    # the counter steps once per frame sent, not per cycle
+    assert [c for _, c in sent] == [n % 16 for n in range(50)]
+
+
+def test_after_skipped_cycles_a_message_goes_out_once_and_keeps_its_grid(tmp_path):
+    node, protocol = reference_at(tmp_path, 0.02)
+    # cycles 0, then 10 (the emulator overran 9), then on: no burst of the missed frames
+    sent = steering_cycles(node, protocol, 0, times=[0, 10, 11, 12, 13, 14, 15])
+    assert [k for k, _ in sent] == [0, 10, 12, 15]  # 0 ms; 83 ms for the 20-80 ms points; 100 ms; 120 ms
+    assert [c for _, c in sent] == [0, 1, 2, 3]
+    assert next_send(10 * PERIOD, 0.02) == pytest.approx(0.1)
+    assert next_send(12 * PERIOD, 0.02) == pytest.approx(0.12)  # 12 cycles is 100 ms, within rounding
+
+
+@pytest.mark.parametrize("period_s", [0.0, PERIOD, 0.005], ids=["the runtime's", "the cycle's", "shorter"])
+def test_a_message_at_the_cycles_period_or_faster_goes_out_every_cycle(tmp_path, period_s):
+    node, protocol = reference_at(tmp_path, period_s)
+    assert [k for k, _ in steering_cycles(node, protocol, 30)] == list(range(30))
 
 
 def test_embedded_emulator_runs_half_a_period_after_the_loops_deadlines():

@@ -5,7 +5,6 @@ by cantools on the vendor's file and its checksum worked out here from the publi
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import cantools
@@ -19,18 +18,15 @@ from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.protocol import RejectReason
 from hgs_runtime.values import ConfigError
 
+from unitkit import (GM_CHECKSUM, GM_FILE, MAZDA_FILE, chrysler_profile, chrysler_published_checksum, gm_profile,
+                     gm_published_checksum, mazda_profile, mazda_published_checksum,
+                     opendbc_file)  # the profiles the family tests share
+
 HSET = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                         HealthCheck.function_scoped_fixture])
 ENVELOPE = {"max_torque_nm": 3.0, "max_rate_up_nm_per_s": 5.0, "max_rate_down_nm_per_s": 20.0,
             "min_ramp_in_s": 1.0, "min_ramp_out_s": 0.5, "max_step_nm": 0.25, "min_rate_hz": 20,
             "max_rate_hz": 200}
-
-
-def opendbc_file(name: str) -> Path:
-    spec = importlib.util.find_spec("opendbc")  # located, not imported: only its data files are used
-    if spec is None or spec.origin is None:
-        pytest.skip("the opendbc package is not installed")
-    return Path(spec.origin).parent / "dbc" / name
 
 
 def mended(name: str, *lines: int):
@@ -57,33 +53,6 @@ def protocol_of(tmp_path: Path, profile: dict):
 
 # ---------------------------------------------------------------------------
 # GM global-A
-
-GM_FILE = "generator/gm/gm_global_a_powertrain.dbc"
-GM_CHECKSUM = {"signal": "LKASteeringCmdChecksum", "scheme": "values12", "constant": 0x1000,
-               "terms": [{"signal": "LKASteeringCmdActive", "weight": -2048}, {"signal": "LKASteeringCmd", "weight": -1},
-                         {"signal": "RollingCounter", "weight": -1}]}
-
-
-def gm_profile(checksum: dict = GM_CHECKSUM) -> dict:
-    return {
-        "name": "gm-global-a", "dbc": str(opendbc_file(GM_FILE)),
-        "messages": {"ASCMLKASteeringCmd": {"counter": "RollingCounter", "checksum": checksum}},
-        "signals": {
-            "steering": {"driver_torque": "PSCMStatus.LKADriverAppldTrq",
-                         "wheel_angle": "PSCMSteeringAngle.SteeringWheelAngle",
-                         "unit_state": "PSCMStatus.LKATorqueDeliveredStatus"},
-            # raw counts without a published N·m figure: 0.01 N·m per count assumed for the test
-            "command": {"torque_request": {"signal": "ASCMLKASteeringCmd.LKASteeringCmd", "factor": 0.01,
-                                           "range": "none"},
-                        "enable": "ASCMLKASteeringCmd.LKASteeringCmdActive"}},
-        "unit_state": {"ready": [0], "active": [1], "fault": [3]},
-    }
-
-
-def gm_published_checksum(active: int, torque: int, counter: int) -> int:
-    """openpilot's GM steering command checksum, as published."""
-    return (0x1000 - (active << 11) - (torque & 0x7FF) - counter) & 0xFFF
-
 
 @pytest.fixture(scope="module")
 def gm(tmp_path_factory):
@@ -135,54 +104,6 @@ def test_a_values_scheme_is_checked_against_the_message(tmp_path, checksum, key,
 # ---------------------------------------------------------------------------
 # Mazda 2017
 
-MAZDA_TERMS = [
-    {"signal": "CTR", "weight": -1},
-    {"signal": "LKAS_REQUEST", "bits": [8, 11], "weight": -1},  # hi
-    {"signal": "LKAS_REQUEST", "bits": [0, 7], "weight": -1},  # lo
-    {"signal": "LINE_NOT_VISIBLE", "weight": -8}, {"signal": "ERR_BIT_1", "weight": -1},
-    {"signal": "LDW", "weight": -128}, {"signal": "ERR_BIT_2", "weight": -16}, {"signal": "BIT_1", "weight": -32},
-    {"signal": "STEERING_ANGLE", "bits": [10, 11], "weight": -1},  # ahi
-    {"signal": "STEERING_ANGLE", "bits": [6, 9], "weight": -1},  # amd, its nibbles swapped
-    {"signal": "STEERING_ANGLE", "bits": [2, 5], "weight": -16},
-    {"signal": "STEERING_ANGLE", "bits": [0, 1], "weight": -4},  # alo
-    {"signal": "ANGLE_ENABLED", "weight": -1},
-]
-
-
-def mazda_profile() -> dict:
-    return {
-        "name": "mazda-2017", "dbc": str(opendbc_file("mazda_2017.dbc")),
-        "messages": {"CAM_LKAS": {"counter": "CTR",
-                                  "checksum": {"signal": "CHKSUM", "scheme": "values8", "constant": 249,
-                                               "terms": MAZDA_TERMS},
-                                  # openpilot sends the angle field as 0 (raw 2048) and BIT_1 as the camera's
-                                  "constants": {"STEERING_ANGLE": 2048, "ANGLE_ENABLED": 0, "BIT_1": 1}}},
-        "signals": {
-            "steering": {"driver_torque": {"signal": "STEER_TORQUE.STEER_TORQUE_SENSOR", "factor": 0.02},
-                         "wheel_angle": "STEER.STEER_ANGLE"},
-            "command": {"torque_request": {"signal": "CAM_LKAS.LKAS_REQUEST", "factor": 0.001, "offset": -2.048,
-                                           "range": "none"}}},
-    }
-
-
-def mazda_published_checksum(ctr: int, steer: int, lnv: int, er1: int, ldw: int, er2: int, b1: int,
-                             angle: int, b2: int) -> int:
-    """openpilot's Mazda CAM_LKAS checksum, as published (``steer`` and ``angle`` the raw fields,
-    the request and the angle plus 2048)."""
-    hi, lo = steer >> 8, steer & 0xFF
-    ahi = angle >> 10
-    amd = (angle & 0x3FF) >> 2
-    amd = (amd >> 4) | ((amd & 0xF) << 4)
-    alo = (angle & 0x3) << 2
-    csum = 249 - ctr - hi - lo - (lnv << 3) - er1 - (ldw << 7) - (er2 << 4) - (b1 << 5)
-    csum = csum - ahi - amd - alo - b2
-    if ahi == 1:
-        csum = csum + 15
-    if csum < 0:
-        csum = csum + 512 if csum < -256 else csum + 256
-    return csum % 256
-
-
 @pytest.fixture(scope="module")
 def mazda(tmp_path_factory):
     return protocol_of(tmp_path_factory.mktemp("mazda"), mazda_profile())
@@ -191,7 +112,7 @@ def mazda(tmp_path_factory):
 @HSET
 @given(steer=st.integers(-2048, 2047), counter=st.integers(0, 15))
 def test_mazdas_command_frames_carry_the_published_checksum(mazda, steer, counter):
-    vendor = message_alone("mazda_2017.dbc", 579)
+    vendor = message_alone(MAZDA_FILE, 579)
     codec = mazda.command
     data = codec.encode((steer * 0.001,), counter)
     raw = vendor.get_message_by_frame_id(0x243).decode(data, decode_choices=False, scaling=False)
@@ -204,49 +125,6 @@ def test_mazdas_command_frames_carry_the_published_checksum(mazda, steer, counte
 
 # ---------------------------------------------------------------------------
 # Chrysler Pacifica (_stellantis_common.dbc included as published: its `.25` and missing `;` skipped)
-
-CHRYSLER_CRC = {"scheme": "crc8", "poly": 0x1D, "init": 0xFF, "xor_out": 0xFF, "bytes": [0, -2]}
-
-
-def chrysler_profile() -> dict:
-    crc = {"signal": "CHECKSUM", **CHRYSLER_CRC}
-    return {
-        "name": "chrysler-pacifica", "dbc": str(opendbc_file("generator/chrysler/chrysler_pacifica_2017_hybrid.dbc")),
-        "messages": {"LKAS_COMMAND": {"counter": "COUNTER", "checksum": crc},
-                     "EPS_2": {"counter": "COUNTER", "checksum": crc},
-                     "STEERING": {"counter": "COUNTER", "checksum": crc}},
-        "signals": {
-            "steering": {"driver_torque": {"signal": "EPS_2.COLUMN_TORQUE", "factor": 0.01, "offset": -10.24},
-                         "wheel_angle": "STEERING.STEERING_ANGLE", "unit_state": "EPS_2.LKAS_STATE"},
-            "command": {"torque_request": {"signal": "LKAS_COMMAND.STEERING_TORQUE", "factor": 0.01,
-                                           "offset": -10.24, "range": "none"},
-                        "enable": "LKAS_COMMAND.LKAS_CONTROL_BIT"}},
-        "unit_state": {"ready": [1], "active": [1], "fault": [4]},
-    }
-
-
-def chrysler_published_checksum(data: bytes) -> int:
-    """openpilot's Chrysler checksum, bit by bit as published, over every byte but the last."""
-    checksum = 0xFF
-    for curr in data[:-1]:
-        shift = 0x80
-        for _ in range(8):
-            bit_sum = curr & shift
-            temp_chk = checksum & 0x80
-            if bit_sum:
-                bit_sum = 1 if temp_chk else 0x1C
-                checksum = (checksum << 1) & 0xFF
-                temp_chk = checksum | 1
-                bit_sum ^= temp_chk
-            else:
-                if temp_chk:
-                    bit_sum = 0x1D
-                checksum = (checksum << 1) & 0xFF
-                bit_sum ^= checksum
-            checksum = bit_sum
-            shift >>= 1
-    return ~checksum & 0xFF
-
 
 @pytest.fixture(scope="module")
 def chrysler(tmp_path_factory):

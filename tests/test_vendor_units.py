@@ -4,7 +4,6 @@ signal) and the bit rates of its bus (a bus config at another rate is refused, n
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -15,18 +14,13 @@ from hgs_runtime.configuration.profiles import load_profile
 from hgs_runtime.configuration.settings import load_config
 from hgs_runtime.values import ConfigError
 
+from unitkit import hyundai_canfd_layout, opendbc_file  # the CAN FD family's signals, shared with its battery
+
 REPO = Path(__file__).resolve().parents[1]
 ENVELOPE = {"max_torque_nm": 3.0, "max_rate_up_nm_per_s": 5.0, "max_rate_down_nm_per_s": 20.0,
             "min_ramp_in_s": 1.0, "min_ramp_out_s": 0.5, "max_step_nm": 0.25, "min_rate_hz": 20,
             "max_rate_hz": 200}
 HEADER = 'VERSION ""\n\nNS_ :\n    CM_\n\nBS_:\n\nBU_: A B\n\n'
-
-
-def opendbc_file(name: str) -> Path:
-    spec = importlib.util.find_spec("opendbc")  # located, not imported: only its data files are used
-    if spec is None or spec.origin is None:
-        pytest.skip("the opendbc package is not installed")
-    return Path(spec.origin).parent / "dbc" / name
 
 
 def write_profile(tmp_path: Path, profile: dict) -> Path:
@@ -186,12 +180,7 @@ def test_bad_bus_sections(tmp_path, bus, key, text):
 def hyundai_canfd(command: str = "LKAS", **more) -> dict:
     """Hyundai's CAN FD layout as published: its LKAS (the command) is on 0x50, HGS_Control's id;
     LFA (0x12A) carries the same request on the camera's side."""
-    return {"name": "hyundai-canfd", "dbc": str(opendbc_file("generator/hyundai/hyundai_canfd.dbc")),
-            "signals": {"steering": {"driver_torque": {"signal": "MDPS.MDPS_StrTqSnsrVal", "factor": 0.01},
-                                     "wheel_angle": "MDPS.MDPS_EstStrAnglVal"},
-                        "command": {"torque_request": {"signal": f"{command}.StrTqReqVal", "factor": 0.01,
-                                                       "offset": -10.24, "range": "none"}}},
-            **more}
+    return {**hyundai_canfd_layout(command), **more}
 
 
 def test_a_clash_with_the_units_ids_names_the_free_blocks(tmp_path):

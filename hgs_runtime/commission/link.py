@@ -215,7 +215,7 @@ class Link:
 
     def __init__(self, *, bus: can.BusABC, protocol: Protocol, period: float, limits: Limits, envelope: Envelope,
                  stale_after: float, bounds: Bounds, clock: Callable[[], float] = time.perf_counter, layout: CommandLayout | None = None,
-                 lifecycle: LifecycleConfig | None = None, steering_slack: tuple = ()) -> None:
+                 lifecycle: LifecycleConfig | None = None, steering_slack: tuple = (), every: int = 1) -> None:
         self.bus = bus
         self.protocol = protocol
         self.period = period
@@ -246,7 +246,7 @@ class Link:
         self._aborted: str | None = None
         self._done = threading.Event()
         self._stop = threading.Event()
-        self._cmd_cfg = CommandConfig(limits=limits, envelope=envelope, period=period)
+        self._cmd_cfg = CommandConfig(limits=limits, envelope=envelope, period=period, every=every)  # every: as the step sends
         self._cmd_state = CommandState()
         self._tx_failed = 0
         self._unit = LifecycleState() if lifecycle is not None else None
@@ -452,7 +452,11 @@ class Link:
 
     def _send(self, cmd: Command, t: float) -> bool:
         """Send a cycle's checked frames (whether they reached the bus); a frame that never did gives
-        its counter to the next (the command phase's ``tx_failed``)."""
+        its counter to the next (the command phase's ``tx_failed``). A cycle whose command is not
+        due (an empty payload: the command's own period) sends nothing."""
+        if not cmd.payload:
+            self._tx_failed = 0  # (a failed send's counter is already given back)
+            return True
         codecs = (self.protocol.command, *self.protocol.command_extra)
         try:
             for codec, data in zip(codecs, (cmd.payload, *cmd.extras)):

@@ -124,7 +124,8 @@ def commission_link(bus, params) -> Link:
                 envelope=commission_envelope(params), stale_after=feeds.stale_after,
                 bounds=Bounds(max_echo_nm=AMPLITUDE_NM + ECHO_MARGIN_NM, max_wheel_rad=math.radians(MAX_WHEEL_DEG),
                               max_silence_s=SILENCE_FACTOR * feeds.stale_after),
-                layout=params.tables.command, lifecycle=params.config.lifecycle, steering_slack=feeds.steering_slack)
+                layout=params.tables.command, lifecycle=params.config.lifecycle, steering_slack=feeds.steering_slack,
+                every=params.config.command.every)
 
 
 def run_commission(boot: StartUp, console: ConsoleOperator, *, injections: list[Injection] | None = None,

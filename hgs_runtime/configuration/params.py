@@ -9,9 +9,9 @@ from typing import Sequence
 
 from dataclasses import asdict
 
-from .settings import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceSection, deep_merge, find_preset, from_mapping,
-                     read_with_base, read_yaml, resolve_course_path, safety_switches_off, unit_envelope,
-                     unit_profile_path)
+from .settings import (DEFAULT_DBC, Config, ConfigError, config_dir, GuidanceSection, check_command_rate, deep_merge,
+                     find_preset, from_mapping, read_with_base, read_yaml, resolve_course_path, safety_switches_off,
+                     unit_envelope, unit_profile_path)
 from ..core.checker import Envelope
 from ..logs import get_logger
 from ..core.guidance import Gains
@@ -228,9 +228,78 @@ def steering_slack(protocol, stale_periods: float, period: float) -> tuple:
     return tuple(stale_periods * max(0.0, m.period - period) for m in parts)
 
 
+def check_steering_period(cfg: Config, protocol, profile: UnitProfile | None = None) -> None:
+    """A unit with one steering message: its declared period fits within the staleness limit
+    (``watchdog.stale_periods`` loop periods; several messages get the slack of
+    :func:`steering_slack` instead), else every gap between its frames would fault the feed."""
+    if len(protocol.steering_parts) > 1 or protocol.steering.period == 0.0:
+        return
+    msg, period = protocol.steering, cfg.period_s
+    # the loop sees a frame at the first cycle after it arrives: frames P apart are seen up to
+    # floor(P / T) + 1 cycles apart
+    needed = math.floor(msg.period / period + PERIOD_TOLERANCE) + 1
+    if needed <= cfg.watchdog.stale_periods:
+        return
+    file, key = period_key(cfg, msg.name, profile)
+    raise ConfigError(cfg.file_of("watchdog.stale_periods"), "watchdog.stale_periods",
+                      f"at least {needed} for the steering message {msg.name}, which comes every {msg.period:.4g} s "
+                      f"({file}: {key}; the loop sees its frames up to {needed} cycles of {period:.4g} s apart, and "
+                      "the feed is stale after stale_periods of them)", cfg.watchdog.stale_periods)
+
+
+# a message period within this share of a whole number of loop periods is that number of them
+PERIOD_TOLERANCE = 1e-3
+
+
+def period_key(cfg: Config, name: str, profile: UnitProfile | None = None) -> tuple[str, str]:
+    """(file, key) of message ``name``'s ``period_s``: in the unit's profile when it lists the
+    message, else in the config's protocol section."""
+    if profile is not None and name in profile.messages:
+        return profile.path, f"messages.{name}.period_s"
+    key = f"protocol.messages.{name}.period_s"
+    return cfg.file_of(key), key
+
+
+def _every(n: int, period: float) -> str:
+    """A period of ``n`` loop cycles in words: "0.025 (every 3 cycles)"."""
+    return f"{n * period:.4g} (every {'cycle' if n == 1 else f'{n} cycles'})"
+
+
+def message_every(cfg: Config, codec, profile: UnitProfile | None = None) -> int:
+    """Every how many loop cycles an outgoing message goes out: its ``period_s`` is 0 (the
+    loop's), the loop's period or a whole multiple of it (within 0.1 %); any other, a shorter
+    one too, is refused, naming the nearest whole multiples."""
+    period = cfg.period_s
+    if codec.period == 0.0:
+        return 1
+    n = codec.period / period
+    nearest = max(1, math.floor(n + 0.5))
+    if abs(n - nearest) <= PERIOD_TOLERANCE * n:
+        return nearest
+    lo = max(1, math.floor(n))
+    file, key = period_key(cfg, codec.name, profile)
+    raise ConfigError(file, key, f"0 or the loop's period ({period:.4g} s at rate_hz {cfg.rate_hz:g}) or a whole "
+                      f"multiple of it, the nearest {_every(lo, period)} or {(lo + 1) * period:.4g} (every {lo + 1})",
+                      codec.period)
+
+
+def send_every(cfg: Config, protocol, profile: UnitProfile | None = None) -> int:
+    """Every how many loop cycles the command messages go out (:func:`message_every`); they are
+    sent together, so the further ones (``command_extra``) must have the torque command's period."""
+    cmd = protocol.command
+    every = message_every(cfg, cmd, profile)
+    for extra in protocol.command_extra:
+        if message_every(cfg, extra, profile) != every:
+            file, key = period_key(cfg, extra.name, profile)
+            raise ConfigError(file, key, f"the period of the command message {cmd.name}: "
+                              f"{_every(every, cfg.period_s)} (the command messages are sent together)",
+                              extra.period)
+    return every
+
+
 def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, ...],
                 preset_names: tuple[str, ...], initial_preset: int, limits: Limits, envelope: Envelope,
-                lifecycle=None) -> StepConfig:
+                lifecycle=None, every: int = 1) -> StepConfig:
     """The step's tunables from a validated config (every phase's, by name)."""
     wd, le, period = cfg.watchdog, cfg.lane_errors, cfg.period_s
     stale_after = wd.stale_periods * period + 1e-9
@@ -257,7 +326,7 @@ def step_config(cfg: Config, protocol, gains: Gains, preset_gains: tuple[Gains, 
             lane_change_margin=wd.lane_change_margin_m, turn_signal_inhibits=wd.turn_signal_inhibits,
             turn_signal_active=frozenset(protocol.turn_signal_active)),
         ramps=Ramps(ramp_in_s=limits.ramp_in_s, ramp_out_s=limits.ramp_out_s, rearm_s=wd.lane_change_rearm_s),
-        command=CommandConfig(limits=limits, envelope=envelope, period=period),
+        command=CommandConfig(limits=limits, envelope=envelope, period=period, every=every),
         status_every=cfg.live.status_every,
         initial_preset=initial_preset,
         lifecycle=lifecycle,
@@ -280,10 +349,15 @@ def build_params(cfg: Config, course=None, protocol=None, profile: UnitProfile |
     check_command_signal(cfg, cmd, torque_field, limits, protocol.command_extra, profile)
     _check_distinct_ids(cfg, protocol, profile)
     _check_course_offset(cfg, course)
-    envelope = unit_envelope(cfg)[0].for_signal(torque_field.factor)
+    check_steering_period(cfg, protocol, profile)
+    unit_env, env_file = unit_envelope(cfg)
+    every = send_every(cfg, protocol, profile)
+    check_command_rate(cfg, unit_env, env_file, cfg.file_of("rate_hz"), every,
+                       period_key(cfg, cmd.name, profile) if every > 1 else None)
+    envelope = unit_env.for_signal(torque_field.factor)
     for key, name, lost in safety_switches_off(cfg):
         log.warning("safety_switch_off", key=key, switch=name, switches_off=lost, acknowledged=True)
     lifecycle = profile.lifecycle if profile is not None else None
     config = step_config(cfg, protocol, Gains.from_config(cfg.guidance.gains), gains, names, initial, limits,
-                         envelope, lifecycle)
+                         envelope, lifecycle, every)
     return StepParams(config, protocol, course)

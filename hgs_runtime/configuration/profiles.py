@@ -39,24 +39,30 @@ section), so a vendor's DBC file is never edited or merged by hand. Keys:
     ``signal`` and ``factor``/``offset`` (SI per raw count), ``unit``, ``sign`` (the sign
     signal of a sign-magnitude pair), ``values`` ({disabled: RAW, enabled: RAW} of the enable)
     or ``range`` (``none`` or ``[lo, hi]`` in SI: the values accepted, instead of the DBC's
-    ``[min|max]``, for a published file whose range is wrong).
+    ``[min|max]``, for a published file whose range is wrong). A steering signal may be
+    ``{sum_of: [Msg.A, Msg.B]}``, the sum of the fields' SI values (Chrysler's 0.5° angle plus
+    its 0.1° ``STEERING_ANGLE_HP``; not a command signal), and ``unit_state`` may be combined from
+    several signals of one message: ``{fault_if_any: {Msg.Sig: RAW or [RAW, ...]},
+    ready_if_all: {...}}`` (:mod:`hgs_runtime.protocol.mapping`); the profile then has no
+    ``unit_state`` section (the combined state is 1 ready, 3 fault, 0 not ready) and no lifecycle.
     Each signal may be in a different message; every steering message is judged on its own
-    (staleness, integrity), every command message is sent every cycle, the one carrying the
-    torque request first.
+    (staleness, integrity), the command messages are sent together (every cycle, or every N
+    cycles by the command's ``period_s``), the one carrying the torque request first.
 ``messages``
     per message: ``counter`` (a signal of any width), ``checksum`` (``none``, or
     ``{signal: NAME, scheme: ...}``, a scheme of :mod:`hgs_runtime.protocol.schemes`),
     ``crc`` (the reference protocol's CRC-8 SAE J1850, generated inline), ``constants``
-    ({signal: raw value} written into every frame), ``period_s`` (expected period; 0 or
-    absent: the runtime's).
+    ({signal: raw value} written into every frame, or {signal: {disabled: RAW, enabled: RAW}}
+    written by the enable of the frame, in the message that carries the enable), ``period_s``
+    (expected period; 0 or absent: the runtime's).
 ``unit_state``
     the unit-state value map: ``ready`` (accepts torque), ``active`` (applies it),
     ``fault`` — lists of raw values.
 ``envelope``
     the safe envelope of the unit (max_torque_nm, max_rate_up_nm_per_s,
     max_rate_down_nm_per_s, min_ramp_in_s, min_ramp_out_s, max_step_nm: the largest growth of the
-    command from one frame to the next, min_rate_hz and max_rate_hz: the loop rates the unit takes
-    commands at), every key required, > 0 and within the ceiling in code
+    command from one frame to the next, min_rate_hz and max_rate_hz: the rates the unit takes
+    commands at, the command's own), every key required, > 0 and within the ceiling in code
     (:data:`~hgs_runtime.core.checker.CEILING`): the checker's
     :class:`~hgs_runtime.core.checker.Envelope`.
 ``lifecycle``
@@ -73,6 +79,7 @@ from typing import Any, Mapping
 
 from ..core.checker import CEILING, Envelope, beyond_ceiling
 from ..protocol.errors import ProtocolError
+from ..protocol.mapping import COMBINED_STATES, is_combined_state
 from .dbc_files import BLOCK_STEP, MAX_STANDARD_ID, RUNTIME_BLOCK, free_blocks, load_dbcs
 from .unit_lifecycle import parse_lifecycle
 from ..values import NOTHING, ConfigError, Description, check_keys, join_key, number
@@ -201,8 +208,15 @@ def parse_envelope(mapping: Any, key: str = "envelope", file: Any = None) -> Env
     return env
 
 
-def _unit_states(r: Reader) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
-    """The ``unit_state`` section's ready, active and fault values (each a raw value or a list)."""
+def _unit_states(r: Reader, combined: bool) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+    """The ``unit_state`` section's ready, active and fault values (each a raw value or a list); with
+    a unit state combined from several signals (``combined``), its own values and no section."""
+    if combined:
+        if r.has("unit_state"):
+            raise r.fail("unit_state", "no unit_state section (signals.steering.unit_state combines several "
+                                       f"signals into ready {COMBINED_STATES['ready']}, fault "
+                                       f"{COMBINED_STATES['fault']}, else not ready)", r.take("unit_state", ""))
+        return (COMBINED_STATES["ready"],), (), (COMBINED_STATES["fault"],)
     given = _free_mapping(r, "unit_state", "a mapping of ready, active and fault values", default={})
     states = Reader(r.file, given, prefix="unit_state")
     found = tuple(_int_list(states.take(k, "", default=[]), Path(r.file), f"unit_state.{k}") for k in UNIT_STATE_KEYS)
@@ -300,7 +314,11 @@ def load_profile(path: str | Path) -> UnitProfile:
     entries = Reader(path, _free_mapping(r, "messages", "a mapping of message names to their entries", default={}),
                      prefix="messages")
     messages = {name: _free_mapping(entries, name, "a mapping") for name in entries.keys()}
-    ready, active, fault = _unit_states(r)
+    combined = is_combined_state(signals["steering"].get("unit_state"))
+    ready, active, fault = _unit_states(r, combined)
+    if combined and r.has("lifecycle"):
+        raise r.fail("lifecycle", "no lifecycle (it reads the unit's own ready, active and fault states; "
+                                  "signals.steering.unit_state combines several signals)", Description("a lifecycle"))
     lifecycle = parse_lifecycle(r.take("lifecycle", "", default=None), "lifecycle", path, states=(ready, active, fault))
     if lifecycle is not None and "mode_request" not in signals["command"]:
         raise ConfigError(path, "signals.command.mode_request", "the signal the lifecycle's mode requests go in "

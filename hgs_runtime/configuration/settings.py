@@ -225,7 +225,8 @@ class SimSection:
     start_offset_m: float = fld(0.0, doc="m: the simulated vehicle starts this far left of the course's "
                                 "centreline at its start (negative: right)")
     unit_command_timeout_s: float = fld(0.05, gt=0.0, hi=1.0, doc="the emulated steering unit applies 0 N·m "
-                                        "when no valid command arrived for this long")
+                                        "when no valid command arrived for this long (at least two periods of a "
+                                        "command sent every N cycles)")
 
 
 @dataclass(frozen=True)
@@ -842,13 +843,35 @@ def check_within_envelope(cfg: Config, env: Envelope, env_file: Path, file) -> N
         inside = value <= bound if relation == "at most" else value >= bound
         if not inside:
             raise ConfigError(file, f"limits.{name}", f"{relation} {bound:g} {unit}, from {where}", value)
-    if not env.min_rate_hz <= cfg.rate_hz <= env.max_rate_hz:
-        raise ConfigError(file, "rate_hz", f"{env.min_rate_hz:g} to {env.max_rate_hz:g} Hz, from {where}", cfg.rate_hz)
-    growth = lim.rate_up_nm_per_s / cfg.rate_hz  # the limiter's largest growth in a frame
+    check_command_rate(cfg, env, env_file, file)
+
+
+def check_command_rate(cfg: Config, env: Envelope, env_file: Path, file, every: int = 0,
+                       period_at: tuple[Any, str] | None = None) -> None:
+    """The envelope's rates judge the frames the unit receives: the command messages' rate (the
+    loop's ``rate_hz``, or every ``every``-th cycle's, their ``period_s``, declared at
+    ``period_at``: (file, key)) within min_rate_hz..max_rate_hz, and the limiter's growth
+    between two of them within max_step_nm. ``every`` 0: the message periods are not known yet
+    (the config alone): what holds whatever they are — the loop no slower than min_rate_hz (no
+    command goes out faster than the loop) and the growth over one loop period."""
+    lim = cfg.limits
+    where = f"the steering unit's envelope ({env.describe()}; {env_file})"
+    rate = cfg.rate_hz / max(every, 1)  # Hz, the command messages'
+    period = 1.0 / rate  # s
+    too_fast = every > 0 and rate > env.max_rate_hz
+    if rate < env.min_rate_hz or too_fast:
+        if period_at is None:
+            raise ConfigError(file, "rate_hz", f"{env.min_rate_hz:g} to {env.max_rate_hz:g} Hz, from {where}",
+                              cfg.rate_hz)
+        allowed = (f"a command period of {1.0 / env.max_rate_hz:.4g} to {1.0 / env.min_rate_hz:.4g} s "
+                   f"(min_rate_hz {env.min_rate_hz:g} to max_rate_hz {env.max_rate_hz:g}), from {where}")
+        raise ConfigError(period_at[0], period_at[1], allowed, Description(f"{period:.4g} s ({rate:.4g} Hz)"))
+    growth = lim.rate_up_nm_per_s / rate  # the limiter's largest growth from one frame to the next
     if growth > env.max_step:
-        raise ConfigError(file, "limits.rate_up_nm_per_s", f"at most {env.max_step * cfg.rate_hz:g} N·m/s at rate_hz "
-                          f"{cfg.rate_hz:g} (a growth of at most max_step_nm {env.max_step:g} N·m a frame), from {where}",
-                          lim.rate_up_nm_per_s)
+        at = f"rate_hz {cfg.rate_hz:g}" if every <= 1 else f"a command period of {period:.4g} s"
+        raise ConfigError(cfg.file_of("limits.rate_up_nm_per_s") if every > 0 else file, "limits.rate_up_nm_per_s",
+                          f"at most {env.max_step * rate:g} N·m/s at {at} (a growth of at most max_step_nm "
+                          f"{env.max_step:g} N·m a frame), from {where}", lim.rate_up_nm_per_s)
 
 
 def check_safety_switches(cfg: Config, file) -> None:

@@ -52,8 +52,9 @@ _EPS: Final = 1e-9
 class Envelope:
     """A steering unit's safe envelope: what the checker lets out, whatever the config says.
 
-    ``min_rate_hz`` and ``max_rate_hz`` are the loop rates the unit takes commands at (checked at
-    start-up against the config's ``rate_hz``; the checker itself judges frames, not the loop)."""
+    ``min_rate_hz`` and ``max_rate_hz`` are the rates the unit takes commands at (checked at
+    start-up against the command's own rate: the loop's ``rate_hz``, or its ``period_s`` when the
+    command goes out every N cycles; the checker itself judges frames, not the loop)."""
 
     def __init__(self, *, max_torque: float, rate_up: float, rate_down: float, min_ramp_in_s: float,
                  min_ramp_out_s: float, max_step: float = 1.0, min_rate_hz: float = 10.0,

@@ -6,8 +6,8 @@ into the command frame, and holds that frame to the safety rules:
 1. **Limiter** (:func:`hgs_runtime.core.limits.limit`): clamp, ramp gain, rate limit,
    rounding to the command signal's resolution. In FAULT the command is 0 at once.
 2. **Enable**: set while a torque is commanded or the gain is above 0 (not in FAULT).
-3. **Encode** with the command codec; the command counter advances each cycle, except
-   that a command that never reached the bus (a failed send) gives its counter to the
+3. **Encode** with the command codec; the command counter advances with each command sent,
+   except that a command that never reached the bus (a failed send) gives its counter to the
    next one, so the receiver sees an unbroken sequence.
 4. **Independent check** (:mod:`hgs_runtime.core.checker`): the frame is decoded back from
    its bytes and judged against the steering unit's envelope (not the config's limits),
@@ -15,6 +15,14 @@ into the command frame, and holds that frame to the safety rules:
    0 N·m and disabled). A failing frame is replaced
    by a zero, disabled one, counted, reported (``output_check_failed``) and latches the
    fault OUTPUT_CHECK: it is never sent.
+
+**Send period.** The command messages (the torque's and its ``extras``) go out together, every
+``CommandConfig.every``-th cycle: the first cycle sends, then each cycle at least
+``every`` loop periods after the last sent frame (a skipped cycle does not shift the grid
+back: the next cycle after it sends). A cycle in which they are not due has an empty payload
+(the shells send nothing), keeps the state of the last sent frame, and reports the torque and
+enable the unit last received; a fault in such a cycle zeroes the command at the next due
+cycle. Limiter and checker take the time since the last *sent* frame.
 """
 
 from __future__ import annotations
@@ -33,10 +41,12 @@ OK: Final = RejectReason.NONE
 class CommandConfig:
     """The command phase's tunables."""
 
-    def __init__(self, *, limits: Limits, envelope: Envelope, period: float) -> None:
+    def __init__(self, *, limits: Limits, envelope: Envelope, period: float, every: int = 1) -> None:
         self.limits: Final = limits  # the limiter's (the experiment config's)
         self.envelope: Final = envelope  # the checker's (the steering unit's, with the command resolution)
-        self.period: Final = period  # s: the first command's dt
+        self.period: Final = period  # s: the loop's period (the first cycle's dt)
+        self.every: Final = every  # the command messages go out every N cycles (1: every cycle)
+        self.send_period: Final = every * period  # s: the command messages' own period (the first frame's dt)
 
 
 class ExtraLayout:
@@ -79,10 +89,12 @@ class CommandState:
     """The last command sent, the limiter's unrounded value behind it, the counter."""
 
     def __init__(self, *, sent: float = 0.0, exact: float = 0.0, sent_t: float | None = None, counter: int = 0,
-                 violations: int = 0) -> None:
+                 violations: int = 0, enabled: bool = False, cycle_t: float | None = None) -> None:
         self.sent: Final = sent  # N·m: the torque in the last command frame
+        self.enabled: Final = enabled  # the enable in the last command frame, as the unit decodes it
         self.exact: Final = exact  # N·m: the limiter's state
         self.sent_t: Final = sent_t  # s, its cycle time (None: nothing sent yet)
+        self.cycle_t: Final = cycle_t if cycle_t is not None else sent_t  # s, the last cycle's time
         self.counter: Final = counter  # the next command's counter
         self.violations: Final = violations  # commands the checker refused, so far
 
@@ -92,10 +104,10 @@ class Command:
 
     def __init__(self, *, payload: bytes, torque: float, enable: bool, target: float, violation: Violation,
                  supervision: Supervision, extras: tuple = ()) -> None:
-        self.payload: Final = payload  # the command frame's payload (always sent)
-        self.extras: Final = extras  # the further command messages' payloads, in the layout's order
-        self.torque: Final = torque  # N·m, as a receiver decodes it from the payload
-        self.enable: Final = enable  # as a receiver decodes it
+        self.payload: Final = payload  # the command frame's payload; b"": not due this cycle (nothing is sent)
+        self.extras: Final = extras  # the further command messages' payloads, in the layout's order (() when not due)
+        self.torque: Final = torque  # N·m, as a receiver decodes it from the payload (not due: the last one sent)
+        self.enable: Final = enable  # as a receiver decodes it (not due: the last one sent)
         self.target: Final = target  # N·m: the limiter's target (clamped, ramped)
         self.violation: Final = violation  # Violation.OK, or why the checker refused the limiter's frame
         self.supervision: Final = supervision  # the cycle's supervision (FAULT after a refusal)
@@ -166,20 +178,28 @@ def zero_frame_reads_back(codec: MessageCodec, extra: tuple = (), mode_on: int =
 def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw: float, sv: Supervision,
             sv_prev: Supervision, tx_failed: int, t: float, dt: float, events: list,
             request: int = -1) -> tuple[CommandState, Command]:
-    """The command phase (see the module text); ``dt`` is :func:`dt_since_command`; ``request``:
-    the lifecycle's mode request (-1: no lifecycle)."""
+    """The command phase (see the module text); ``dt`` is :func:`dt_since_command` (the time
+    since the last cycle: limiter and checker take the time since the last sent frame instead);
+    ``request``: the lifecycle's mode request (-1: no lifecycle)."""
     lim = cfg.limits
+    frame_dt = t - state.sent_t if state.sent_t is not None else cfg.send_period
     if sv.mode is Mode.FAULT:
         target, exact, torque = 0.0, 0.0, 0.0
     else:
-        # a frame later than a period (a skipped cycle) grows the command by one period's worth at
+        # a frame later than its period (a skipped cycle) grows the command by one period's worth at
         # most: the checker's step bound (Envelope.max_step) holds whatever the time between frames
-        limited = limit(state.exact, raw, sv.gain, min(dt, cfg.period), lim, fading=sv.gain < sv_prev.gain)
+        limited = limit(state.exact, raw, sv.gain, min(frame_dt, cfg.send_period), lim,
+                        fading=sv.gain < sv_prev.gain)
         target, exact, torque = limited.target, limited.exact, limited.command
-    enable = torque != 0.0 or (sv.gain > 0.0 and sv.mode is not Mode.FAULT)
     counter = state.counter
     if tx_failed & 1 and layout.modulus > 0:
         counter = (counter - 1) % layout.modulus  # the last command never reached the bus: reuse its counter
+    if not due(cfg, state, t):
+        return (CommandState(sent=state.sent, enabled=state.enabled, exact=state.exact, sent_t=state.sent_t,
+                             cycle_t=t, counter=counter, violations=state.violations),
+                Command(payload=b"", torque=state.sent, enable=state.enabled, target=target, violation=Violation.OK,
+                        supervision=sv))
+    enable = torque != 0.0 or (sv.gain > 0.0 and sv.mode is not Mode.FAULT)
     payload = encode_command(layout, torque, enable, counter, request)
     extras = encode_extras(layout, enable, counter, request) if layout.extras else ()
     sent_torque, sent_enable = read_back(layout, payload, extras)
@@ -187,7 +207,7 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
     # enable, and a new switch-on would delay the guidance's return): there a zero torque
     # still enabled is judged in fault cycles only
     engaged = sv.gain > 0.0 or request >= 0
-    violation = check_command(sent_torque, sent_enable, state.sent, dt, cfg.envelope, sv.mode is Mode.FAULT,
+    violation = check_command(sent_torque, sent_enable, state.sent, frame_dt, cfg.envelope, sv.mode is Mode.FAULT,
                               engaged)
     violations = state.violations
     if violation is not Violation.OK:
@@ -200,12 +220,20 @@ def command(cfg: CommandConfig, layout: CommandLayout, state: CommandState, raw:
         sv = faulted(sv, Fault.OUTPUT_CHECK)
     if layout.modulus > 0:
         counter = (counter + 1) % layout.modulus
-    return (CommandState(sent=sent_torque, exact=exact, sent_t=t, counter=counter, violations=violations),
+    return (CommandState(sent=sent_torque, enabled=sent_enable, exact=exact, sent_t=t, counter=counter,
+                         violations=violations),
             Command(payload=payload, torque=sent_torque, enable=sent_enable, target=target, violation=violation,
                     supervision=sv, extras=extras))
 
 
+def due(cfg: CommandConfig, state: CommandState, t: float) -> bool:
+    """Are the command messages due at ``t``: every cycle, the first, and then each cycle at least
+    their own period after the last sent frame (a nanosecond's slack for the sums of periods)?"""
+    return cfg.every == 1 or state.sent_t is None or t - state.sent_t >= cfg.send_period - 1e-9
+
+
 def dt_since_command(cfg: CommandConfig, state: CommandState, t: float) -> float:
-    """The time since the last command (one period before the first)."""
-    return t - state.sent_t if state.sent_t is not None else cfg.period
+    """The time since the last cycle (one period before the first): the supervisor's ramps
+    advance by it, whether the cycle sends a command or not."""
+    return t - state.cycle_t if state.cycle_t is not None else cfg.period
 

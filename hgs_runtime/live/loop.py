@@ -9,8 +9,10 @@ to the step, whose watchdog faults after ``deadline_misses_to_fault`` misses in
 
 Each cycle drains every pending frame with ``recv(timeout=0)`` in this thread (no
 Notifier thread on the control path), runs the step, and sends the command and
-status frames with a plain ``send`` — never the kernel's periodic broadcast
-manager, which would keep repeating a stale torque if this loop stalled. A
+status frames, each when due (the command messages at their own period: an empty payload
+from the step is a cycle in which they are not due), with a plain ``send`` — never the
+kernel's periodic broadcast manager, which would keep repeating a stale torque if this loop
+stalled. The final zero frame waits, if need be, for the command's period since the last. A
 failed send (e.g. ENOBUFS, a full transmit queue) is counted and reported to the
 next step, which faults; it is never retried in a burst. With the network feed
 (``udp``: a :class:`hgs_runtime.netfeed.receiver.UdpSource`) the same drain then reads every
@@ -392,7 +394,10 @@ class LiveLoop:
             self._shell_fault(e, k, "cycle")
         finally:
             self.state = state
-            self._final_frame(tx_failed)  # its event after every event of the loop
+            # its event after every event of the loop; no sooner than the command's period after the last
+            sent_t, cmd_cfg = state.command.sent_t, p.config.command
+            self._final_frame(tx_failed, not_before=t0 + sent_t + cmd_cfg.send_period
+                              if sent_t is not None and cmd_cfg.every > 1 else 0.0)
             self._events = None
             events.close()
             stats.events_suppressed = events.limit.total
@@ -469,12 +474,15 @@ class LiveLoop:
         return k, missed
 
     def _send_outputs(self, out) -> tuple[int, list]:
-        """Send the command frame and, when due, the status frame: ``(tx_failed bits, sent)``."""
+        """Send the command frames and the status frame, each when due (an empty command payload:
+        the command messages are not due this cycle): ``(tx_failed bits, sent)``."""
         sent: list = []
-        tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
-        for (fid, ext), payload in zip(self._extra_ids, out.extra):  # the unit's further command messages
-            if not self._send(fid, ext, payload, sent):
-                tx_failed |= 1
+        tx_failed = 0
+        if out.command:
+            tx_failed = 0 if self._send(self._cmd_id, self._cmd_ext, out.command, sent) else 1
+            for (fid, ext), payload in zip(self._extra_ids, out.extra):  # the unit's further command messages
+                if not self._send(fid, ext, payload, sent):
+                    tx_failed |= 1
         if out.status is not None and self._status_id is not None:
             if not self._send(self._status_id[0], self._status_id[1], out.status, sent):
                 tx_failed |= 2
@@ -511,10 +519,13 @@ class LiveLoop:
             self.shell_fault = fault
         self._event("shell_fault", fault, "error")
 
-    def _final_frame(self, tx_failed: int = 0, attempts: int = 20) -> None:
+    def _final_frame(self, tx_failed: int = 0, attempts: int = 20, not_before: float = 0.0) -> None:
         """A zero, disabled command, whatever happened: retried every millisecond for up to
         ``attempts`` ms while the bus refuses it (e.g. a full transmit queue), with the
-        counter a receiver expects (the failed last command's, if it never went out)."""
+        counter a receiver expects (the failed last command's, if it never went out); sent no
+        sooner than ``not_before`` on the loop's clock (the unit's spacing of command frames)."""
+        if not_before > self.clock():
+            self._wait_until(not_before)
         layout = self.p.tables.command
         counter = self.state.command.counter
         if tx_failed & 1 and layout.modulus > 0:

@@ -6,6 +6,21 @@ runtime needs (``driver_torque``, ``x``, ``torque_request`` …, see :mod:`.sche
 optional CRC and (for the vehicle state, which may span several frames) a sequence
 signal. :func:`build_protocol` checks that mapping against the DBC (names, units, one
 message per group) and compiles every mapped message into a :class:`MessageCodec`.
+
+Besides one signal per logical value, a mapping may state (what :mod:`.profiled` then decodes
+and encodes around the generated codec):
+
+* ``{sum_of: [Msg.A, Msg.B, ...]}`` — an incoming logical value read as the sum of the SI values
+  of several fields of one message (Chrysler's ``STEERING_ANGLE`` + ``STEERING_ANGLE_HP``);
+  refused for the signals the runtime sends (command, status);
+* ``{fault_if_any: {Msg.Sig: RAW or [RAW, ...], ...}, ready_if_all: {...}}`` — the steering
+  ``unit_state`` from several signals of one message: the first fault state when any fault
+  signal is at one of its values, else the first ready state when every ready signal is at one
+  of its values, else a not-ready state (the smallest value >= 0 neither ready nor fault), so
+  the core still sees one unit state (:data:`COMBINED_STATES`);
+* under ``messages``, ``constants: {SIG: {disabled: RAW, enabled: RAW}}`` — a field written by
+  the enable of its own frame (Hyundai CAN FD's ``LKA_SysIndReq``), in a message that carries
+  the command's ``enable``.
 """
 
 from __future__ import annotations
@@ -19,7 +34,7 @@ from .codegen import Check, Encode, generate_codec
 from .errors import ProtocolError
 from .fields import Field, any_big_endian, compile_field
 from .integrity import id_bytes
-from .profiled import Slot, wrap_codec
+from .profiled import CombinedState, Slot, StateMember, Sum, Switched, wrap_codec
 from .schema import DIM_NAMES, DIM_UNITS, LOGICAL_SIGNALS, OPTIONAL_GROUPS, unit_factor
 
 INTEGRITY_ROLES = ("counter", "crc", "sequence")
@@ -27,6 +42,17 @@ INTEGRITY_ROLES = ("counter", "crc", "sequence")
 MESSAGE_KEYS = (*INTEGRITY_ROLES, "checksum", "constants", "period_s")
 # what a signal's mapping may hold besides the plain "Message.Signal"
 SIGNAL_KEYS = ("signal", "factor", "offset", "unit", "sign", "values", "range")
+SUM_KEY = "sum_of"  # a logical value read as the sum of several fields
+STATE_KEYS = ("fault_if_any", "ready_if_all")  # a unit state combined from several signals
+OUTGOING_GROUPS = ("command", "status")  # what the runtime writes: one field per logical signal
+# the logical unit states a profile's combined unit state decodes to (its ready and fault values;
+# not ready: 0): a profile with one states no unit_state section of its own
+COMBINED_STATES = {"ready": 1, "fault": 3}
+
+
+def is_combined_state(ref: object) -> bool:
+    """Whether a signal mapping states a unit state from several signals (:data:`STATE_KEYS`)."""
+    return isinstance(ref, Mapping) and any(k in ref for k in STATE_KEYS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +96,9 @@ class MessageCodec:
     constants: tuple = ()  # ((signal name, value), ...) written into every frame
     signs: tuple = ()  # per logical signal: the sign signal of a sign-magnitude pair, or ""
     value_maps: tuple = ()  # per logical signal: (off raw, on raw) or None
+    sums: tuple = ()  # per logical signal: the Fields summed into it (a sum_of), or ()
+    states: tuple = ()  # per logical signal: its CombinedState (a unit state from several signals), or None
+    switched: tuple = ()  # ((signal name, disabled raw, enabled raw), ...) written by the frame's enable
 
     @property
     def integrity_text(self) -> str:
@@ -136,6 +165,8 @@ class _Context:
     prefix: str  # config key of the protocol section
     profile_groups: frozenset = frozenset()  # groups mapped by a unit profile: their keys are the profile's
     profile_messages: frozenset = frozenset()  # messages described by a unit profile
+    unit_state_ready: tuple = ()  # the logical unit states taken as ready (a combined state's values)
+    unit_state_fault: tuple = ()  # ... and as a fault
 
     def key(self, *parts: str) -> str:
         """The key path of ``parts``: in the config's protocol section, or (for what a unit
@@ -297,12 +328,23 @@ class Mapped:
     """A logical signal resolved against the DBC: its message, signal, field and extras."""
 
     def __init__(self, *, lname: str, msg: Any, field: Field, sign: Any = None,
-                 values: tuple[int, int] | None = None) -> None:
+                 values: tuple[int, int] | None = None, summed: Sum | None = None,
+                 state: CombinedState | None = None) -> None:
         self.lname = lname
         self.msg = msg
-        self.field = field
+        self.field = field  # (a sum's or combined state's: its first field)
         self.sign = sign  # the cantools sign signal, or None
         self.values = values
+        self.summed = summed  # a sum of fields, or None
+        self.state = state  # a unit state from several signals, or None
+
+    def extra_fields(self) -> tuple[Field, ...]:
+        """The fields of a sum or combined state after the first."""
+        if self.summed is not None:
+            return self.summed.parts[1:]
+        if self.state is not None:
+            return tuple(m.field for m in self.state.members[1:])
+        return ()
 
 
 def _rescaled(field: Field, sig, factor: float, offset: float) -> Field:
@@ -349,18 +391,157 @@ def _check_torque_request(msg, sig, stated_unit: str | None, key: str) -> None:
                             f"{msg.name}.{sig.name}, {evidence}")
 
 
-def _mapped_signal(ctx: _Context, group: str, lname: str, ref: object) -> Mapped:
-    """The DBC signal that logical signal ``lname`` maps to, compiled with its SI scale."""
-    key = ctx.key("signals", group, lname)
-    spec = signal_spec(ref, key)
-    mname, sname = _split_ref(spec.ref, key)
+def _db_message(ctx: _Context, mname: str, ref: object, key: str):
     if mname not in ctx.db_messages:
-        raise ProtocolError(key, f"'Message.Signal' naming {ctx.message_choices()}", repr(spec.ref))
-    msg = ctx.db_messages[mname]
+        raise ProtocolError(key, f"'Message.Signal' naming {ctx.message_choices()}", repr(ref))
+    return ctx.db_messages[mname]
+
+
+def _integer_signal(ctx: _Context, msg, sname: str, key: str):
+    """The cantools signal ``sname`` of ``msg``, an integer one that is not multiplexed."""
     sig = _signal_of(ctx, msg, sname, key)
     if getattr(sig, "is_float", False) or sig.multiplexer_ids:
         kind = "a float" if getattr(sig, "is_float", False) else "a multiplexed"
-        raise ProtocolError(key, "an integer signal that is not multiplexed", f"{kind} signal ({mname}.{sname})")
+        raise ProtocolError(key, "an integer signal that is not multiplexed", f"{kind} signal ({msg.name}.{sname})")
+    return sig
+
+
+def _raw_field(sig, length: int) -> Field:
+    """``sig`` compiled to its raw count, whatever the DBC's scale (its [min|max] in raw counts too)."""
+    return _rescaled(compile_field(sig, length, 1.0), sig, 1.0, 0.0)
+
+
+def _one_message(msg, previous, ref: object, key: str, what: str) -> None:
+    if previous is not None and msg is not previous:
+        raise ProtocolError(key, f"a signal of {previous.name}, as the others ({what} of one message: each "
+                                 "message is judged on its own)", repr(ref))
+
+
+def _summed_signal(ctx: _Context, group: str, lname: str, ref: Mapping, key: str) -> Mapped:
+    """``{sum_of: [Msg.A, Msg.B, ...]}``: the logical value as the sum of the fields' SI values."""
+    if group in OUTGOING_GROUPS:
+        raise ProtocolError(f"{key}.{SUM_KEY}", f"one 'Message.Signal' (a sum of fields is read from an incoming "
+                                                f"message; the runtime writes each {group} signal into one field)",
+                            repr(ref[SUM_KEY]))
+    for k in ref:
+        if k != SUM_KEY:
+            raise ProtocolError(f"{key}.{k}", f"nothing beside {SUM_KEY} (each field is read with its DBC scale "
+                                              "and unit)", repr(k))
+    refs = ref[SUM_KEY]
+    if not isinstance(refs, list) or len(refs) < 2:
+        raise ProtocolError(f"{key}.{SUM_KEY}", "a list of two or more 'Message.Signal' of one message", repr(refs))
+    msg = None
+    parts: list[Field] = []
+    for i, r in enumerate(refs):
+        k = f"{key}.{SUM_KEY}[{i}]"
+        mname, sname = _split_ref(r, k)
+        m = _db_message(ctx, mname, r, k)
+        _one_message(m, msg, r, k, "a sum is of fields")
+        msg = m
+        sig = _integer_signal(ctx, msg, sname, k)
+        if any(p.name == sname for p in parts):
+            raise ProtocolError(k, "a field not summed already", repr(r))
+        parts.append(compile_field(sig, msg.length, _unit_of(ctx, group, lname, msg, sig, k)))
+    summed = Sum(tuple(parts))
+    return Mapped(lname=lname, msg=msg, field=parts[0], summed=summed)
+
+
+def _raw_values(value: object, key: str) -> tuple[int, ...]:
+    """A raw value or a non-empty list of them."""
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise ProtocolError(key, "a raw value or a list of raw values", "an empty list")
+    return tuple(_raw_value(v, f"{key}[{i}]" if isinstance(value, list) else key) for i, v in enumerate(items))
+
+
+def _first_not_in(f: Field, taken: Iterable[int]) -> int | None:
+    """The smallest raw value ``f`` holds (within its DBC range) that is not in ``taken``."""
+    lo, hi = f.raw_range()
+    lo = max(lo, math.ceil(f.minimum)) if math.isfinite(f.minimum) else lo
+    hi = min(hi, math.floor(f.maximum)) if math.isfinite(f.maximum) else hi
+    taken = set(taken)
+    return next((v for v in range(lo, min(hi, lo + len(taken)) + 1) if v not in taken), None)
+
+
+def _state_conditions(ctx: _Context, ref: Mapping, key: str) -> tuple[Any, dict[str, dict[str, Any]]]:
+    """The message and, per signal named, its reference, its field and its fault and ready values."""
+    msg = None
+    found: dict[str, dict[str, Any]] = {}
+    for role in STATE_KEYS:
+        conds = ref.get(role)
+        if role not in ref:
+            continue
+        if not isinstance(conds, Mapping) or not conds:
+            raise ProtocolError(f"{key}.{role}", "a mapping of 'Message.Signal' to a raw value or a list of them",
+                                repr(conds))
+        for r, v in conds.items():
+            k = f"{key}.{role}.{r}"
+            mname, sname = _split_ref(r, k)
+            m = _db_message(ctx, mname, r, k)
+            _one_message(m, msg, r, k, "a unit state is read from signals")
+            msg = m
+            sig = _integer_signal(ctx, msg, sname, k)
+            entry = found.setdefault(sname, {"ref": r, "field": _raw_field(sig, msg.length), "fault": (), "ready": ()})
+            values = _raw_values(v, k)
+            lo, hi = entry["field"].raw_range()
+            for raw in values:
+                if not lo <= raw <= hi:
+                    raise ProtocolError(k, f"raw values {sname} holds ({lo} to {hi})", repr(v))
+            entry["fault" if role == "fault_if_any" else "ready"] = values
+            if set(entry["fault"]) & set(entry["ready"]):
+                raise ProtocolError(k, f"ready values of {sname} that are none of its fault values", repr(v))
+    return msg, found
+
+
+def _state_member(entry: dict[str, Any], key: str) -> StateMember:
+    """One signal of a combined unit state, with the raws the emulated unit writes."""
+    f, fault, ready = entry["field"], entry["fault"], entry["ready"]
+    ok = ready[0] if ready else _first_not_in(f, fault)
+    if ok is None:
+        raise ProtocolError(f"{key}.fault_if_any.{entry['ref']}", f"fault values that leave {f.name} a value that "
+                                                                   "is no fault", repr(list(fault)))
+    not_ready = _first_not_in(f, (*fault, *ready)) if ready else ok
+    if not_ready is None:
+        raise ProtocolError(f"{key}.ready_if_all.{entry['ref']}", f"ready values that leave {f.name} a value that "
+                                                                   "is not ready", repr(list(ready)))
+    return StateMember(field=f, fault=fault, ready=ready, ok_raw=ok, fault_raw=fault[0] if fault else ok,
+                       not_ready_raw=not_ready)
+
+
+def _combined_state(ctx: _Context, group: str, lname: str, ref: Mapping, key: str) -> Mapped:
+    """``{fault_if_any: {...}, ready_if_all: {...}}``: the steering unit state from several signals."""
+    if (group, lname) != ("steering", "unit_state"):
+        raise ProtocolError(key, f"'Message.Signal' or a mapping with 'signal' ({' and '.join(STATE_KEYS)} state "
+                                 "the steering unit_state only)", repr(dict(ref)))
+    for k in ref:
+        if k not in STATE_KEYS:
+            raise ProtocolError(f"{key}.{k}", f"{' or '.join(STATE_KEYS)} (a unit state from several signals)",
+                                repr(k))
+    msg, found = _state_conditions(ctx, ref, key)
+    ready, fault = sorted(ctx.unit_state_ready), sorted(ctx.unit_state_fault)
+    for name, states, needed in (("ready", ready, True), ("fault", fault, "fault_if_any" in ref)):
+        if needed and not states:
+            raise ProtocolError(ctx.key(f"unit_state_{name}"), f"a {name} state for the unit state combined in {key}",
+                                "none")
+    not_ready = next(v for v in range(len(ready) + len(fault) + 1) if v not in ready and v not in fault)
+    state = CombinedState(members=tuple(_state_member(e, key) for e in found.values()),
+                          fault_value=fault[0] if fault else not_ready, ready_value=ready[0],
+                          not_ready_value=not_ready, fault_values=frozenset(fault), ready_values=frozenset(ready))
+    return Mapped(lname=lname, msg=msg, field=state.members[0].field, state=state)
+
+
+def _mapped_signal(ctx: _Context, group: str, lname: str, ref: object) -> Mapped:
+    """The DBC signal that logical signal ``lname`` maps to, compiled with its SI scale (or the
+    fields of a sum, or the signals of a combined unit state)."""
+    key = ctx.key("signals", group, lname)
+    if isinstance(ref, Mapping) and SUM_KEY in ref:
+        return _summed_signal(ctx, group, lname, ref, key)
+    if isinstance(ref, Mapping) and is_combined_state(ref):
+        return _combined_state(ctx, group, lname, ref, key)
+    spec = signal_spec(ref, key)
+    mname, sname = _split_ref(spec.ref, key)
+    msg = _db_message(ctx, mname, spec.ref, key)
+    sig = _integer_signal(ctx, msg, sname, key)
     if (group, lname) == ("command", "torque_request"):
         _check_torque_request(msg, sig, spec.unit if spec.unit is not None else
                               ctx.unit_overrides.get("command.torque_request"), key)
@@ -433,17 +614,29 @@ def _term_place(ctx: _Context, msg, checksum: str, name: str, key: str) -> Any:
     return Place(shift=f.shift, mask=f.mask, big_endian=f.big_endian)
 
 
-def _constants(ctx: _Context, msg) -> list[tuple[Field, float]]:
+def _constants(ctx: _Context, msg, items: list[Mapped]) -> tuple[list[tuple[Field, float]],
+                                                                   list[tuple[Field, int, int]]]:
+    """A message's ``constants``: those written into every frame, (field, raw); and those written by
+    the frame's enable, (field, disabled raw, enabled raw), in a message that carries the enable."""
     key = ctx.key("messages", msg.name, "constants")
     spec = ctx.integrity.get(msg.name, {}).get("constants") or {}
     if not isinstance(spec, Mapping):
         raise ProtocolError(key, "a mapping of signal name to raw value", repr(spec))
-    out = []
+    fixed, switched = [], []
     for name, v in spec.items():
-        sig = _signal_of(ctx, msg, name, f"{key}.{name}")
-        raw = _rescaled(compile_field(sig, msg.length, 1.0), sig, 1.0, 0.0)  # a raw value, whatever the DBC's scale
-        out.append((raw, float(_raw_value(v, f"{key}.{name}"))))
-    return out
+        raw = _raw_field(_signal_of(ctx, msg, name, f"{key}.{name}"), msg.length)  # whatever the DBC's scale
+        if not isinstance(v, Mapping):
+            fixed.append((raw, float(_raw_value(v, f"{key}.{name}"))))
+            continue
+        if set(v) != {"disabled", "enabled"}:
+            raise ProtocolError(f"{key}.{name}", "an integer raw value or {disabled: RAW, enabled: RAW}", repr(v))
+        if not any(m.lname == "enable" for m in items):
+            raise ProtocolError(f"{key}.{name}", "a raw value (a field written by the enable is one of the message "
+                                                 "that carries the command's enable)",
+                                f"{{disabled, enabled}} in {msg.name}, which does not carry it")
+        off, on = _value_map(v, f"{key}.{name}")
+        switched.append((raw, off, on))
+    return fixed, switched
 
 
 def _period(ctx: _Context, msg) -> float:
@@ -456,12 +649,9 @@ def _period(ctx: _Context, msg) -> float:
 
 def _message_codec(ctx: _Context, group: str, msg, items: list[Mapped]) -> MessageCodec:
     """The codec of one message carrying the mapped signals ``items``."""
-    crc = _integrity_field(ctx, msg, "crc")
-    if crc is not None and crc.length_bits != 8:
-        raise ProtocolError(ctx.key("messages", msg.name, "crc"), "an 8-bit CRC signal",
-                            f"{crc.name}, a {crc.length_bits}-bit signal")
+    crc = _crc8_field(ctx, msg)
     checksum, scheme, said_none = _checksum(ctx, msg)
-    constants = _constants(ctx, msg)
+    constants, switched = _constants(ctx, msg, items)
     fields = tuple(m.field for m in items)
     counter, sequence = _integrity_field(ctx, msg, "counter"), _integrity_field(ctx, msg, "sequence")
     if scheme is not None:  # a data ID per counter value: one for every value the counter takes
@@ -469,12 +659,12 @@ def _message_codec(ctx: _Context, group: str, msg, items: list[Mapped]) -> Messa
                              ctx.key("messages", msg.name, "checksum"))
     is_extended = bool(msg.is_extended_frame)
     prefix = id_bytes(msg.frame_id, is_extended)
-    plain = scheme is None and not constants and all(m.sign is None and m.values is None for m in items)
-    if plain:
+    if scheme is None and not constants and not switched and all(_plain(m) for m in items):
         clear = _crc_clear_mask(crc, msg.length)
         check, encode, source = generate_codec(msg.name, msg.length, fields, counter, crc, sequence, clear, prefix)
     else:
-        check, encode, source, clear = _wrapped(msg, items, constants, counter, sequence, checksum, scheme)
+        check, encode, source, clear = _wrapped(msg, items, constants, switched, counter, sequence, checksum,
+                                                scheme)
         crc = checksum
     return MessageCodec(
         group=group, name=msg.name, frame_id=msg.frame_id, is_extended=is_extended, length=msg.length,
@@ -482,14 +672,36 @@ def _message_codec(ctx: _Context, group: str, msg, items: list[Mapped]) -> Messa
         crc_clear_mask=clear, id_prefix=prefix, needs_be=any_big_endian(*fields, counter, crc, sequence),
         check=check, encode=encode, modulus=(counter.mask + 1) if counter is not None else 0, source=source,
         scheme=scheme, checksum_none=said_none, period=_period(ctx, msg),
-        constants=tuple((f.name, v) for f, v in constants),
-        signs=tuple(m.sign.name if m.sign is not None else "" for m in items),
-        value_maps=tuple(m.values for m in items))
+        constants=tuple((f.name, v) for f, v in constants), switched=tuple((f.name, off, on) for f, off, on in switched),
+        **_per_signal(items))
 
 
-def _wrapped(msg, items: list[Mapped], constants: list[tuple[Field, float]], counter: Field | None,
-             sequence: Field | None, checksum: Field | None, scheme: Any):
-    """(check, encode, source, clear mask) of a message with a scheme, sign pairs, value maps or constants."""
+def _crc8_field(ctx: _Context, msg) -> Field | None:
+    """The message's ``crc`` field (the reference protocol's CRC-8: 8 bits), if it has one."""
+    crc = _integrity_field(ctx, msg, "crc")
+    if crc is not None and crc.length_bits != 8:
+        raise ProtocolError(ctx.key("messages", msg.name, "crc"), "an 8-bit CRC signal",
+                            f"{crc.name}, a {crc.length_bits}-bit signal")
+    return crc
+
+
+def _plain(m: Mapped) -> bool:
+    """A mapped signal the generated codec reads and writes as it is (no sign, value map, sum or state)."""
+    return m.sign is None and m.values is None and m.summed is None and m.state is None
+
+
+def _per_signal(items: list[Mapped]) -> dict[str, tuple]:
+    """What a codec records per mapped signal besides its field: sign, value map, sum, state."""
+    return {"signs": tuple(m.sign.name if m.sign is not None else "" for m in items),
+            "value_maps": tuple(m.values for m in items),
+            "sums": tuple(m.summed.parts if m.summed is not None else () for m in items),
+            "states": tuple(m.state for m in items)}
+
+
+def _wrapped(msg, items: list[Mapped], constants: list[tuple[Field, float]], switched: list[tuple[Field, int, int]],
+             counter: Field | None, sequence: Field | None, checksum: Field | None, scheme: Any):
+    """(check, encode, source, clear mask) of a message with a scheme, sign pairs, value maps, sums,
+    a combined unit state, constants or fields written by the enable."""
     base: list[Field] = [m.field for m in items]
     slots = []
     for i, m in enumerate(items):
@@ -499,11 +711,19 @@ def _wrapped(msg, items: list[Mapped], constants: list[tuple[Field, float]], cou
             base.append(compile_field(m.sign, msg.length, 1.0))
         if m.values is not None:  # a value-mapped signal is read raw
             base[i] = compile_field(next(s for s in msg.signals if s.name == m.field.name), msg.length, 1.0)
+        more = m.extra_fields()
+        parts = (i, *range(len(base), len(base) + len(more))) if more else ()
+        base.extend(more)
         off, on = m.values if m.values is not None else (None, None)
-        slots.append(Slot(index=i, sign_index=sign_index, on_raw=on, off_raw=off))
+        slots.append(Slot(index=i, sign_index=sign_index, on_raw=on, off_raw=off, parts=parts, summed=m.summed,
+                          state=m.state))
     consts = []
     for f, v in constants:
         consts.append((len(base), v))
+        base.append(f)
+    written = []
+    for f, off, on in switched:
+        written.append(Switched(index=len(base), off_raw=off, on_raw=on))
         base.append(f)
     fields = tuple(base)
     clear = _crc_clear_mask(checksum, msg.length)
@@ -512,7 +732,8 @@ def _wrapped(msg, items: list[Mapped], constants: list[tuple[Field, float]], cou
                                            (1 << (8 * msg.length)) - 1, prefix)
     check, encode = wrap_codec(check=check, encode=encode, length=msg.length, frame_id=msg.frame_id,
                                is_extended=bool(msg.is_extended_frame), n_fields=len(fields), slots=slots,
-                               constants=consts, checksum=checksum, scheme=scheme)
+                               constants=consts, checksum=checksum, scheme=scheme, switched=written,
+                               enable_at=next((i for i, m in enumerate(items) if m.lname == "enable"), -1))
     return check, encode, source, clear
 
 
@@ -590,12 +811,13 @@ def build_protocol(
 
     ``signals``: group -> logical name -> "Message.Signal" (or a mapping, see :func:`signal_spec`).
     ``messages``: message name -> {"counter": sig, "crc": sig, "sequence": sig, "checksum": spec,
-    "constants": {sig: raw}, "period_s": s} (each optional).
+    "constants": {sig: raw or {disabled: raw, enabled: raw}}, "period_s": s} (each optional).
     ``profile_groups``/``profile_messages``: what a unit profile maps (its error keys have no prefix).
     Raises :class:`ProtocolError` naming the config key on any mismatch.
     """
     ctx = _Context(dbc_path, {m.name: m for m in db.messages}, messages, dict(unit_overrides or {}), key_prefix,
-                   frozenset(profile_groups), frozenset(profile_messages))
+                   frozenset(profile_groups), frozenset(profile_messages),
+                   tuple(int(v) for v in unit_state_ready), tuple(int(v) for v in unit_state_fault))
     _check_integrity_sections(ctx)
     _check_group_names(ctx, signals)
     built = _build_groups(ctx, signals)

@@ -132,7 +132,7 @@ def audit(params, log: LogData) -> Audit:
             continue
         torque, enable = read
         if prev_k is None:
-            dt = params.period
+            dt = params.config.command.send_period  # (the command phase's first frame: one of its periods)
         else:
             dt = (k - prev_k) * params.period if on_grid else t - prev_t
         fault = state is State.FAULT

@@ -4,7 +4,8 @@ The recorder logs per cycle the received frames (``is_rx=True``) and then the ru
 command and status frames (``is_rx=False``). Received frames accumulate; a *sent* frame
 with the command ID closes a cycle and the status frame after it belongs to the same cycle
 (a status without a command: that cycle's command send failed, so the next cycle gets
-``tx_failed``). A unit with further command messages (``protocol.command_extra``, e.g. a mode
+``tx_failed`` — or, for command messages sent every N cycles (their ``period_s``), the cycle
+was not due: the replay engine keeps ``tx_failed`` only after a cycle whose step sent a command). A unit with further command messages (``protocol.command_extra``, e.g. a mode
 request beside the torque) has them sent after the command and before the status: each such
 frame belongs to the cycle its command opened (one sent while no command is open, its command
 send having failed, to the cycle the next status opens), and ``Cycles.extra`` keeps them per
@@ -12,7 +13,8 @@ cycle for the comparison; a cycle without one of them had that send fail, so the
 gets ``tx_failed`` too, as live. The cycle index comes from the status frame's MissedCycles
 (cumulative, mod 256): ``k_j = k_{j-1} + 1 + ΔMissed``, and ΔLateCycles gives ``CycleInputs.late``.
 Without a status frame in (nearly) every cycle the command timestamps are rounded to the
-120 Hz grid instead (late flags are then unknown and taken as false). A log without any
+120 Hz grid instead (late flags are then unknown and taken as false; a log of command messages
+sent every N cycles then has only its due cycles, the ones between them taken as missed). A log without any
 sent command frames is cut into cycles on the grid of the received frames' timestamps.
 The time passed to the step is ``k · period`` exactly, as live.
 

@@ -5,8 +5,10 @@ mode request beside its torque), each counted and reported on its own.
 
 The step gets what it got live: the received frames of each cycle, the cycle index and
 time ``k · period``, the missed and late cycles and failed sends as the status frames
-tell them, and the shutdown request of a run stopped with Ctrl-C/SIGTERM (not on the
-bus: the trial manifest's ``shutdown_after_cycle`` supplies it).
+tell them (a failed command send only after a cycle whose step sent one: command messages
+with a period of several cycles are not due in the others), and the shutdown request of a
+run stopped with Ctrl-C/SIGTERM (not on the bus: the trial manifest's
+``shutdown_after_cycle`` supplies it).
 """
 
 from __future__ import annotations
@@ -144,8 +146,10 @@ def differing_bytes(recorded: bytes, replayed: bytes) -> list[int]:
 
 
 def replay(params, log: LogData, *, shutdown_after_cycle: int | None = None, progress=None,
-           keep_records: bool = True) -> ReplayResult:
+           keep_records: bool = True, on_cycle=None) -> ReplayResult:
     """Feed the log's cycles through the step; compare with the recorded commands.
+    ``on_cycle(record, outputs)``, when given, is called after each cycle's step (``hgs replay
+    --telemetry``: a paced telemetry sender).
 
     Raises ConfigMismatch (before any stepping) when the config does not fit the log at
     all. The report's ``replay_s`` is the time this took, ``realtime_factor`` the log's
@@ -156,7 +160,7 @@ def replay(params, log: LogData, *, shutdown_after_cycle: int | None = None, pro
             lay = layout_of(params)
             cyc = cut_cycles(lay, log)
             report = log_report(lay, log, cyc)
-            res = _step_cycles(params, lay, cyc, shutdown_after_cycle, progress, keep_records, report)
+            res = _step_cycles(params, lay, cyc, shutdown_after_cycle, progress, keep_records, report, on_cycle)
     finally:
         if progress is not None:
             progress.close()
@@ -167,7 +171,7 @@ def replay(params, log: LogData, *, shutdown_after_cycle: int | None = None, pro
 
 
 def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, progress, keep_records,
-                 report: dict) -> ReplayResult:
+                 report: dict, on_cycle=None) -> ReplayResult:
     """Every cycle through the step (the hot loop: one step call and a payload comparison
     per cycle and command message, anything else only on a differing command or a fault)."""
     n = len(cyc.k)
@@ -186,15 +190,24 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
     cyc_frames, cyc_cmd, ks, ms, ls, txs = cyc.frames, cyc.cmd, cyc.k, cyc.missed, cyc.late, cyc.tx_failed
     cyc_extra = cyc.extra if cyc.extra else None  # the further command messages, where the log has them
     every = max(1, n // 200)
+    sent = True  # the previous cycle sent its command messages (a command send can fail only then)
+    not_due_corrected = False
     for j in range(n):
         if progress is not None and j % every == 0:
             progress.update(j / n)
         k = ks[j]
-        state, out, rec = step(params, state, CycleInputs(k, cyc_frames[j], missed=ms[j], late=ls[j], tx_failed=txs[j],
+        tx = txs[j]
+        if tx & 1 and not sent:  # the previous cycle's command messages were not due: none failed
+            tx = txs[j] = tx & 2
+            not_due_corrected = True
+        state, out, rec = step(params, state, CycleInputs(k, cyc_frames[j], missed=ms[j], late=ls[j], tx_failed=tx,
                                                           shutdown=k > sd_after), k * T)
+        sent = bool(out.command)
         if keep_records:
             records.append(rec)
             commands.append(out.command)
+        if on_cycle is not None:
+            on_cycle(rec, out)
         if out.rejections:
             rejections.update(out.rejections)
         f = rec.fault
@@ -218,6 +231,8 @@ def _step_cycles(params, lay: ReplayLayout, cyc: Cycles, shutdown_after_cycle, p
         tr = cmp_.differs(j, k, rc, out, rec)
         if keep_records:
             rec_torque.append(tr)
+    if not_due_corrected:
+        report["cycles"]["tx_failed_cycles"] = int(sum(txs))
     counts = state.counts
     add_step_report(report, cmp_.summary(compared), fault_cycles, fault_first, counts.rejected, rejections,
                     jumps=counts.jumps)

@@ -1,8 +1,11 @@
 """The emulator node: the plant as a CAN node playing steering unit and simulator.
 
-It sends the steering-unit and vehicle-state frames at 120 Hz on its own
-absolute-deadline schedule, applies the torque commands it receives (with the
-steering unit's own safety, see :mod:`hgs_runtime.sim.node`) and can misbehave on
+It runs the node's cycles at the loop's rate (120 Hz) on its own absolute-deadline
+schedule: the vehicle-state frames go out every cycle, each steering message at its own
+declared period (a profile's ``period_s``), in the first cycle at or after each point of
+that period's grid (see :mod:`hgs_runtime.sim.node`: 50 Hz from 120 Hz cycles is 20 ms on
+average, with gaps of 2 and 3 cycles). It applies the torque commands it receives (with
+the steering unit's own safety, see :mod:`hgs_runtime.sim.node`) and can misbehave on
 purpose (``--inject``) so the runtime's watchdog can be tested on a real bus.
 
 ``hgs emulate`` runs it as its own process (e.g. on ``vcan0`` beside ``hgs run``);

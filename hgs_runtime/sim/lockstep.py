@@ -75,10 +75,11 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
             state, out, rec = step(params, state, CycleInputs(k, sent), t)
             if out.events:  # rare: an empty tuple in almost every cycle
                 events.append((k, out.events))
-            node.receive(cmd_id, out.command, cmd_len, t)
-            if extra:
-                for j in range(len(extra)):
-                    node.receive(extra[j][0], out.extra[j], extra[j][2], t, extra[j][1])
+            if out.command:  # (empty: the command messages are not due this cycle)
+                node.receive(cmd_id, out.command, cmd_len, t)
+                if extra:
+                    for j in range(len(extra)):
+                        node.receive(extra[j][0], out.extra[j], extra[j][2], t, extra[j][1])
             if keep_frames:
                 frames_log.extend(sent)
                 _log_sent(frames_log, params.protocol, out, extra, t)
@@ -111,12 +112,13 @@ def simulate(params, node: PlantNode, duration_s: float | None = None, keep_fram
 
 
 def _log_sent(frames_log: list[Frame], protocol, out, extra: list, t: float) -> None:
-    """The runtime's frames of one cycle, as the bus carries them: the command, its further
-    messages, the status."""
+    """The runtime's frames of one cycle, as the bus carries them: the command and its further
+    messages (when due), the status."""
     cmd = protocol.command
-    frames_log.append(make_frame(cmd.frame_id, out.command, cmd.length, cmd.is_extended, t, False))
-    for j in range(len(extra)):
-        frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
+    if out.command:
+        frames_log.append(make_frame(cmd.frame_id, out.command, cmd.length, cmd.is_extended, t, False))
+        for j in range(len(extra)):
+            frames_log.append(make_frame(extra[j][0], out.extra[j], extra[j][2], extra[j][1], t, False))
     st_codec = protocol.status
     if out.status is not None and st_codec is not None:
         frames_log.append(make_frame(st_codec.frame_id, out.status, st_codec.length, st_codec.is_extended, t, False))

@@ -6,6 +6,16 @@ mapping of the config: counters, CRC, sequence) and takes the runtime's command
 frames in. The lock-step simulator calls it directly; the emulator
 (:mod:`hgs_runtime.sim.emulator`) puts it on a real bus.
 
+Each steering message is sent at its own declared period (a profile's
+``messages.<NAME>.period_s``; 0, the default, is the node's cycle): it is due on its own grid
+of whole periods, ``n·P``, and goes out in the first cycle at or after that time
+(:func:`next_send`). A period that is not a multiple of the cycle keeps its mean rate exactly
+and comes out with gaps of whole cycles around it (50 Hz from 120 Hz cycles: 3, 2, 3, 2, 2
+cycles, 20 ms on average), each frame less than one cycle after its nominal time; a period
+shorter than the cycle is sent every cycle. The unit's lifecycle and safety run every cycle
+whichever frames are due, and a message's counter steps once per frame it sends. The vehicle
+state goes out every cycle.
+
 The emulated steering unit enforces its own safety, independent of the runtime:
 
 * a command frame with a bad DLC, CRC or counter is ignored (and counted);
@@ -99,6 +109,7 @@ class NodeCounters:
 
 _NO_INJECTIONS: Final[dict[str, Injection]] = {}
 R_OK: Final = RejectReason.NONE
+SEND_EPS: Final = 1e-9  # s: a message due at the cycle's time (within rounding) is sent in that cycle
 # the node's source values are laid out in the logical signals' order (one definition: protocol)
 _STEER_SOURCES: Final = tuple(LOGICAL_SIGNALS["steering"])  # driver_torque, wheel_angle, wheel_rate, motor_torque, unit_state
 _VEHICLE_SOURCES: Final = tuple(LOGICAL_SIGNALS["vehicle"])  # x, y, yaw, speed, yaw_rate, sideslip, turn_signal
@@ -167,6 +178,10 @@ class PlantNode:
         # what each steering frame needs per cycle, looked up once: (encode, picker, id, extended, length, modulus)
         self._steer_fast = [(sc.encode, pick, sc.frame_id, sc.is_extended, sc.length,
                              sc.modulus if sc.counter is not None else 0) for sc, pick in self._steer]
+        # each steering message's own period (0: every cycle, a period no longer than the cycle too)
+        # and the time it is next due (see next_send)
+        self.steer_periods = [sc.period if sc.period > period + SEND_EPS else 0.0 for sc, _ in self._steer]
+        self.steer_due = [0.0] * len(self._steer)
         self._veh = [(vc.encode, vc.frame_id, vc.is_extended, vc.length) for vc in p.vehicle]
         self._veh_picks = [(vc, _source_picker(vc, _VEHICLE_SOURCES)) for vc in p.vehicle]
         seq = p.vehicle[0].sequence
@@ -336,7 +351,13 @@ class PlantNode:
         if act and "unit-mirrored" in act:
             source = (-s.driver_torque, -s.wheel_angle, -s.wheel_rate, -s.motor_torque, unit_state)
         counters = self.steer_counters
+        periods, due = self.steer_periods, self.steer_due
         for i in range(len(self._steer_fast)):
+            own = periods[i]
+            if own > 0.0:
+                if t + SEND_EPS < due[i]:
+                    continue
+                due[i] = next_send(t, own)
             encode, pick, fid, ext, length, modulus = self._steer_fast[i]
             counter = counters[i]
             payload = encode(pick(source), counter)
@@ -422,6 +443,14 @@ class PlantNode:
         plant.step(dt, self.driver_torque, torque, enabled)
 
 
+def next_send(t: float, period: float) -> float:
+    """When a message of its own ``period`` (s) that is sent at ``t`` is next due: the first
+    point of its grid ``n·period`` after ``t``. A message is sent in the first cycle at or after
+    each point of its grid; a cycle that came late (the emulator skipped cycles) sends it once,
+    and the grid goes on where it was."""
+    return (math.floor((t + SEND_EPS) / period) + 1) * period
+
+
 def _motor_fault(act: dict[str, Injection], torque: float) -> float:
     """The torque a faulty motor applies for the command ``torque`` (motor-reversed, unit-mirrored,
     torque-scale)."""
@@ -463,6 +492,7 @@ def build_node(boot, condition: str | None = None, pulse: bool | None = None,
     return PlantNode(params.protocol, course, plant, driver, params.period,
                      driver_t_near=driver.near_lookahead,
                      driver_t_far=driver.far_lookahead if driver.far_lookahead is not None else 1.0,
-                     command_timeout_s=cfg.sim.unit_command_timeout_s,
+                     # a command sent every N cycles: the unit waits two of its periods at least
+                     command_timeout_s=max(cfg.sim.unit_command_timeout_s, 2.0 * params.config.command.send_period),
                      injections=list(injections or []), lifecycle=params.config.lifecycle,
                      udp_vehicle=cfg.vehicle_feed == "udp")
