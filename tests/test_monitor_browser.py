@@ -1,15 +1,19 @@
 """The monitor in a real browser: Debian's chromium driven through chromedriver (Selenium).
 
-One demo for the whole module: ``hgs run`` on the emulated unit and simulator (the vehicle state
-as UDP datagrams, the control port signed), streaming telemetry to ``hgs monitor``, both as
-subprocesses as a lab would run them. The browser is headless, offline (no network features),
-with a fresh profile. What it shows: the page loads from the monitor alone, the charts update,
-the banner turns red on a fault (garbage datagrams on the vehicle port, a broken simulator) and
-the reset button clears it, the disable button switches guidance off in the runtime (seen in the
-runtime's own telemetry), the mark button makes the runtime log a trial mark, a finished trial
-plays back with its time slider, a read-only monitor has no controls and refuses them, a monitor bound
-to a non-loopback address refuses a request without its token. It prints the update latency from
-cycle to pixels (p99) and the monitor's CPU use, and saves screenshots in build/monitor/.
+One demo for the whole module, as a lab would run it, each part a process of its own: ``hgs
+emulate`` (the emulated steering unit and simulator) and ``hgs run`` on one CAN bus (a socketcand
+hub, :mod:`canhub`: the kernel here has no vcan), the run streaming telemetry to ``hgs monitor``,
+the control port signed. The test is one more node on the bus, an observer that keeps the
+runtime's status and command frames. The browser is headless, offline (no network features),
+with a fresh profile. What it shows: the page loads from the monitor alone, the charts update, the
+banner turns red on a fault injected into the emulator (``--inject crc@…``: the unit's frames with
+a wrong CRC) as the runtime's status frames report it, and the reset button clears it; the disable
+button switches guidance off in the runtime (seen in its status frames, STANDBY, and its command
+frames, Enable 0) and the enable button on again; the mark button makes the runtime log a trial
+mark; a finished trial plays back with its time slider; a read-only monitor has no controls and
+refuses them; a monitor bound to a non-loopback address refuses a request without its token. It
+prints the update latency from cycle to pixels (p99) and the monitor's CPU use, and saves
+screenshots in build/monitor/.
 
 Without chromium, chromedriver or Selenium the module is skipped with one line (tools/browser-setup
 installs the first two where it can).
@@ -25,9 +29,12 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
+import cantools
 import pytest
 
+from canhub import HubProcess, Observer, realtime
 from webkit import http
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,6 +55,11 @@ pytestmark = [
 ]
 
 HGS = [sys.executable, "-m", "hgs_runtime.cli"]
+DBC = cantools.database.load_file(str(ROOT / "dbc" / "hgs_eps.dbc"))
+STATUS, COMMAND = DBC.get_message_by_name("HGS_Status"), DBC.get_message_by_name("HGS_TorqueCommand")
+# the fault injected into the emulator: its steering-unit frames with a wrong CRC from FAULT_AT_S of
+# its own time on, for FAULT_FOR_S; late enough for the page to have shown the guidance on first
+FAULT_AT_S, FAULT_FOR_S = 30.0, 1.0
 BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--disable-dev-shm-usage", "--window-size=1500,1250")
@@ -95,14 +107,16 @@ def newest(url: str) -> dict:
     return records[-1]
 
 
-def wait_for(condition, timeout: float, what: str, every: float = 0.05):
+def wait_for(condition, timeout: float, what: str, every: float = 0.05, seen=None):
+    """``condition()``'s first true value within ``timeout``; else an error naming ``what`` (and what
+    ``seen()`` shows then)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = condition()
         if value:
             return value
         time.sleep(every)
-    raise AssertionError(f"not within {timeout} s: {what}")
+    raise AssertionError(f"not within {timeout} s: {what}" + (f" (seen: {seen()})" if seen is not None else ""))
 
 
 def cpu_seconds(pid: int) -> float:
@@ -110,23 +124,76 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class Demo(NamedTuple):
+    url: str  # the monitor's page
+    monitor: subprocess.Popen
+    hub: Observer  # a node on the bus that only listens: the runtime's frames as they crossed it
+    events: Path  # the runtime's log lines (JSON)
+    emulator_started: float  # time.monotonic() when the emulator started: its injections count from it
+
+
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    """``hgs run`` streaming telemetry to ``hgs monitor``: (monitor URL, monitor process, vehicle port)."""
-    vehicle, control, telemetry = free_udp_port(), free_udp_port(), free_udp_port()
-    sets = ["--set", "vehicle_feed=udp", "--set", f"udp.vehicle_port={vehicle}",
+def demo(browser, tmp_path_factory):
+    """``hgs emulate --inject`` and ``hgs run`` on one bus, the run streaming telemetry to ``hgs monitor``
+    (started once the browser has: its start-up loads the machine for seconds).
+
+    Four processes share two cores with the browser: the emulator and the hub run SCHED_FIFO below
+    the runtime's loop where permitted, and the demo states the HIL suite's
+    tolerances: a feed is stale after 12 periods (100 ms) rather than 3, and missed deadlines fault
+    at 120 per 120 cycles; the one fault the test looks for is the injected one."""
+    control, telemetry = free_udp_port(), free_udp_port()
+    bus = HubProcess()
+    hub = bus.observer(keep_ids=(STATUS.frame_id, COMMAND.frame_id))
+    sets = [*bus.options(), "--set", "sim.emulate=false", "--set", "watchdog.enable_on_start=true",
+            "--set", "watchdog.stale_periods=12", "--set", "watchdog.deadline_misses_to_fault=120",
             "--set", f"udp.control_port={control}", "--set", "sim.pulse_start_s=3"]
     monitor, url, _ = start_monitor("--telemetry", str(telemetry), *sets)
-    events = tmp_path_factory.mktemp("run") / "events.log"
-    with events.open("w") as log:
+    logs = tmp_path_factory.mktemp("run")
+    events = logs / "events.log"
+    with (logs / "emulator.log").open("w") as elog, events.open("w") as log:
+        emulator_started = time.monotonic()
+        emulator = subprocess.Popen([*HGS, "emulate", "--duration", "300", "--inject", f"crc@{FAULT_AT_S}:{FAULT_FOR_S}",
+                                     *sets], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=elog,
+                                    preexec_fn=realtime)  # a steering unit keeps its timing, whatever else runs
         run = subprocess.Popen([*HGS, "run", "--duration", "240", "--no-record", "--no-status", "--log-format", "json",
                                 "--telemetry", str(telemetry), *sets], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=log)
     try:
         wait_for(lambda: json.loads(http(url + "api/data?after=0")[1])["records"], 30, "telemetry at the monitor")
-        yield url, monitor, vehicle, events
+        yield Demo(url, monitor, hub, events, emulator_started)
     finally:
         stop(run)
+        stop(emulator)
         stop(monitor)
+        hub.close()
+        bus.close()
+
+
+def status_frames(hub: Observer, since: float = 0.0) -> list[dict]:
+    """The runtime's status frames off the bus since ``since`` (time.time()), decoded by the DBC."""
+    return [{"t": f.t, **STATUS.decode(f.data)} for f in hub.seen(STATUS.frame_id, since)]
+
+
+def command_frames(hub: Observer, since: float = 0.0) -> list[dict]:
+    return [{"t": f.t, **COMMAND.decode(f.data)} for f in hub.seen(COMMAND.frame_id, since)]
+
+
+def injection_over(url: str, quiet_s: float = 1.0):
+    """A condition: the runtime's count of rejected frames has not grown for ``quiet_s``."""
+    last = {"count": -1, "since": time.monotonic()}
+
+    def over() -> bool:
+        count = sum(n for by_reason in newest(url)["rejected"].values() for n in by_reason.values())
+        if count != last["count"]:
+            last.update(count=count, since=time.monotonic())
+        return count > 0 and time.monotonic() - last["since"] >= quiet_s
+
+    return over
+
+
+def bus_state(hub: Observer) -> str:
+    """The state the runtime's newest status frame carries (its DBC value name)."""
+    frames = hub.seen(STATUS.frame_id, time.time() - 0.5)
+    return str(STATUS.decode(frames[-1].data)["State"]) if frames else "no status frame"
 
 
 @pytest.fixture(scope="module")
@@ -153,16 +220,17 @@ def banner(driver) -> tuple[str, str]:
     return el.get_attribute("class"), driver.find_element(By.ID, "banner-state").text
 
 
-def test_the_page_follows_the_runtime_and_its_controls_reach_it(demo, browser):
-    url, monitor, vehicle, events = demo
+def test_the_page_follows_the_runtime_and_its_controls_reach_it(browser, demo):
+    url, monitor, hub = demo.url, demo.monitor, demo.hub
     browser.get(url)
     # the page and everything it loads came from the monitor itself
     wait_for(lambda: (probe(browser, "draws") or 0) > 10, 20, "the page drawing")
     origin = url.split("/")[2]
     resources = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name);")
     assert resources and all(r.split("/")[2] == origin for r in resources), resources
-    wait_for(lambda: banner(browser)[0] == "banner active", 20, "the banner green (ACTIVE)")
-    assert banner(browser)[1] == "ACTIVE"
+    wait_for(lambda: banner(browser)[0] == "banner active", 20, "the banner green (ACTIVE)",
+             seen=lambda: (banner(browser), bus_state(hub), newest(url)))
+    assert banner(browser)[1] == "ACTIVE" and bus_state(hub) == "ACTIVE"
 
     # the charts update: new cycles drawn, new pixels
     chart = browser.find_element(By.ID, "chart-torque")
@@ -185,33 +253,53 @@ def test_the_page_follows_the_runtime_and_its_controls_reach_it(demo, browser):
     SHOTS.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(SHOTS / "screenshot.png"))
 
-    # disable: guidance off in the runtime (its own record: not requested, Enable 0, STANDBY)
+    # a fault injected into the emulator (its unit's frames with a wrong CRC): the banner turns red
+    assert time.monotonic() - demo.emulator_started < FAULT_AT_S - 1, "the steps before the fault took too long"
+    assert banner(browser)[0] == "banner active"
+    wait_for(lambda: banner(browser)[0] == "banner fault", FAULT_AT_S + 20, "the banner red (FAULT)", every=0.1)
+    assert time.monotonic() - demo.emulator_started >= FAULT_AT_S - 1  # the injection's doing, not before it
+    assert "fault steering invalid" in browser.find_element(By.ID, "banner-detail").text
+    record = newest(url)
+    assert record["fault"] == "STEERING_INVALID" and record["rejected"].get("EPS_Status", {}).get("CRC", 0) > 0
+    faulted = [f for f in status_frames(hub, time.time() - 2.0) if str(f["State"]) == "FAULT"]
+    assert faulted and {f["FaultCode"] for f in faulted} == {3}  # STEERING_INVALID on the bus too
+    browser.save_screenshot(str(SHOTS / "screenshot-fault.png"))
+    # the reset button, once the injection is over (no frame rejected for a second) and its bad frames
+    # out of the feed's history: the runtime leaves FAULT, on the bus as on the page
+    wait_for(injection_over(url), FAULT_FOR_S + 15, "the injection over", every=0.1,
+             seen=lambda: newest(url)["rejected"])
+    time.sleep(0.5)
+    assert newest(url)["state"] == "FAULT"  # latched: held until a reset
+    browser.find_element(By.ID, "ctl-reset").click()
+    wait_for(lambda: newest(url)["state"] != "FAULT", 10, "the fault reset in the runtime", seen=lambda: newest(url))
+    wait_for(lambda: banner(browser)[0] != "banner fault", 10, "the banner no longer red",
+             seen=lambda: (banner(browser), newest(url)))
+    wait_for(lambda: bus_state(hub) == "ACTIVE", 10, "guidance on again after the reset (status frames)")
+
+    # disable: guidance off in the runtime, seen in its status and command frames on the bus
+    clicked = time.time()
     browser.find_element(By.ID, "ctl-disable").click()
+    wait_for(lambda: bus_state(hub) == "STANDBY", 10, "STANDBY in the runtime's status frames")
     wait_for(lambda: banner(browser)[1] == "STANDBY", 10, "the banner grey (STANDBY)")
+    assert banner(browser)[0] == "banner standby"
+    frames = status_frames(hub, clicked)
+    states = [str(f["State"]) for f in frames]
+    assert states[0] in ("ACTIVE", "RAMP_OUT") and states[-1] == "STANDBY"
+    off = states.index("STANDBY")
+    assert set(states[off:]) == {"STANDBY"}, states[off:]  # off it stays: no request, no guidance
+    assert set(states[:off]) <= {"ACTIVE", "RAMP_OUT"}
+    commands = command_frames(hub, frames[off]["t"])
+    assert commands and all(c["Enable"] == 0 and c["TorqueRequest"] == 0 for c in commands)
     record = newest(url)
     assert (record["requested"], record["enable"], record["state"], record["cmd"]) == (False, False, "STANDBY", 0.0)
-    assert banner(browser)[0] == "banner standby"
+    browser.save_screenshot(str(SHOTS / "screenshot-standby.png"))
     browser.find_element(By.ID, "ctl-enable").click()
-    wait_for(lambda: newest(url)["state"] == "ACTIVE", 10, "guidance on again in the runtime")
+    wait_for(lambda: bus_state(hub) == "ACTIVE", 10, "guidance on again in the runtime's status frames")
     # mark event: the runtime logs the trial mark
     browser.find_element(By.ID, "ctl-mark").click()
     wait_for(lambda: any(json.loads(line).get("event") == "trial_mark" and json.loads(line).get("mark") == 1
-                         for line in events.read_text().splitlines() if line.startswith("{")),
+                         for line in demo.events.read_text().splitlines() if line.startswith("{")),
              10, "the runtime's trial_mark event")
-
-    # a fault: a broken simulator's garbage on the vehicle port; the banner turns red
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        for i in range(40):
-            s.sendto(b"not a vehicle record %d" % i, ("127.0.0.1", vehicle))
-    wait_for(lambda: banner(browser)[0] == "banner fault", 10, "the banner red (FAULT)")
-    assert "vehicle invalid" in browser.find_element(By.ID, "banner-detail").text
-    assert newest(url)["fault"] == "VEHICLE_INVALID"
-    browser.save_screenshot(str(SHOTS / "screenshot-fault.png"))
-    # the reset button, once the bad datagrams are out of the feed's history: the runtime leaves FAULT
-    time.sleep(2.0)
-    browser.find_element(By.ID, "ctl-reset").click()
-    wait_for(lambda: newest(url)["state"] != "FAULT", 10, "the fault reset in the runtime")
-    wait_for(lambda: banner(browser)[0] != "banner fault", 10, "the banner no longer red")
 
 
 def test_a_read_only_monitor_shows_no_controls_and_refuses_them(browser):

@@ -302,11 +302,13 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
 
 
-def add_telemetry_option(p: argparse.ArgumentParser) -> None:
-    """``--telemetry [PORT]`` of the commands that drive the live loop (``hgs run``, ``hgs session``)."""
+def add_telemetry_option(p: argparse.ArgumentParser, paced: str = "") -> None:
+    """``--telemetry [PORT]`` of the commands that drive the live loop (``hgs run``, ``hgs session``)
+    and of those that step faster than real time (``hgs sim``, ``hgs replay``: ``paced`` says when
+    their cycles go out)."""
     p.add_argument("--telemetry", type=whole_number(1, 65535), nargs="?", const=TELEMETRY_PORT, default=None,
                    metavar="PORT", help=f"send each cycle's telemetry to 127.0.0.1:PORT for hgs monitor "
-                                        f"(PORT default {TELEMETRY_PORT}; without the option: none)")
+                                        f"(PORT default {TELEMETRY_PORT}; without the option: none){paced}")
 
 
 def add_recording_options(p: argparse.ArgumentParser) -> None:
@@ -356,6 +358,9 @@ def add_sim_parser(sub) -> None:
                    help="seconds (default: sim.duration_s if the config sets it, else to the end of the course)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--no-progress", action="store_true")
+    add_telemetry_option(p, "; once simulated, the cycles go out at --speed times real time, as if live")
+    p.add_argument("--speed", type=positive_float, default=None,
+                   help="--telemetry: the pace, times real time (default 1)")
     add_recording_options(p)
 
 
@@ -440,7 +445,9 @@ def add_replay_parser(sub) -> None:
     p.add_argument("--no-out", action="store_true", help="write no files")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--realtime", action="store_true", help="play the log onto a bus with its timing instead")
-    p.add_argument("--speed", type=positive_float, default=1.0, help="--realtime speed factor (default 1)")
+    add_telemetry_option(p, "; the replay steps at --speed times real time, as if live")
+    p.add_argument("--speed", type=positive_float, default=1.0,
+                   help="--realtime, --telemetry: the pace, times real time (default 1)")
     p.add_argument("--channel", default=None, help="--realtime: bus channel (default: the config's)")
     p.add_argument("--interface", default=None, help="--realtime: python-can interface (default: the config's)")
     p.add_argument("--all-frames", action="store_true",

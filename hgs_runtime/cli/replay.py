@@ -6,6 +6,10 @@ replayed (also a damaged but readable log: read the warnings), 1 log unreadable,
 error or a config that does not fit the log at all; with ``--check`` (the safety audit,
 :mod:`hgs_runtime.replay.audit`) 3 when a recorded command frame breaks a checker rule; with
 ``--realtime`` 130 when SIGINT or SIGTERM stopped the playback (:mod:`.exits`).
+
+With ``--telemetry [PORT]`` the replay steps at ``--speed`` times real time (default 1) and sends
+each cycle's telemetry to ``hgs monitor`` as it steps (:class:`hgs_runtime.live.telemetry.Paced`),
+so the monitor shows the replay, a what-if included, as if it were live.
 """
 
 from __future__ import annotations
@@ -21,12 +25,18 @@ from ..progress import Progress
 from ..replay import (Audit, ConfigMismatch, LogError, ReplaySource, add_config_report, audit, frames_to_play,
                       load_replay_config, play, read_log, replay, report_json, resolve_source, write_outputs)
 from ..configuration.startup import start_up
+from ..live.telemetry import Paced, TelemetrySender
 from .exits import EXIT_FAILED as EXIT_UNREADABLE, EXIT_FAULT as EXIT_VIOLATION, EXIT_INTERRUPTED, \
     EXIT_USAGE as EXIT_MISMATCH
 from .signals import StopSignal
 
 
 def run_cli(args) -> int:
+    if args.telemetry is not None and (args.realtime or args.check):
+        print(f"hgs replay: error: --telemetry goes with a replay through the step, not with "
+              f"{'--realtime (run hgs run --telemetry on that bus)' if args.realtime else '--check'}",
+              file=sys.stderr)
+        return EXIT_MISMATCH
     try:
         src = resolve_source(args.log)
     except LogError as e:
@@ -50,12 +60,19 @@ def _replay(args, src: ReplaySource, cfg, params, config_warnings, out: Path | N
         return _error(e, EXIT_UNREADABLE)
     if args.check:
         return _run_check(args, params, log)
+    sender = TelemetrySender(params, args.telemetry) if args.telemetry is not None else None
     try:
         res = replay(params, log, shutdown_after_cycle=src.shutdown_after_cycle,
-                     progress=Progress(1.0, "replay", enabled=None if show else False))
+                     progress=Progress(1.0, "replay", enabled=None if show else False),
+                     on_cycle=Paced(sender, args.speed) if sender is not None else None)
     except ConfigMismatch as e:
         return _error(e, EXIT_MISMATCH)
+    finally:
+        if sender is not None:
+            sender.close()
     rep = add_config_report(res.report, cfg, config_warnings, args.overrides)
+    if sender is not None:
+        rep.update(sender.summary())
     if out is not None:
         write_outputs(out, res)
     if args.json:
@@ -130,6 +147,8 @@ def _print_report(rep: dict, compare: bool) -> None:
     print(f"missed / late / tx-fail  {cy['missed_cycles']} / {cy['late_cycles']} / {cy['tx_failed_cycles']}")
     if rep.get("realtime_factor"):
         print(f"replay                   {rep['replay_s']:.2f} s, {rep['realtime_factor']:.0f}x real time")
+    if "telemetry_sent" in rep:
+        print(f"telemetry                {rep['telemetry_sent']} records sent, {rep['telemetry_dropped']} dropped")
     for name, m in rep.get("integrity", {}).items():
         reasons = ", ".join(f"{r} {n}" for r, n in m["rejected_by_reason"].items())
         print(f"{'input ' + name:<24} {m['frames']} frames, {m['accepted']} accepted"

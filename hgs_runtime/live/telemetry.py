@@ -30,6 +30,14 @@ is ``null``), built by name:
 ``dropped``        telemetry records this sender dropped so far
 ``session``        the experiment session's progress, when one runs (see :meth:`TelemetrySender.set_session`)
 =================  ==============================================================================
+
+A run that is not live, a lock-step simulation (``hgs sim --telemetry``) or a replay (``hgs replay
+--telemetry``), steps far faster than real time: sent as fast as it runs, its records would only
+flood the monitor and be dropped. :class:`Paced` sends them at ``speed`` times real time instead,
+by their cycle time, so the monitor shows the run as if it were live; its ``lateness`` is the
+pacer's own, how late a record went out against that schedule. A simulation's records go out once
+it has run (from :func:`recorded_outputs`: the cycle record carries the commanded torque and Enable);
+a replay's as it steps, with the rejected frames of each cycle.
 """
 
 from __future__ import annotations
@@ -40,6 +48,7 @@ import queue
 import socket
 import threading
 import time
+from typing import Callable, NamedTuple
 
 from ..core.supervisor import Fault, Inhibit, State
 
@@ -207,3 +216,63 @@ class TelemetrySender:
         self.queue.put(None)
         self.thread.join(timeout)
         self.sock.close()
+
+
+class RecordedOutputs(NamedTuple):
+    """The part of a cycle's outputs a telemetry record reads, taken from the cycle record alone
+    (a simulation's records once it has run, a trial's cycle table): the command's torque and
+    Enable; the rejected frames by feed and reason are not in a cycle record."""
+
+    torque: float
+    enable: bool
+    rejections: tuple = ()
+
+
+def recorded_outputs(rec) -> RecordedOutputs:
+    """The outputs a telemetry record reads, from the cycle record ``rec`` (its guidance torque is
+    the command's torque, its Enable the command's)."""
+    return RecordedOutputs(torque=rec.guidance_torque_nm, enable=rec.enable)
+
+
+class Paced:
+    """Hands the cycles of a run that is not live to ``sender`` (a :class:`TelemetrySender`) at
+    ``speed`` times real time: ``paced(rec, out)`` waits until the cycle's time, counted from the
+    first cycle's, is due (``t / speed`` after the first call), then sends. A record due already
+    (the run fell behind its schedule) goes out at once, with how late it is as its lateness; the
+    pacer never skips a cycle to catch up."""
+
+    def __init__(self, sender: Callable, speed: float = 1.0, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if not speed > 0.0:
+            raise ValueError(f"speed: expected a factor > 0, got {speed!r}")
+        self.sender = sender
+        self.speed = speed
+        self.clock = clock
+        self.sleep = sleep
+        self.start: float | None = None  # the clock at the first cycle
+        self.t0 = 0.0  # the first cycle's time (s)
+
+    def __call__(self, rec, out) -> None:
+        now = self.clock()
+        if self.start is None:
+            self.start, self.t0 = now, rec.t_s
+        due = self.start + (rec.t_s - self.t0) / self.speed
+        if due > now:
+            self.sleep(due - now)
+            now = self.clock()
+        self.sender(rec, out, (max(0.0, now - due), 0.0, rec.missed))
+
+
+def publish_records(records, paced: Paced, progress=None) -> None:
+    """A finished run's cycle ``records`` through ``paced``, in cycle order (``progress``: a
+    :class:`~hgs_runtime.progress.Progress` over them, closed at the end)."""
+    n = len(records)
+    every = max(1, n // 200)
+    try:
+        for i, rec in enumerate(records):
+            paced(rec, recorded_outputs(rec))
+            if progress is not None and i % every == 0:
+                progress.update(i / n)
+    finally:
+        if progress is not None:
+            progress.close()

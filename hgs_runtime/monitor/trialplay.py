@@ -18,19 +18,11 @@ from ..configuration.settings import ConfigError, load_config
 from ..configuration.startup import start_up
 from ..configuration.settings import Config
 from ..core.step import RECORD_FIELDS, CycleRecord, StepParams
-from ..live.telemetry import LookAhead, telemetry_record
+from ..live.telemetry import LookAhead, recorded_outputs, telemetry_record
 from ..recording.recorder import load_cycles
 from ..replay import load_trial_config
 
 MAX_PLAYBACK_CYCLES = 1_000_000  # about 2.3 h at 120 Hz
-
-
-class PlayedOutputs(NamedTuple):
-    """The part of a cycle's outputs a record needs, from the table."""
-
-    torque: float
-    enable: bool
-    rejections: tuple = ()
 
 
 class TrialPlayback(NamedTuple):
@@ -82,7 +74,7 @@ def load_playback(folder: str | Path) -> TrialPlayback:
         rec = CycleRecord(**{name: _value(columns[name], i, name) for name in RECORD_FIELDS})
         late += 1 if rec.late else 0
         missed += rec.missed
-        out = PlayedOutputs(torque=rec.guidance_torque_nm, enable=rec.enable)
+        out = recorded_outputs(rec)
         lat = float(lateness[i]) if lateness is not None else math.nan
         records.append(telemetry_record(rec, out, look, lateness_s=lat, late=late, missed=missed,
                                         rejected={}, dropped=0, wall=rec.t_s))

@@ -14,6 +14,7 @@ import json
 import signal
 import time
 from pathlib import Path
+from typing import Callable
 
 from ..configuration.startup import StartUp
 from ..canbus.adapters import open_bus
@@ -38,14 +39,18 @@ def sim_duration(cfg, requested_s: float | None) -> float | None:
 
 
 def run_sim(boot: StartUp, *, condition: str | None = None, pulse: bool | None = None,
-            duration_s: float | None = None, recording: Recording | None = None, progress=None) -> dict:
+            duration_s: float | None = None, recording: Recording | None = None, progress=None,
+            publish: Callable[[list], None] | None = None) -> dict:
     """Simulate and return the summary (with the course, condition, preset and pulse of the run).
 
     ``condition`` and ``pulse`` default to the config's ``sim.condition`` and ``sim.pulse``;
     ``duration_s`` to :func:`sim_duration`'s. With a ``recording`` the trial folder is
     written (frames, cycles, events, manifest, and the summary as ``summary.json``) and its
     path is the summary's ``trial``; its config gives the duration simulated as
-    ``sim.duration_s``, so it simulates the same cycles again.
+    ``sim.duration_s``, so it simulates the same cycles again. ``publish``, when given, gets
+    the run's cycle records once it has run and its trial folder is written (``hgs sim
+    --telemetry``: :func:`hgs_runtime.live.telemetry.publish_records` at real time), so an
+    interrupted publishing leaves the trial whole.
     """
     cfg, params = boot.config, boot.params
     node = build_node(boot, condition=condition, pulse=pulse)
@@ -62,11 +67,13 @@ def run_sim(boot: StartUp, *, condition: str | None = None, pulse: bool | None =
         summary.update({"course": params.course.name, "condition": condition,
                         "preset": cfg.preset, "pulse": pulse})
         if recording is not None:
-            _record(recording, cfg, params, res, summary, start_time)
+            _record(recording, cfg, params, res, summary, start_time, boot.sources)
+    if publish is not None:
+        publish(res.records)
     return summary
 
 
-def _record(recording: Recording, cfg, params, res, summary: dict, start_time: float) -> None:
+def _record(recording: Recording, cfg, params, res, summary: dict, start_time: float, sources=None) -> None:
     """The trial folder of a finished simulation; its path goes into the summary as ``trial``."""
     folder = Path(recording.folder)
     simulated_s = len(res.records) * params.period
@@ -74,7 +81,7 @@ def _record(recording: Recording, cfg, params, res, summary: dict, start_time: f
         cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration_s=simulated_s))
     record_sim(
         folder, cfg, params, res, can_log=recording.can_log, argv=recording.argv, start_time=start_time,
-        ids=dict(recording.ids),
+        ids=dict(recording.ids), sources=sources,
         extra={"crash_trace": CRASH_TRACE,
                "sim": {"condition": summary["condition"], "pulse": summary["pulse"], "course": params.course.name,
                        "duration_s": simulated_s}},
