@@ -434,16 +434,21 @@ def _summed_signal(ctx: _Context, group: str, lname: str, ref: Mapping, key: str
     parts: list[Field] = []
     for i, r in enumerate(refs):
         k = f"{key}.{SUM_KEY}[{i}]"
-        mname, sname = _split_ref(r, k)
-        m = _db_message(ctx, mname, r, k)
-        _one_message(m, msg, r, k, "a sum is of fields")
-        msg = m
-        sig = _integer_signal(ctx, msg, sname, k)
+        msg, sname, sig = _signal_in_one_message(ctx, r, k, msg, "a sum is of fields")
         if any(p.name == sname for p in parts):
             raise ProtocolError(k, "a field not summed already", repr(r))
         parts.append(compile_field(sig, msg.length, _unit_of(ctx, group, lname, msg, sig, k)))
     summed = Sum(tuple(parts))
     return Mapped(lname=lname, msg=msg, field=parts[0], summed=summed)
+
+
+def _signal_in_one_message(ctx: _Context, ref: object, key: str, msg: Any, what: str) -> tuple[Any, str, Any]:
+    """(message, signal name, integer signal) of the reference ``ref``, which must be in ``msg``
+    when a part before it named one (``what``: why the parts share a message)."""
+    mname, sname = _split_ref(ref, key)
+    m = _db_message(ctx, mname, ref, key)
+    _one_message(m, msg, ref, key, what)
+    return m, sname, _integer_signal(ctx, m, sname, key)
 
 
 def _raw_values(value: object, key: str) -> tuple[int, ...]:
@@ -476,11 +481,7 @@ def _state_conditions(ctx: _Context, ref: Mapping, key: str) -> tuple[Any, dict[
                                 repr(conds))
         for r, v in conds.items():
             k = f"{key}.{role}.{r}"
-            mname, sname = _split_ref(r, k)
-            m = _db_message(ctx, mname, r, k)
-            _one_message(m, msg, r, k, "a unit state is read from signals")
-            msg = m
-            sig = _integer_signal(ctx, msg, sname, k)
+            msg, sname, sig = _signal_in_one_message(ctx, r, k, msg, "a unit state is read from signals")
             entry = found.setdefault(sname, {"ref": r, "field": _raw_field(sig, msg.length), "fault": (), "ready": ()})
             values = _raw_values(v, k)
             lo, hi = entry["field"].raw_range()
